@@ -1,0 +1,181 @@
+"""Automatic linkage-graph proposal for any mesh (a starting point for users).
+
+1. Nodes: farthest-point sampling in geodesic distance over the mesh
+   vertices (Dijkstra on the edge graph), started from the vertex farthest
+   from the centroid; extremities (ears, tips, tentacles) come first.
+2. Candidate edges: pairs of nodes whose geodesic Voronoi regions touch (the
+   intrinsic Delaunay dual), so edges follow the surface; a candidate whose
+   straight segment leaves the surface by more than ``max_gap`` x its length
+   (through the interior, or across a gap) is dropped.
+3. Edges: a valence-limited spanning tree (Kruskal, shortest first), then the
+   shortest remaining candidates while both valences allow, up to
+   ``max_edge_ratio`` x nodes edges, so the coplanarity system stays
+   underdetermined as in the paper.
+4. If the tracks still cannot be made coplanar, the worst non-bridge edge is
+   dropped and the solve repeated.
+"""
+
+import numpy as np
+
+from .errors import LinkcadError
+from .graph import LinkageGraph
+
+DEFAULT_NODES = 30  # the paper's graphs have 27-71 nodes
+
+
+def _edge_matrix(mesh):
+    from scipy.sparse import coo_matrix
+
+    e = mesh.edges_unique
+    w = mesh.edges_unique_length
+    n = len(mesh.vertices)
+    a = coo_matrix((np.r_[w, w], (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])),
+                   shape=(n, n))
+    return a.tocsr()
+
+
+def farthest_points(mesh, k, adjacency=None):
+    """Vertex indices of k geodesic farthest points, (k,) int."""
+    from scipy.sparse.csgraph import dijkstra
+
+    adjacency = _edge_matrix(mesh) if adjacency is None else adjacency
+    verts = mesh.vertices
+    first = int(np.argmax(np.linalg.norm(verts - verts.mean(axis=0), axis=1)))
+    chosen = [first]
+    dist = dijkstra(adjacency, indices=first)
+    for _ in range(k - 1):
+        nxt = int(np.argmax(dist))
+        if not np.isfinite(dist[nxt]) or dist[nxt] <= 0:
+            break
+        chosen.append(nxt)
+        dist = np.minimum(dist, dijkstra(adjacency, indices=nxt))
+    return np.array(chosen)
+
+
+def propose_graph(mesh, nodes=None, max_valence=4, max_edge_ratio=1.8, max_gap=0.25,
+                  tries=8):
+    """Propose a connected graph on a prepared mesh.
+
+    Without ``nodes``, start from ``DEFAULT_NODES`` (paper-sized) and grow by
+    25% while the nodes cannot be connected under the valence limit (thin
+    limbs need nodes along them). See :func:`graph_with_nodes`.
+    """
+    if nodes is not None:
+        return graph_with_nodes(mesh, nodes, max_valence, max_edge_ratio, max_gap)
+    k, last = DEFAULT_NODES, None
+    for _ in range(tries):
+        try:
+            return graph_with_nodes(mesh, min(k, len(mesh.vertices)), max_valence,
+                                    max_edge_ratio, max_gap)
+        except LinkcadError as exc:
+            last, k = exc, int(np.ceil(k * 1.25))
+    raise last
+
+
+def graph_with_nodes(mesh, nodes, max_valence=4, max_edge_ratio=1.8, max_gap=0.25):
+    """Propose a connected linkage graph with ``nodes`` nodes on a prepared mesh.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+        Prepared (scaled, one connected surface).
+    nodes : int
+        Number of nodes.
+    max_valence : int
+    max_edge_ratio : float
+        At most this many edges per node.
+    max_gap : float
+        Largest distance of an edge's segment from the surface, as a fraction
+        of its length.
+
+    Returns
+    -------
+    LinkageGraph
+    """
+    from scipy.sparse.csgraph import dijkstra
+
+    from .mesh import project, surface_normals
+    from .tracks import expanding_directions
+
+    k = int(nodes)
+    if k < 3:
+        raise LinkcadError(f"need at least 3 nodes, got {k}", item="--nodes")
+    if k > len(mesh.vertices):
+        raise LinkcadError(f"{k} nodes but the mesh has only {len(mesh.vertices)} vertices",
+                           item="--nodes", fix="ask for fewer nodes")
+    adj = _edge_matrix(mesh)
+    seeds = farthest_points(mesh, k, adj)
+    _, _, region = dijkstra(adj, indices=seeds, min_only=True, return_predecessors=True)
+    label = np.full(len(mesh.vertices), -1)
+    label[seeds] = np.arange(len(seeds))
+    lookup = {int(s): i for i, s in enumerate(seeds)}
+    label = np.array([lookup.get(int(r), -1) for r in region])
+    e = mesh.edges_unique
+    la, lb = label[e[:, 0]], label[e[:, 1]]
+    touch = (la != lb) & (la >= 0) & (lb >= 0)
+    pairs = np.unique(np.sort(np.column_stack([la[touch], lb[touch]]), axis=1), axis=0)
+    pts = mesh.vertices[seeds]
+    length = np.linalg.norm(pts[pairs[:, 0]] - pts[pairs[:, 1]], axis=1)
+    t = np.linspace(0.1, 0.9, 9)
+    seg = pts[pairs[:, 0], None] + t[None, :, None] * (pts[pairs[:, 1]] - pts[pairs[:, 0]])[:, None]
+    gap = project(mesh, seg.reshape(-1, 3))[1].reshape(len(pairs), -1).max(axis=1)
+    ok = gap <= max_gap * length
+    pairs, length = pairs[ok], length[ok]
+    order = np.argsort(length, kind="stable")
+    parent = list(range(k))
+
+    def root(x):
+        while parent[x] != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        return x
+
+    val = np.zeros(k, int)
+    chosen = np.zeros(len(pairs), bool)
+    for idx in order:  # valence-limited Kruskal
+        a, b = pairs[idx]
+        if val[a] < max_valence and val[b] < max_valence and root(a) != root(b):
+            parent[root(a)] = root(b)
+            val[a] += 1
+            val[b] += 1
+            chosen[idx] = True
+    roots = {root(x) for x in range(k)}
+    if len(roots) > 1:
+        raise LinkcadError(f"could not connect {k} nodes with valence <= {max_valence} "
+                           f"({len(roots)} groups left)", item="--nodes",
+                           fix="try another --nodes or raise --max-valence")
+    limit = int(np.floor(max_edge_ratio * k))
+    for idx in order:
+        if chosen.sum() >= limit:
+            break
+        a, b = pairs[idx]
+        if not chosen[idx] and val[a] < max_valence and val[b] < max_valence:
+            val[a] += 1
+            val[b] += 1
+            chosen[idx] = True
+    edges = pairs[chosen]
+    nodes_xyz = project(mesh, pts)[0]
+    normals = surface_normals(mesh, nodes_xyz)
+    for _ in range(len(edges)):
+        try:
+            expanding_directions(nodes_xyz, edges, normals)
+            break
+        except LinkcadError:
+            edges = _drop_worst(nodes_xyz, edges, normals)
+    return LinkageGraph(nodes_xyz, edges, meta={"generator": "linkcad.autograph",
+                                                "nodes_requested": k})
+
+
+def _drop_worst(points, edges, normals):
+    """Remove the non-bridge edge with the largest coplanarity residual."""
+    from .tracks import coplanarity_residuals
+
+    r = np.abs(coplanarity_residuals(points, edges, normals / np.linalg.norm(
+        normals, axis=1, keepdims=True)))
+    for idx in np.argsort(-r):
+        rest = np.delete(edges, idx, axis=0)
+        g = LinkageGraph(points, rest)
+        if g.components().max() == 0 and (g.valence > 0).all():
+            return rest
+    raise LinkcadError("cannot make the proposed graph's tracks coplanar", item="graph",
+                       fix="draw the graph by hand (graph.json)")

@@ -1,0 +1,34 @@
+"""Errors and warnings that reach the user.
+
+Every :class:`LinkcadError` names the file, the item and the fix; the CLI
+prints it without a traceback.
+"""
+
+import warnings
+
+
+class LinkcadError(Exception):
+    """A user-facing error: bad input, an impossible request, a missing extra."""
+
+    def __init__(self, message, source=None, item=None, fix=None):
+        self.source, self.item, self.fix = source, item, fix
+        parts = []
+        if source:
+            parts.append(f"{source}:")
+        if item:
+            parts.append(f"{item}:")
+        parts.append(message)
+        text = " ".join(parts)
+        if fix:
+            text += f" (fix: {fix})"
+        super().__init__(text)
+
+
+class LinkcadWarning(UserWarning):
+    """Something was repaired or assumed; the run goes on."""
+
+
+def warn(message, source=None):
+    """Emit a :class:`LinkcadWarning`, prefixed with its source."""
+    text = f"{source}: {message}" if source else message
+    warnings.warn(text, LinkcadWarning, stacklevel=2)

@@ -1,0 +1,326 @@
+"""3D Hoberman linkages (paper 4.1-4.2): construction and kinematics.
+
+With ``alpha = cos(theta / 2)`` in ``[alpha_min, alpha_max]``:
+
+- endpoint (track k, side s in {-1, +1}): ``c + alpha (p_k - c) + s sqrt(1 - alpha^2) L_k n_k``
+- hinge j: ``c + alpha (v_j - c)``
+
+Each graph edge (i, j) becomes a mid track t_ij and two scissor units
+(i, ij) and (j, ij); each unit has two angulated bars, endpoint - hinge -
+endpoint, which rotate about the unit's plane normal in opposite senses.
+Ids are list indices: the units of graph edge e are 2e and 2e + 1, unit u
+uses hinge u and bars 2u, 2u + 1, and the mid track of edge e is
+``n_nodes + e``.
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import LinkcadError
+
+LINKAGE_FORMAT = "linkcad.linkage/1"
+
+
+@dataclass
+class Linkage:
+    """A uniformly deployable scissor linkage.
+
+    Attributes
+    ----------
+    center : (3,) float, mm
+        Point every hinge contracts towards.
+    p, n, L : (T, 3) float mm, (T, 3) float unit, (T,) float mm
+        Tracks.
+    track_node : (T,) int
+        Graph node of each track, -1 for mid tracks.
+    v : (H,) float, mm
+        Hinges at alpha = 1.
+    bar_ends : (B, 2, 2) int
+        ``[[track, side], [track, side]]`` per bar.
+    bar_hinge, bar_unit : (B,) int
+    unit_tracks : (U, 2) int
+    unit_hinge : (U,) int
+    unit_bars : (U, 2) int
+    unit_edge : (U, 2) int
+        Graph edge (node indices) of each unit.
+    plane_normal : (U, 3) float, unit
+    alpha_range : (2,) float
+        ``[alpha_min, alpha_max]``.
+    extra : dict
+        Other linkage.json keys (``collision``, ``contraction_ratio``, ...).
+    """
+
+    center: np.ndarray
+    p: np.ndarray
+    n: np.ndarray
+    L: np.ndarray
+    track_node: np.ndarray
+    v: np.ndarray
+    bar_ends: np.ndarray
+    bar_hinge: np.ndarray
+    bar_unit: np.ndarray
+    unit_tracks: np.ndarray
+    unit_hinge: np.ndarray
+    unit_bars: np.ndarray
+    unit_edge: np.ndarray
+    plane_normal: np.ndarray
+    alpha_range: np.ndarray = field(default_factory=lambda: np.array([0.0, 1.0]))
+    extra: dict = field(default_factory=dict)
+
+    # -- sizes ---------------------------------------------------------
+    @property
+    def n_tracks(self):
+        return len(self.p)
+
+    @property
+    def n_units(self):
+        return len(self.unit_tracks)
+
+    @property
+    def n_bars(self):
+        return len(self.bar_ends)
+
+    @property
+    def n_joints(self):
+        """Endpoint joints (two per track) plus hinges."""
+        return 2 * self.n_tracks + len(self.v)
+
+    @property
+    def size(self):
+        """Longest bounding-box side of the tracks' p and the hinges, mm."""
+        pts = np.vstack([self.p, self.v])
+        return float(np.ptp(pts, axis=0).max())
+
+    # -- kinematics ----------------------------------------------------
+    def endpoints(self, alpha):
+        """Endpoint positions.
+
+        Parameters
+        ----------
+        alpha : float or (A,) float
+
+        Returns
+        -------
+        e : (T, 2, 3) or (A, T, 2, 3) float, mm
+            ``[..., 0, :]`` is side -1, ``[..., 1, :]`` side +1.
+        """
+        a = np.asarray(alpha, float)
+        s = np.sqrt(np.clip(1.0 - a * a, 0.0, None))
+        a_, s_ = a[..., None, None, None], s[..., None, None, None]
+        mid = self.center + a_ * (self.p - self.center)[:, None, :]
+        off = (self.L[:, None] * self.n)[:, None, :] * np.array([-1.0, 1.0])[:, None]
+        return mid + s_ * off
+
+    def hinges(self, alpha):
+        """Hinge positions, (H, 3) or (A, H, 3) float, mm."""
+        a = np.asarray(alpha, float)[..., None, None]
+        return self.center + a * (self.v - self.center)
+
+    def bar_points(self, alpha):
+        """Each bar as [end0, hinge, end1], (B, 3, 3) or (A, B, 3, 3) float, mm."""
+        e = self.endpoints(alpha)
+        h = self.hinges(alpha)
+        t, side = self.bar_ends[:, :, 0], (self.bar_ends[:, :, 1] + 1) // 2
+        e0 = e[..., t[:, 0], side[:, 0], :]
+        e1 = e[..., t[:, 1], side[:, 1], :]
+        return np.stack([e0, h[..., self.bar_hinge, :], e1], axis=-2)
+
+    def joints(self, alpha):
+        """All joint positions (endpoints then hinges), (2T + H, 3) float, mm."""
+        e = self.endpoints(alpha)
+        e = e.reshape(*e.shape[:-3], -1, 3)
+        return np.concatenate([e, self.hinges(alpha)], axis=-2)
+
+    def bbox_volume(self, alpha):
+        """Bounding-box volume of all joints, mm^3 (float or (A,) float)."""
+        j = self.joints(alpha)
+        return np.prod(j.max(axis=-2) - j.min(axis=-2), axis=-1)
+
+    def scaled(self, k):
+        """A copy scaled by k about the origin (lengths x k)."""
+        from dataclasses import replace
+
+        return replace(self, center=self.center * k, p=self.p * k, L=self.L * k, v=self.v * k,
+                       extra=dict(self.extra))
+
+    def arms(self):
+        """Bar arms as (track, side, hinge, bar), (2B, 4) int: arm 2b + k is bar b's end k."""
+        b = np.repeat(np.arange(self.n_bars), 2)
+        ends = self.bar_ends.reshape(-1, 2)
+        return np.column_stack([ends[:, 0], ends[:, 1], self.bar_hinge[b], b])
+
+    # -- linkage.json ----------------------------------------------------
+    def to_dict(self):
+        tracks = [{"p": self.p[k].tolist(), "n": self.n[k].tolist(), "L": float(self.L[k]),
+                   "node": int(self.track_node[k]) if self.track_node[k] >= 0 else None}
+                  for k in range(self.n_tracks)]
+        bars = [{"ends": self.bar_ends[b].tolist(), "hinge": int(self.bar_hinge[b]),
+                 "unit": int(self.bar_unit[b])} for b in range(self.n_bars)]
+        units = [{"tracks": self.unit_tracks[u].tolist(), "hinge": int(self.unit_hinge[u]),
+                  "bars": self.unit_bars[u].tolist(), "edge": self.unit_edge[u].tolist(),
+                  "plane_normal": self.plane_normal[u].tolist()} for u in range(self.n_units)]
+        out = {"format": LINKAGE_FORMAT, "units": "mm", "center": self.center.tolist(),
+               "alpha_range": [float(x) for x in self.alpha_range], "tracks": tracks,
+               "hinges": [{"v": h.tolist()} for h in self.v], "bars": bars,
+               "scissor_units": units,
+               "collision": {"alpha": None, "bars": None}, "contraction_ratio": None}
+        for k, val in self.extra.items():
+            out[k] = val
+        return out
+
+    @classmethod
+    def from_dict(cls, data, source="linkage.json"):
+        """Parse a ``linkcad.linkage/1`` dict; a wrong format or missing key is named."""
+        if not isinstance(data, dict):
+            raise LinkcadError("top level must be a JSON object", source=source)
+        if data.get("format") != LINKAGE_FORMAT:
+            raise LinkcadError(f"'format' must be {LINKAGE_FORMAT!r}, got "
+                               f"{data.get('format')!r}", source=source, item="format")
+        for key in ("units", "center", "alpha_range", "tracks", "hinges", "bars",
+                    "scissor_units", "collision", "contraction_ratio"):
+            if key not in data:
+                raise LinkcadError(f"missing key {key!r}", source=source, item=key)
+        if data["units"] != "mm":
+            raise LinkcadError(f"'units' must be 'mm', got {data['units']!r}",
+                               source=source, item="units")
+
+        def col(items, name, key, dtype=float):
+            try:
+                return np.array([it[key] for it in items], dtype=dtype)
+            except (KeyError, TypeError, ValueError):
+                bad = next((k for k, it in enumerate(items)
+                            if not isinstance(it, dict) or key not in it), None)
+                raise LinkcadError(f"missing or malformed key {key!r}", source=source,
+                                   item=f"{name}[{bad}]" if bad is not None else name) from None
+
+        tr, hg, bs, us = data["tracks"], data["hinges"], data["bars"], data["scissor_units"]
+        node = [(-1 if t.get("node") is None else t["node"]) if isinstance(t, dict) else None
+                for t in tr]
+        link = cls(center=np.array(data["center"], float),
+                   p=col(tr, "tracks", "p").reshape(-1, 3), n=col(tr, "tracks", "n").reshape(-1, 3),
+                   L=col(tr, "tracks", "L"), track_node=np.array(node, np.int64),
+                   v=col(hg, "hinges", "v").reshape(-1, 3),
+                   bar_ends=col(bs, "bars", "ends", np.int64).reshape(-1, 2, 2),
+                   bar_hinge=col(bs, "bars", "hinge", np.int64),
+                   bar_unit=col(bs, "bars", "unit", np.int64),
+                   unit_tracks=col(us, "scissor_units", "tracks", np.int64).reshape(-1, 2),
+                   unit_hinge=col(us, "scissor_units", "hinge", np.int64),
+                   unit_bars=col(us, "scissor_units", "bars", np.int64).reshape(-1, 2),
+                   unit_edge=col(us, "scissor_units", "edge", np.int64).reshape(-1, 2),
+                   plane_normal=col(us, "scissor_units", "plane_normal").reshape(-1, 3),
+                   alpha_range=np.array(data["alpha_range"], float))
+        known = {"format", "units", "center", "alpha_range", "tracks", "hinges", "bars",
+                 "scissor_units"}
+        link.extra = {k: v for k, v in data.items() if k not in known}
+        link.check_indices(source)
+        return link
+
+    def check_indices(self, source="linkage.json"):
+        """Refuse out-of-range ids and bad sides, naming the item."""
+        T, H, B, U = self.n_tracks, len(self.v), self.n_bars, self.n_units
+        checks = [("bars", "ends", self.bar_ends[:, :, 0], T),
+                  ("bars", "hinge", self.bar_hinge, H), ("bars", "unit", self.bar_unit, U),
+                  ("scissor_units", "tracks", self.unit_tracks, T),
+                  ("scissor_units", "hinge", self.unit_hinge, H),
+                  ("scissor_units", "bars", self.unit_bars, B)]
+        for name, key, arr, limit in checks:
+            bad = np.flatnonzero(((arr < 0) | (arr >= limit)).reshape(len(arr), -1).any(axis=1))
+            if len(bad):
+                raise LinkcadError(f"{key} refers to a missing item (only {limit})",
+                                   source=source, item=f"{name}[{bad[0]}]")
+        bad = np.flatnonzero(~np.isin(self.bar_ends[:, :, 1], (-1, 1)).all(axis=1))
+        if len(bad):
+            raise LinkcadError("side must be -1 or +1", source=source, item=f"bars[{bad[0]}].ends")
+        if len(self.alpha_range) != 2 or not 0 <= self.alpha_range[0] < self.alpha_range[1] <= 1:
+            raise LinkcadError(f"must be [alpha_min, alpha_max] with 0 <= alpha_min < alpha_max"
+                               f" <= 1, got {self.alpha_range.tolist()}", source=source,
+                               item="alpha_range")
+
+
+def _unit(v):
+    return v / np.linalg.norm(v)
+
+
+def build_linkage(points, edges, normals, L, center=None):
+    """Paper 4.2: convert a graph with coplanar tracks into a linkage.
+
+    Parameters
+    ----------
+    points : (n, 3) float, mm
+        Graph nodes (track positions p_i).
+    edges : (m, 2) int
+    normals : (n, 3) float, unit
+        Expanding directions, coplanar along every edge.
+    L : (n,) float, mm
+    center : (3,) float, mm
+        Contraction centre; default the nodes' bounding-box centre.
+
+    Returns
+    -------
+    Linkage
+        With ``alpha_range`` [0, 1]; see :func:`linkcad.mechanics.alpha_range`.
+
+    Raises
+    ------
+    LinkcadError
+        An edge whose tracks span no plane, or whose completed polygon side
+        has zero length; names the edge.
+    """
+    points, normals = np.asarray(points, float), np.asarray(normals, float)
+    edges, L = np.asarray(edges, np.int64), np.asarray(L, float)
+    nn, m = len(points), len(edges)
+    if center is None:
+        center = 0.5 * (points.min(axis=0) + points.max(axis=0))
+    size = float(np.ptp(points, axis=0).max())
+    p = [*points]
+    n = [*normals]
+    Ls = [*L]
+    v, bar_ends, unit_tracks, unit_edge, planes = [], [], [], [], []
+    for e, (i, j) in enumerate(edges):
+        d = _unit(points[j] - points[i])
+        a, b = np.cross(normals[i], d), np.cross(normals[j], d)
+        if a @ b < 0:
+            b = -b
+        N = a + b
+        if np.linalg.norm(N) < 1e-9:
+            raise LinkcadError(f"tracks of nodes {i} and {j} are both along the edge, so they "
+                               "span no plane", item=f"edges[{e}]",
+                               fix="move a node off the line of the two tracks")
+        N = _unit(N)
+        wi, wj = np.cross(N, normals[i]), np.cross(N, normals[j])
+        cand_i = (points[i] + L[i] * wi, points[i] - L[i] * wi)
+        cand_j = (points[j] + L[j] * wj, points[j] - L[j] * wj)
+        vi, vj = min(((x, y) for x in cand_i for y in cand_j),
+                     key=lambda xy: np.linalg.norm(xy[0] - xy[1]))
+        side = vj - vi
+        if np.linalg.norm(side) <= 1e-9 * size:
+            raise LinkcadError(f"the polygon side between nodes {i} and {j} has zero length "
+                               f"(L = {L[i]:.3g}, {L[j]:.3g} mm)", item=f"edges[{e}]",
+                               fix="shorten the tracks (L) of these nodes")
+        k = nn + e
+        nk = _unit(np.cross(N, side))
+        if nk @ (normals[i] + normals[j]) < 0:
+            nk = -nk
+        p.append(0.5 * (vi + vj))
+        n.append(nk)
+        Ls.append(0.5 * np.linalg.norm(side))
+        for node, hinge in ((i, vi), (j, vj)):
+            sides = []
+            for t in (node, k):
+                u = p[t] - hinge
+                sides.append(1 if n[t] @ np.cross(N, u) > 0 else -1)
+            v.append(hinge)
+            bar_ends.append([[node, sides[0]], [k, sides[1]]])
+            bar_ends.append([[node, -sides[0]], [k, -sides[1]]])
+            unit_tracks.append([node, k])
+            unit_edge.append([i, j])
+            planes.append(N)
+    U = len(unit_tracks)
+    return Linkage(center=np.asarray(center, float), p=np.array(p), n=np.array(n),
+                   L=np.array(Ls), track_node=np.r_[np.arange(nn), -np.ones(m, np.int64)],
+                   v=np.array(v), bar_ends=np.array(bar_ends, np.int64),
+                   bar_hinge=np.repeat(np.arange(U), 2), bar_unit=np.repeat(np.arange(U), 2),
+                   unit_tracks=np.array(unit_tracks, np.int64), unit_hinge=np.arange(U),
+                   unit_bars=np.arange(2 * U).reshape(U, 2),
+                   unit_edge=np.array(unit_edge, np.int64), plane_normal=np.array(planes))

@@ -1,0 +1,167 @@
+"""Input surfaces: loading, repair, scaling, and surface queries.
+
+A prepared mesh is centred (bounding-box centre at the origin) and scaled so
+that its longest bounding-box side equals ``size`` mm; graph coordinates refer
+to that frame.
+"""
+
+from pathlib import Path
+
+import numpy as np
+
+from .errors import LinkcadError, warn
+
+MESH_SUFFIXES = (".obj", ".stl", ".ply", ".off", ".glb", ".gltf")
+
+
+def load_mesh(path):
+    """Read a mesh file with trimesh, as one :class:`trimesh.Trimesh`.
+
+    Raises
+    ------
+    LinkcadError
+        Missing file, unsupported format, unreadable or empty content.
+    """
+    import trimesh
+
+    path = Path(path)
+    if not path.is_file():
+        raise LinkcadError("file not found", source=str(path),
+                           fix="give a mesh file path or a built-in shape (linkcad shapes)")
+    if path.suffix.lower() not in MESH_SUFFIXES:
+        raise LinkcadError(f"unsupported mesh format {path.suffix!r}", source=str(path),
+                           fix=f"convert to one of {', '.join(MESH_SUFFIXES)}")
+    try:
+        loaded = trimesh.load(str(path), force="mesh", process=False)
+    except Exception as exc:  # trimesh raises many types for corrupt files
+        raise LinkcadError(f"cannot read mesh ({type(exc).__name__}: {exc})",
+                           source=str(path)) from None
+    if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
+        raise LinkcadError("mesh has no triangles", source=str(path),
+                           fix="export the surface as triangles")
+    return loaded
+
+
+def prepare_mesh(mesh, size=200.0, source="mesh", max_faces=None):
+    """Repair, centre and scale a mesh; warn about every repair.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+    size : float, mm
+        Target length of the longest bounding-box side.
+    source : str
+        Name used in messages (usually the file path).
+    max_faces : int or None
+        Decimate (quadric) to at most this many faces.
+
+    Returns
+    -------
+    mesh : trimesh.Trimesh
+        A repaired copy, centred and scaled.
+    """
+    import trimesh
+
+    if not size > 0:
+        raise LinkcadError(f"size must be > 0 mm, got {size}", source=source)
+    mesh = trimesh.Trimesh(np.asarray(mesh.vertices, float), np.asarray(mesh.faces),
+                           process=False)
+    if len(mesh.faces) == 0:
+        raise LinkcadError("mesh is empty", source=source)
+    if not np.isfinite(mesh.vertices).all():
+        raise LinkcadError("mesh has non-finite vertex coordinates", source=source)
+    n0 = len(mesh.faces)
+    mesh.merge_vertices()
+    keep = mesh.nondegenerate_faces(height=1e-12 * max(mesh.scale, 1e-300))
+    if not keep.all():
+        mesh.update_faces(keep)
+        warn(f"removed {int((~keep).sum())} degenerate (zero-area) faces", source)
+    uniq = mesh.unique_faces()
+    if uniq.sum() < len(mesh.faces):
+        warn(f"removed {len(mesh.faces) - int(uniq.sum())} duplicate faces", source)
+        mesh.update_faces(uniq)
+    mesh.remove_unreferenced_vertices()
+    if len(mesh.faces) == 0:
+        raise LinkcadError(f"all {n0} faces are degenerate", source=source)
+    parts = mesh.split(only_watertight=False)
+    if len(parts) > 1:
+        areas = np.array([p.area for p in parts])
+        big = int(areas.argmax())
+        if areas[big] >= 0.99 * areas.sum():
+            warn(f"mesh has {len(parts)} separate surfaces; kept the largest "
+                 f"({areas[big] / areas.sum():.1%} of the area), dropped the "
+                 f"{len(parts) - 1} small ones", source)
+            mesh = parts[big]
+        else:
+            share = ", ".join(f"{a / areas.sum():.0%}" for a in sorted(areas)[::-1][:5])
+            raise LinkcadError(
+                f"mesh is not one connected surface: {len(parts)} parts with area "
+                f"shares {share}", source=source,
+                fix="join the parts into one surface or export them separately")
+    if max_faces and len(mesh.faces) > max_faces:
+        mesh = mesh.simplify_quadric_decimation(face_count=int(max_faces))
+    lo, hi = mesh.bounds
+    extent = float((hi - lo).max())
+    if not extent > 0:
+        raise LinkcadError("mesh has zero extent", source=source)
+    offset, scale = -(lo + hi) / 2, size / extent
+    mesh.apply_translation(offset)
+    mesh.apply_scale(scale)
+    # x_prepared = (x_input + offset) * scale, for points given in input units
+    mesh.metadata["linkcad_transform"] = {"offset": offset.tolist(), "scale": float(scale)}
+    return mesh
+
+
+def project(mesh, points):
+    """Closest points on the surface.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+    points : (n, 3) float, mm
+
+    Returns
+    -------
+    closest : (n, 3) float, mm
+    distance : (n,) float, mm
+    face : (n,) int
+    """
+    import trimesh
+
+    points = np.atleast_2d(np.asarray(points, float))
+    closest, distance, face = trimesh.proximity.closest_point(mesh, points)
+    return np.asarray(closest), np.asarray(distance), np.asarray(face)
+
+
+def surface_normals(mesh, points):
+    """Outward surface normals at points on (or near) the surface.
+
+    Phong normals: angle-weighted vertex normals (exact pseudo-normals at
+    sharp corners and edges, e.g. radial at a cube corner) interpolated
+    barycentrically over the closest face.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+    points : (n, 3) float, mm
+
+    Returns
+    -------
+    normals : (n, 3) float, unit
+    """
+    import trimesh
+
+    points = np.atleast_2d(np.asarray(points, float))
+    vn = mesh.metadata.get("linkcad_vertex_normals")
+    if vn is None or len(vn) != len(mesh.vertices):
+        vn = trimesh.geometry.weighted_vertex_normals(
+            len(mesh.vertices), mesh.faces, mesh.face_normals, mesh.face_angles)
+        mesh.metadata["linkcad_vertex_normals"] = vn
+    closest, _, face = project(mesh, points)
+    bary = trimesh.triangles.points_to_barycentric(mesh.triangles[face], closest)
+    out = np.einsum("nk,nkj->nj", bary, vn[mesh.faces[face]])
+    norm = np.linalg.norm(out, axis=1, keepdims=True)
+    bad = norm[:, 0] < 1e-12
+    out[bad] = mesh.face_normals[face[bad]]
+    norm[bad] = 1.0
+    return out / norm
