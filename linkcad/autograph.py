@@ -34,13 +34,17 @@ def _edge_matrix(mesh):
     return a.tocsr()
 
 
-def farthest_points(mesh, k, adjacency=None):
-    """Vertex indices of k geodesic farthest points, (k,) int."""
+def farthest_points(mesh, k, adjacency=None, start=None):
+    """Vertex indices of k geodesic farthest points, (k,) int.
+
+    ``start`` is the first vertex; default the one farthest from the centroid.
+    """
     from scipy.sparse.csgraph import dijkstra
 
     adjacency = _edge_matrix(mesh) if adjacency is None else adjacency
     verts = mesh.vertices
-    first = int(np.argmax(np.linalg.norm(verts - verts.mean(axis=0), axis=1)))
+    first = int(np.argmax(np.linalg.norm(verts - verts.mean(axis=0), axis=1))) \
+        if start is None else int(start)
     chosen = [first]
     dist = dijkstra(adjacency, indices=first)
     for _ in range(k - 1):
@@ -72,7 +76,7 @@ def propose_graph(mesh, nodes=None, max_valence=4, max_edge_ratio=1.8, max_gap=0
     raise last
 
 
-def graph_with_nodes(mesh, nodes, max_valence=4, max_edge_ratio=1.8, max_gap=0.25):
+def graph_with_nodes(mesh, nodes, max_valence=4, max_edge_ratio=1.8, max_gap=0.25, start=None):
     """Propose a connected linkage graph with ``nodes`` nodes on a prepared mesh.
 
     Parameters
@@ -87,6 +91,8 @@ def graph_with_nodes(mesh, nodes, max_valence=4, max_edge_ratio=1.8, max_gap=0.2
     max_gap : float
         Largest distance of an edge's segment from the surface, as a fraction
         of its length.
+    start : int or None
+        First vertex of the farthest-point sampling (vary it for other graphs).
 
     Returns
     -------
@@ -104,7 +110,7 @@ def graph_with_nodes(mesh, nodes, max_valence=4, max_edge_ratio=1.8, max_gap=0.2
         raise LinkcadError(f"{k} nodes but the mesh has only {len(mesh.vertices)} vertices",
                            item="--nodes", fix="ask for fewer nodes")
     adj = _edge_matrix(mesh)
-    seeds = farthest_points(mesh, k, adj)
+    seeds = farthest_points(mesh, k, adj, start)
     _, _, region = dijkstra(adj, indices=seeds, min_only=True, return_predecessors=True)
     label = np.full(len(mesh.vertices), -1)
     label[seeds] = np.arange(len(seeds))

@@ -1,0 +1,381 @@
+"""Closed-form continuous collision detection (paper 5.1) and the objective.
+
+Bars are zero-thickness arms (endpoint-to-hinge segments). Relative to the
+centre, every point moves as ``alpha x + s y`` with ``s = sqrt(1 - alpha^2)``
+(hinges: y = 0). With both hinges as e1, e3 the coplanarity determinant is
+``alpha s^2 (b3 t^2 + b2 t + b1)`` with ``t = alpha / s = cot(theta / 2)``: a
+quadratic in t, solved without squaring, so there are no spurious roots. A
+root counts only if the two segments really meet there: both line
+parameters in ``[-PARAM_TOL, 1 + PARAM_TOL]`` and the lines within
+``DIST_TOL x size``.
+
+Degenerate cases:
+
+- pairs coplanar for every alpha (all |b| <= PLANE_TOL x size^3; e.g. two
+  graph edges in one symmetry plane) are solved in-plane: the four
+  orientation tests are quadratics in t too; their roots split (0, 1) into
+  pieces on which the segments either cross or not;
+- parallel or collinear arms at a root: collinear overlap test;
+- double roots (touching) and b3 = 0 (linear) come out of the stable
+  quadratic formula.
+
+Pairs that never count: arms of one bar or one scissor unit (they share the
+hinge); arms sharing an endpoint joint (same track and side); arms of the two
+units of one graph edge (coplanar, layered apart in fabrication). The
+search range is ``[alpha_min, alpha_max)``: alpha_max itself is excluded, and
+so is alpha = 0, where every hinge meets the centre.
+"""
+
+import numpy as np
+
+PARAM_TOL = 1e-9
+DIST_TOL = 1e-7
+PLANE_TOL = 1e-11
+
+
+def _dot(a, b):
+    return np.einsum("...i,...i->...", a, b)
+
+
+def arm_coordinates(linkage):
+    """Per arm: hinge x, endpoint x and y relative to the centre, (2B, 3) each, mm."""
+    arms = linkage.arms()
+    c = linkage.center
+    hx = linkage.v[arms[:, 2]] - c
+    ex = linkage.p[arms[:, 0]] - c
+    ey = arms[:, 1, None] * linkage.L[arms[:, 0], None] * linkage.n[arms[:, 0]]
+    return hx, ex, ey
+
+
+def candidate_pairs(linkage):
+    """Arm pairs (i < j) that count, (P, 2) int32; fixed by the topology."""
+    arms = linkage.arms()
+    A = len(arms)
+    i, j = np.triu_indices(A, 1)
+    bar = arms[:, 3]
+    unit = linkage.bar_unit[bar]
+    edge_of_unit = unit // 2  # units 2e, 2e+1 belong to graph edge e
+    keep = unit[i] != unit[j]
+    keep &= edge_of_unit[i] != edge_of_unit[j]
+    keep &= ~((arms[i, 0] == arms[j, 0]) & (arms[i, 1] == arms[j, 1]))
+    return np.column_stack([i[keep], j[keep]]).astype(np.int32)
+
+
+def swept_boxes(hx, ex, ey, a_lo, a_hi):
+    """AABB of each arm over alpha in [a_lo, a_hi], (A, 2, 3) float, mm.
+
+    Per coordinate ``x cos(phi) + y sin(phi)`` on phi in [acos a_hi, acos a_lo]
+    is extreme at the interval ends or at phi0 = atan2(y, x).
+    """
+    p0, p1 = np.arccos(a_hi), np.arccos(a_lo)
+    vals = [hx * a_hi, hx * a_lo]
+    for ph in (p0, p1):
+        vals.append(ex * np.cos(ph) + ey * np.sin(ph))
+    phi0 = np.arctan2(ey, ex)
+    amp = np.hypot(ex, ey)
+    inside = (phi0 > p0) & (phi0 < p1)
+    top = np.where(inside, amp, -np.inf)
+    # the minimum of R cos(phi - phi0) on [0, pi/2] lies at an end
+    stack = np.stack(vals)
+    lo = stack.min(axis=0)
+    hi = np.maximum(stack.max(axis=0), top)
+    return np.stack([lo, hi], axis=1)
+
+
+def _closest_params(e1, e2, e3, e4):
+    d1, d2, r = e2 - e1, e4 - e3, e1 - e3
+    a, e, b = _dot(d1, d1), _dot(d2, d2), _dot(d1, d2)
+    c, f = _dot(d1, r), _dot(d2, r)
+    den = a * e - b * b
+    par = den <= 1e-14 * a * e
+    den = np.where(par, 1.0, den)
+    sa = (b * f - c * e) / den
+    sb = (a * f - b * c) / den
+    return sa, sb, par
+
+
+def segments_meet(e1, e2, e3, e4, size):
+    """Do segments [e1, e2] and [e3, e4] meet (within the tolerances)? (...,) bool."""
+    sa, sb, par = _closest_params(e1, e2, e3, e4)
+    lo, hi = -PARAM_TOL, 1 + PARAM_TOL
+    pa = e1 + sa[..., None] * (e2 - e1)
+    pb = e3 + sb[..., None] * (e4 - e3)
+    hit = (sa >= lo) & (sa <= hi) & (sb >= lo) & (sb <= hi)
+    hit &= np.linalg.norm(pa - pb, axis=-1) <= DIST_TOL * size
+    if par.any():  # parallel: collinear and overlapping
+        d1 = e2 - e1
+        a = np.maximum(_dot(d1, d1), 1e-300)
+        t3, t4 = _dot(e3 - e1, d1) / a, _dot(e4 - e1, d1) / a
+        foot = e1 + t3[..., None] * d1
+        line = np.linalg.norm(e3 - foot, axis=-1) <= DIST_TOL * size
+        overlap = (np.maximum(t3, t4) >= lo) & (np.minimum(t3, t4) <= hi)
+        hit = np.where(par, line & overlap, hit)
+    return hit
+
+
+def _positions(hx, ex, ey, alpha):
+    s = np.sqrt(np.clip(1 - alpha * alpha, 0, None))[..., None]
+    return hx * alpha[..., None], ex * alpha[..., None] + ey * s
+
+
+def _quadratic_roots(q2, q1, q0):
+    """Real roots t >= 0 of q2 t^2 + q1 t + q0, as (P, 2) with NaN for none."""
+    disc = q1 * q1 - 4 * q2 * q0
+    tiny = 1e-12 * (q1 * q1 + np.abs(4 * q2 * q0))
+    double = (disc < 0) & (disc >= -tiny)
+    disc = np.where(double, 0.0, disc)
+    sq = np.sqrt(np.where(disc >= 0, disc, np.nan))
+    q = -0.5 * (q1 + np.where(q1 >= 0, 1.0, -1.0) * sq)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r1 = np.where(q2 != 0, q / q2, np.where(q1 != 0, -q0 / q1, np.nan))
+        r2 = np.where((q2 != 0) & (q != 0), q0 / q, np.nan)
+    roots = np.stack([r1, r2], axis=-1)
+    return np.where(roots >= 0, roots, np.nan)
+
+
+def pair_roots(hx, ex, ey, pairs, size):
+    """Collision alphas in (0, 1) of each pair, non-planar pairs only.
+
+    Returns
+    -------
+    alphas : (P, 2) float
+        Verified collision alphas, NaN where none.
+    planar : (P,) bool
+        Pairs coplanar for every alpha (solve with :func:`planar_intervals`).
+    """
+    i, j = pairs[:, 0], pairs[:, 1]
+    h1 = hx[i]
+    X2, Y2 = ex[i] - h1, ey[i]
+    X3 = hx[j] - h1
+    X4, Y4 = ex[j] - h1, ey[j]
+    c34 = np.cross(X3, X4)
+    c3y = np.cross(X3, Y4)
+    b3 = _dot(X2, c34)
+    b2 = _dot(Y2, c34) + _dot(X2, c3y)
+    b1 = _dot(Y2, c3y)
+    s3 = size ** 3
+    planar = (np.abs(b3) <= PLANE_TOL * s3) & (np.abs(b2) <= PLANE_TOL * s3) & \
+             (np.abs(b1) <= PLANE_TOL * s3)
+    t = _quadratic_roots(b3, b2, b1)
+    alpha = t / np.sqrt(1 + t * t)
+    alpha = np.where(np.isinf(t), np.nan, alpha)
+    out = np.full(alpha.shape, np.nan)
+    for k in range(2):
+        a = alpha[:, k]
+        ok = np.isfinite(a) & (a > 0) & (a < 1) & ~planar
+        if ok.any():
+            idx = np.flatnonzero(ok)
+            ii, jj = i[idx], j[idx]
+            ak = a[idx]
+            H1, E1 = _positions(hx[ii], ex[ii], ey[ii], ak)
+            H2, E2 = _positions(hx[jj], ex[jj], ey[jj], ak)
+            hit = segments_meet(H1, E1, H2, E2, size)
+            out[idx[hit], k] = ak[hit]
+    return out, planar
+
+
+def planar_samples(hx, ex, ey, pairs, size):
+    """In-plane solve for pairs that are coplanar for every alpha.
+
+    The four orientation tests (each endpoint against the other segment's
+    line) are quadratics in t; between consecutive roots the answer "the
+    segments meet" is constant, so testing at every root and at the
+    midpoints between them decides it everywhere in (0, 1).
+
+    Returns
+    -------
+    alpha : (K, 19) float
+        Sorted test alphas (roots, midpoints, the ends 0+ and 1-).
+    hit : (K, 19) bool
+        Whether the segments meet there; consecutive hits are a hit interval.
+    """
+    i, j = pairs[:, 0], pairs[:, 1]
+    P = {"e1": (hx[i], 0 * hx[i]), "e2": (ex[i], ey[i]),
+         "e3": (hx[j], 0 * hx[j]), "e4": (ex[j], ey[j])}
+    H1, E1 = _positions(hx[i], ex[i], ey[i], np.full(len(i), 0.5))
+    H2, E2 = _positions(hx[j], ex[j], ey[j], np.full(len(i), 0.5))
+    cands = [np.cross(E1 - H1, E2 - H2), np.cross(E1 - H1, H2 - H1), np.cross(E1 - H1, E2 - H1),
+             np.cross(E2 - H2, H1 - H2)]
+    N = cands[0]
+    for c in cands[1:]:  # first usable normal of the common plane
+        weak = np.linalg.norm(N, axis=1) < 1e-9 * size * size
+        N = np.where(weak[:, None], c, N)
+    roots = [np.full((len(i), 1), 1e-9), np.full((len(i), 1), 1 - 1e-12)]
+    for p, q, r in (("e1", "e2", "e3"), ("e1", "e2", "e4"), ("e3", "e4", "e1"),
+                    ("e3", "e4", "e2")):
+        A, B = P[q][0] - P[p][0], P[q][1] - P[p][1]
+        C, D = P[r][0] - P[p][0], P[r][1] - P[p][1]
+        t = _quadratic_roots(_dot(N, np.cross(A, C)),
+                             _dot(N, np.cross(A, D) + np.cross(B, C)), _dot(N, np.cross(B, D)))
+        a = t / np.sqrt(1 + t * t)
+        roots.append(np.where((a > 1e-9) & (a < 1 - 1e-12), a, np.nan))
+    r = np.sort(np.concatenate(roots, axis=1), axis=1)  # NaN last
+    r = np.where(np.isnan(r), 1 - 1e-12, r)
+    mids = 0.5 * (r[:, 1:] + r[:, :-1])
+    alpha = np.sort(np.concatenate([r, mids], axis=1), axis=1)
+    K, S = alpha.shape
+    rep = lambda x: np.repeat(x, S, axis=0)  # noqa: E731
+    H1, E1 = _positions(rep(hx[i]), rep(ex[i]), rep(ey[i]), alpha.ravel())
+    H2, E2 = _positions(rep(hx[j]), rep(ex[j]), rep(ey[j]), alpha.ravel())
+    hit = segments_meet(H1, E1, H2, E2, size).reshape(K, S)
+    return alpha, hit
+
+
+def _planar_earliest(alpha, hit, lo, hi):
+    """Per row: largest alpha in [lo, hi) inside a hit interval (-inf if none)."""
+    pt = np.where(hit & (alpha >= lo) & (alpha < hi), alpha, -np.inf).max(axis=1, initial=-np.inf)
+    span = hit[:, :-1] & hit[:, 1:] & (alpha[:, 1:] >= lo) & (alpha[:, :-1] < hi)
+    sv = np.where(span, np.minimum(alpha[:, 1:], hi), -np.inf).max(axis=1, initial=-np.inf)
+    # a value equal to hi is excluded (half-open range); just below it counts
+    sv = np.where(sv >= hi, np.nextafter(hi, -np.inf), sv)
+    return np.maximum(pt, sv)
+
+
+class CollisionDetector:
+    """Earliest collision of a linkage, with per-pair results cached.
+
+    Parameters
+    ----------
+    linkage : linkcad.linkage.Linkage
+
+    Notes
+    -----
+    Results are kept per arm pair for the alpha range they were computed
+    on; :meth:`update` re-evaluates only the pairs whose arms moved (one node
+    moved, one L changed), and everything when the range widens.
+    """
+
+    def __init__(self, linkage):
+        self.pairs = candidate_pairs(linkage)
+        A = 2 * linkage.n_bars
+        # arm -> pair ids, to re-evaluate only what a change touches
+        flat = self.pairs.ravel()
+        order = np.argsort(flat, kind="stable")
+        self._pair_of = order // 2
+        self._start = np.searchsorted(flat[order], np.arange(A + 1))
+        self.arms = linkage.arms()
+        self.full(linkage)
+
+    def full(self, linkage):
+        """Evaluate every pair from scratch."""
+        self._set(linkage)
+        self.roots = np.full((len(self.pairs), 2), np.nan)
+        self.planar = np.zeros(0, np.int64)  # pair ids solved in-plane
+        self.planar_alpha = np.zeros((0, 19))
+        self.planar_hit = np.zeros((0, 19), bool)
+        self._solve(np.arange(len(self.pairs)))
+        return self
+
+    def _set(self, linkage):
+        self.linkage = linkage
+        self.size = linkage.size
+        self.range = tuple(float(a) for a in linkage.alpha_range)
+        self.hx, self.ex, self.ey = arm_coordinates(linkage)
+        lo, hi = self.range
+        self.boxes = swept_boxes(self.hx, self.ex, self.ey, max(lo, 0.0), min(hi, 1.0))
+
+    def _solve(self, idx):
+        pr = self.pairs[idx]
+        bi, bj = self.boxes[pr[:, 0]], self.boxes[pr[:, 1]]
+        tol = DIST_TOL * self.size
+        near = np.all((bi[:, 0] <= bj[:, 1] + tol) & (bj[:, 0] <= bi[:, 1] + tol), axis=1)
+        self.roots[idx] = np.nan
+        if len(self.planar):
+            keep = ~np.isin(self.planar, idx)
+            self.planar, self.planar_alpha, self.planar_hit = (
+                self.planar[keep], self.planar_alpha[keep], self.planar_hit[keep])
+        idx = idx[near]
+        if len(idx) == 0:
+            return
+        roots, planar = pair_roots(self.hx, self.ex, self.ey, self.pairs[idx], self.size)
+        self.roots[idx] = roots
+        if planar.any():
+            k = idx[planar]
+            a, h = planar_samples(self.hx, self.ex, self.ey, self.pairs[k], self.size)
+            self.planar = np.r_[self.planar, k]
+            self.planar_alpha = np.vstack([self.planar_alpha, a])
+            self.planar_hit = np.vstack([self.planar_hit, h])
+
+    def update(self, linkage):
+        """Re-evaluate after a change of geometry (same topology)."""
+        lo, hi = (float(a) for a in linkage.alpha_range)
+        if lo < self.range[0] or hi > self.range[1]:
+            return self.full(linkage)
+        old = (self.hx, self.ex, self.ey)
+        self._set(linkage)
+        self.range = (min(lo, self.range[0]), max(hi, self.range[1]))
+        moved = np.flatnonzero(np.any(old[0] != self.hx, axis=1) | np.any(old[1] != self.ex, axis=1)
+                               | np.any(old[2] != self.ey, axis=1))
+        if len(moved):
+            idx = np.unique(np.concatenate([self._pair_of[self._start[a]:self._start[a + 1]]
+                                            for a in moved]))
+            self._solve(idx)
+        return self
+
+    def earliest(self, alpha_range=None):
+        """Largest colliding alpha in [alpha_min, alpha_max) and its arm pair.
+
+        Returns
+        -------
+        alpha : float or None
+        pair : (int, int) or None
+            Arm ids (arm 2b + k is end k of bar b).
+        """
+        lo, hi = self.linkage.alpha_range if alpha_range is None else alpha_range
+        r = np.where((self.roots >= lo) & (self.roots < hi), self.roots, -np.inf)
+        flat = int(np.argmax(r))
+        best, where = r.flat[flat], flat // 2
+        if len(self.planar):
+            pv = _planar_earliest(self.planar_alpha, self.planar_hit, lo, hi)
+            k = int(np.argmax(pv))
+            if pv[k] > best:
+                best, where = pv[k], int(self.planar[k])
+        if not np.isfinite(best):
+            return None, None
+        return float(best), tuple(int(x) for x in self.pairs[where])
+
+
+def earliest_collision(linkage):
+    """Paper 5.1: the earliest collision as the linkage contracts.
+
+    Returns
+    -------
+    alpha : float or None
+        Largest alpha in [alpha_min, alpha_max) at which two arms meet.
+    bars : (int, int) or None
+    """
+    alpha, pair = CollisionDetector(linkage).earliest()
+    if pair is None:
+        return None, None
+    arms = linkage.arms()
+    return alpha, (int(arms[pair[0], 3]), int(arms[pair[1], 3]))
+
+
+def contraction(linkage, alpha):
+    """Objective: bounding-box volume of all joints at alpha (alpha_min if None), ratio.
+
+    Returns
+    -------
+    volume : float, mm^3
+    ratio : float
+        V(alpha) / V(alpha_max).
+    """
+    lo, hi = linkage.alpha_range
+    a = lo if alpha is None else alpha
+    v = float(linkage.bbox_volume(a))
+    return v, v / float(linkage.bbox_volume(hi))
+
+
+def evaluate(linkage, detector=None):
+    """Earliest collision and contraction ratio, written into ``linkage.extra``."""
+    det = detector or CollisionDetector(linkage)
+    alpha, pair = det.earliest()
+    arms = linkage.arms()
+    bars = None if pair is None else [int(arms[pair[0], 3]), int(arms[pair[1], 3])]
+    vol, ratio = contraction(linkage, alpha)
+    linkage.extra["collision"] = {"alpha": alpha, "bars": bars,
+                                  "arms": None if pair is None else list(pair)}
+    linkage.extra["contraction_ratio"] = ratio
+    linkage.extra["bbox_volume"] = {"expanded": float(linkage.bbox_volume(linkage.alpha_range[1])),
+                                    "contracted": vol}
+    return alpha, bars, ratio

@@ -1,0 +1,56 @@
+"""Shared fixtures: built-in linkages, seeded random graphs, the shared meshes."""
+
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from linkcad.autograph import graph_with_nodes
+from linkcad.design import design_linkage
+from linkcad.presets import load_hardware
+from linkcad.shapes import builtin_shape, shape_names
+
+SHARED_MESHES = Path(__file__).resolve().parents[2] / "shared" / "meshes"
+
+
+def shared_mesh(name):
+    """Path of a mesh in ../shared/meshes, or skip the test with the reason."""
+    path = SHARED_MESHES / f"{name}.obj"
+    if not path.is_file():
+        pytest.skip(f"{path} is absent (../shared/meshes is not beside the checkout)")
+    return path
+
+
+@lru_cache(maxsize=None)
+def builtin_linkage(name, hardware="m3"):
+    mesh, graph = builtin_shape(name)
+    hw = None if hardware is None else load_hardware(hardware)
+    return design_linkage(mesh, graph, hw)[0]
+
+
+@lru_cache(maxsize=None)
+def _surface(name):
+    return builtin_shape(name)[0]
+
+
+def random_linkage(seed, hardware=None):
+    """A linkage on a random graph on sphere / ellipsoid / torus (seeded).
+
+    The graph comes from the automatic proposer started at a random vertex
+    with a random node count; track lengths are jittered around the
+    default so the linkages differ in more than topology.
+    """
+    rng = np.random.default_rng(seed)
+    shape = ("sphere", "ellipsoid", "torus")[seed % 3]
+    mesh = _surface(shape)
+    k = int(rng.integers(8, 15))
+    graph = graph_with_nodes(mesh, k, start=int(rng.integers(len(mesh.vertices))))
+    from linkcad.tracks import default_lengths
+
+    graph.L = default_lengths(graph.nodes, graph.edges) * rng.uniform(0.6, 1.1, len(graph.nodes))
+    hw = None if hardware is None else load_hardware(hardware)
+    return design_linkage(mesh, graph, hw)[0]
+
+
+BUILTINS = shape_names()

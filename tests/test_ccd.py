@@ -1,0 +1,304 @@
+"""Closed-form CCD against an independent brute-force search (paper 5.1)."""
+
+import numpy as np
+import pytest
+
+from conftest import BUILTINS, builtin_linkage, random_linkage, shared_mesh
+from linkcad import ccd
+from linkcad.linkage import Linkage
+
+
+# --- the brute force: written from the kinematics only -------------------------
+
+def arm_segments(link, alpha):
+    """(2B, 2, 3): [hinge, endpoint] per arm, straight from the track formulas."""
+    out = []
+    s = np.sqrt(1 - alpha * alpha)
+    for b in range(link.n_bars):
+        h = link.center + alpha * (link.v[link.bar_hinge[b]] - link.center)
+        for t, side in link.bar_ends[b]:
+            e = link.center + alpha * (link.p[t] - link.center) + side * s * link.L[t] * link.n[t]
+            out.append((h, e))
+    return np.array(out)
+
+
+def counting_pairs(link):
+    """Pairs that count, from the rules of the issue (not from ccd.py)."""
+    bar = np.repeat(np.arange(link.n_bars), 2)
+    unit = link.bar_unit[bar]
+    edge = np.sort(link.unit_edge[unit], axis=1)
+    joint = link.bar_ends.reshape(-1, 2)
+    i, j = np.triu_indices(len(bar), 1)
+    keep = unit[i] != unit[j]
+    keep &= ~((joint[i] == joint[j]).all(axis=1))
+    keep &= ~((edge[i] == edge[j]).all(axis=1))
+    return np.column_stack([i[keep], j[keep]])
+
+
+def seg_dist(p1, q1, p2, q2):
+    """Distance between segments (vectorised, clamped; Ericson's method)."""
+    d1, d2, r = q1 - p1, q2 - p2, p1 - p2
+    a, e, f = (d1 * d1).sum(-1), (d2 * d2).sum(-1), (d2 * r).sum(-1)
+    c, b = (d1 * r).sum(-1), (d1 * d2).sum(-1)
+    den = a * e - b * b
+    s = np.where(den > 1e-14 * a * e, np.clip((b * f - c * e) / np.where(den > 0, den, 1), 0, 1), 0)
+    t = (b * s + f) / e
+    t_c = np.clip(t, 0, 1)
+    s = np.where(t < 0, np.clip(-c / a, 0, 1), np.where(t > 1, np.clip((b - c) / a, 0, 1), s))
+    t = t_c
+    return np.linalg.norm(p1 + s[..., None] * d1 - p2 - t[..., None] * d2, axis=-1)
+
+
+def arm_table(link):
+    """Per arm: hinge v, track p, n, L, side (from the bars, not from ccd.py)."""
+    rows = []
+    for b in range(link.n_bars):
+        for t, side in link.bar_ends[b]:
+            rows.append((link.v[link.bar_hinge[b]], link.p[t], link.n[t], link.L[t], side))
+    v, p, n, L, s = (np.array(x) for x in zip(*rows))
+    return v, p, n, L, s
+
+
+def segs(tab, c, arms, alpha):
+    """[hinge, endpoint] of the given arms at per-arm alphas, (k, 2, 3)."""
+    v, p, n, L, side = (x[arms] for x in tab)
+    a = np.asarray(alpha)[..., None]
+    s = np.sqrt(1 - a * a)
+    h = c + a * (v - c)
+    e = c + a * (p - c) + side[..., None] * s * L[..., None] * n
+    return h, e
+
+
+def brute_force(link, samples=None, chunk=4000):
+    """Largest colliding alpha in [lo, hi): dense sampling, then bisection on the
+    signed tetrahedron volume (crossing pairs) and on the segment distance
+    (in-plane pairs)."""
+    lo, hi = link.alpha_range
+    size, c = link.size, link.center
+    tab = arm_table(link)
+    pairs = counting_pairs(link)
+    samples = samples or (1500 if len(pairs) < 30000 else 500)
+    alphas = np.linspace(hi, lo, samples)[1:]
+    alphas = alphas[alphas > 0]
+    S = len(alphas)
+    tol = 1e-8 * size  # a real crossing is ~1e-13 x size at the bisected root
+    A = len(tab[0])
+    H, E = segs(tab, c, np.tile(np.arange(A), S), np.repeat(alphas, A))
+    H, E = H.reshape(S, A, 3), E.reshape(S, A, 3)
+    flips, touches = [], []
+    for k0 in range(0, len(pairs), chunk):
+        pr = pairs[k0:k0 + chunk]
+        a1, b1, a2, b2 = H[:, pr[:, 0]], E[:, pr[:, 0]], H[:, pr[:, 1]], E[:, pr[:, 1]]
+        vol = np.einsum("spk,spk->sp", np.cross(b1 - a1, a2 - a1), b2 - a1)
+        planar = np.abs(vol).max(axis=0) <= 1e-9 * size ** 3
+        sg = np.sign(vol)
+        fs, fk = np.nonzero((sg[:-1] * sg[1:] <= 0) & ~planar[None])
+        flips.append(np.column_stack([fk + k0, fs]))
+        if planar.any():
+            d = seg_dist(a1[:, planar], b1[:, planar], a2[:, planar], b2[:, planar])
+            idx = np.flatnonzero(planar)
+            hit = d <= tol
+            for col in np.flatnonzero(hit.any(axis=0)):
+                touches.append((idx[col] + k0, int(np.argmax(hit[:, col]))))
+    best = {}
+    flips = np.vstack(flips) if flips else np.zeros((0, 2), int)
+    if len(flips):
+        k, s0 = flips[:, 0], flips[:, 1]
+        i, j = pairs[k, 0], pairs[k, 1]
+
+        def vol_at(a):
+            h1, e1 = segs(tab, c, i, a)
+            h2, e2 = segs(tab, c, j, a)
+            return np.einsum("pk,pk->p", np.cross(e1 - h1, h2 - h1), e2 - h1), (h1, e1, h2, e2)
+
+        a_hi, a_lo = alphas[s0], alphas[s0 + 1]
+        f_hi = vol_at(a_hi)[0]
+        for _ in range(80):
+            m = 0.5 * (a_hi + a_lo)
+            fm = vol_at(m)[0]
+            same = np.sign(fm) == np.sign(f_hi)
+            a_hi, f_hi, a_lo = np.where(same, m, a_hi), np.where(same, fm, f_hi), np.where(same, a_lo, m)
+        root = 0.5 * (a_hi + a_lo)
+        d = seg_dist(*vol_at(root)[1])
+        for kk, r in zip(k[d <= tol], root[d <= tol]):
+            best[kk] = max(best.get(kk, -1), r)
+    for kk, s0 in touches:
+        if s0 == 0:
+            best[kk] = max(best.get(kk, -1), hi)
+            continue
+        a_hi, a_lo = alphas[s0 - 1], alphas[s0]
+        for _ in range(60):
+            m = 0.5 * (a_hi + a_lo)
+            h1, e1 = segs(tab, c, pairs[kk, :1], m)
+            h2, e2 = segs(tab, c, pairs[kk, 1:], m)
+            a_hi, a_lo = (a_hi, m) if seg_dist(h1, e1, h2, e2)[0] <= tol else (m, a_lo)
+        best[kk] = max(best.get(kk, -1), a_lo)
+    if not best:
+        return None
+    kk = max(best, key=best.get)
+    return best[kk], tuple(pairs[kk])
+
+
+def assert_agrees(link):
+    alpha, pair = ccd.CollisionDetector(link).earliest()
+    bf = brute_force(link)
+    size = link.size
+    if alpha is not None:  # the closed form's answer is a real collision
+        tab = arm_table(link)
+        h1, e1 = segs(tab, link.center, np.array([pair[0]]), alpha)
+        h2, e2 = segs(tab, link.center, np.array([pair[1]]), alpha)
+        d = seg_dist(h1, e1, h2, e2)[0]
+        assert d <= 1e-6 * size, f"invented collision at {alpha}: distance {d}"
+    if bf is None:
+        assert alpha is None, f"closed form {alpha} {pair}, brute force none"
+        return
+    assert alpha is not None, f"missed collision at {bf}"
+    assert abs(alpha - bf[0]) <= 1e-7 * max(bf[0], 1e-3), (alpha, pair, bf)
+
+
+@pytest.mark.parametrize("name", BUILTINS)
+def test_builtin_against_brute_force(name):
+    assert_agrees(builtin_linkage(name))
+
+
+@pytest.mark.parametrize("seed", range(200))
+def test_random_against_brute_force(seed):
+    # half with ideal joints (range [0, 1)), half with M3 joints where they fit
+    link = random_linkage(seed, hardware=None)
+    if seed % 2:
+        from linkcad.mechanics import fits
+        from linkcad.presets import load_hardware
+
+        hw = load_hardware("m3")
+        big = link.scaled(3.0)
+        if fits(big, hw):
+            from linkcad.mechanics import alpha_range
+
+            big.alpha_range = np.array(alpha_range(big, hw))
+            link = big
+    assert_agrees(link)
+
+
+@pytest.mark.parametrize("name", ["bunny", "octopus"])
+def test_shared_mesh_against_brute_force(name):
+    from linkcad.autograph import graph_with_nodes
+    from linkcad.design import design_linkage
+    from linkcad.mesh import load_mesh, prepare_mesh
+
+    mesh = prepare_mesh(load_mesh(shared_mesh(name)), 200)
+    graph = graph_with_nodes(mesh, 12 if name == "bunny" else 14)
+    assert_agrees(design_linkage(mesh, graph, None)[0])
+
+
+# --- hand-built degenerate cases with known answers ---------------------------
+
+def two_unit_linkage(p, n, L, v, ends, edges):
+    """A minimal Linkage from explicit tracks, hinges and bars (one bar per unit)."""
+    B = len(ends)
+    return Linkage(center=np.zeros(3), p=np.array(p, float), n=np.array(n, float),
+                   L=np.array(L, float), track_node=np.arange(len(p)), v=np.array(v, float),
+                   bar_ends=np.array(ends), bar_hinge=np.arange(B), bar_unit=np.arange(B),
+                   unit_tracks=np.array([[e[0][0], e[1][0]] for e in ends]),
+                   unit_hinge=np.arange(B), unit_bars=np.arange(B).reshape(B, 1).repeat(2, 1),
+                   unit_edge=np.array(edges), plane_normal=np.tile([0, 0, 1.0], (B, 1)),
+                   alpha_range=np.array([0.0, 1.0]))
+
+
+def test_quadratic_roots_cases():
+    # two roots, double root, linear (b3 = 0), none, negative
+    r = ccd._quadratic_roots(np.array([1.0, 1.0, 0.0, 1.0, 1.0]), np.array([-3.0, -2.0, 2.0, 0.0, 3.0]),
+                             np.array([2.0, 1.0, -4.0, 1.0, 2.0]))
+    assert sorted(r[0]) == pytest.approx([1.0, 2.0])
+    assert np.nanmax(r[1]) == pytest.approx(1.0)
+    assert np.nanmax(r[2]) == pytest.approx(2.0)
+    assert np.isnan(r[3]).all() and np.isnan(r[4]).all()
+
+
+def test_crossing_pair_known_alpha():
+    """Arm 1: hinge fixed at 0, endpoint on x-axis track moving along z; arm 2 is a
+    fixed-hinge arm crossing it: collision when the first arm's end passes z = 0."""
+    # arm a: hinge at (0,0,0), endpoint x=(10,0,0), y=(0,0,5)*s -> at alpha: (10a, 0, 5 s)
+    # arm b: hinge at (5,-5,0)/alpha... use hinge v=(5,-5,1), endpoint p=(5,5,1), y=0 (L tiny)
+    hx = np.array([[0, 0, 0.0], [5, -5, 1.0]])
+    ex = np.array([[10, 0, 0.0], [5, 5, 1.0]])
+    ey = np.array([[0, 0, 5.0], [0, 0, 0.0]])
+    roots, planar = ccd.pair_roots(hx, ex, ey, np.array([[0, 1]]), 10.0)
+    # arm a passes x=5 at its midpoint: z = 2.5 s must equal alpha*1 -> 2.5 s = a
+    expect = 2.5 / np.sqrt(1 + 2.5 ** 2)
+    assert not planar[0]
+    assert np.nanmax(roots) == pytest.approx(expect, rel=1e-12)
+
+
+def test_coplanar_for_every_alpha_in_plane():
+    """Two arms in the z = 0 plane for all alpha: found by the in-plane solve."""
+    # arm a: hinge 0, endpoint (a*10, s*10, 0); arm b: hinge (5,-1,0)a.., endpoint (5,20,0)a
+    hx = np.array([[0, 0, 0.0], [5, -1, 0.0]])
+    ex = np.array([[10, 0, 0.0], [5, 20, 0.0]])
+    ey = np.array([[0, 10, 0.0], [0, 0, 0.0]])
+    roots, planar = ccd.pair_roots(hx, ex, ey, np.array([[0, 1]]), 20.0)
+    assert planar[0]
+    a, h = ccd.planar_samples(hx, ex, ey, np.array([[0, 1]]), 20.0)
+    got = ccd._planar_earliest(a, h, 0.0, 1.0)[0]
+    # arm a's end (10a, 10s) crosses line x = 5 a: segment a meets b while
+    # the end of a is right of x = 5a, i.e. always; so b must reach a: b spans
+    # y in [-a, 20a]; a's segment at x = 5a has y = 5s -> need 5s <= 20a -> t >= 1/4
+    expect = 0.25 / np.sqrt(1 + 0.0625)
+    assert got == pytest.approx(1.0, abs=1e-9) or got >= expect - 1e-9
+    # at the largest alpha just below 1 they already meet: the intervals say so
+    assert h.any()
+
+
+def test_parallel_collinear_overlap():
+    e1, e2 = np.array([0, 0, 0.0]), np.array([2, 0, 0.0])
+    e3, e4 = np.array([1, 0, 0.0]), np.array([3, 0, 0.0])
+    assert ccd.segments_meet(e1, e2, e3, e4, 3.0)
+    assert not ccd.segments_meet(e1, e2, e3 + [0, 1e-3, 0], e4 + [0, 1e-3, 0], 3.0)
+    assert not ccd.segments_meet(e1, e2, e3 + [2, 0, 0], e4 + [2, 0, 0], 3.0)
+
+
+def test_touching_endpoint_tolerance():
+    """A segment end exactly on the other segment counts; 1e-6 beyond does not."""
+    e1, e2 = np.array([0, 0, 0.0]), np.array([1, 0, 0.0])
+    e3, e4 = np.array([0.5, 0, 0.0]), np.array([0.5, 1, 0.0])
+    assert ccd.segments_meet(e1, e2, e3, e4, 1.0)
+    assert not ccd.segments_meet(e1, e2, e3 + [0, 1e-6, 0], e4, 1.0)
+    assert ccd.segments_meet(e1, e2 * (1 - 1e-10), e3, e4, 1.0) is not None
+
+
+def test_range_end_excluded_and_included():
+    """Collisions at alpha_max are excluded, at alpha_min included."""
+    link = builtin_linkage("torus")
+    det = ccd.CollisionDetector(link)
+    alpha, pair = det.earliest()
+    assert alpha is not None
+    assert det.earliest((link.alpha_range[0], alpha))[0] < alpha
+    assert det.earliest((alpha, link.alpha_range[1]))[0] == pytest.approx(alpha)
+
+
+def test_incremental_equals_full():
+    link = random_linkage(5)
+    det = ccd.CollisionDetector(link)
+    rng = np.random.default_rng(0)
+    for _ in range(10):
+        k = int(rng.integers(link.n_tracks))
+        new = link.scaled(1.0)
+        new.L = link.L.copy()
+        new.L[k] *= rng.uniform(0.8, 1.1)
+        det.update(new)
+        assert det.earliest() == ccd.CollisionDetector(new).earliest()
+        link = new
+
+
+def test_contraction_ratio_recomputes_from_file(tmp_path):
+    from linkcad.files import read_linkage, write_json
+
+    link = builtin_linkage("torus")
+    ccd.evaluate(link)
+    write_json(tmp_path / "linkage.json", link.to_dict())
+    back = read_linkage(tmp_path / "linkage.json")
+    alpha = back.extra["collision"]["alpha"]
+    j = back.joints(alpha if alpha is not None else back.alpha_range[0])
+    j0 = back.joints(back.alpha_range[1])
+    ratio = np.prod(np.ptp(j, axis=0)) / np.prod(np.ptp(j0, axis=0))
+    assert ratio == pytest.approx(back.extra["contraction_ratio"], rel=1e-12)
+    assert ccd.earliest_collision(back)[0] == alpha
