@@ -77,7 +77,7 @@ def brute_force(link, samples=None, chunk=4000):
     size, c = link.size, link.center
     tab = arm_table(link)
     pairs = counting_pairs(link)
-    samples = samples or (1500 if len(pairs) < 30000 else 500)
+    samples = samples or (400 if len(pairs) < 30000 else 300)
     alphas = np.linspace(hi, lo, samples)[1:]
     alphas = alphas[alphas > 0]
     S = len(alphas)

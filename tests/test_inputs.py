@@ -1,0 +1,130 @@
+"""Bad input gets a clear message naming the item; the CLI runs every built-in."""
+
+import json
+
+import numpy as np
+import pytest
+
+from conftest import BUILTINS
+from linkcad.cli import main
+from linkcad.errors import LinkcadError
+from linkcad.files import read_graph, read_linkage, write_json
+from linkcad.graph import LinkageGraph, validate_graph
+from linkcad.shapes import builtin_shape
+
+
+def graph(edges, nodes=None):
+    nodes = np.array([[0, 0, 0], [10, 0, 0], [0, 10, 0], [10, 10, 0]], float) if nodes is None else nodes
+    return LinkageGraph(nodes, edges)
+
+
+@pytest.mark.parametrize("edges, words", [
+    ([[0, 0], [0, 1]], "edges[0]: [0, 0] joins node 0 to itself"),
+    ([[0, 1], [1, 0], [1, 2], [2, 3]], "edges[1]: [1, 0] duplicates edges[0]"),
+    ([[0, 1], [1, 7], [2, 3]], "edges[1]: node 7 does not exist"),
+    ([[0, 1], [2, 3]], "not connected: 2 components"),
+    ([[0, 1], [1, 2]], "nodes[3]: node has no edges"),
+])
+def test_bad_graph_messages(edges, words):
+    with pytest.raises(LinkcadError, match=None) as err:
+        validate_graph(graph(edges), source="g.json")
+    assert words in str(err.value) and "g.json" in str(err.value)
+
+
+def test_zero_length_and_valence():
+    nodes = np.array([[0, 0, 0], [0, 0, 0], [1, 0, 0]], float)
+    with pytest.raises(LinkcadError, match=r"edges\[0\]: nodes 0 and 1 coincide"):
+        validate_graph(graph([[0, 1], [1, 2]], nodes))
+    star = LinkageGraph(np.eye(3).tolist() + [[0, 0, 0], [2, 2, 2], [-1, 0, 0]],
+                        [[3, 0], [3, 1], [3, 2], [3, 4], [3, 5]])
+    with pytest.raises(LinkcadError, match=r"nodes\[3\]: valence 5 > max valence 4"):
+        validate_graph(star)
+
+
+def test_off_surface_refused_and_near_projected():
+    mesh, g = builtin_shape("sphere")
+    far = g.nodes.copy()
+    far[4] *= 1.2
+    with pytest.raises(LinkcadError, match=r"nodes\[4\]: .* mm from the surface"):
+        validate_graph(LinkageGraph(far, g.edges), mesh)
+    near = g.nodes.copy()
+    near[4] *= 1.01
+    with pytest.warns(UserWarning, match="projected 1 node"):
+        out = validate_graph(LinkageGraph(near, g.edges), mesh)
+    assert abs(np.linalg.norm(out.nodes[4]) - 100) < 0.2
+
+
+def test_wrong_format_and_missing_key(tmp_path):
+    p = tmp_path / "linkage.json"
+    write_json(p, {"format": "other/1"})
+    with pytest.raises(LinkcadError, match="'format' must be 'linkcad.linkage/1'"):
+        read_linkage(p)
+    mesh, g = builtin_shape("cube")
+    from linkcad.design import design_linkage
+
+    data = design_linkage(mesh, g, None)[0].to_dict()
+    del data["hinges"]
+    write_json(p, data)
+    with pytest.raises(LinkcadError, match="missing key 'hinges'"):
+        read_linkage(p)
+    q = tmp_path / "graph.json"
+    q.write_text('{"format": "linkcad.graph/1", "nodes": [[0,0,0]]')
+    with pytest.raises(LinkcadError, match="not valid JSON"):
+        read_graph(q)
+    write_json(q, {"format": "linkcad.graph/1", "nodes": [[0, 0, 0]]})
+    with pytest.raises(LinkcadError, match="missing key 'edges'"):
+        read_graph(q)
+
+
+def test_graph_round_trip(tmp_path):
+    _, g = builtin_shape("torus")
+    write_json(tmp_path / "g.json", g.to_dict())
+    back = read_graph(tmp_path / "g.json")
+    assert np.array_equal(back.nodes, g.nodes) and np.array_equal(back.edges, g.edges)
+    assert back.to_dict() == g.to_dict()
+
+
+def test_hardware_too_big_names_the_size(tmp_path, capsys):
+    rc = main(["design", "torus", "--size", "120", "-o", str(tmp_path / "t")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "--size" in err and "Traceback" not in err
+    assert not (tmp_path / "t").exists()  # nothing half-written
+
+
+def test_mesh_errors(tmp_path, capsys):
+    assert main(["design", str(tmp_path / "missing.obj")]) == 2
+    assert "file not found" in capsys.readouterr().err
+    bad = tmp_path / "two.obj"
+    import trimesh
+
+    a = trimesh.creation.box()
+    b = trimesh.creation.box()
+    b.apply_translation([5, 0, 0])
+    trimesh.util.concatenate([a, b]).export(bad)
+    assert main(["design", str(bad)]) == 2
+    assert "not one connected surface" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("name", BUILTINS)
+def test_gallery_design(name, tmp_path, capsys):
+    """Every built-in shape runs end to end through the CLI."""
+    out = tmp_path / name
+    assert main(["design", name, "-o", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "scissor units" in text and "contraction ratio" in text
+    link = read_linkage(out / "linkage.json")
+    assert link.extra["contraction_ratio"] > 0
+    assert read_graph(out / "graph.json").meta["shape"] == name
+
+
+def test_auto_graph_on_shared_mesh(tmp_path):
+    from conftest import shared_mesh
+
+    path = shared_mesh("bunny")
+    assert main(["graph", str(path), "--nodes", "27", "-o", str(tmp_path / "g.json")]) == 0
+    g = read_graph(tmp_path / "g.json")
+    assert len(g.nodes) == 27 and g.valence.max() <= 4 and g.components().max() == 0
+    assert main(["design", str(path), "--graph", str(tmp_path / "g.json"), "--hardware", "none",
+                 "-o", str(tmp_path / "run")]) == 0
+    data = json.loads((tmp_path / "run" / "linkage.json").read_text())
+    assert data["coplanarity_residual"] <= 1e-9 * 200
