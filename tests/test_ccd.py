@@ -179,14 +179,14 @@ def test_random_against_brute_force(seed):
     assert_agrees(link)
 
 
-@pytest.mark.parametrize("name", ["bunny", "octopus"])
+@pytest.mark.parametrize("name", ["bunny", "whale"])
 def test_shared_mesh_against_brute_force(name):
     from linkcad.autograph import graph_with_nodes
     from linkcad.design import design_linkage
     from linkcad.mesh import load_mesh, prepare_mesh
 
     mesh = prepare_mesh(load_mesh(shared_mesh(name)), 200)
-    graph = graph_with_nodes(mesh, 12 if name == "bunny" else 14)
+    graph = graph_with_nodes(mesh, 12)
     assert_agrees(design_linkage(mesh, graph, None)[0])
 
 
