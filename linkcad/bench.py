@@ -1,6 +1,5 @@
 """Benchmarks that print figures and ratios (``linkcad bench ccd``)."""
 
-import json
 import time
 from pathlib import Path
 
@@ -18,14 +17,9 @@ def _median_ms(fn, repeat):
 
 def _torus_linkage(nu, nv):
     from .design import design_linkage
-    from .graph import LinkageGraph
-    from .mesh import prepare_mesh
-    from .shapes import _torus
+    from .shapes import _torus, prepared
 
-    raw, nodes, edges = _torus(1.0, 0.4, nu, nv)
-    mesh = prepare_mesh(raw, size=200.0 * max(1.0, nu / 6), source="torus")
-    tf = mesh.metadata["linkcad_transform"]
-    graph = LinkageGraph((nodes + tf["offset"]) * tf["scale"], edges)
+    mesh, graph = prepared(*_torus(1.0, 0.4, nu, nv), size=200.0 * max(1.0, nu / 6))
     return design_linkage(mesh, graph, None)[0]
 
 

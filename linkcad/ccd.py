@@ -141,7 +141,7 @@ def pair_roots(hx, ex, ey, pairs, size):
     alphas : (P, 2) float
         Verified collision alphas, NaN where none.
     planar : (P,) bool
-        Pairs coplanar for every alpha (solve with :func:`planar_intervals`).
+        Pairs coplanar for every alpha (solve with :func:`planar_samples`).
     """
     i, j = pairs[:, 0], pairs[:, 1]
     h1 = hx[i]
@@ -253,7 +253,6 @@ class CollisionDetector:
         order = np.argsort(flat, kind="stable")
         self._pair_of = order // 2
         self._start = np.searchsorted(flat[order], np.arange(A + 1))
-        self.arms = linkage.arms()
         self.full(linkage)
 
     def full(self, linkage):
@@ -302,8 +301,9 @@ class CollisionDetector:
         if lo < self.range[0] or hi > self.range[1]:
             return self.full(linkage)
         old = (self.hx, self.ex, self.ey)
+        # re-solved pairs are pruned on the new (narrower) range, so that range is
+        # what the cache now holds; kept pairs were pruned on a wider one
         self._set(linkage)
-        self.range = (min(lo, self.range[0]), max(hi, self.range[1]))
         moved = np.flatnonzero(np.any(old[0] != self.hx, axis=1) | np.any(old[1] != self.ex, axis=1)
                                | np.any(old[2] != self.ey, axis=1))
         if len(moved):
@@ -335,6 +335,11 @@ class CollisionDetector:
         return float(best), tuple(int(x) for x in self.pairs[where])
 
 
+def _bars_of(linkage, pair):
+    """Bar ids of an arm pair (arm 2b + k is end k of bar b), or None."""
+    return None if pair is None else [int(linkage.arms()[a, 3]) for a in pair]
+
+
 def earliest_collision(linkage):
     """Paper 5.1: the earliest collision as the linkage contracts.
 
@@ -345,10 +350,8 @@ def earliest_collision(linkage):
     bars : (int, int) or None
     """
     alpha, pair = CollisionDetector(linkage).earliest()
-    if pair is None:
-        return None, None
-    arms = linkage.arms()
-    return alpha, (int(arms[pair[0], 3]), int(arms[pair[1], 3]))
+    bars = _bars_of(linkage, pair)
+    return alpha, None if bars is None else tuple(bars)
 
 
 def contraction(linkage, alpha):
@@ -370,8 +373,7 @@ def evaluate(linkage, detector=None):
     """Earliest collision and contraction ratio, written into ``linkage.extra``."""
     det = detector or CollisionDetector(linkage)
     alpha, pair = det.earliest()
-    arms = linkage.arms()
-    bars = None if pair is None else [int(arms[pair[0], 3]), int(arms[pair[1], 3])]
+    bars = _bars_of(linkage, pair)
     vol, ratio = contraction(linkage, alpha)
     linkage.extra["collision"] = {"alpha": alpha, "bars": bars,
                                   "arms": None if pair is None else list(pair)}

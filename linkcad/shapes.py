@@ -107,13 +107,18 @@ def builtin_shape(name, size=200.0):
     graph : LinkageGraph
         Nodes on the analytic surface (within faceting of the mesh).
     """
-    from .mesh import prepare_mesh
-
     if name not in SHAPES:
         raise LinkcadError(f"unknown built-in shape {name!r}", item="shape",
                            fix=f"use one of {shape_names()} or a mesh file path")
-    raw, nodes, edges = SHAPES[name]()
-    mesh = prepare_mesh(raw, size=size, source=name)
+    mesh, graph = prepared(*SHAPES[name](), size=size, source=name)
+    graph.meta.update({"shape": name, "size": float(size)})
+    return mesh, graph
+
+
+def prepared(raw, nodes, edges, size=200.0, source="shape"):
+    """Prepare a procedural mesh and carry its graph nodes into the same frame."""
+    from .mesh import prepare_mesh
+
+    mesh = prepare_mesh(raw, size=size, source=source)
     tf = mesh.metadata["linkcad_transform"]
-    nodes = (nodes + tf["offset"]) * tf["scale"]
-    return mesh, LinkageGraph(nodes, edges, meta={"shape": name, "size": float(size)})
+    return mesh, LinkageGraph((nodes + tf["offset"]) * tf["scale"], edges)

@@ -10,18 +10,6 @@ from linkcad.linkage import Linkage
 
 # --- the brute force: written from the kinematics only -------------------------
 
-def arm_segments(link, alpha):
-    """(2B, 2, 3): [hinge, endpoint] per arm, straight from the track formulas."""
-    out = []
-    s = np.sqrt(1 - alpha * alpha)
-    for b in range(link.n_bars):
-        h = link.center + alpha * (link.v[link.bar_hinge[b]] - link.center)
-        for t, side in link.bar_ends[b]:
-            e = link.center + alpha * (link.p[t] - link.center) + side * s * link.L[t] * link.n[t]
-            out.append((h, e))
-    return np.array(out)
-
-
 def counting_pairs(link):
     """Pairs that count, from the rules of the issue (not from ccd.py)."""
     bar = np.repeat(np.arange(link.n_bars), 2)
@@ -262,7 +250,10 @@ def test_touching_endpoint_tolerance():
     e3, e4 = np.array([0.5, 0, 0.0]), np.array([0.5, 1, 0.0])
     assert ccd.segments_meet(e1, e2, e3, e4, 1.0)
     assert not ccd.segments_meet(e1, e2, e3 + [0, 1e-6, 0], e4, 1.0)
-    assert ccd.segments_meet(e1, e2 * (1 - 1e-10), e3, e4, 1.0) is not None
+    # an end within PARAM_TOL (1e-9) of the other segment counts, 1e-8 does not
+    down = np.array([0, -1, 0.0])
+    assert ccd.segments_meet(e1, e2, [1 + 5e-10, 1, 0], [1 + 5e-10, 0, 0] + down, 1.0)
+    assert not ccd.segments_meet(e1, e2, [1 + 1e-8, 1, 0], [1 + 1e-8, 0, 0] + down, 1.0)
 
 
 def test_range_end_excluded_and_included():
