@@ -218,6 +218,9 @@ def planar_samples(hx, ex, ey, pairs, size):
     H1, E1 = _positions(rep(hx[i]), rep(ex[i]), rep(ey[i]), alpha.ravel())
     H2, E2 = _positions(rep(hx[j]), rep(ex[j]), rep(ey[j]), alpha.ravel())
     hit = segments_meet(H1, E1, H2, E2, size).reshape(K, S)
+    # the 0+ end sample is the collapse onto the centre (alpha = 0 is excluded):
+    # every arm is there within tolerance, which says nothing about the pair
+    hit[:, 0] = False
     return alpha, hit
 
 

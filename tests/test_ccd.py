@@ -226,14 +226,13 @@ def test_coplanar_for_every_alpha_in_plane():
     roots, planar = ccd.pair_roots(hx, ex, ey, np.array([[0, 1]]), 20.0)
     assert planar[0]
     a, h = ccd.planar_samples(hx, ex, ey, np.array([[0, 1]]), 20.0)
-    got = ccd._planar_earliest(a, h, 0.0, 1.0)[0]
-    # arm a's end (10a, 10s) crosses line x = 5 a: segment a meets b while
-    # the end of a is right of x = 5a, i.e. always; so b must reach a: b spans
-    # y in [-a, 20a]; a's segment at x = 5a has y = 5s -> need 5s <= 20a -> t >= 1/4
+    # b is the segment x = 5a, y in [-a, 20a]; a crosses x = 5a at y = 5s, so
+    # they meet while 5s <= 20a, i.e. t = a/s >= 1/4: alpha in [0.2425.., 1)
     expect = 0.25 / np.sqrt(1 + 0.0625)
-    assert got == pytest.approx(1.0, abs=1e-9) or got >= expect - 1e-9
-    # at the largest alpha just below 1 they already meet: the intervals say so
-    assert h.any()
+    assert ccd._planar_earliest(a, h, 0.0, 1.0)[0] == pytest.approx(1.0, abs=1e-9)
+    assert ccd._planar_earliest(a, h, 0.0, expect * (1 - 1e-6))[0] == -np.inf
+    hi = expect * (1 + 1e-6)
+    assert ccd._planar_earliest(a, h, 0.0, hi)[0] == pytest.approx(hi, rel=1e-9)
 
 
 def test_parallel_collinear_overlap():
