@@ -1,9 +1,15 @@
-"""Benchmarks that print figures and ratios (``linkcad bench ccd``)."""
+"""Benchmarks that print figures and ratios (``linkcad bench ccd``).
+
+Not timed tests: they measure this machine and write their table as JSON.
+"""
 
 import time
-from pathlib import Path
 
 import numpy as np
+
+# (label, torus grid or None for the cube): 24 to ~380 scissor units
+CCD_SUITE = (("cube", None), ("torus 4x3", (4, 3)), ("torus 6x4", (6, 4)),
+             ("torus 10x5", (10, 5)), ("torus 14x7", (14, 7)))
 
 
 def _median_ms(fn, repeat):
@@ -15,50 +21,214 @@ def _median_ms(fn, repeat):
     return 1000 * float(np.median(ts))
 
 
-def _torus_linkage(nu, nv):
+def suite_linkage(grid, hardware="m3"):
+    """A linkage of the CCD suite at the smallest size its hardware fits (x1.05).
+
+    ``hardware=None``: ideal joints at 200 mm, alpha range [0, 1].
+
+    Returns
+    -------
+    linkage, graph, mesh
+    """
     from .design import design_linkage
-    from .shapes import _torus, prepared
+    from .mechanics import min_scale
+    from .presets import load_hardware
+    from .shapes import _torus, builtin_shape, prepared
 
-    mesh, graph = prepared(*_torus(1.0, 0.4, nu, nv), size=200.0 * max(1.0, nu / 6))
-    return design_linkage(mesh, graph, None)[0]
+    hw = None if hardware is None else load_hardware(hardware)
+    size = 200.0
+    for _ in range(2):  # design, then redesign at the size the joints need
+        if grid is None:
+            mesh, graph = builtin_shape("cube", size)
+        else:
+            mesh, graph = prepared(*_torus(1.0, 0.4, *grid), size=size, source="torus")
+        link, graph = design_linkage(mesh, graph, None)
+        if hw is None:
+            return link, graph, mesh
+        k = min_scale(link, hw)
+        if k is None or k <= 1.0:
+            break
+        size *= k * 1.05
+    link, graph = design_linkage(mesh, graph, hw)
+    return link, graph, mesh
 
 
-def bench_ccd(repeat=20):
-    """Full and incremental CCD on torus linkages of 25-400 scissor units."""
+def node_move(graph, link, node, step, rings=(1, 2, 3, 4, 6, None)):
+    """Move one node and re-solve the tracks near it only; a new linkage.
+
+    The expanding directions of nodes within ``r`` hops are re-solved, the
+    rest kept bit for bit, widening r until the tracks are coplanar again.
+
+    Returns
+    -------
+    linkage : Linkage
+    hops : int or None
+        The ring that sufficed (None: all nodes).
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import shortest_path
+
+    from .linkage import build_linkage
+    from .tracks import expanding_directions
+
+    P = graph.nodes.copy()
+    P[node] += step
+    E, N = graph.edges, len(P)
+    adj = coo_matrix((np.ones(len(E)), (E[:, 0], E[:, 1])), shape=(N, N))
+    hops = shortest_path(adj, unweighted=True, directed=False, indices=node)
+    n0 = link.n[:N]
+    for r in rings:
+        free = np.ones(N, bool) if r is None else hops <= r
+        n, info = expanding_directions(P, E, n0, free=free)
+        if info["max_residual"] <= 1e-10 * link.size:
+            break
+    new = build_linkage(P, E, n, link.L[:N], center=link.center)
+    new.alpha_range = link.alpha_range.copy()
+    return new, r
+
+
+def peer_earliest(link, steps):
+    """ipctk Tight-Inclusion edge-edge CCD over linearised alpha sub-steps.
+
+    Same counting pairs and the same swept-box broad phase per sub-step; the
+    arms move linearly within each sub-step (chords of their true arcs).
+    Returns the collision alpha (or None) and the number of CCD queries.
+    """
+    try:
+        import ipctk
+    except ImportError:
+        from .errors import LinkcadError
+        raise LinkcadError("the CCD peer needs ipctk", item="bench ccd",
+                           fix="pip install 'linkcad[bench]'") from None
+    from .broadphase import alpha_grid
+    from .ccd import _positions, arm_coordinates
+
+    arms = link.arms()
+    edge = link.bar_unit[arms[:, 3]] // 2
+    joint = 2 * arms[:, 0] + (arms[:, 1] > 0)
+    hx, ex, ey = arm_coordinates(link)
+    lo, hi = link.alpha_range
+    grid = alpha_grid(lo, hi, steps)
+    narrow = ipctk.TightInclusionCCD()
+    queries = 0
+    A = len(hx)
+    iu, ju = np.triu_indices(A, 1)
+    count = (edge[iu] != edge[ju]) & (joint[iu] != joint[ju])
+    iu, ju = iu[count], ju[count]
+    H0, E0 = _positions(hx, ex, ey, np.full(A, grid[0]))
+    for k in range(steps):
+        H1, E1 = _positions(hx, ex, ey, np.full(A, grid[k + 1]))
+        pts = np.stack([H0, E0, H1, E1])
+        bl, bh = pts.min(axis=0), pts.max(axis=0)
+        near = np.all((bl[iu] <= bh[ju]) & (bl[ju] <= bh[iu]), axis=1)
+        best = None
+        for i, j in zip(iu[near], ju[near]):
+            queries += 1
+            hit, toi = narrow.edge_edge_ccd(H0[i], E0[i], H0[j], E0[j],
+                                            H1[i], E1[i], H1[j], E1[j])
+            if hit:
+                a = grid[k] + toi * (grid[k + 1] - grid[k])
+                best = a if best is None else max(best, a)
+        if best is not None and best < hi:
+            return float(best), queries
+        H0, E0 = H1, E1
+    return None, queries
+
+
+def bench_ccd(repeat=20, peer_steps=400, peer=True):
+    """Full, incremental and peer CCD on the suite; one row per linkage."""
     from .ccd import CollisionDetector
 
     rows = []
-    for nu, nv in ((4, 4), (6, 4), (10, 4), (14, 6), (20, 8)):
-        link = _torus_linkage(nu, nv)
-        det = CollisionDetector(link)
-        full = _median_ms(lambda: det.full(link), repeat)
-        moved = link.scaled(1.0)
-        moved.L = link.L.copy()
+    rng = np.random.default_rng(0)
+    for (label, grid), hw in [(s, h) for h in ("m3", None) for s in CCD_SUITE]:
+        link, graph, _ = suite_linkage(grid, hw)
+        CollisionDetector(link).earliest()  # compile the kernels
+        full = _median_ms(lambda: CollisionDetector(link).earliest(), repeat)
+        alpha, _ = CollisionDetector(link).earliest()
 
-        def one_move(k=[0]):
-            k[0] = (k[0] + 1) % len(link.L)
-            moved.L[k[0]] *= 1.001
-            det.update(moved)
-            det.earliest()
-
-        det.full(link)
-        inc = _median_ms(one_move, repeat)
-        rows.append({"scissor_units": link.n_units, "arm_pairs": len(det.pairs),
-                     "full_ms": round(full, 3), "incremental_ms": round(inc, 3),
-                     "full_over_incremental": round(full / inc, 1)})
+        # one track length changed: exact, the directions do not depend on L
+        from .linkage import build_linkage
+        N = len(graph.nodes)
+        lmoves = []
+        for _ in range(repeat):
+            L = link.L[:N].copy()
+            L[rng.integers(N)] *= rng.uniform(0.95, 1.05)
+            new = build_linkage(graph.nodes, graph.edges, link.n[:N], L, center=link.center)
+            new.alpha_range = link.alpha_range.copy()
+            lmoves.append(new)
+        nmoves, rings, moved_arms = [], [], []
+        scale = 0.01 * link.size
+        for _ in range(repeat):
+            new, r = node_move(graph, link, int(rng.integers(N)), rng.normal(size=3) * scale)
+            nmoves.append(new)
+            rings.append(-1 if r is None else r)
+        inc = {}
+        for kind, moves in (("L", lmoves), ("node", nmoves)):
+            ts, arms_moved, agree = [], [], True
+            for new in moves:
+                det = CollisionDetector(link)
+                det.earliest()
+                old = det.hx.copy()
+                t = time.perf_counter()
+                det.update(new)
+                got = det.earliest()
+                ts.append(time.perf_counter() - t)
+                arms_moved.append(int(np.any(old != det.hx, axis=1).sum()))
+                agree &= got == CollisionDetector(new).earliest()
+            inc[kind] = (1000 * float(np.median(ts)), int(np.median(arms_moved)), agree)
+        row = {"linkage": label, "hardware": hw or "ideal", "scissor_units": link.n_units, "arms": 2 * link.n_bars,
+               "alpha_range": [round(float(a), 6) for a in link.alpha_range],
+               "collision_alpha": alpha, "full_ms": round(full, 3),
+               "incremental_L_ms": round(inc["L"][0], 3), "arms_moved_L": inc["L"][1],
+               "incremental_node_ms": round(inc["node"][0], 3),
+               "arms_moved_node": inc["node"][1], "node_move_rings": int(np.median(rings)),
+               "incremental_equals_full": bool(inc["L"][2] and inc["node"][2])}
+        if peer:
+            t = time.perf_counter()
+            pa, queries = peer_earliest(link, peer_steps)
+            pms = 1000 * (time.perf_counter() - t)
+            row.update({"peer_ms": round(pms, 1), "peer_queries": queries,
+                        "peer_over_full": round(pms / full, 1), "peer_alpha": pa,
+                        "alpha_difference": None if pa is None or alpha is None
+                        else abs(pa - alpha)})
+        rows.append(row)
+        print(_format_row(row), flush=True)
     return rows
 
 
-def run(what, out=Path("out/bench"), repeat=20):
-    rows = bench_ccd(repeat)
-    print(f"{'units':>6} {'pairs':>8} {'full ms':>9} {'incr ms':>9} {'ratio':>6}")
-    for r in rows:
-        print(f"{r['scissor_units']:6d} {r['arm_pairs']:8d} {r['full_ms']:9.2f} "
-              f"{r['incremental_ms']:9.2f} {r['full_over_incremental']:6.1f}")
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+HEADER = (f"{'linkage':<11} {'joints':<6} {'units':>5} {'arms':>5} {'alpha*':>8} {'full ms':>8} "
+          f"{'incr L':>7} {'incr node':>9} {'peer ms':>9} {'peer/full':>9} {'|d alpha|':>9}")
+
+
+def _format_row(r):
+    a = "none" if r["collision_alpha"] is None else f"{r['collision_alpha']:.5f}"
+    peer = (f"{r['peer_ms']:9.1f} {r['peer_over_full']:9.1f} "
+            f"{r['alpha_difference'] if r['alpha_difference'] is not None else float('nan'):9.1e}"
+            if "peer_ms" in r else f"{'-':>9} {'-':>9} {'-':>9}")
+    return (f"{r['linkage']:<11} {r['hardware']:<6} {r['scissor_units']:5d} {r['arms']:5d} {a:>8} "
+            f"{r['full_ms']:8.2f} {r['incremental_L_ms']:7.2f} {r['incremental_node_ms']:9.2f} "
+            + peer)
+
+
+def run(what, out, repeat=20, peer=True):
+    """Run a benchmark, print its table and write ``out/WHAT.json``."""
+    from pathlib import Path
+
     from .files import write_json
 
-    write_json(out / f"{what}.json", {"benchmark": what, "repeat": repeat, "rows": rows})
+    print(HEADER, flush=True)
+    rows = bench_ccd(repeat, peer=peer)
+    out = Path(out)
+    write_json(out / f"{what}.json", {"benchmark": what, "repeat": repeat,
+                                       "machine": _machine(), "rows": rows})
     print(f"wrote {out / (what + '.json')}")
     return 0
+
+
+def _machine():
+    import os
+    import platform
+
+    return {"cpus": os.cpu_count(), "python": platform.python_version(),
+            "processor": platform.processor() or platform.machine()}

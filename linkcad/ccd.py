@@ -23,14 +23,20 @@ Pairs that never count: arms of one bar or one scissor unit (they share the
 hinge); arms sharing an endpoint joint (same track and side); arms of the two
 units of one graph edge (coplanar, layered apart in fabrication). The
 search range is ``[alpha_min, alpha_max)``: alpha_max itself is excluded, and
-so is alpha = 0, where every hinge meets the centre.
+so is alpha = 0, where every hinge meets the centre (with the tolerances,
+every alpha <= ALPHA_COLLAPSE = 1e-9 is that collapse, not a collision).
 """
 
 import numpy as np
 
+from . import ccd_kernels as kernels
+from .broadphase import alpha_grid, swept_boxes
+
 PARAM_TOL = 1e-9
 DIST_TOL = 1e-7
 PLANE_TOL = 1e-11
+ALPHA_COLLAPSE = 1e-9
+INTERVALS = 16
 
 
 def _dot(a, b):
@@ -45,41 +51,6 @@ def arm_coordinates(linkage):
     ex = linkage.p[arms[:, 0]] - c
     ey = arms[:, 1, None] * linkage.L[arms[:, 0], None] * linkage.n[arms[:, 0]]
     return hx, ex, ey
-
-
-def candidate_pairs(linkage):
-    """Arm pairs (i < j) that count, (P, 2) int32; fixed by the topology."""
-    arms = linkage.arms()
-    A = len(arms)
-    i, j = np.triu_indices(A, 1)
-    bar = arms[:, 3]
-    unit = linkage.bar_unit[bar]
-    edge_of_unit = unit // 2  # units 2e, 2e+1 belong to graph edge e
-    keep = unit[i] != unit[j]
-    keep &= edge_of_unit[i] != edge_of_unit[j]
-    keep &= ~((arms[i, 0] == arms[j, 0]) & (arms[i, 1] == arms[j, 1]))
-    return np.column_stack([i[keep], j[keep]]).astype(np.int32)
-
-
-def swept_boxes(hx, ex, ey, a_lo, a_hi):
-    """AABB of each arm over alpha in [a_lo, a_hi], (A, 2, 3) float, mm.
-
-    Per coordinate ``x cos(phi) + y sin(phi)`` on phi in [acos a_hi, acos a_lo]
-    is extreme at the interval ends or at phi0 = atan2(y, x).
-    """
-    p0, p1 = np.arccos(a_hi), np.arccos(a_lo)
-    vals = [hx * a_hi, hx * a_lo]
-    for ph in (p0, p1):
-        vals.append(ex * np.cos(ph) + ey * np.sin(ph))
-    phi0 = np.arctan2(ey, ex)
-    amp = np.hypot(ex, ey)
-    inside = (phi0 > p0) & (phi0 < p1)
-    top = np.where(inside, amp, -np.inf)
-    # the minimum of R cos(phi - phi0) on [0, pi/2] lies at an end
-    stack = np.stack(vals)
-    lo = stack.min(axis=0)
-    hi = np.maximum(stack.max(axis=0), top)
-    return np.stack([lo, hi], axis=1)
 
 
 def _closest_params(e1, e2, e3, e4):
@@ -162,7 +133,7 @@ def pair_roots(hx, ex, ey, pairs, size):
     out = np.full(alpha.shape, np.nan)
     for k in range(2):
         a = alpha[:, k]
-        ok = np.isfinite(a) & (a > 0) & (a < 1) & ~planar
+        ok = np.isfinite(a) & (a > ALPHA_COLLAPSE) & (a < 1) & ~planar
         if ok.any():
             idx = np.flatnonzero(ok)
             ii, jj = i[idx], j[idx]
@@ -200,7 +171,7 @@ def planar_samples(hx, ex, ey, pairs, size):
     for c in cands[1:]:  # first usable normal of the common plane
         weak = np.linalg.norm(N, axis=1) < 1e-9 * size * size
         N = np.where(weak[:, None], c, N)
-    roots = [np.full((len(i), 1), 1e-9), np.full((len(i), 1), 1 - 1e-12)]
+    roots = [np.full((len(i), 1), ALPHA_COLLAPSE), np.full((len(i), 1), 1 - 1e-12)]
     for p, q, r in (("e1", "e2", "e3"), ("e1", "e2", "e4"), ("e3", "e4", "e1"),
                     ("e3", "e4", "e2")):
         A, B = P[q][0] - P[p][0], P[q][1] - P[p][1]
@@ -208,7 +179,7 @@ def planar_samples(hx, ex, ey, pairs, size):
         t = _quadratic_roots(_dot(N, np.cross(A, C)),
                              _dot(N, np.cross(A, D) + np.cross(B, C)), _dot(N, np.cross(B, D)))
         a = t / np.sqrt(1 + t * t)
-        roots.append(np.where((a > 1e-9) & (a < 1 - 1e-12), a, np.nan))
+        roots.append(np.where((a > ALPHA_COLLAPSE) & (a < 1 - 1e-12), a, np.nan))
     r = np.sort(np.concatenate(roots, axis=1), axis=1)  # NaN last
     r = np.where(np.isnan(r), 1 - 1e-12, r)
     mids = 0.5 * (r[:, 1:] + r[:, :-1])
@@ -221,6 +192,13 @@ def planar_samples(hx, ex, ey, pairs, size):
     # the 0+ end sample is the collapse onto the centre (alpha = 0 is excluded):
     # every arm is there within tolerance, which says nothing about the pair
     hit[:, 0] = False
+    # the 1- end samples: the two endpoints of a track meet at alpha = 1
+    # (excluded) and are within tolerance just below it, so the end decides
+    # nothing; no root lies above the last sample below it, so that one's
+    # answer holds up to the end
+    top = alpha >= 1 - 1e-12
+    below = hit[np.arange(K), (~top).sum(axis=1) - 1]
+    hit = np.where(top, below[:, None], hit)
     return alpha, hit
 
 
@@ -235,37 +213,50 @@ def _planar_earliest(alpha, hit, lo, hi):
 
 
 class CollisionDetector:
-    """Earliest collision of a linkage, with per-pair results cached.
+    """Earliest collision of a linkage, searched lazily from the expanded end.
 
     Parameters
     ----------
     linkage : linkcad.linkage.Linkage
+    intervals : int
+        Alpha intervals (uniform in theta) of the broad phase.
 
     Notes
     -----
-    Results are kept per arm pair for the alpha range they were computed
-    on; :meth:`update` re-evaluates only the pairs whose arms moved (one node
-    moved, one L changed), and everything when the range widens.
+    The search walks the intervals from alpha_max down; in each, a sort and
+    sweep over the arms' swept boxes yields the pairs to solve, and it stops
+    at the first interval that holds a collision. Every solved pair's
+    verified roots are kept, so the invariant is: every collision in
+    ``[floor, alpha_max)`` is known. :meth:`update` walks the searched
+    intervals again for the pairs of arms that moved (one node moved, one L
+    changed) only, until a known collision lies above the interval, where the
+    floor now stands; a query whose answer lies below the floor walks on down.
     """
 
-    def __init__(self, linkage):
-        self.pairs = candidate_pairs(linkage)
-        A = 2 * linkage.n_bars
-        # arm -> pair ids, to re-evaluate only what a change touches
-        flat = self.pairs.ravel()
-        order = np.argsort(flat, kind="stable")
-        self._pair_of = order // 2
-        self._start = np.searchsorted(flat[order], np.arange(A + 1))
+    def __init__(self, linkage, intervals=INTERVALS):
+        arms = linkage.arms()
+        self.n_arms = len(arms)
+        unit = linkage.bar_unit[arms[:, 3]]
+        self._edge = unit // 2  # units 2e, 2e+1 belong to graph edge e
+        self._joint = 2 * arms[:, 0] + (arms[:, 1] > 0)
+        self.intervals = int(intervals)
         self.full(linkage)
 
-    def full(self, linkage):
-        """Evaluate every pair from scratch."""
+    # -- state -------------------------------------------------------------
+    def full(self, linkage, search_range=None):
+        """Forget everything and search ``linkage`` afresh."""
         self._set(linkage)
-        self.roots = np.full((len(self.pairs), 2), np.nan)
-        self.planar = np.zeros(0, np.int64)  # pair ids solved in-plane
-        self.planar_alpha = np.zeros((0, 19))
-        self.planar_hit = np.zeros((0, 19), bool)
-        self._solve(np.arange(len(self.pairs)))
+        lo, hi = search_range or self.range
+        self.search_range = (float(lo), float(hi))
+        self.grid = alpha_grid(lo, hi, self.intervals)
+        self.level = 0  # all collisions in [grid[level], hi) are known
+        self._done = np.zeros((self.n_arms, self.n_arms), bool)  # pairs solved (i < j)
+        self._hit_code = np.zeros(0, np.int64)
+        self._hit_alpha = np.zeros(0)
+        self._pl_code = np.zeros(0, np.int64)
+        self._pl_alpha = np.zeros((0, 19))
+        self._pl_hit = np.zeros((0, 19), bool)
+        self._lboxes = []  # per searched interval: the arms' boxes (lo, hi)
         return self
 
     def _set(self, linkage):
@@ -273,47 +264,104 @@ class CollisionDetector:
         self.size = linkage.size
         self.range = tuple(float(a) for a in linkage.alpha_range)
         self.hx, self.ex, self.ey = arm_coordinates(linkage)
-        lo, hi = self.range
-        self.boxes = swept_boxes(self.hx, self.ex, self.ey, max(lo, 0.0), min(hi, 1.0))
+        self.tol = DIST_TOL * self.size
+        self._tols = np.array([DIST_TOL, PARAM_TOL, PLANE_TOL, ALPHA_COLLAPSE])
 
-    def _solve(self, idx):
-        pr = self.pairs[idx]
-        bi, bj = self.boxes[pr[:, 0]], self.boxes[pr[:, 1]]
-        tol = DIST_TOL * self.size
-        near = np.all((bi[:, 0] <= bj[:, 1] + tol) & (bj[:, 0] <= bi[:, 1] + tol), axis=1)
-        self.roots[idx] = np.nan
-        if len(self.planar):
-            keep = ~np.isin(self.planar, idx)
-            self.planar, self.planar_alpha, self.planar_hit = (
-                self.planar[keep], self.planar_alpha[keep], self.planar_hit[keep])
-        idx = idx[near]
-        if len(idx) == 0:
-            return
-        roots, planar = pair_roots(self.hx, self.ex, self.ey, self.pairs[idx], self.size)
-        self.roots[idx] = roots
-        if planar.any():
-            k = idx[planar]
-            a, h = planar_samples(self.hx, self.ex, self.ey, self.pairs[k], self.size)
-            self.planar = np.r_[self.planar, k]
-            self.planar_alpha = np.vstack([self.planar_alpha, a])
-            self.planar_hit = np.vstack([self.planar_hit, h])
+    @property
+    def floor(self):
+        return float(self.grid[self.level])
+
+    def _add(self, result):
+        """Keep the kernels' verified roots and solve their planar pairs."""
+        hits, planar = result
+        if hits:
+            h = np.array(hits)
+            code = h[:, 0].astype(np.int64) * self.n_arms + h[:, 1].astype(np.int64)
+            self._hit_code = np.r_[self._hit_code, code]
+            self._hit_alpha = np.r_[self._hit_alpha, h[:, 2]]
+        if planar:
+            pairs = np.array(planar, np.int64).reshape(-1, 2)
+            a, h = kernels.planar_solve(self.hx, self.ex, self.ey, pairs, self.size, self._tols)
+            self._pl_code = np.r_[self._pl_code, pairs[:, 0] * self.n_arms + pairs[:, 1]]
+            self._pl_alpha = np.vstack([self._pl_alpha, a])
+            self._pl_hit = np.vstack([self._pl_hit, h])
+
+    def _boxes(self, a_lo, a_hi, arms=slice(None)):
+        b = swept_boxes(self.hx[arms], self.ex[arms], self.ey[arms], a_lo, a_hi)
+        return b[:, 0] - self.tol, b[:, 1] + self.tol
+
+    def _descend(self):
+        """Search the next interval down for all pairs."""
+        k = self.level
+        lo, hi = self._boxes(self.grid[k + 1], self.grid[k])
+        self._lboxes.append((lo, hi))
+        self._add(kernels.sweep_solve(self.hx, self.ex, self.ey, lo, hi, self._edge,
+                                      self._joint, self._done, self.size, self._tols))
+        self.level += 1
+
+    def copy(self):
+        """An independent detector with the same cache (for trial updates)."""
+        new = object.__new__(CollisionDetector)
+        new.__dict__.update(self.__dict__)
+        new._done = self._done.copy()
+        new._lboxes = list(self._lboxes)
+        return new
 
     def update(self, linkage):
         """Re-evaluate after a change of geometry (same topology)."""
         lo, hi = (float(a) for a in linkage.alpha_range)
-        if lo < self.range[0] or hi > self.range[1]:
-            return self.full(linkage)
+        if lo < self.search_range[0] or hi > self.search_range[1]:
+            return self.full(linkage, (min(lo, self.search_range[0]), max(hi, self.search_range[1])))
         old = (self.hx, self.ex, self.ey)
-        # re-solved pairs are pruned on the new (narrower) range, so that range is
-        # what the cache now holds; kept pairs were pruned on a wider one
         self._set(linkage)
-        moved = np.flatnonzero(np.any(old[0] != self.hx, axis=1) | np.any(old[1] != self.ex, axis=1)
-                               | np.any(old[2] != self.ey, axis=1))
-        if len(moved):
-            idx = np.unique(np.concatenate([self._pair_of[self._start[a]:self._start[a + 1]]
-                                            for a in moved]))
-            self._solve(idx)
+        moved = np.any(old[0] != self.hx, axis=1) | np.any(old[1] != self.ex, axis=1) \
+            | np.any(old[2] != self.ey, axis=1)
+        if not moved.any():
+            return self
+        A = self.n_arms
+        gone = lambda c: moved[c // A] | moved[c % A]  # noqa: E731
+        self._done[moved] = False
+        self._done[:, moved] = False
+        keep = ~gone(self._hit_code)
+        self._hit_code, self._hit_alpha = self._hit_code[keep], self._hit_alpha[keep]
+        keep = ~gone(self._pl_code)
+        self._pl_code, self._pl_alpha, self._pl_hit = (
+            self._pl_code[keep], self._pl_alpha[keep], self._pl_hit[keep])
+        # walk the searched intervals down for the moved arms' pairs only, and
+        # stop (raising the floor) once a known collision lies above an interval
+        m = np.flatnonzero(moved)
+        if 3 * len(m) > self.n_arms:  # most arms moved: the sweep is cheaper
+            return self.full(linkage, self.search_range)
+        lo_q, hi_q = self.range
+        for k in range(self.level):
+            lo, hi = self._lboxes[k]
+            lo, hi = lo.copy(), hi.copy()  # copy on write: copies of self share them
+            lo[m], hi[m] = self._boxes(self.grid[k + 1], self.grid[k], m)
+            self._lboxes[k] = (lo, hi)
+            self._add(kernels.subset_solve(self.hx, self.ex, self.ey, lo, hi, m, self._edge,
+                                           self._joint, self._done, self.size, self._tols))
+            if self._known(lo_q, hi_q)[0] >= self.grid[k + 1]:
+                self.level = k + 1
+                del self._lboxes[k + 1:]
+                break
         return self
+
+    # -- queries -----------------------------------------------------------
+    def _known(self, lo, hi):
+        """Largest known collision alpha in [lo, hi) and its pair code (-inf, -1 if none)."""
+        best, code = -np.inf, -1
+        r = np.where((self._hit_alpha >= lo) & (self._hit_alpha < hi), self._hit_alpha, -np.inf)
+        if len(r) and r.max() > -np.inf:
+            best = r.max()
+            code = int(self._hit_code[r == best].min())
+        if len(self._pl_code):
+            pv = _planar_earliest(self._pl_alpha, self._pl_hit, lo, hi)
+            top = pv.max()
+            if top > best or (top == best and top > -np.inf):
+                c = int(self._pl_code[pv == top].min())
+                code = c if top > best else min(code, c)
+                best = top
+        return best, code
 
     def earliest(self, alpha_range=None):
         """Largest colliding alpha in [alpha_min, alpha_max) and its arm pair.
@@ -322,20 +370,18 @@ class CollisionDetector:
         -------
         alpha : float or None
         pair : (int, int) or None
-            Arm ids (arm 2b + k is end k of bar b).
+            Arm ids (arm 2b + k is end k of bar b); ties go to the lowest pair.
         """
-        lo, hi = self.linkage.alpha_range if alpha_range is None else alpha_range
-        r = np.where((self.roots >= lo) & (self.roots < hi), self.roots, -np.inf)
-        flat = int(np.argmax(r))
-        best, where = r.flat[flat], flat // 2
-        if len(self.planar):
-            pv = _planar_earliest(self.planar_alpha, self.planar_hit, lo, hi)
-            k = int(np.argmax(pv))
-            if pv[k] > best:
-                best, where = pv[k], int(self.planar[k])
+        lo, hi = self.range if alpha_range is None else (float(a) for a in alpha_range)
+        if lo < self.search_range[0] or hi > self.search_range[1]:
+            self.full(self.linkage, (min(lo, self.search_range[0]), max(hi, self.search_range[1])))
+        best, code = self._known(lo, hi)
+        while best < self.floor and self.floor > lo and self.level < self.intervals:
+            self._descend()
+            best, code = self._known(lo, hi)
         if not np.isfinite(best):
             return None, None
-        return float(best), tuple(int(x) for x in self.pairs[where])
+        return float(best), divmod(code, self.n_arms)
 
 
 def _bars_of(linkage, pair):

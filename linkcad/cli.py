@@ -53,7 +53,8 @@ def _write_stage_files(out, graph, linkage, meta):
     gdict = graph.to_dict()
     gdict.update({k: v for k, v in meta.items() if k not in gdict})
     if "mesh" in gdict and Path(gdict["mesh"]).is_absolute():
-        gdict["mesh"] = os.path.relpath(gdict["mesh"], Path(out).resolve().parent)
+        # relative to graph.json (out is a temporary twin beside the run directory)
+        gdict["mesh"] = os.path.relpath(gdict["mesh"], Path(out).resolve())
     write_json(Path(out) / "graph.json", gdict)
     write_json(Path(out) / "linkage.json", linkage.to_dict())
 
@@ -137,7 +138,8 @@ def cmd_design(args):
 def cmd_bench(args):
     from . import bench
 
-    return bench.run(args.what, out=Path(args.output), repeat=args.repeat)
+    return bench.run(args.what, out=Path(args.output), repeat=args.repeat,
+                     peer=not args.no_peer)
 
 
 def _add_design_options(p):
@@ -187,6 +189,8 @@ def build_parser():
     p.add_argument("what", choices=["ccd"])
     p.add_argument("-o", "--output", default="out/bench", help="folder for the JSON results")
     p.add_argument("--repeat", type=int, default=20, help="timed repetitions (median)")
+    p.add_argument("--no-peer", action="store_true",
+                   help="skip the ipctk peer (needs pip install 'linkcad[bench]')")
     p.set_defaults(func=cmd_bench)
     return parser
 

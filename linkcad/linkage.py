@@ -238,10 +238,6 @@ class Linkage:
                                item="alpha_range")
 
 
-def _unit(v):
-    return v / np.linalg.norm(v)
-
-
 def build_linkage(points, edges, normals, L, center=None):
     """Paper 4.2: convert a graph with coplanar tracks into a linkage.
 
@@ -268,59 +264,74 @@ def build_linkage(points, edges, normals, L, center=None):
         has zero length; names the edge.
     """
     points, normals = np.asarray(points, float), np.asarray(normals, float)
-    edges, L = np.asarray(edges, np.int64), np.asarray(L, float)
+    edges, L = np.asarray(edges, np.int64).reshape(-1, 2), np.asarray(L, float)
     nn, m = len(points), len(edges)
     if center is None:
         center = 0.5 * (points.min(axis=0) + points.max(axis=0))
     size = float(np.ptp(points, axis=0).max())
-    p = [*points]
-    n = [*normals]
-    Ls = [*L]
-    v, bar_ends, unit_tracks, unit_edge, planes = [], [], [], [], []
-    for e, (i, j) in enumerate(edges):
-        d = _unit(points[j] - points[i])
-        a, b = np.cross(normals[i], d), np.cross(normals[j], d)
-        if a @ b < 0:
-            b = -b
-        N = a + b
-        if np.linalg.norm(N) < 1e-9:
-            raise LinkcadError(f"tracks of nodes {i} and {j} are both along the edge, so they "
-                               "span no plane", item=f"edges[{e}]",
-                               fix="move a node off the line of the two tracks")
-        N = _unit(N)
-        wi, wj = np.cross(N, normals[i]), np.cross(N, normals[j])
-        cand_i = (points[i] + L[i] * wi, points[i] - L[i] * wi)
-        cand_j = (points[j] + L[j] * wj, points[j] - L[j] * wj)
-        vi, vj = min(((x, y) for x in cand_i for y in cand_j),
-                     key=lambda xy: np.linalg.norm(xy[0] - xy[1]))
-        side = vj - vi
-        if np.linalg.norm(side) <= 1e-9 * size:
-            raise LinkcadError(f"the polygon side between nodes {i} and {j} has zero length "
-                               f"(L = {L[i]:.3g}, {L[j]:.3g} mm)", item=f"edges[{e}]",
-                               fix="shorten the tracks (L) of these nodes")
-        k = nn + e
-        nk = _unit(np.cross(N, side))
-        if nk @ (normals[i] + normals[j]) < 0:
-            nk = -nk
-        p.append(0.5 * (vi + vj))
-        n.append(nk)
-        Ls.append(0.5 * np.linalg.norm(side))
-        for node, hinge in ((i, vi), (j, vj)):
-            sides = []
-            for t in (node, k):
-                u = p[t] - hinge
-                sides.append(1 if n[t] @ np.cross(N, u) > 0 else -1)
-            v.append(hinge)
-            bar_ends.append([[node, sides[0]], [k, sides[1]]])
-            bar_ends.append([[node, -sides[0]], [k, -sides[1]]])
-            unit_tracks.append([node, k])
-            unit_edge.append([i, j])
-            planes.append(N)
-    U = len(unit_tracks)
-    return Linkage(center=np.asarray(center, float), p=np.array(p), n=np.array(n),
-                   L=np.array(Ls), track_node=np.r_[np.arange(nn), -np.ones(m, np.int64)],
-                   v=np.array(v), bar_ends=np.array(bar_ends, np.int64),
+    # vectorised over edges; every row is computed from its own edge's data
+    # only, so an edge whose nodes did not change gives bit-identical parts
+    i, j = edges[:, 0], edges[:, 1]
+    d = _units(points[j] - points[i])
+    a, b = np.cross(normals[i], d), np.cross(normals[j], d)
+    b = np.where(_rowdot(a, b)[:, None] < 0, -b, b)
+    N = a + b
+    flat = np.linalg.norm(N, axis=1) < 1e-9
+    if flat.any():
+        e = int(np.flatnonzero(flat)[0])
+        raise LinkcadError(f"tracks of nodes {i[e]} and {j[e]} are both along the edge, so "
+                           "they span no plane", item=f"edges[{e}]",
+                           fix="move a node off the line of the two tracks")
+    N = _units(N)
+    wi, wj = np.cross(N, normals[i]), np.cross(N, normals[j])
+    Li, Lj = L[i, None], L[j, None]
+    cand_i = np.stack([points[i] + Li * wi, points[i] - Li * wi], axis=1)  # (m, 2, 3)
+    cand_j = np.stack([points[j] + Lj * wj, points[j] - Lj * wj], axis=1)
+    gap = np.linalg.norm(cand_i[:, :, None] - cand_j[:, None, :], axis=-1).reshape(m, 4)
+    pick = np.argmin(gap, axis=1)  # closest pair of side endpoints (first on ties)
+    rows = np.arange(m)
+    vi, vj = cand_i[rows, pick // 2], cand_j[rows, pick % 2]
+    side = vj - vi
+    short = np.linalg.norm(side, axis=1) <= 1e-9 * size
+    if short.any():
+        e = int(np.flatnonzero(short)[0])
+        raise LinkcadError(f"the polygon side between nodes {i[e]} and {j[e]} has zero length "
+                           f"(L = {L[i[e]]:.3g}, {L[j[e]]:.3g} mm)", item=f"edges[{e}]",
+                           fix="shorten the tracks (L) of these nodes")
+    nk = _units(np.cross(N, side))
+    nk = np.where(_rowdot(nk, normals[i] + normals[j])[:, None] < 0, -nk, nk)
+    pk = 0.5 * (vi + vj)
+    Lk = 0.5 * np.linalg.norm(side, axis=1)
+    k = nn + rows
+    p, n, Ls = np.vstack([points, pk]), np.vstack([normals, nk]), np.r_[L, Lk]
+    # units 2e (node i, hinge vi) and 2e + 1 (node j, hinge vj); bars 2u, 2u + 1
+    node = np.column_stack([i, j]).ravel()
+    hinge = np.stack([vi, vj], axis=1).reshape(-1, 3)
+    mid = np.repeat(k, 2)
+    Nu = np.repeat(N, 2, axis=0)
+
+    def sense(t):  # side of track t whose arm turns the same way as the other bar's
+        return np.where(_rowdot(n[t], np.cross(Nu, p[t] - hinge)) > 0, 1, -1)
+
+    s0, s1 = sense(node), sense(mid)
+    U = 2 * m
+    bar_ends = np.zeros((U, 2, 2, 2), np.int64)
+    bar_ends[:, 0, 0] = np.column_stack([node, s0])
+    bar_ends[:, 0, 1] = np.column_stack([mid, s1])
+    bar_ends[:, 1, 0] = np.column_stack([node, -s0])
+    bar_ends[:, 1, 1] = np.column_stack([mid, -s1])
+    return Linkage(center=np.asarray(center, float), p=p, n=n, L=Ls,
+                   track_node=np.r_[np.arange(nn), -np.ones(m, np.int64)],
+                   v=hinge.reshape(-1, 3), bar_ends=bar_ends.reshape(2 * U, 2, 2),
                    bar_hinge=np.repeat(np.arange(U), 2), bar_unit=np.repeat(np.arange(U), 2),
-                   unit_tracks=np.array(unit_tracks, np.int64), unit_hinge=np.arange(U),
+                   unit_tracks=np.column_stack([node, mid]), unit_hinge=np.arange(U),
                    unit_bars=np.arange(2 * U).reshape(U, 2),
-                   unit_edge=np.array(unit_edge, np.int64), plane_normal=np.array(planes))
+                   unit_edge=np.repeat(edges, 2, axis=0), plane_normal=Nu)
+
+
+def _units(v):
+    return v / np.linalg.norm(v, axis=1, keepdims=True)
+
+
+def _rowdot(a, b):
+    return np.einsum("ij,ij->i", a, b)

@@ -82,6 +82,53 @@ def clearance_margin(frames, theta, hardware):
     return m
 
 
+def unit_theta_ranges(frames, hardware, samples=720, refine=50):
+    """Per unit, the first feasible run of theta, refined by bisection.
+
+    Parameters
+    ----------
+    frames : (U, 2, 2) float, mm
+        From :func:`unit_frames`; units are independent, so callers may pass
+        only the units that changed.
+
+    Returns
+    -------
+    theta_lo, theta_hi : (U,) float, rad
+        NaN where the joints block the unit at every angle.
+    """
+    U = len(frames)
+    grid = np.linspace(0.0, np.pi, samples + 1)
+    ok = clearance_margin(frames, np.broadcast_to(grid, (U, len(grid))), hardware) >= 0
+    lo_idx = ok.argmax(axis=1)
+    after = ok & (np.arange(len(grid)) >= lo_idx[:, None])
+    # first infeasible sample after the feasible run starts (or the end)
+    blocked = ~after & (np.arange(len(grid)) > lo_idx[:, None])
+    hi_idx = np.where(blocked.any(axis=1), blocked.argmax(axis=1), len(grid))
+
+    def bisect(lo, hi, want_ok_at_hi):
+        # invariant: ok(lo) != want_ok_at_hi, ok(hi) == want_ok_at_hi
+        for _ in range(refine):
+            mid = 0.5 * (lo + hi)
+            good = clearance_margin(frames, mid[:, None], hardware)[:, 0] >= 0
+            at_hi = good == want_ok_at_hi
+            hi, lo = np.where(at_hi, mid, hi), np.where(at_hi, lo, mid)
+        return hi if want_ok_at_hi else lo
+
+    lo_t = grid[lo_idx]
+    refine_lo = lo_idx > 0
+    if refine_lo.any():
+        lo_t = np.where(refine_lo, bisect(grid[np.maximum(lo_idx - 1, 0)], lo_t, True), lo_t)
+    hi_t = np.full(U, np.pi)
+    cut = hi_idx < len(grid)
+    if cut.any():
+        last_ok = grid[np.minimum(hi_idx, len(grid) - 1) - 1]
+        first_bad = grid[np.minimum(hi_idx, len(grid) - 1)]
+        hi_t = np.where(cut, bisect(last_ok, first_bad, False), hi_t)
+    never = ~ok.any(axis=1)
+    lo_t[never], hi_t[never] = np.nan, np.nan
+    return lo_t, hi_t
+
+
 def fits(linkage, hardware):
     """True when the hardware leaves the linkage a range of motion."""
     try:
@@ -127,7 +174,6 @@ def alpha_range(linkage, hardware, samples=720, refine=50, suggest=True, model_s
     if hardware is None:  # ideal joints: the whole kinematic range
         return 0.0, 1.0
     frames = unit_frames(linkage)
-    U = len(frames)
 
     def size_fix():
         k = min_scale(linkage, hardware) if suggest else None
@@ -136,40 +182,14 @@ def alpha_range(linkage, hardware, samples=720, refine=50, suggest=True, model_s
         size = f" (--size {np.ceil(model_size * k * 1.01):.0f})" if model_size else ""
         return (f"scale the model up by {k * 1.01:.2f}x{size}, "
                 "or use longer tracks (L) or smaller hardware")
-    grid = np.linspace(0.0, np.pi, samples + 1)
-    ok = clearance_margin(frames, np.broadcast_to(grid, (U, len(grid))), hardware) >= 0
-    if not ok.any(axis=1).all():
-        u = int(np.flatnonzero(~ok.any(axis=1))[0])
+    lo_t, hi_t = unit_theta_ranges(frames, hardware, samples, refine)
+    if np.isnan(lo_t).any():
+        u = int(np.flatnonzero(np.isnan(lo_t))[0])
         raise LinkcadError(
             f"joints of radius {hardware.joint_radius:g} mm block scissor unit {u} at every "
             f"angle (its arms are {frames[u, 0, 0]:.3g} and "
             f"{np.linalg.norm(frames[u, 1]):.3g} mm)", item=f"scissor_units[{u}]",
             fix=size_fix())
-    lo_idx = ok.argmax(axis=1)
-    after = ok & (np.arange(len(grid)) >= lo_idx[:, None])
-    # first infeasible sample after the feasible run starts (or the end)
-    blocked = ~after & (np.arange(len(grid)) > lo_idx[:, None])
-    hi_idx = np.where(blocked.any(axis=1), blocked.argmax(axis=1), len(grid))
-
-    def bisect(lo, hi, want_ok_at_hi):
-        # invariant: ok(lo) != want_ok_at_hi, ok(hi) == want_ok_at_hi
-        for _ in range(refine):
-            mid = 0.5 * (lo + hi)
-            good = clearance_margin(frames, mid[:, None], hardware)[:, 0] >= 0
-            at_hi = good == want_ok_at_hi
-            hi, lo = np.where(at_hi, mid, hi), np.where(at_hi, lo, mid)
-        return hi if want_ok_at_hi else lo
-
-    lo_t = grid[lo_idx]
-    refine_lo = lo_idx > 0
-    if refine_lo.any():
-        lo_t = np.where(refine_lo, bisect(grid[np.maximum(lo_idx - 1, 0)], lo_t, True), lo_t)
-    hi_t = np.full(U, np.pi)
-    cut = hi_idx < len(grid)
-    if cut.any():
-        last_ok = grid[np.minimum(hi_idx, len(grid) - 1) - 1]
-        first_bad = grid[np.minimum(hi_idx, len(grid) - 1)]
-        hi_t = np.where(cut, bisect(last_ok, first_bad, False), hi_t)
     theta_min, theta_max = lo_t.max(), hi_t.min()
     if not theta_min < theta_max:
         raise LinkcadError(

@@ -9,6 +9,13 @@ import numpy as np
 from .errors import LinkcadError
 
 
+def _cross(a, b):
+    """Row-wise cross product of (m, 3) arrays (np.cross costs more than this math)."""
+    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
+    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
+    return np.column_stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 def coplanarity_residuals(points, edges, normals):
     """Signed coplanarity residual per edge, mm.
 
@@ -24,18 +31,18 @@ def coplanarity_residuals(points, edges, normals):
         ``(n_i x n_j) . (p_i - p_j)``.
     """
     i, j = edges[:, 0], edges[:, 1]
-    return np.einsum("ij,ij->i", np.cross(normals[i], normals[j]), points[i] - points[j])
+    return np.einsum("ij,ij->i", _cross(normals[i], normals[j]), points[i] - points[j])
 
 
 def _tangent_basis(n):
     """(n, 3), (n, 3): two unit vectors orthogonal to each row of n."""
     helper = np.where(np.abs(n[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]])
-    t1 = np.cross(n, helper)
+    t1 = _cross(n, np.broadcast_to(helper, n.shape))
     t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
-    return t1, np.cross(n, t1)
+    return t1, _cross(n, t1)
 
 
-def expanding_directions(points, edges, normals, tol=None, max_iter=60):
+def expanding_directions(points, edges, normals, tol=None, max_iter=60, free=None):
     """Solve E_n = sum ((n_i x n_j) . (p_i - p_j))^2 = 0 near the surface normals.
 
     Gauss-Newton on the sphere with minimum-norm steps: from the surface
@@ -52,6 +59,9 @@ def expanding_directions(points, edges, normals, tol=None, max_iter=60):
         Initial directions (surface normals); need not be unit.
     tol : float, mm
         Stop when every |residual| <= tol; default 1e-12 x model size.
+    free : (n,) bool, optional
+        Only these directions may change (the rest stay exactly as given);
+        only the edges that touch them are solved. Default: all.
 
     Returns
     -------
@@ -63,38 +73,64 @@ def expanding_directions(points, edges, normals, tol=None, max_iter=60):
     Raises
     ------
     LinkcadError
-        When the residual cannot be zeroed; names the worst edges.
+        When the residual cannot be zeroed; names the worst edges. With
+        ``free`` nothing is raised: check ``info["max_residual"]`` (over the
+        edges solved) and widen ``free`` if it is too large.
     """
     points = np.asarray(points, float)
     edges = np.asarray(edges, np.int64)
-    n0 = np.asarray(normals, float)
-    n0 = n0 / np.linalg.norm(n0, axis=1, keepdims=True)
-    size = float(np.ptp(points, axis=0).max()) or 1.0
-    tol = 1e-12 * size if tol is None else tol
-    nn, m = len(points), len(edges)
+    n0 = np.array(normals, float)
+    unit = slice(None) if free is None else np.asarray(free, bool)
+    n0[unit] /= np.linalg.norm(n0[unit], axis=1, keepdims=True)
+    tol = 1e-12 * (float(np.ptp(points, axis=0).max()) or 1.0) if tol is None else tol
+    if free is None:
+        n, r, it = _solve(points, edges, n0, np.ones(len(points), bool), tol, max_iter)
+        size = float(np.ptp(points, axis=0).max()) or 1.0
+        if np.abs(r).max(initial=0.0) > max(tol, 1e-9 * size):
+            m = len(edges)
+            worst = np.argsort(-np.abs(r))[:5]
+            raise LinkcadError(
+                f"tracks cannot be made coplanar: residual {np.abs(r).max():.3g} mm after "
+                f"{it} iterations ({m} edges for {len(points)} nodes); worst edges "
+                f"{[edges[k].tolist() for k in worst]}", item="edges",
+                fix="remove one of the listed edges, or move its nodes")
+    else:  # only the edges touching free nodes change; fixed n stay bit-exact
+        free = np.asarray(free, bool)
+        n, r, it = _solve(points, edges[free[edges[:, 0]] | free[edges[:, 1]]], n0, free,
+                          tol, max_iter)
+    flip = np.einsum("ij,ij->i", n, n0) < 0  # orient like the given normals
+    n[flip] *= -1
+    angle = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", n, n0), -1, 1)))
+    return n, {"max_residual": float(np.abs(r).max(initial=0.0)),
+               "max_normal_angle_deg": float(angle.max()), "iterations": it}
+
+
+def _solve(points, edges, n0, free, tol, max_iter):
+    """Minimum-norm Levenberg-Marquardt on the free directions -> (n, residuals, iterations)."""
+    fid = np.flatnonzero(free)
+    col = np.full(len(points), -1)
+    col[fid] = np.arange(len(fid))
+    m = len(edges)
     i, j = edges[:, 0], edges[:, 1]
     d = points[i] - points[j]
     rows = np.arange(m)
+    n = n0.copy()
+    r = coplanarity_residuals(points, edges, n)
+    if m == 0:
+        return n, r, 0
 
     def jacobian(n):
-        t1, t2 = _tangent_basis(n)
-        gi = np.cross(n[j], d)  # dr/dn_i
-        gj = np.cross(d, n[i])  # dr/dn_j
-        J = np.zeros((m, 2 * nn))
-        J[rows, 2 * i] = np.einsum("ij,ij->i", gi, t1[i])
-        J[rows, 2 * i + 1] = np.einsum("ij,ij->i", gi, t2[i])
-        J[rows, 2 * j] += np.einsum("ij,ij->i", gj, t1[j])
-        J[rows, 2 * j + 1] += np.einsum("ij,ij->i", gj, t2[j])
+        t1, t2 = _tangent_basis(n[fid])
+        J = np.zeros((m, 2 * len(fid)))
+        for ends, g in ((i, _cross(n[j], d)), (j, _cross(d, n[i]))):  # dr/dn_end
+            ok = col[ends] >= 0
+            c = col[ends[ok]]
+            J[rows[ok], 2 * c] += np.einsum("ij,ij->i", g[ok], t1[c])
+            J[rows[ok], 2 * c + 1] += np.einsum("ij,ij->i", g[ok], t2[c])
         return J, t1, t2
-
-    def moved(n, step):
-        out = n + step[:, :1] * t1 + step[:, 1:] * t2
-        return out / np.linalg.norm(out, axis=1, keepdims=True)
 
     # Levenberg-Marquardt in the row space: step = -J^T (J J^T + mu I)^-1 r is
     # the minimum-norm step as mu -> 0 and stays bounded where J is singular.
-    n = n0.copy()
-    r = coplanarity_residuals(points, edges, n)
     mu = 1e-12
     it = 0
     for it in range(1, max_iter + 1):
@@ -102,10 +138,12 @@ def expanding_directions(points, edges, normals, tol=None, max_iter=60):
             break
         J, t1, t2 = jacobian(n)
         JJ = J @ J.T
-        scale = max(np.trace(JJ) / max(m, 1), 1e-300)
+        scale = max(np.trace(JJ) / m, 1e-300)
         while True:
-            y = np.linalg.solve(JJ + mu * scale * np.eye(m), -r)
-            cand = moved(n, (J.T @ y).reshape(nn, 2))
+            step = (J.T @ np.linalg.solve(JJ + mu * scale * np.eye(m), -r)).reshape(-1, 2)
+            cand = n.copy()
+            moved = n[fid] + step[:, :1] * t1 + step[:, 1:] * t2
+            cand[fid] = moved / np.linalg.norm(moved, axis=1, keepdims=True)
             rc = coplanarity_residuals(points, edges, cand)
             if rc @ rc < r @ r:
                 n, r, mu = cand, rc, max(mu / 10, 1e-15)
@@ -115,19 +153,7 @@ def expanding_directions(points, edges, normals, tol=None, max_iter=60):
                 break
         if mu > 1e8:
             break
-    r = coplanarity_residuals(points, edges, n)
-    if np.abs(r).max() > max(tol, 1e-9 * size):
-        worst = np.argsort(-np.abs(r))[:5]
-        raise LinkcadError(
-            f"tracks cannot be made coplanar: residual {np.abs(r).max():.3g} mm after "
-            f"{it} iterations ({m} edges for {nn} nodes); worst edges "
-            f"{[edges[k].tolist() for k in worst]}", item="edges",
-            fix="remove one of the listed edges, or move its nodes")
-    flip = np.einsum("ij,ij->i", n, n0) < 0
-    n[flip] *= -1
-    angle = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", n, n0), -1, 1)))
-    return n, {"max_residual": float(np.abs(r).max()),
-               "max_normal_angle_deg": float(angle.max()), "iterations": it}
+    return n, r, it
 
 
 def default_lengths(points, edges):

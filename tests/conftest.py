@@ -24,9 +24,13 @@ def shared_mesh(name):
 
 @lru_cache(maxsize=None)
 def builtin_linkage(name, hardware="m3"):
+    return builtin_linkage_and_graph(name, hardware)[0]
+
+
+def builtin_linkage_and_graph(name, hardware="m3"):
     mesh, graph = builtin_shape(name)
     hw = None if hardware is None else load_hardware(hardware)
-    return design_linkage(mesh, graph, hw)[0]
+    return design_linkage(mesh, graph, hw)
 
 
 @lru_cache(maxsize=None)

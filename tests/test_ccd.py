@@ -292,3 +292,47 @@ def test_contraction_ratio_recomputes_from_file(tmp_path):
     ratio = np.prod(np.ptp(j, axis=0)) / np.prod(np.ptp(j0, axis=0))
     assert ratio == pytest.approx(back.extra["contraction_ratio"], rel=1e-12)
     assert ccd.earliest_collision(back)[0] == alpha
+
+
+# --- the compiled kernels against the numpy reference ---------------------------
+
+@pytest.mark.parametrize("seed", range(4))
+def test_kernels_match_numpy_reference(seed):
+    from linkcad import ccd_kernels as K
+
+    link = random_linkage(seed)
+    hx, ex, ey = ccd.arm_coordinates(link)
+    rng = np.random.default_rng(seed)
+    A = len(hx)
+    pairs = np.unique(np.sort(rng.integers(A, size=(3000, 2)), axis=1), axis=0)
+    pairs = pairs[pairs[:, 0] != pairs[:, 1]]
+    ref, planar = ccd.pair_roots(hx, ex, ey, pairs, link.size)
+    tols = np.array([ccd.DIST_TOL, ccd.PARAM_TOL, ccd.PLANE_TOL, ccd.ALPHA_COLLAPSE])
+    buf = np.empty(2)
+    for (i, j), r, pl in zip(pairs, ref, planar):
+        n = K._solve_pair(hx, ex, ey, i, j, link.size, *tols, buf)
+        assert (n < 0) == pl
+        if n >= 0:
+            assert sorted(buf[:n]) == pytest.approx(sorted(r[np.isfinite(r)]), rel=1e-9, abs=1e-10)
+    a, h = ccd.planar_samples(hx, ex, ey, pairs, link.size)
+    a2, h2 = K.planar_solve(hx, ex, ey, pairs, link.size, tols)
+    assert np.allclose(a, a2, rtol=1e-9, atol=1e-10) and (h == h2).all()
+
+
+def test_node_move_incremental_equals_full():
+    """A node move re-solves nearby tracks only; the cache then equals a fresh run."""
+    from conftest import builtin_linkage_and_graph
+    from linkcad.bench import node_move
+
+    link, graph = builtin_linkage_and_graph("torus")
+    det = ccd.CollisionDetector(link)
+    det.earliest()
+    rng = np.random.default_rng(3)
+    for _ in range(6):
+        k = int(rng.integers(len(graph.nodes)))
+        new, ring = node_move(graph, link, k, rng.normal(size=3) * 2.0)
+        N = len(graph.nodes)
+        far = np.all(new.n[:N] == link.n[:N], axis=1)
+        assert far.any() or ring is None  # untouched tracks stay bit for bit
+        det.update(new)
+        assert det.earliest() == ccd.CollisionDetector(new).earliest()

@@ -1,0 +1,390 @@
+"""Reposition by simulated annealing (paper 5.2, Algorithm 1).
+
+The graph topology stays fixed; node positions p_i (on the surface) and
+track lengths L_i change so that the linkage contracts further before its
+first collision. One *node sample* moves one node (and its mirror image)
+along the surface, re-solves the expanding directions near it, and then
+draws ``n_lengths`` *length samples* of that node's L (Algorithm 1, lines
+5-14); each length sample that passes the checks is built, its earliest
+collision found incrementally, and accepted by the Metropolis rule.
+
+Schedule (all options of :class:`Schedule`): the temperature falls
+geometrically per node sample from ``t_start x E_0`` to ``t_end`` times that
+over the budget of length samples. Node steps are Gaussian in the tangent
+plane with sigma ``step x`` the node's move radius; L steps are log-normal
+with sigma ``length_step``.
+
+Objective E (lower is better), normalised by the original expanded
+bounding-box volume V_0 so that temperatures do not depend on units:
+``volume`` (default, the paper's): V(alpha*) / V_0; ``ratio``:
+V(alpha*) / V(alpha_max) of the sample itself; ``angle``: alpha* (a larger
+deployment angle theta* = 2 acos alpha* at the first collision is better).
+alpha* is alpha_min when nothing collides.
+
+Constraints (:class:`Limits`, each rejecting a sample): node within its move
+radius of the user-given position, the radius shrinking with the node's
+saliency (:mod:`linkcad.saliency`); hinges and mid-track endpoints (at
+alpha_max) within a distance of the surface; graph nodes apart by a
+minimum; L within bounds; dihedral angles between the units at a track
+above a minimum; a mechanical range that exists with the hardware; the
+symmetry plane kept (mirror moves).
+"""
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from .ccd import CollisionDetector
+from .errors import LinkcadError
+from .linkage import build_linkage
+from .mechanics import unit_frames, unit_theta_ranges
+from .tracks import expanding_directions
+
+# angle samples and bisection steps of the per-unit range while optimising
+# (1 deg, then 2^-40 rad); the written result is rescored at design precision
+RANGE_SAMPLING = (180, 40)
+REJECTIONS = ("move_radius", "node_distance", "tracks", "length_bounds", "build",
+              "mechanics", "surface_distance", "dihedral")
+
+
+@dataclass
+class Limits:
+    """Constraint thresholds, relative to the graph's own lengths."""
+    move_radius: float = 0.35      # x mean incident edge length, for saliency 0
+    saliency_weight: float = 0.7   # radius x (1 - weight x saliency)
+    surface_distance: float = 0.25  # x mean edge length
+    min_node_distance: float = 0.5  # x shortest original edge
+    length_bounds: tuple = (0.12, 0.45)  # x shortest incident edge
+    min_dihedral_deg: float = 15.0
+
+
+@dataclass
+class Schedule:
+    """Annealing schedule and proposal sizes (module docstring)."""
+    samples: int = 20000        # length samples in the budget
+    n_lengths: int = 10         # Algorithm 1's N
+    step: float = 0.35          # node step sigma / move radius
+    length_step: float = 0.12   # log-normal sigma of L
+    t_start: float = 0.03       # x the initial objective
+    t_end: float = 1e-3         # final / initial temperature
+    objective: str = "volume"
+    history_every: int = 50
+
+
+class Problem:
+    """What stays fixed during the optimisation: surface, topology, limits.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+    graph : linkcad.graph.LinkageGraph
+        The user-given graph (positions and L are the starting point).
+    linkage : linkcad.linkage.Linkage
+        Built from ``graph`` (its directions start the solve).
+    hardware : linkcad.presets.Hardware or None
+    limits : Limits
+    """
+
+    def __init__(self, mesh, graph, linkage, hardware, limits=None):
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import shortest_path
+        from scipy.spatial import cKDTree
+
+        from .saliency import point_saliency
+
+        self.mesh, self.hardware = mesh, hardware
+        self.limits = limits or Limits()
+        self.P0 = np.array(graph.nodes, float)
+        self.E = np.asarray(graph.edges, np.int64)
+        self.L0 = np.array(linkage.L[:len(self.P0)], float)
+        self.n0 = np.array(linkage.n[:len(self.P0)], float)
+        self.center = np.array(linkage.center, float)
+        N = len(self.P0)
+        length = np.linalg.norm(self.P0[self.E[:, 0]] - self.P0[self.E[:, 1]], axis=1)
+        mean_inc = np.bincount(self.E.ravel(), np.repeat(length, 2), N) / np.maximum(
+            np.bincount(self.E.ravel(), minlength=N), 1)
+        lim = self.limits
+        self.saliency = point_saliency(mesh, self.P0)
+        self.radius = lim.move_radius * mean_inc * (1 - lim.saliency_weight * self.saliency)
+        self.min_distance = lim.min_node_distance * length.min()
+        self.surface_limit = lim.surface_distance * length.mean()
+        adj = coo_matrix((np.ones(len(self.E)), (self.E[:, 0], self.E[:, 1])), shape=(N, N))
+        self.hops = shortest_path(adj, unweighted=True, directed=False)
+        self.mirror = _mirror_map(self.P0, graph.symmetry, mesh)
+        self.symmetry = graph.symmetry
+        # surface distance: nearest of dense samples (error <= their spacing),
+        # refined exactly near the threshold
+        pts, _ = _surface_samples(mesh, 40000)
+        self._samples = cKDTree(pts)
+        self._spacing = float(np.sqrt(mesh.area / len(pts)))
+        # pairs of units that share a graph node's track (dihedral check)
+        unit_node = self.E.ravel()  # unit 2e sits at node i, unit 2e + 1 at node j
+        self.unit_pairs = np.array([(a, b) for k in range(N)
+                                    for a in np.flatnonzero(unit_node == k)
+                                    for b in np.flatnonzero(unit_node == k) if a < b],
+                                   np.int64).reshape(-1, 2)
+        self.V0 = float(linkage.bbox_volume(linkage.alpha_range[1]))
+        # a check the given design already fails is relaxed to where it stands,
+        # so that samples may not get worse on it (and the start is feasible)
+        a_hi = linkage.alpha_range[1]
+        pts = np.vstack([linkage.hinges(a_hi), linkage.endpoints(a_hi)[N:].reshape(-1, 3)])
+        self.surface_limit = max(self.surface_limit, float(self.surface_distance(pts).max()))
+        self.min_dihedral = lim.min_dihedral_deg
+        if len(self.unit_pairs):
+            self.min_dihedral = min(self.min_dihedral, dihedral_min(linkage, self.unit_pairs))
+
+    # -- geometry helpers --------------------------------------------------
+    def project(self, points):
+        from .mesh import project
+
+        return project(self.mesh, points)[0]
+
+    def surface_distance(self, points):
+        d, _ = self._samples.query(points)
+        near = np.abs(d - self.surface_limit) <= 2 * self._spacing
+        if near.any():
+            from .mesh import project
+
+            d[near] = project(self.mesh, points[near])[1]
+        return d
+
+    def tangent_step(self, i, rng, scale):
+        """Gaussian step in the tangent plane at node i, mm."""
+        n = self.n0[i]
+        g = rng.normal(size=3) * scale
+        return g - (g @ n) * n
+
+
+def _surface_samples(mesh, count):
+    import trimesh
+
+    return trimesh.sample.sample_surface_even(mesh, count, seed=0)
+
+
+def _mirror_map(P, symmetry, mesh):
+    """Index of each node's mirror image under the symmetry plane (or None)."""
+    if symmetry is None:
+        return None
+    o = np.asarray(symmetry["point"], float)
+    nrm = np.asarray(symmetry["normal"], float)
+    nrm = nrm / np.linalg.norm(nrm)
+    M = P - 2 * ((P - o) @ nrm)[:, None] * nrm
+    d = np.linalg.norm(M[:, None] - P[None], axis=-1)
+    mirror = d.argmin(axis=1)
+    tol = 1e-3 * float(mesh.extents.max())
+    bad = np.flatnonzero(d[np.arange(len(P)), mirror] > tol)
+    if len(bad) or not (mirror[mirror] == np.arange(len(P))).all():
+        raise LinkcadError(f"node {int(bad[0]) if len(bad) else 0} has no mirror image under the "
+                           "symmetry plane", item="symmetry",
+                           fix="make the graph symmetric or remove 'symmetry'")
+    return mirror
+
+
+@dataclass
+class Sample:
+    """One evaluated configuration."""
+    P: np.ndarray
+    L: np.ndarray
+    n: np.ndarray
+    energy: float
+    alpha: float | None
+    ratio: float
+    linkage: object = field(repr=False, default=None)
+    detector: object = field(repr=False, default=None)
+    theta: tuple = field(repr=False, default=None)   # per-unit (lo, hi) rad
+    frames: np.ndarray = field(repr=False, default=None)
+
+
+def evaluate(problem, P, L, n, objective, base=None):
+    """Build, check and score a configuration; (Sample, None) or (None, reason).
+
+    ``base`` (a Sample of the same topology) lets the range and the CCD be
+    updated incrementally: only units and arms that changed are recomputed.
+    """
+    try:
+        link = build_linkage(P, problem.E, n, L, center=problem.center)
+    except LinkcadError:
+        return None, "build"
+    frames = unit_frames(link)
+    if problem.hardware is None:
+        lo_t, hi_t = np.zeros(link.n_units), np.full(link.n_units, np.pi)
+    elif base is not None:
+        lo_t, hi_t = base.theta[0].copy(), base.theta[1].copy()
+        ch = np.flatnonzero(np.any(frames != base.frames, axis=(1, 2)))
+        if len(ch):
+            lo_t[ch], hi_t[ch] = unit_theta_ranges(frames[ch], problem.hardware, *RANGE_SAMPLING)
+    else:
+        lo_t, hi_t = unit_theta_ranges(frames, problem.hardware, *RANGE_SAMPLING)
+    if np.isnan(lo_t).any() or not lo_t.max() < hi_t.min():
+        return None, "mechanics"
+    link.alpha_range = np.array([np.cos(hi_t.min() / 2), np.cos(lo_t.max() / 2)])
+    a_hi = link.alpha_range[1]
+    mids = link.endpoints(a_hi)[len(P):].reshape(-1, 3)
+    check = np.vstack([link.hinges(a_hi), mids])
+    if problem.surface_distance(check).max() > problem.surface_limit:
+        return None, "surface_distance"
+    if len(problem.unit_pairs) and dihedral_min(link, problem.unit_pairs) < problem.min_dihedral:
+        return None, "dihedral"
+    if base is not None and base.detector is not None:
+        det = base.detector.copy()
+        det.update(link)
+    else:
+        det = CollisionDetector(link)
+    alpha, _ = det.earliest()
+    a = link.alpha_range[0] if alpha is None else alpha
+    vol = float(link.bbox_volume(a))
+    ratio = vol / float(link.bbox_volume(a_hi))
+    energy = {"volume": vol / problem.V0, "ratio": ratio, "angle": float(a)}[objective]
+    return Sample(P, L, n, energy, alpha, ratio, link, det, (lo_t, hi_t), frames), None
+
+
+def dihedral_min(linkage, unit_pairs):
+    """Smallest angle between the planes of units sharing a node's track, deg."""
+    N = linkage.plane_normal
+    c = np.abs(np.einsum("ij,ij->i", N[unit_pairs[:, 0]], N[unit_pairs[:, 1]]))
+    return float(np.degrees(np.arccos(np.clip(c.max(), 0, 1))))
+
+
+def initial_sample(problem, objective, P=None, L=None, n=None):
+    s, why = evaluate(problem, problem.P0 if P is None else P, problem.L0 if L is None else L,
+                      problem.n0 if n is None else n, objective)
+    if s is None:
+        raise LinkcadError(f"the starting linkage fails the {why} check", item="linkage.json",
+                           fix="relax the limits or redesign the graph")
+    return s
+
+
+def propose_node(problem, cur, rng, schedule, stats):
+    """Sample node positions (Algorithm 1 lines 2-4); new (P, n) or None."""
+    N = len(cur.P)
+    i = int(rng.integers(N))
+    P = cur.P.copy()
+    moved = [i]
+    step = problem.tangent_step(i, rng, schedule.step * problem.radius[i])
+    P[i] = problem.project((cur.P[i] + step)[None])[0]
+    m = problem.mirror
+    if m is not None and m[i] != i:
+        j = int(m[i])
+        o = np.asarray(problem.symmetry["point"], float)
+        nr = np.asarray(problem.symmetry["normal"], float)
+        nr = nr / np.linalg.norm(nr)
+        P[j] = P[i] - 2 * ((P[i] - o) @ nr) * nr
+        moved.append(j)
+    elif m is not None:  # on the plane: stay on it
+        nr = np.asarray(problem.symmetry["normal"], float)
+        nr = nr / np.linalg.norm(nr)
+        P[i] -= ((P[i] - np.asarray(problem.symmetry["point"], float)) @ nr) * nr
+    if np.any(np.linalg.norm(P[moved] - problem.P0[moved], axis=1) > problem.radius[moved]):
+        stats["move_radius"] += 1
+        return None
+    d = np.linalg.norm(P[moved][:, None] - P[None], axis=-1)
+    d[np.arange(len(moved)), moved] = np.inf
+    if d.min() < problem.min_distance:
+        stats["node_distance"] += 1
+        return None
+    hop = problem.hops[moved].min(axis=0)
+    for r in (1, 2, 3, 4, 6, None):
+        free = np.ones(N, bool) if r is None else hop <= r
+        n, info = expanding_directions(P, problem.E, cur.n, free=free)
+        if info["max_residual"] <= 1e-10 * problem.mesh.extents.max():
+            return P, n, moved
+    stats["tracks"] += 1
+    return None
+
+
+def length_bounds(problem, P):
+    length = np.linalg.norm(P[problem.E[:, 0]] - P[problem.E[:, 1]], axis=1)
+    short = np.full(len(P), np.inf)
+    np.minimum.at(short, problem.E[:, 0], length)
+    np.minimum.at(short, problem.E[:, 1], length)
+    lo, hi = problem.limits.length_bounds
+    return lo * short, hi * short
+
+
+def run_chain(problem, state, schedule, samples):
+    """Advance one chain by ``samples`` length samples; deterministic given state.
+
+    Parameters
+    ----------
+    state : dict
+        From :func:`new_chain` or a previous call (JSON-serialisable).
+
+    Returns
+    -------
+    state : dict
+        Updated; ``history`` rows appended.
+    """
+    rng = np.random.default_rng()
+    rng.bit_generator.state = state["rng"]
+    obj = schedule.objective
+    cur = initial_sample(problem, obj, *(np.array(state["current"][k]) for k in "PLn"))
+    best_e = state["best"]["energy"]
+    stats = state["stats"]
+    total = schedule.samples
+    t0 = state["t0"]
+    done = state["samples"]
+    end = min(total, done + samples)
+    window = state.setdefault("window", [0, 0])
+    while done < end:
+        frac = done / max(total, 1)
+        T = t0 * schedule.t_end ** frac
+        prop = propose_node(problem, cur, rng, schedule, stats)
+        k_len = min(schedule.n_lengths, end - done)
+        if prop is None:  # a rejected node sample counts as one sample
+            done += 1
+            stats["samples"] += 1
+            continue
+        P, n, moved = prop
+        lo, hi = length_bounds(problem, P)
+        base = cur  # the last sample built: later length samples differ from it least
+        for _ in range(k_len):
+            done += 1
+            stats["samples"] += 1
+            L = cur.L.copy()
+            f = np.exp(rng.normal() * schedule.length_step)
+            L[moved] = L[moved] * f
+            if np.any(L[moved] < lo[moved]) or np.any(L[moved] > hi[moved]):
+                stats["length_bounds"] += 1
+                continue
+            s, why = evaluate(problem, P, L, n, obj, base=base)
+            if s is None:
+                stats[why] += 1
+                continue
+            base = s
+            stats["evaluations"] += 1
+            dE = s.energy - cur.energy
+            window[1] += 1
+            if dE <= 0 or rng.random() < np.exp(-dE / max(T, 1e-300)):
+                cur = s
+                stats["accepted"] += 1
+                window[0] += 1
+                if cur.energy < best_e:
+                    best_e = cur.energy
+                    state["best"] = _pack(cur)
+        if done >= state.get("next_history", 0):
+            state["history"].append([done, T, cur.energy, best_e, window[0] / max(window[1], 1)])
+            state["next_history"] = done + schedule.history_every
+            window[:] = [0, 0]
+    state["current"] = _pack(cur)
+    state["samples"] = done
+    state["rng"] = rng.bit_generator.state
+    return state
+
+
+def _pack(s):
+    return {"P": s.P.tolist(), "L": s.L.tolist(), "n": s.n.tolist(), "energy": s.energy,
+            "alpha": s.alpha, "ratio": s.ratio}
+
+
+def new_chain(problem, schedule, seed):
+    """A chain's starting state (the given graph), seeded."""
+    start = initial_sample(problem, schedule.objective)
+    rng = np.random.default_rng(seed)
+    return {"rng": rng.bit_generator.state, "current": _pack(start), "best": _pack(start),
+            "original": _pack(start), "t0": schedule.t_start * start.energy, "samples": 0,
+            "stats": dict.fromkeys(("samples", "evaluations", "accepted") + REJECTIONS, 0),
+            "history": [], "seed": seed}
+
+
+def schedule_dict(schedule):
+    return asdict(schedule)

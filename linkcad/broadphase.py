@@ -1,0 +1,38 @@
+"""Broad phase of the CCD: swept boxes of the arms over alpha intervals.
+
+The search for the earliest collision walks alpha intervals from the expanded
+end down. Over a short interval every arm's swept box is small, so a sort
+and sweep along x (:func:`linkcad.ccd_kernels.sweep_solve`) finds the few
+arm pairs that can meet there without enumerating all pairs (their count
+grows with the square of the arms).
+"""
+
+import numpy as np
+
+
+def alpha_grid(lo, hi, count):
+    """Interval ends from hi down to lo, uniform in theta/2 = acos(alpha), (count + 1,) float."""
+    phi = np.linspace(np.arccos(min(hi, 1.0)), np.arccos(max(lo, 0.0)), count + 1)
+    a = np.cos(phi)
+    a[0], a[-1] = hi, lo  # exact ends
+    return a
+
+
+def swept_boxes(hx, ex, ey, a_lo, a_hi):
+    """AABB of each arm over alpha in [a_lo, a_hi], (A, 2, 3) float, mm.
+
+    Relative to the centre a hinge moves as ``alpha x`` and an endpoint as
+    ``x cos(phi) + y sin(phi)`` with phi = acos(alpha): per coordinate that is
+    extreme at the interval ends or at phi0 = atan2(y, x), the maximum of
+    ``R cos(phi - phi0)``; its minimum on [0, pi/2] lies at an end.
+    """
+    p0, p1 = np.arccos(a_hi), np.arccos(a_lo)
+    c0, s0, c1, s1 = np.cos(p0), np.sin(p0), np.cos(p1), np.sin(p1)
+    ends = np.stack([hx * a_hi, hx * a_lo, ex * c0 + ey * s0, ex * c1 + ey * s1])
+    lo = ends.min(axis=0)
+    hi = ends.max(axis=0)
+    phi0 = np.arctan2(ey, ex)
+    inside = (phi0 > p0) & (phi0 < p1)
+    if inside.any():
+        hi = np.where(inside, np.maximum(hi, np.hypot(ex, ey)), hi)
+    return np.stack([lo, hi], axis=1)

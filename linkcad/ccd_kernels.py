@@ -1,0 +1,268 @@
+"""Compiled inner loops of the CCD (numba): broad phase and closed form per pair.
+
+The same mathematics as :func:`linkcad.ccd.pair_roots` and
+:func:`linkcad.ccd.segments_meet` (the numpy reference, which the tests hold
+these kernels to), written per pair so that a sort and sweep can solve each
+candidate as it finds it, with no temporaries. Pairs coplanar for every
+alpha are only reported; :func:`linkcad.ccd.planar_samples` solves them.
+"""
+
+import numpy as np
+from numba import njit
+
+
+# 3-vectors are tuples here: numba keeps them on the stack (arrays would be
+# heap-allocated per pair, which costs more than the mathematics)
+@njit(cache=True, inline="always")
+def _dot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+@njit(cache=True, inline="always")
+def _cross(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+@njit(cache=True, inline="always")
+def _sub(a, b):
+    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
+
+
+@njit(cache=True, inline="always")
+def _axpy(a, x, y):
+    """a x + y."""
+    return (a * x[0] + y[0], a * x[1] + y[1], a * x[2] + y[2])
+
+
+@njit(cache=True, inline="always")
+def _row(m, i):
+    return (m[i, 0], m[i, 1], m[i, 2])
+
+
+@njit(cache=True)
+def quadratic_roots(q2, q1, q0):
+    """Real roots t >= 0 of q2 t^2 + q1 t + q0 (NaN for none), as in ccd._quadratic_roots."""
+    disc = q1 * q1 - 4 * q2 * q0
+    tiny = 1e-12 * (q1 * q1 + abs(4 * q2 * q0))
+    if disc < 0 and disc >= -tiny:
+        disc = 0.0
+    if disc < 0:
+        sq = np.nan
+    else:
+        sq = np.sqrt(disc)
+    q = -0.5 * (q1 + (1.0 if q1 >= 0 else -1.0) * sq)
+    if q2 != 0:
+        r1 = q / q2
+    elif q1 != 0:
+        r1 = -q0 / q1
+    else:
+        r1 = np.nan
+    r2 = q0 / q if (q2 != 0 and q != 0) else np.nan
+    if not r1 >= 0:
+        r1 = np.nan
+    if not r2 >= 0:
+        r2 = np.nan
+    return r1, r2
+
+
+@njit(cache=True)
+def segments_meet(e1, e2, e3, e4, dist_tol, param_tol):
+    """Scalar twin of ccd.segments_meet for one pair of segments (3-tuples)."""
+    d1, d2, r = _sub(e2, e1), _sub(e4, e3), _sub(e1, e3)
+    a, e, b = _dot(d1, d1), _dot(d2, d2), _dot(d1, d2)
+    c, f = _dot(d1, r), _dot(d2, r)
+    den = a * e - b * b
+    lo, hi = -param_tol, 1 + param_tol
+    if den > 1e-14 * a * e:
+        sa = (b * f - c * e) / den
+        sb = (a * f - b * c) / den
+        if not (sa >= lo and sa <= hi and sb >= lo and sb <= hi):
+            return False
+        g = _sub(_axpy(sa, d1, e1), _axpy(sb, d2, e3))
+        return np.sqrt(_dot(g, g)) <= dist_tol
+    aa = max(a, 1e-300)  # parallel: collinear and overlapping
+    t3, t4 = _dot(_sub(e3, e1), d1) / aa, _dot(_sub(e4, e1), d1) / aa
+    g = _sub(e3, _axpy(t3, d1, e1))
+    return np.sqrt(_dot(g, g)) <= dist_tol and max(t3, t4) >= lo and min(t3, t4) <= hi
+
+
+@njit(cache=True)
+def _solve_pair(hx, ex, ey, i, j, size, dist_tol, param_tol, plane_tol, alpha_collapse, out):
+    """Verified collision alphas of arms i, j into out[0:2]; returns -1 if planar."""
+    hi_, ei, yi = _row(hx, i), _row(ex, i), _row(ey, i)
+    hj, ej, yj = _row(hx, j), _row(ex, j), _row(ey, j)
+    X2, Y2 = _sub(ei, hi_), yi
+    X3 = _sub(hj, hi_)
+    X4, Y4 = _sub(ej, hi_), yj
+    c34 = _cross(X3, X4)
+    c3y = _cross(X3, Y4)
+    b3 = _dot(X2, c34)
+    b2 = _dot(Y2, c34) + _dot(X2, c3y)
+    b1 = _dot(Y2, c3y)
+    s3 = plane_tol * size ** 3
+    if abs(b3) <= s3 and abs(b2) <= s3 and abs(b1) <= s3:
+        return -1
+    r1, r2 = quadratic_roots(b3, b2, b1)
+    n = 0
+    for t in (r1, r2):
+        if np.isinf(t):
+            continue
+        a = t / np.sqrt(1 + t * t)
+        if not (a > alpha_collapse and a < 1):
+            continue
+        s = np.sqrt(max(1 - a * a, 0.0))
+        z = (0.0, 0.0, 0.0)
+        if segments_meet(_axpy(a, hi_, z), _axpy(s, yi, _axpy(a, ei, z)), _axpy(a, hj, z),
+                         _axpy(s, yj, _axpy(a, ej, z)), dist_tol * size, param_tol):
+            out[n] = a
+            n += 1
+    return n
+
+
+@njit(cache=True)
+def _visit(hx, ex, ey, i, j, edge, joint, done, size, tols, hits, planar, buf):
+    if i > j:
+        i, j = j, i
+    if edge[i] == edge[j] or joint[i] == joint[j] or done[i, j]:
+        return
+    done[i, j] = True
+    n = _solve_pair(hx, ex, ey, i, j, size, tols[0], tols[1], tols[2], tols[3], buf)
+    if n < 0:
+        planar.append((i, j))
+    for k in range(n):
+        hits.append((i, j, buf[k]))
+
+
+@njit(cache=True)
+def sweep_solve(hx, ex, ey, lo, hi, edge, joint, done, size, tols):
+    """Sort and sweep over boxes (lo, hi: (A, 3), already inflated); solve each new pair.
+
+    The sweep runs along the axis where the boxes are most spread out
+    relative to their size, over copies sorted along it (sequential memory).
+
+    Returns
+    -------
+    hits : list of (i, j, alpha)
+        Verified collisions of pairs solved now (i < j).
+    planar : list of (i, j)
+        Pairs coplanar for every alpha, left to the in-plane solve.
+    """
+    A = lo.shape[0]
+    best, ax = -1.0, 0
+    for k in range(3):
+        c = 0.5 * (lo[:, k] + hi[:, k])
+        score = (c.max() - c.min()) / max((hi[:, k] - lo[:, k]).mean(), 1e-300)
+        if score > best:
+            best, ax = score, k
+    order = np.argsort(lo[:, ax], kind="mergesort")
+    slo, shi = np.empty((A, 3)), np.empty((A, 3))
+    for a in range(A):
+        slo[a, 0], slo[a, 1], slo[a, 2] = lo[order[a], ax], lo[order[a], (ax + 1) % 3], \
+            lo[order[a], (ax + 2) % 3]
+        shi[a, 0], shi[a, 1], shi[a, 2] = hi[order[a], ax], hi[order[a], (ax + 1) % 3], \
+            hi[order[a], (ax + 2) % 3]
+    hits = [(0, 0, 0.0)][:0]
+    planar = [(0, 0)][:0]
+    buf = np.empty(2)
+    for a in range(A):
+        top, y0, y1, z0, z1 = shi[a, 0], slo[a, 1], shi[a, 1], slo[a, 2], shi[a, 2]
+        for b in range(a + 1, A):
+            if slo[b, 0] > top:
+                break
+            if slo[b, 1] > y1 or y0 > shi[b, 1] or slo[b, 2] > z1 or z0 > shi[b, 2]:
+                continue
+            _visit(hx, ex, ey, order[a], order[b], edge, joint, done, size, tols, hits,
+                   planar, buf)
+    return hits, planar
+
+
+@njit(cache=True)
+def subset_solve(hx, ex, ey, lo, hi, subset, edge, joint, done, size, tols):
+    """Like :func:`sweep_solve` for the pairs with at least one arm in ``subset``.
+
+    Boxes sorted by min x: arm i can only meet those whose min x lies in
+    [min x_i - widest box, max x_i], two binary searches away.
+    """
+    order = np.argsort(lo[:, 0], kind="mergesort")
+    slo = lo[order, 0]
+    wide = (hi[:, 0] - lo[:, 0]).max()
+    hits = [(0, 0, 0.0)][:0]
+    planar = [(0, 0)][:0]
+    buf = np.empty(2)
+    for i in subset:
+        b0 = np.searchsorted(slo, lo[i, 0] - wide)
+        b1 = np.searchsorted(slo, hi[i, 0], side="right")
+        for b in range(b0, b1):
+            j = order[b]
+            if i == j or lo[i, 0] > hi[j, 0] or lo[j, 1] > hi[i, 1] or lo[i, 1] > hi[j, 1] \
+                    or lo[j, 2] > hi[i, 2] or lo[i, 2] > hi[j, 2]:
+                continue
+            _visit(hx, ex, ey, i, j, edge, joint, done, size, tols, hits, planar, buf)
+    return hits, planar
+
+
+@njit(cache=True)
+def _scale(a, x):
+    return (a * x[0], a * x[1], a * x[2])
+
+
+@njit(cache=True)
+def _planar_pair(hx, ex, ey, i, j, size, tols, alpha, hit):
+    """Scalar twin of ccd.planar_samples for one pair: fills alpha (19,), hit (19,)."""
+    z = (0.0, 0.0, 0.0)
+    px = (_row(hx, i), _row(ex, i), _row(hx, j), _row(ex, j))
+    py = (z, _row(ey, i), z, _row(ey, j))
+    s5 = np.sqrt(0.75)
+    H1, E1 = _scale(0.5, px[0]), _axpy(s5, py[1], _scale(0.5, px[1]))
+    H2, E2 = _scale(0.5, px[2]), _axpy(s5, py[3], _scale(0.5, px[3]))
+    d1, d2 = _sub(E1, H1), _sub(E2, H2)
+    N = _cross(d1, d2)
+    weak = 1e-9 * size * size
+    for c in (_cross(d1, _sub(H2, H1)), _cross(d1, _sub(E2, H1)), _cross(d2, _sub(H1, H2))):
+        if np.sqrt(_dot(N, N)) < weak:
+            N = c
+    top = 1 - 1e-12
+    r = np.full(10, top)
+    r[0] = tols[3]  # ALPHA_COLLAPSE
+    k = 2
+    for p, q, s in ((0, 1, 2), (0, 1, 3), (2, 3, 0), (2, 3, 1)):
+        A, B = _sub(px[q], px[p]), _sub(py[q], py[p])
+        C, D = _sub(px[s], px[p]), _sub(py[s], py[p])
+        AD, BC = _cross(A, D), _cross(B, C)
+        t1, t2 = quadratic_roots(_dot(N, _cross(A, C)), _dot(N, (AD[0] + BC[0], AD[1] + BC[1],
+                                                                AD[2] + BC[2])),
+                                 _dot(N, _cross(B, D)))
+        for t in (t1, t2):
+            a = t / np.sqrt(1 + t * t)
+            if a > tols[3] and a < top:
+                r[k] = a
+            k += 1
+    r = np.sort(r)
+    for m in range(10):
+        alpha[m] = r[m]
+    for m in range(9):
+        alpha[10 + m] = 0.5 * (r[m] + r[m + 1])
+    alpha[:] = np.sort(alpha)
+    for m in range(19):
+        a = alpha[m]
+        s = np.sqrt(max(1 - a * a, 0.0))
+        hit[m] = segments_meet(_scale(a, px[0]), _axpy(s, py[1], _scale(a, px[1])),
+                               _scale(a, px[2]), _axpy(s, py[3], _scale(a, px[3])),
+                               tols[0] * size, tols[1])
+    hit[0] = False  # the collapse onto the centre, see ccd.planar_samples
+    last = 0
+    for m in range(19):  # the 1- end samples take the last answer below them
+        if alpha[m] < top:
+            last = m
+        else:
+            hit[m] = hit[last]
+
+
+@njit(cache=True)
+def planar_solve(hx, ex, ey, pairs, size, tols):
+    """In-plane solve of pairs coplanar for every alpha: (K, 19) alphas and hits."""
+    K = len(pairs)
+    alpha, hit = np.empty((K, 19)), np.empty((K, 19), np.bool_)
+    for k in range(K):
+        _planar_pair(hx, ex, ey, pairs[k, 0], pairs[k, 1], size, tols, alpha[k], hit[k])
+    return alpha, hit
