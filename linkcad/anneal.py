@@ -133,6 +133,21 @@ class Problem:
         if len(self.unit_pairs):
             self.min_dihedral = min(self.min_dihedral, dihedral_min(linkage, self.unit_pairs))
 
+    # the mesh travels as arrays: its caches (rtree) do not survive pickling
+    # to worker processes or a Dask cluster
+    def __getstate__(self):
+        state = dict(self.__dict__)
+        m = state.pop("mesh")
+        state["_mesh_arrays"] = (np.asarray(m.vertices), np.asarray(m.faces))
+        return state
+
+    def __setstate__(self, state):
+        import trimesh
+
+        v, f = state.pop("_mesh_arrays")
+        self.__dict__.update(state)
+        self.mesh = trimesh.Trimesh(v, f, process=False)
+
     # -- geometry helpers --------------------------------------------------
     def project(self, points):
         from .mesh import project
@@ -388,3 +403,18 @@ def new_chain(problem, schedule, seed):
 
 def schedule_dict(schedule):
     return asdict(schedule)
+
+
+def final_linkage(problem, packed):
+    """Rebuild a packed configuration at design precision (full range sampling)."""
+    from .ccd import evaluate as ccd_evaluate
+    from .mechanics import alpha_range
+    from .tracks import coplanarity_residuals
+
+    P, L, n = (np.array(packed[k], float) for k in "PLn")
+    link = build_linkage(P, problem.E, n, L, center=problem.center)
+    link.alpha_range = np.array(alpha_range(link, problem.hardware,
+                                            model_size=float(problem.mesh.extents.max())))
+    ccd_evaluate(link)
+    link.extra["coplanarity_residual"] = float(np.abs(coplanarity_residuals(P, problem.E, n)).max())
+    return link

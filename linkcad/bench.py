@@ -211,17 +211,23 @@ def _format_row(r):
             + peer)
 
 
-def run(what, out, repeat=20, peer=True):
+def run(what, out, repeat=20, peer=True, time_budget=300.0, seed=0, shapes=None):
     """Run a benchmark, print its table and write ``out/WHAT.json``."""
     from pathlib import Path
 
     from .files import write_json
 
-    print(HEADER, flush=True)
-    rows = bench_ccd(repeat, peer=peer)
+    if what == "ccd":
+        print(HEADER, flush=True)
+        rows = bench_ccd(repeat, peer=peer)
+        extra = {"repeat": repeat}
+    else:
+        print(OPTIMIZE_HEADER, flush=True)
+        rows = bench_optimize(time_budget, seed, shapes)
+        extra = {"time_budget_s": time_budget, "seed": seed, "joints": "ideal"}
     out = Path(out)
-    write_json(out / f"{what}.json", {"benchmark": what, "repeat": repeat,
-                                       "machine": _machine(), "rows": rows})
+    write_json(out / f"{what}.json", {"benchmark": what, **extra, "machine": _machine(),
+                                       "rows": rows})
     print(f"wrote {out / (what + '.json')}")
     return 0
 
@@ -232,3 +238,66 @@ def _machine():
 
     return {"cpus": os.cpu_count(), "python": platform.python_version(),
             "processor": platform.processor() or platform.machine()}
+
+
+# the paper's Table 1 graph sizes for the shared meshes
+OPTIMIZE_SUITE = (("cube", None), ("sphere", None), ("ellipsoid", None), ("torus", None),
+                  ("bunny", 27), ("bird", 35), ("whale", 32), ("bob", 58), ("octopus", 71),
+                  ("beanbag", 59))
+
+
+def bench_optimize(time_budget=300.0, seed=0, shapes=None, meshes="../shared/meshes"):
+    """Reposition every suite shape for ``time_budget`` s (ideal joints); one row each."""
+    from pathlib import Path
+
+    from . import chains
+    from .anneal import Problem, Schedule, final_linkage
+    from .autograph import propose_graph
+    from .design import design_linkage
+    from .mesh import load_mesh, prepare_mesh
+    from .shapes import SHAPES, builtin_shape
+
+    rows = []
+    for name, nodes in OPTIMIZE_SUITE:
+        if shapes and name not in shapes:
+            continue
+        if name in SHAPES:
+            mesh, graph = builtin_shape(name)
+        else:
+            path = Path(meshes) / f"{name}.obj"
+            if not path.is_file():
+                print(f"{name}: skipped ({path} not found)", flush=True)
+                continue
+            mesh = prepare_mesh(load_mesh(str(path)), 200.0, source=str(path))
+            graph = propose_graph(mesh, nodes=nodes)
+        link, graph = design_linkage(mesh, graph, None)
+        problem = Problem(mesh, graph, link, None)
+        schedule = Schedule(samples=chains.calibrate_samples(problem, Schedule(), time_budget,
+                                                             1, 1))
+        state = chains.new_run(problem, schedule, seed, 1)
+        t = time.perf_counter()
+        chains.run(problem, state, None, segment=500, time_budget=time_budget)
+        elapsed = time.perf_counter() - t
+        best = chains.best_chain(state)
+        r0 = final_linkage(problem, best["original"]).extra["contraction_ratio"]
+        r1 = final_linkage(problem, best["best"]).extra["contraction_ratio"]
+        tot = chains.totals(state)
+        row = {"shape": name, "nodes": len(graph.nodes), "edges": len(graph.edges),
+               "scissor_units": link.n_units, "joints": link.n_joints,
+               "original_ratio": r0, "repositioned_ratio": r1,
+               "repositioned_over_original": r1 / r0, "time_s": round(elapsed, 1),
+               "evaluations": tot["evaluations"],
+               "evaluations_per_s": round(tot["evaluations"] / elapsed, 1)}
+        rows.append(row)
+        print(f"{name:<10} {row['nodes']:5d} {row['edges']:5d} {row['scissor_units']:5d} "
+              f"{row['joints']:6d} {r0:8.4f} {r1:8.4f} {r1 / r0:7.3f} {elapsed:7.1f} "
+              f"{row['evaluations']:7d} {row['evaluations_per_s']:7.1f}", flush=True)
+    if rows:
+        q = np.array([r["repositioned_over_original"] for r in rows])
+        print(f"median repositioned/original {np.median(q):.3f}, worst {q.max():.3f}")
+    return rows
+
+
+OPTIMIZE_HEADER = (f"{'shape':<10} {'nodes':>5} {'edges':>5} {'units':>5} {'joints':>6} "
+                   f"{'orig':>8} {'repos':>8} {'ratio':>7} {'time s':>7} {'evals':>7} "
+                   f"{'eval/s':>7}")

@@ -138,8 +138,11 @@ def cmd_design(args):
 def cmd_bench(args):
     from . import bench
 
+    from .cli_optimize import parse_duration
+
     return bench.run(args.what, out=Path(args.output), repeat=args.repeat,
-                     peer=not args.no_peer)
+                     peer=not args.no_peer, time_budget=parse_duration(args.time_budget),
+                     shapes=args.shapes)
 
 
 def _add_design_options(p):
@@ -185,10 +188,15 @@ def build_parser():
     p = sub.add_parser("demo", help="the whole pipeline that exists on a built-in shape")
     _add_design_options(p)
     p.set_defaults(func=cmd_design)
+    from .cli_optimize import add_parser as add_optimize
+
+    add_optimize(sub)
     p = sub.add_parser("bench", help="benchmarks that print figures and ratios")
-    p.add_argument("what", choices=["ccd"])
+    p.add_argument("what", choices=["ccd", "optimize"])
     p.add_argument("-o", "--output", default="out/bench", help="folder for the JSON results")
     p.add_argument("--repeat", type=int, default=20, help="timed repetitions (median)")
+    p.add_argument("--time-budget", default="5m", help="optimize: budget per shape")
+    p.add_argument("--shapes", nargs="*", help="optimize: only these suite shapes")
     p.add_argument("--no-peer", action="store_true",
                    help="skip the ipctk peer (needs pip install 'linkcad[bench]')")
     p.set_defaults(func=cmd_bench)

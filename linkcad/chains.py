@@ -1,0 +1,108 @@
+"""Independent annealing chains, run in segments over a concurrent.futures executor.
+
+A run is a JSON-serialisable state (``linkcad.anneal/1``): the schedule, and
+per chain its RNG state, current and best configuration and history. Chains
+advance in segments of a fixed number of samples, so a run split by
+checkpoints (or Ctrl-C and ``--resume``) follows exactly the same sample
+sequence as one uninterrupted run with the same seed and budget. The
+executor may be local processes or a Dask cluster's
+(``distributed.Client(address).get_executor()``); ``None`` runs in-process.
+"""
+
+import time
+from dataclasses import asdict
+
+import numpy as np
+
+from .anneal import Schedule, new_chain, run_chain
+
+STATE_FORMAT = "linkcad.anneal/1"
+
+
+def new_run(problem, schedule, seed=0, chains=1):
+    """A run's starting state: ``chains`` chains seeded from ``seed``."""
+    seeds = [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(seed).spawn(chains)]
+    return {"format": STATE_FORMAT, "seed": seed, "schedule": asdict(schedule),
+            "chains": [new_chain(problem, schedule, s) for s in seeds], "elapsed_s": 0.0}
+
+
+def schedule_of(state):
+    return Schedule(**state["schedule"])
+
+
+def best_chain(state):
+    return min(state["chains"], key=lambda c: c["best"]["energy"])
+
+
+def finished(state):
+    total = state["schedule"]["samples"]
+    return all(c["samples"] >= total for c in state["chains"])
+
+
+def run(problem, state, executor=None, segment=500, time_budget=None, on_segment=None):
+    """Advance every chain until its budget (or the time budget) is spent.
+
+    Parameters
+    ----------
+    state : dict
+        From :func:`new_run` or a checkpoint.
+    segment : int
+        Samples per chain between checkpoints (part of the run's identity:
+        keep it when resuming).
+    time_budget : float, s, optional
+        Wall-clock limit, counted across resumes.
+    on_segment : callable(state), optional
+        Called after every segment (checkpoints, progress).
+
+    Returns
+    -------
+    state : dict
+    """
+    state.setdefault("segment", segment)
+    segment = state["segment"]
+    schedule = schedule_of(state)
+    start = time.monotonic() - state["elapsed_s"]
+    while not finished(state):
+        if time_budget is not None and time.monotonic() - start >= time_budget:
+            break
+        todo = [k for k, c in enumerate(state["chains"]) if c["samples"] < schedule.samples]
+        if executor is None:
+            results = [run_chain(problem, state["chains"][k], schedule, segment) for k in todo]
+        else:
+            futures = [executor.submit(run_chain, problem, state["chains"][k], schedule, segment)
+                       for k in todo]
+            results = [f.result() for f in futures]
+        for k, r in zip(todo, results):
+            state["chains"][k] = r
+        state["elapsed_s"] = time.monotonic() - start
+        if on_segment is not None:
+            on_segment(state)
+    return state
+
+
+def calibrate_samples(problem, schedule, time_budget, chains, workers, probe=60):
+    """Samples per chain that fit a time budget, from a short probe on this machine."""
+    probe_schedule = Schedule(**{**asdict(schedule), "samples": probe})
+    st = new_chain(problem, probe_schedule, 0)
+    t = time.perf_counter()
+    run_chain(problem, st, probe_schedule, probe)
+    rate = probe / max(time.perf_counter() - t, 1e-9)  # samples / s for one chain
+    parallel = min(chains, max(workers, 1))
+    return max(int(rate * time_budget * parallel / chains * 0.9), probe)
+
+
+def history_rows(state):
+    """(chain, sample, temperature, current, best, acceptance) rows of every chain."""
+    rows = []
+    for k, c in enumerate(state["chains"]):
+        rows += [[k, *r] for r in c["history"]]
+    return rows
+
+
+def totals(state):
+    """Summed statistics of all chains (samples, evaluations, rejections)."""
+    out = {}
+    for c in state["chains"]:
+        for key, v in c["stats"].items():
+            out[key] = out.get(key, 0) + v
+    return out

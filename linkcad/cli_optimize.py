@@ -1,0 +1,168 @@
+"""``linkcad optimize``: compose the annealer with run files, checkpoints and progress."""
+
+import re
+import signal
+import sys
+import time
+from dataclasses import asdict
+
+from .errors import LinkcadError
+
+
+def parse_duration(text):
+    """'90', '90s', '5m', '1h' -> seconds."""
+    m = re.fullmatch(r"\s*(\d+(?:\.\d+)?)\s*([smh]?)\s*", str(text))
+    if not m:
+        raise LinkcadError(f"not a duration: {text!r}", item="--time-budget",
+                           fix="write it like 90s, 5m or 1h")
+    return float(m.group(1)) * {"": 1, "s": 1, "m": 60, "h": 3600}[m.group(2)]
+
+
+def add_parser(sub):
+    p = sub.add_parser("optimize", help="reposition nodes and track lengths by simulated "
+                       "annealing (paper 5.2)")
+    p.add_argument("run", help="run directory (or its linkage.json) from 'linkcad design'")
+    p.add_argument("--time-budget", default=None,
+                   help="wall-clock budget, e.g. 5m (default 5m unless --samples is given)")
+    p.add_argument("--samples", type=int, default=None,
+                   help="length samples per chain: fixes the schedule, so runs repeat bit "
+                        "for bit given --seed")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--chains", type=int, default=None, help="independent chains "
+                   "(default: --workers)")
+    p.add_argument("--workers", type=int, default=1, help="local worker processes")
+    p.add_argument("--dask", metavar="SCHEDULER_ADDRESS", default=None,
+                   help="run the chains on a Dask cluster (pip install 'linkcad[dask]')")
+    p.add_argument("--resume", action="store_true", help="continue from the checkpoint")
+    p.add_argument("--objective", choices=["volume", "ratio", "angle"], default="volume")
+    p.add_argument("--segment", type=int, default=200,
+                   help="samples per chain between checkpoints")
+    p.set_defaults(func=cmd_optimize)
+
+
+def _executor(args):
+    if args.dask:
+        try:
+            from distributed import Client
+        except ImportError:
+            raise LinkcadError("--dask needs the distributed package", item="--dask",
+                               fix="pip install 'linkcad[dask]'") from None
+        client = Client(args.dask)
+        return client.get_executor(), client.close
+    if args.workers > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        ex = ProcessPoolExecutor(max_workers=args.workers, initializer=_ignore_sigint)
+        return ex, lambda: ex.shutdown(cancel_futures=True)
+    return None, lambda: None
+
+
+def _ignore_sigint():
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C
+
+
+class Progress:
+    """One status line on stderr: samples, best ratio, acceptance, evaluations/s."""
+
+    def __init__(self, total, original):
+        self.total, self.original, self.t0 = total, original, time.monotonic()
+        self.tty = sys.stderr.isatty()
+
+    def __call__(self, state, chains_mod):
+        tot = chains_mod.totals(state)
+        best = chains_mod.best_chain(state)["best"]
+        done = sum(c["samples"] for c in state["chains"])
+        frac = done / max(self.total, 1)
+        el = max(state["elapsed_s"], 1e-9)
+        bar = "#" * int(24 * frac)
+        line = (f"optimize [{bar:<24}] {100 * frac:5.1f}% best ratio {best['ratio']:.4f} "
+                f"(start {self.original:.4f}) accepted {tot['accepted'] / max(tot['evaluations'], 1):.0%}"
+                f" {tot['evaluations'] / el:.0f} eval/s")
+        print(("\r" if self.tty else "") + line, end="" if self.tty else "\n", file=sys.stderr,
+              flush=True)
+
+
+def cmd_optimize(args):
+    from . import chains
+    from .anneal import Limits, Problem, Schedule, final_linkage
+    from .files import write_json
+    from .runs import (load_design, plot_history, read_checkpoint, resolve, write_checkpoint,
+                       write_history)
+
+    run = resolve(args.run)
+    mesh, graph, linkage, hw, graph_raw = load_design(run)
+    n_chains = args.chains or max(args.workers, 1)
+    if args.resume:
+        state = read_checkpoint(run)
+        limits = Limits(**{k: (tuple(v) if isinstance(v, list) else v)
+                           for k, v in state["limits"].items()})
+        problem = Problem(mesh, graph, linkage, hw, limits)
+    else:
+        problem = Problem(mesh, graph, linkage, hw, Limits())
+        schedule = Schedule(objective=args.objective)
+        budget = None if args.time_budget is None and args.samples else \
+            parse_duration(args.time_budget or "5m")
+        if args.samples:
+            schedule.samples = args.samples
+        else:
+            schedule.samples = chains.calibrate_samples(problem, schedule, budget, n_chains,
+                                                        args.workers)
+            print(f"linkcad: {schedule.samples} samples per chain fit the {budget:.0f} s budget",
+                  file=sys.stderr)
+        state = chains.new_run(problem, schedule, args.seed, n_chains)
+        state["limits"] = asdict(problem.limits)
+        state["time_budget_s"] = budget
+    budget = state.get("time_budget_s")
+    original = state["chains"][0]["original"]["ratio"]
+    progress = Progress(state["schedule"]["samples"] * len(state["chains"]), original)
+
+    def on_segment(st):  # a segment takes seconds, so this checkpoints well within 30 s
+        progress(st, chains)
+        write_checkpoint(run, st)
+
+    executor, close = _executor(args)
+    interrupted = False
+    try:
+        chains.run(problem, state, executor, segment=args.segment, time_budget=budget,
+                   on_segment=on_segment)
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        close()
+    print(file=sys.stderr)
+    write_checkpoint(run, state)
+    best = chains.best_chain(state)
+    link = final_linkage(problem, best["best"])
+    design_link = final_linkage(problem, best["original"])
+    tot = chains.totals(state)
+    link.extra.update({k: v for k, v in linkage.extra.items()
+                       if k in ("hardware", "summary", "max_normal_angle_deg")})
+    link.extra["summary"] = dict(linkage.extra.get("summary", {}),
+                                 alpha_range=[float(a) for a in link.alpha_range])
+    link.extra.update({
+        "original_contraction_ratio": design_link.extra["contraction_ratio"],
+        "original_collision": design_link.extra["collision"],
+        "optimize": {"seed": state["seed"], "chains": len(state["chains"]),
+                     "samples_per_chain": state["schedule"]["samples"],
+                     "objective": state["schedule"]["objective"], "stats": tot,
+                     "elapsed_s": round(state["elapsed_s"], 2), "interrupted": interrupted,
+                     "complete": chains.finished(state)},
+    })
+    gdict = dict(graph_raw)
+    gdict.update({"nodes": best["best"]["P"], "L": best["best"]["L"],
+                  "original_nodes": graph.nodes.tolist(),
+                  "original_L": [float(x) for x in linkage.L[:len(graph.nodes)]]})
+    write_json(run / "graph.json", gdict)
+    write_json(run / "linkage.json", link.to_dict())
+    rows = chains.history_rows(state)
+    write_history(run, rows)
+    if rows:
+        plot_history(run, rows, state["schedule"]["objective"])
+    r0, r1 = design_link.extra["contraction_ratio"], link.extra["contraction_ratio"]
+    print(f"{'interrupted: ' if interrupted else ''}contraction ratio {r0:.4f} -> {r1:.4f} "
+          f"({r1 / r0:.3f} of the original) after {tot['evaluations']} evaluations in "
+          f"{state['elapsed_s']:.1f} s; wrote {run}/graph.json, linkage.json, history.csv"
+          + (", history.png" if rows else ""))
+    if interrupted or not chains.finished(state):
+        print(f"resume with: linkcad optimize {run} --resume", file=sys.stderr)
+    return 130 if interrupted else 0

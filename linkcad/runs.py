@@ -1,0 +1,121 @@
+"""Run directories: load a stage's inputs back, write the optimiser's outputs.
+
+A run directory holds ``graph.json`` and ``linkage.json`` (and what later
+stages add). The optimiser keeps the design it started from in
+``design/`` and writes the optimised pair in place, plus ``history.csv``,
+``history.png`` and its checkpoint ``anneal.checkpoint.json``.
+"""
+
+import csv
+import io
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+from .errors import LinkcadError
+from .files import read_graph, read_json, read_linkage, write_json
+
+CHECKPOINT = "anneal.checkpoint.json"
+
+
+def resolve(target):
+    """A run directory from a directory or a linkage.json path."""
+    p = Path(target)
+    if p.is_file() and p.name.endswith(".json"):
+        p = p.parent
+    if not (p / "linkage.json").is_file():
+        raise LinkcadError("no linkage.json here", source=str(target),
+                           fix="give a run directory written by 'linkcad design'")
+    return p
+
+
+def design_files(run):
+    """(graph.json, linkage.json) of the design the optimiser starts from; saved once."""
+    keep = run / "design"
+    if not (keep / "linkage.json").is_file():
+        keep.mkdir(exist_ok=True)
+        for name in ("graph.json", "linkage.json"):
+            shutil.copy2(run / name, keep / f".{name}.tmp")
+            os.replace(keep / f".{name}.tmp", keep / name)
+    return keep / "graph.json", keep / "linkage.json"
+
+
+def load_design(run):
+    """(mesh, graph, linkage, hardware) of a run's design, the mesh re-prepared."""
+    from .mesh import load_mesh, prepare_mesh
+    from .presets import load_hardware
+    from .shapes import SHAPES, builtin_shape
+
+    gpath, lpath = design_files(run)
+    raw = read_json(gpath)
+    graph, linkage = read_graph(gpath), read_linkage(lpath)
+    size = float(raw.get("size", 200.0))
+    if raw.get("shape") in SHAPES:
+        mesh = builtin_shape(raw["shape"], size)[0]
+    elif raw.get("mesh"):
+        path = (gpath.parent.parent / raw["mesh"]) if not Path(raw["mesh"]).is_absolute() \
+            else Path(raw["mesh"])
+        if not path.is_file():
+            path = Path(raw["mesh"])
+        mesh = prepare_mesh(load_mesh(str(path)), size=size, source=str(path))
+    else:
+        raise LinkcadError("names neither 'shape' nor 'mesh'", source=str(gpath), item="mesh",
+                           fix="add the mesh path (relative to graph.json) or rerun design")
+    hw = linkage.extra.get("hardware")
+    return mesh, graph, linkage, (None if hw is None else load_hardware(hw)), raw
+
+
+def write_history(run, rows):
+    """history.csv: chain, sample, temperature, current, best, acceptance rate."""
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(["chain", "sample", "temperature", "current", "best", "acceptance"])
+    w.writerows(rows)
+    tmp = run / ".history.csv.tmp"
+    tmp.write_text(buf.getvalue())
+    os.replace(tmp, run / "history.csv")
+
+
+def plot_history(run, rows, objective):
+    """history.png: best and current objective and temperature per sample."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    a = np.array(rows, float).reshape(-1, 6)
+    fig, ax = plt.subplots(figsize=(7, 4), dpi=100)
+    tx = ax.twinx()
+    for k in np.unique(a[:, 0]).astype(int):
+        r = a[a[:, 0] == k]
+        ax.plot(r[:, 1], r[:, 3], lw=0.6, alpha=0.5, label=f"chain {k} current")
+        ax.plot(r[:, 1], r[:, 4], lw=1.6, label=f"chain {k} best")
+        tx.plot(r[:, 1], r[:, 2], lw=0.8, ls=":", color="grey")
+    ax.set_xlabel("length samples")
+    ax.set_ylabel(f"objective ({objective})")
+    tx.set_ylabel("temperature (dotted)")
+    tx.set_yscale("log")
+    ax.legend(fontsize=7, loc="upper right")
+    fig.tight_layout()
+    tmp = run / ".history.png.tmp"
+    fig.savefig(tmp, format="png")
+    plt.close(fig)
+    os.replace(tmp, run / "history.png")
+
+
+def write_checkpoint(run, state):
+    write_json(run / CHECKPOINT, state)
+
+
+def read_checkpoint(run):
+    path = run / CHECKPOINT
+    if not path.is_file():
+        raise LinkcadError("no checkpoint to resume from", source=str(path),
+                           fix="run 'linkcad optimize' without --resume first")
+    state = read_json(path)
+    if state.get("format") != "linkcad.anneal/1":
+        raise LinkcadError(f"unknown format {state.get('format')!r}", source=str(path),
+                           item="format", fix="delete it and start again")
+    return state

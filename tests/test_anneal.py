@@ -1,0 +1,198 @@
+"""Simulated annealing (paper 5.2): improvement, reproducibility, constraints, resume."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from linkcad import anneal, chains
+from linkcad.presets import load_hardware
+from linkcad.shapes import builtin_shape
+from test_linkage import check_coplanar, check_kinematics
+
+
+def _problem(name="ellipsoid", hardware=None, **limits):
+    from linkcad.design import design_linkage
+
+    mesh, graph = builtin_shape(name)
+    hw = None if hardware is None else load_hardware(hardware)
+    link, graph = design_linkage(mesh, graph, hw)
+    return anneal.Problem(mesh, graph, link, hw, anneal.Limits(**limits))
+
+
+@pytest.fixture(scope="module")
+def problem():
+    return _problem()
+
+
+def _run(problem, samples, seed=0, n_chains=1, segment=100, executor=None):
+    sch = anneal.Schedule(samples=samples)
+    st = chains.new_run(problem, sch, seed, n_chains)
+    return chains.run(problem, st, executor, segment=segment)
+
+
+def test_improves_and_is_reproducible(problem):
+    a = _run(problem, 400, seed=3)
+    b = _run(problem, 400, seed=3)
+    best = chains.best_chain(a)
+    start = best["original"]["ratio"]
+    # measured: 0.172 -> 0.12 (ideal joints, 400 samples); demand at least 15% better
+    assert best["best"]["ratio"] < 0.85 * start
+    strip = lambda s: json.dumps({k: v for k, v in s.items() if k != "elapsed_s"})  # noqa: E731
+    assert strip(a) == strip(b)
+    assert strip(_run(problem, 400, seed=4)) != strip(a)
+
+
+def test_optimised_linkage_is_rigid_and_scores_from_file(problem, tmp_path):
+    from linkcad.files import read_linkage, write_json
+
+    st = _run(problem, 200, seed=1)
+    link = anneal.final_linkage(problem, chains.best_chain(st)["best"])
+    assert link.extra["coplanarity_residual"] <= 1e-9 * link.size
+    check_kinematics(link)
+    check_coplanar(link)
+    write_json(tmp_path / "linkage.json", link.to_dict())
+    back = read_linkage(tmp_path / "linkage.json")
+    a = back.extra["collision"]["alpha"]
+    ratio = back.bbox_volume(back.alpha_range[0] if a is None else a) / \
+        back.bbox_volume(back.alpha_range[1])
+    assert ratio == pytest.approx(back.extra["contraction_ratio"], rel=1e-12)
+
+
+def test_resume_equals_uninterrupted(problem):
+    whole = _run(problem, 300, seed=7, segment=100)
+    sch = anneal.Schedule(samples=300)
+    st = chains.new_run(problem, sch, 7, 1)
+    st["segment"] = 100
+    st = chains.run(problem, st, None, time_budget=0.0)  # stops before any segment
+    assert st["chains"][0]["samples"] == 0
+    # one segment, then a JSON round trip as through the checkpoint file
+    st["chains"][0] = anneal.run_chain(problem, st["chains"][0], sch, 100)
+    st = json.loads(json.dumps(st))
+    st = chains.run(problem, st, None)
+    assert st["chains"][0]["best"] == whole["chains"][0]["best"]
+    assert st["chains"][0]["current"] == whole["chains"][0]["current"]
+
+
+def test_dask_local_cluster_matches_in_process(problem):
+    distributed = pytest.importorskip("distributed", reason="pip install 'linkcad[dask]'")
+    local = _run(problem, 100, seed=2, n_chains=2)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        remote = _run(problem, 100, seed=2, n_chains=2, executor=client.get_executor())
+    assert [c["best"] for c in remote["chains"]] == [c["best"] for c in local["chains"]]
+
+
+# --- every constraint rejects a sample that breaks it --------------------------
+
+def _stats():
+    return dict.fromkeys(anneal.REJECTIONS, 0)
+
+
+def _start(problem):
+    return anneal.initial_sample(problem, "volume")
+
+
+def test_rejects_node_beyond_move_radius(problem):
+    tight = replace(problem.limits)
+    p = _problem(move_radius=1e-9)
+    stats, rng = _stats(), np.random.default_rng(0)
+    cur = _start(p)
+    assert all(anneal.propose_node(p, cur, rng, anneal.Schedule(step=100.0), stats) is None
+               for _ in range(5))
+    assert stats["move_radius"] == 5 and tight == problem.limits
+
+
+def test_rejects_nodes_too_close():
+    p = _problem(min_node_distance=10.0)  # 10 x the shortest edge: always too close
+    stats, rng = _stats(), np.random.default_rng(0)
+    assert anneal.propose_node(p, _start(p), rng, anneal.Schedule(), stats) is None
+    assert stats["node_distance"] == 1
+
+
+def test_rejects_length_out_of_bounds(problem):
+    lo, hi = anneal.length_bounds(problem, problem.P0)
+    assert (problem.L0 >= lo).all() and (problem.L0 <= hi).all()
+    p = _problem(length_bounds=(0.0, 1e-3))
+    st = chains.new_run(problem, anneal.Schedule(samples=60), 0, 1)["chains"][0]
+    st = anneal.run_chain(p, st, anneal.Schedule(samples=60), 60)
+    assert st["stats"]["length_bounds"] > 0 and st["stats"]["evaluations"] == 0
+
+
+def test_rejects_hinges_off_the_surface(problem):
+    cur = _start(problem)
+    P = cur.P.copy()
+    P[0] *= 1.6  # far outside the ellipsoid: its hinges leave the surface
+    s, why = anneal.evaluate(problem, P, cur.L, cur.n, "volume")
+    assert s is None and why in ("surface_distance", "build")
+
+
+def test_rejects_small_dihedral(problem):
+    p = _problem()
+    p.min_dihedral = 89.99
+    cur = _start(problem)
+    assert anneal.evaluate(p, cur.P, cur.L, cur.n, "volume") == (None, "dihedral")
+
+
+def test_rejects_blocked_mechanism(problem):
+    from linkcad.presets import Hardware
+
+    cur = _start(problem)
+    p = _problem()
+    p.hardware = replace(load_hardware("m3"), washer_od=60.0, head_diameter=60.0)
+    assert isinstance(p.hardware, Hardware)
+    assert anneal.evaluate(p, cur.P, cur.L, cur.n, "volume") == (None, "mechanics")
+
+
+def test_symmetry_plane_kept_exactly():
+    from linkcad.design import design_linkage
+    from linkcad.graph import LinkageGraph
+
+    mesh, graph = builtin_shape("ellipsoid")
+    sym = {"point": [0.0, 0.0, 0.0], "normal": [1.0, 0.0, 0.0]}
+    g = LinkageGraph(graph.nodes, graph.edges, symmetry=sym)
+    link, g = design_linkage(mesh, g, None)
+    p = anneal.Problem(mesh, g, link, None)
+    assert p.mirror is not None
+    st = _run(p, 200, seed=5)
+    P = np.array(chains.best_chain(st)["best"]["P"])
+    mirrored = P * [-1, 1, 1]
+    assert np.abs(P[p.mirror] - mirrored).max() <= 1e-9 * 200
+    assert not np.allclose(P, g.nodes)  # it did move
+
+
+# --- the command: Ctrl-C writes the best so far, --resume continues ------------
+
+def test_sigint_writes_best_and_resumes(tmp_path):
+    from linkcad.files import read_linkage
+
+    run = tmp_path / "ell"
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        [os.path.dirname(os.path.dirname(os.path.abspath(anneal.__file__))),
+         os.environ.get("PYTHONPATH", "")]))
+    cmd = [sys.executable, "-m", "linkcad.cli"]
+    subprocess.run(cmd + ["design", "ellipsoid", "--hardware", "none", "-o", str(run)],
+                   check=True, env=env, capture_output=True)
+    proc = subprocess.Popen(cmd + ["optimize", str(run), "--samples", "200000", "--segment", "50"],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while not (run / "anneal.checkpoint.json").exists() and time.time() < deadline:
+        time.sleep(0.2)
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "interrupted" in out and "--resume" in err
+    link = read_linkage(run / "linkage.json")
+    assert link.extra["optimize"]["interrupted"] is True
+    assert link.extra["contraction_ratio"] <= link.extra["original_contraction_ratio"]
+    state = json.loads((run / "anneal.checkpoint.json").read_text())
+    done = state["chains"][0]["samples"]
+    assert 0 < done < 200000
