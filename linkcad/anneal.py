@@ -36,7 +36,7 @@ import numpy as np
 
 from .ccd import CollisionDetector
 from .errors import LinkcadError
-from .linkage import build_linkage
+from .linkage import build_linkage, dihedral_angles, node_unit_pairs
 from .mechanics import unit_frames, unit_theta_ranges
 from .tracks import expanding_directions
 
@@ -117,12 +117,7 @@ class Problem:
         pts, _ = _surface_samples(mesh, 40000)
         self._samples = cKDTree(pts)
         self._spacing = float(np.sqrt(mesh.area / len(pts)))
-        # pairs of units that share a graph node's track (dihedral check)
-        unit_node = self.E.ravel()  # unit 2e sits at node i, unit 2e + 1 at node j
-        self.unit_pairs = np.array([(a, b) for k in range(N)
-                                    for a in np.flatnonzero(unit_node == k)
-                                    for b in np.flatnonzero(unit_node == k) if a < b],
-                                   np.int64).reshape(-1, 2)
+        self.unit_pairs = node_unit_pairs(self.E, N)[0]  # the dihedral check
         self.V0 = float(linkage.bbox_volume(linkage.alpha_range[1]))
         # a check the given design already fails is relaxed to where it stands,
         # so that samples may not get worse on it (and the start is feasible)
@@ -255,9 +250,7 @@ def evaluate(problem, P, L, n, objective, base=None):
 
 def dihedral_min(linkage, unit_pairs):
     """Smallest angle between the planes of units sharing a node's track, deg."""
-    N = linkage.plane_normal
-    c = np.abs(np.einsum("ij,ij->i", N[unit_pairs[:, 0]], N[unit_pairs[:, 1]]))
-    return float(np.degrees(np.arccos(np.clip(c.max(), 0, 1))))
+    return float(dihedral_angles(linkage, unit_pairs).min())
 
 
 def initial_sample(problem, objective, P=None, L=None, n=None):

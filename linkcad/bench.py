@@ -108,7 +108,8 @@ def peer_earliest(link, steps):
     joint = 2 * arms[:, 0] + (arms[:, 1] > 0)
     hx, ex, ey = arm_coordinates(link)
     lo, hi = link.alpha_range
-    grid = alpha_grid(lo, hi, steps)
+    # start just below alpha = 1, where the two endpoints of every track coincide
+    grid = alpha_grid(lo, min(hi, 1 - 1e-9), steps)
     narrow = ipctk.TightInclusionCCD()
     queries = 0
     A = len(hx)

@@ -227,10 +227,10 @@ class CollisionDetector:
     sweep over the arms' swept boxes yields the pairs to solve, and it stops
     at the first interval that holds a collision. Every solved pair's
     verified roots are kept, so the invariant is: every collision in
-    ``[floor, alpha_max)`` is known. :meth:`update` walks the searched
-    intervals again for the pairs of arms that moved (one node moved, one L
-    changed) only, until a known collision lies above the interval, where the
-    floor now stands; a query whose answer lies below the floor walks on down.
+    ``[floor, alpha_max)`` is known. :meth:`update` re-solves only the pairs
+    of arms that moved (one node moved, one L changed) against everything
+    whose box over ``[floor, alpha_max]`` they meet, which keeps the
+    invariant; a query whose answer lies below the floor walks on down.
     """
 
     def __init__(self, linkage, intervals=INTERVALS):
@@ -256,7 +256,7 @@ class CollisionDetector:
         self._pl_code = np.zeros(0, np.int64)
         self._pl_alpha = np.zeros((0, 19))
         self._pl_hit = np.zeros((0, 19), bool)
-        self._lboxes = []  # per searched interval: the arms' boxes (lo, hi)
+        self._union = None  # the arms' boxes over [floor, alpha_max]: for update
         return self
 
     def _set(self, linkage):
@@ -294,17 +294,16 @@ class CollisionDetector:
         """Search the next interval down for all pairs."""
         k = self.level
         lo, hi = self._boxes(self.grid[k + 1], self.grid[k])
-        self._lboxes.append((lo, hi))
         self._add(kernels.sweep_solve(self.hx, self.ex, self.ey, lo, hi, self._edge,
                                       self._joint, self._done, self.size, self._tols))
         self.level += 1
+        self._union = None
 
     def copy(self):
         """An independent detector with the same cache (for trial updates)."""
         new = object.__new__(CollisionDetector)
         new.__dict__.update(self.__dict__)
         new._done = self._done.copy()
-        new._lboxes = list(self._lboxes)
         return new
 
     def update(self, linkage):
@@ -327,23 +326,22 @@ class CollisionDetector:
         keep = ~gone(self._pl_code)
         self._pl_code, self._pl_alpha, self._pl_hit = (
             self._pl_code[keep], self._pl_alpha[keep], self._pl_hit[keep])
-        # walk the searched intervals down for the moved arms' pairs only, and
-        # stop (raising the floor) once a known collision lies above an interval
+        # the moved arms' pairs that can meet above the floor: one pass over
+        # their boxes for the whole searched range keeps the invariant
         m = np.flatnonzero(moved)
         if 3 * len(m) > self.n_arms:  # most arms moved: the sweep is cheaper
             return self.full(linkage, self.search_range)
-        lo_q, hi_q = self.range
-        for k in range(self.level):
-            lo, hi = self._lboxes[k]
-            lo, hi = lo.copy(), hi.copy()  # copy on write: copies of self share them
-            lo[m], hi[m] = self._boxes(self.grid[k + 1], self.grid[k], m)
-            self._lboxes[k] = (lo, hi)
-            self._add(kernels.subset_solve(self.hx, self.ex, self.ey, lo, hi, m, self._edge,
-                                           self._joint, self._done, self.size, self._tols))
-            if self._known(lo_q, hi_q)[0] >= self.grid[k + 1]:
-                self.level = k + 1
-                del self._lboxes[k + 1:]
-                break
+        if self.level == 0:
+            return self
+        lo_f, hi_s = self.floor, self.search_range[1]
+        if self._union is None:
+            self._union = self._boxes(lo_f, hi_s)
+        else:  # copy on write: copies of this detector share the arrays
+            lo, hi = self._union[0].copy(), self._union[1].copy()
+            lo[m], hi[m] = self._boxes(lo_f, hi_s, m)
+            self._union = (lo, hi)
+        self._add(kernels.subset_solve(self.hx, self.ex, self.ey, *self._union, m, self._edge,
+                                       self._joint, self._done, self.size, self._tols))
         return self
 
     # -- queries -----------------------------------------------------------

@@ -72,6 +72,10 @@ def _summary_text(linkage):
         if col.get("alpha") is not None:
             lines.append(f"earliest collision at alpha {col['alpha']:.6f} (bars {col['bars']}), "
                          f"contraction ratio {linkage.extra['contraction_ratio']:.4f}")
+            if col["alpha"] >= a1 - 1e-9:
+                lines.append("these bars meet as soon as it folds (their units lie in one plane "
+                             "at a node); 'linkcad optimize' or moving a neighbour of the node "
+                             "separates them")
         elif linkage.extra.get("contraction_ratio") is not None:
             lines.append(f"no collision down to alpha_min, contraction ratio "
                          f"{linkage.extra['contraction_ratio']:.4f}")

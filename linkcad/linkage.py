@@ -329,6 +329,34 @@ def build_linkage(points, edges, normals, L, center=None):
                    unit_edge=np.repeat(edges, 2, axis=0), plane_normal=Nu)
 
 
+def node_unit_pairs(edges, n_nodes):
+    """Pairs of scissor units that share a graph node's track, (K, 2) int, plus the node.
+
+    Unit 2e sits at node edges[e, 0], unit 2e + 1 at edges[e, 1].
+
+    Returns
+    -------
+    pairs : (K, 2) int
+    node : (K,) int
+    """
+    at = np.asarray(edges, np.int64).ravel()
+    pairs, node = [], []
+    for k in range(n_nodes):
+        u = np.flatnonzero(at == k)
+        for a in range(len(u)):
+            for b in range(a + 1, len(u)):
+                pairs.append((u[a], u[b]))
+                node.append(k)
+    return np.array(pairs, np.int64).reshape(-1, 2), np.array(node, np.int64)
+
+
+def dihedral_angles(linkage, pairs):
+    """Angle between the planes of each unit pair, (K,) float, deg."""
+    N = linkage.plane_normal
+    c = np.abs(np.einsum("ij,ij->i", N[pairs[:, 0]], N[pairs[:, 1]]))
+    return np.degrees(np.arccos(np.clip(c, 0, 1)))
+
+
 def _units(v):
     return v / np.linalg.norm(v, axis=1, keepdims=True)
 
