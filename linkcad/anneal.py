@@ -30,7 +30,7 @@ above a minimum; a mechanical range that exists with the hardware; the
 symmetry plane kept (mirror moves).
 """
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -38,7 +38,7 @@ from .ccd import CollisionDetector
 from .errors import LinkcadError
 from .linkage import build_linkage, dihedral_angles, node_unit_pairs
 from .mechanics import unit_frames, unit_theta_ranges
-from .tracks import expanding_directions
+from .tracks import resolve_near
 
 # angle samples and bisection steps of the per-unit range while optimising
 # (1 deg, then 2^-40 rad); the written result is rescored at design precision
@@ -110,8 +110,8 @@ class Problem:
         self.surface_limit = lim.surface_distance * length.mean()
         adj = coo_matrix((np.ones(len(self.E)), (self.E[:, 0], self.E[:, 1])), shape=(N, N))
         self.hops = shortest_path(adj, unweighted=True, directed=False)
-        self.mirror = _mirror_map(self.P0, graph.symmetry, mesh)
-        self.symmetry = graph.symmetry
+        self.plane = _plane(graph.symmetry)
+        self.mirror = _mirror_map(self.P0, self.plane, mesh)
         # surface distance: nearest of dense samples (error <= their spacing),
         # refined exactly near the threshold
         pts, _ = _surface_samples(mesh, 40000)
@@ -171,13 +171,19 @@ def _surface_samples(mesh, count):
     return trimesh.sample.sample_surface_even(mesh, count, seed=0)
 
 
-def _mirror_map(P, symmetry, mesh):
-    """Index of each node's mirror image under the symmetry plane (or None)."""
+def _plane(symmetry):
+    """(point, unit normal) of a graph's symmetry plane, or None."""
     if symmetry is None:
         return None
-    o = np.asarray(symmetry["point"], float)
     nrm = np.asarray(symmetry["normal"], float)
-    nrm = nrm / np.linalg.norm(nrm)
+    return np.asarray(symmetry["point"], float), nrm / np.linalg.norm(nrm)
+
+
+def _mirror_map(P, plane, mesh):
+    """Index of each node's mirror image under the symmetry plane (or None)."""
+    if plane is None:
+        return None
+    o, nrm = plane
     M = P - 2 * ((P - o) @ nrm)[:, None] * nrm
     d = np.linalg.norm(M[:, None] - P[None], axis=-1)
     mirror = d.argmin(axis=1)
@@ -263,25 +269,21 @@ def initial_sample(problem, objective, P=None, L=None, n=None):
 
 
 def propose_node(problem, cur, rng, schedule, stats):
-    """Sample node positions (Algorithm 1 lines 2-4); new (P, n) or None."""
-    N = len(cur.P)
-    i = int(rng.integers(N))
+    """Sample node positions (Algorithm 1 lines 2-4); (P, n, moved nodes) or None."""
+    i = int(rng.integers(len(cur.P)))
     P = cur.P.copy()
     moved = [i]
     step = problem.tangent_step(i, rng, schedule.step * problem.radius[i])
     P[i] = problem.project((cur.P[i] + step)[None])[0]
     m = problem.mirror
-    if m is not None and m[i] != i:
-        j = int(m[i])
-        o = np.asarray(problem.symmetry["point"], float)
-        nr = np.asarray(problem.symmetry["normal"], float)
-        nr = nr / np.linalg.norm(nr)
-        P[j] = P[i] - 2 * ((P[i] - o) @ nr) * nr
-        moved.append(j)
-    elif m is not None:  # on the plane: stay on it
-        nr = np.asarray(problem.symmetry["normal"], float)
-        nr = nr / np.linalg.norm(nr)
-        P[i] -= ((P[i] - np.asarray(problem.symmetry["point"], float)) @ nr) * nr
+    if m is not None:
+        o, nr = problem.plane
+        off = ((P[i] - o) @ nr) * nr
+        if m[i] != i:
+            P[m[i]] = P[i] - 2 * off
+            moved.append(int(m[i]))
+        else:  # on the plane: stay on it
+            P[i] -= off
     if np.any(np.linalg.norm(P[moved] - problem.P0[moved], axis=1) > problem.radius[moved]):
         stats["move_radius"] += 1
         return None
@@ -290,12 +292,10 @@ def propose_node(problem, cur, rng, schedule, stats):
     if d.min() < problem.min_distance:
         stats["node_distance"] += 1
         return None
-    hop = problem.hops[moved].min(axis=0)
-    for r in (1, 2, 3, 4, 6, None):
-        free = np.ones(N, bool) if r is None else hop <= r
-        n, info = expanding_directions(P, problem.E, cur.n, free=free)
-        if info["max_residual"] <= 1e-10 * problem.mesh.extents.max():
-            return P, n, moved
+    n, _, ok = resolve_near(P, problem.E, cur.n, problem.hops[moved].min(axis=0),
+                            1e-10 * problem.mesh.extents.max())
+    if ok:
+        return P, n, moved
     stats["tracks"] += 1
     return None
 
@@ -392,10 +392,6 @@ def new_chain(problem, schedule, seed):
             "original": _pack(start), "t0": schedule.t_start * start.energy, "samples": 0,
             "stats": dict.fromkeys(("samples", "evaluations", "accepted") + REJECTIONS, 0),
             "history": [], "seed": seed}
-
-
-def schedule_dict(schedule):
-    return asdict(schedule)
 
 
 def final_linkage(problem, packed):

@@ -69,19 +69,14 @@ def node_move(graph, link, node, step, rings=(1, 2, 3, 4, 6, None)):
     from scipy.sparse.csgraph import shortest_path
 
     from .linkage import build_linkage
-    from .tracks import expanding_directions
+    from .tracks import resolve_near
 
     P = graph.nodes.copy()
     P[node] += step
     E, N = graph.edges, len(P)
     adj = coo_matrix((np.ones(len(E)), (E[:, 0], E[:, 1])), shape=(N, N))
     hops = shortest_path(adj, unweighted=True, directed=False, indices=node)
-    n0 = link.n[:N]
-    for r in rings:
-        free = np.ones(N, bool) if r is None else hops <= r
-        n, info = expanding_directions(P, E, n0, free=free)
-        if info["max_residual"] <= 1e-10 * link.size:
-            break
+    n, r, _ = resolve_near(P, E, link.n[:N], hops, 1e-10 * link.size, rings)
     new = build_linkage(P, E, n, link.L[:N], center=link.center)
     new.alpha_range = link.alpha_range.copy()
     return new, r
@@ -101,11 +96,9 @@ def peer_earliest(link, steps):
         raise LinkcadError("the CCD peer needs ipctk", item="bench ccd",
                            fix="pip install 'linkcad[bench]'") from None
     from .broadphase import alpha_grid
-    from .ccd import _positions, arm_coordinates
+    from .ccd import _positions, arm_coordinates, arm_keys
 
-    arms = link.arms()
-    edge = link.bar_unit[arms[:, 3]] // 2
-    joint = 2 * arms[:, 0] + (arms[:, 1] > 0)
+    edge, joint = arm_keys(link)
     hx, ex, ey = arm_coordinates(link)
     lo, hi = link.alpha_range
     # start just below alpha = 1, where the two endpoints of every track coincide

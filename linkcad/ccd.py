@@ -37,6 +37,7 @@ DIST_TOL = 1e-7
 PLANE_TOL = 1e-11
 ALPHA_COLLAPSE = 1e-9
 INTERVALS = 16
+_TOLS = np.array([DIST_TOL, PARAM_TOL, PLANE_TOL, ALPHA_COLLAPSE])  # as the kernels take them
 
 
 def _dot(a, b):
@@ -51,6 +52,17 @@ def arm_coordinates(linkage):
     ex = linkage.p[arms[:, 0]] - c
     ey = arms[:, 1, None] * linkage.L[arms[:, 0], None] * linkage.n[arms[:, 0]]
     return hx, ex, ey
+
+
+def arm_keys(linkage):
+    """Per arm: its graph edge and its endpoint joint, (2B,) int each.
+
+    Pairs with equal edge (same unit, or the two units of one edge) or equal
+    joint (same track and side) never count.
+    """
+    arms = linkage.arms()
+    edge = linkage.bar_unit[arms[:, 3]] // 2  # units 2e, 2e+1 belong to graph edge e
+    return edge, 2 * arms[:, 0] + (arms[:, 1] > 0)
 
 
 def _closest_params(e1, e2, e3, e4):
@@ -234,11 +246,8 @@ class CollisionDetector:
     """
 
     def __init__(self, linkage, intervals=INTERVALS):
-        arms = linkage.arms()
-        self.n_arms = len(arms)
-        unit = linkage.bar_unit[arms[:, 3]]
-        self._edge = unit // 2  # units 2e, 2e+1 belong to graph edge e
-        self._joint = 2 * arms[:, 0] + (arms[:, 1] > 0)
+        self._edge, self._joint = arm_keys(linkage)
+        self.n_arms = len(self._edge)
         self.intervals = int(intervals)
         self.full(linkage)
 
@@ -265,7 +274,6 @@ class CollisionDetector:
         self.range = tuple(float(a) for a in linkage.alpha_range)
         self.hx, self.ex, self.ey = arm_coordinates(linkage)
         self.tol = DIST_TOL * self.size
-        self._tols = np.array([DIST_TOL, PARAM_TOL, PLANE_TOL, ALPHA_COLLAPSE])
 
     @property
     def floor(self):
@@ -281,7 +289,7 @@ class CollisionDetector:
             self._hit_alpha = np.r_[self._hit_alpha, h[:, 2]]
         if planar:
             pairs = np.array(planar, np.int64).reshape(-1, 2)
-            a, h = kernels.planar_solve(self.hx, self.ex, self.ey, pairs, self.size, self._tols)
+            a, h = kernels.planar_solve(self.hx, self.ex, self.ey, pairs, self.size, _TOLS)
             self._pl_code = np.r_[self._pl_code, pairs[:, 0] * self.n_arms + pairs[:, 1]]
             self._pl_alpha = np.vstack([self._pl_alpha, a])
             self._pl_hit = np.vstack([self._pl_hit, h])
@@ -295,7 +303,7 @@ class CollisionDetector:
         k = self.level
         lo, hi = self._boxes(self.grid[k + 1], self.grid[k])
         self._add(kernels.sweep_solve(self.hx, self.ex, self.ey, lo, hi, self._edge,
-                                      self._joint, self._done, self.size, self._tols))
+                                      self._joint, self._done, self.size, _TOLS))
         self.level += 1
         self._union = None
 
@@ -315,8 +323,11 @@ class CollisionDetector:
         self._set(linkage)
         moved = np.any(old[0] != self.hx, axis=1) | np.any(old[1] != self.ex, axis=1) \
             | np.any(old[2] != self.ey, axis=1)
-        if not moved.any():
+        m = np.flatnonzero(moved)
+        if len(m) == 0:
             return self
+        if 3 * len(m) > self.n_arms:  # most arms moved: the sweep is cheaper
+            return self.full(linkage, self.search_range)
         A = self.n_arms
         gone = lambda c: moved[c // A] | moved[c % A]  # noqa: E731
         self._done[moved] = False
@@ -328,9 +339,6 @@ class CollisionDetector:
             self._pl_code[keep], self._pl_alpha[keep], self._pl_hit[keep])
         # the moved arms' pairs that can meet above the floor: one pass over
         # their boxes for the whole searched range keeps the invariant
-        m = np.flatnonzero(moved)
-        if 3 * len(m) > self.n_arms:  # most arms moved: the sweep is cheaper
-            return self.full(linkage, self.search_range)
         if self.level == 0:
             return self
         lo_f, hi_s = self.floor, self.search_range[1]
@@ -341,7 +349,7 @@ class CollisionDetector:
             lo[m], hi[m] = self._boxes(lo_f, hi_s, m)
             self._union = (lo, hi)
         self._add(kernels.subset_solve(self.hx, self.ex, self.ey, *self._union, m, self._edge,
-                                       self._joint, self._done, self.size, self._tols))
+                                       self._joint, self._done, self.size, _TOLS))
         return self
 
     # -- queries -----------------------------------------------------------

@@ -68,9 +68,11 @@ class Progress:
         self.total, self.original, self.t0 = total, original, time.monotonic()
         self.tty = sys.stderr.isatty()
 
-    def __call__(self, state, chains_mod):
-        tot = chains_mod.totals(state)
-        best = chains_mod.best_chain(state)["best"]
+    def __call__(self, state):
+        from . import chains
+
+        tot = chains.totals(state)
+        best = chains.best_chain(state)["best"]
         done = sum(c["samples"] for c in state["chains"])
         frac = done / max(self.total, 1)
         el = max(state["elapsed_s"], 1e-9)
@@ -117,7 +119,7 @@ def cmd_optimize(args):
     progress = Progress(state["schedule"]["samples"] * len(state["chains"]), original)
 
     def on_segment(st):  # a segment takes seconds, so this checkpoints well within 30 s
-        progress(st, chains)
+        progress(st)
         write_checkpoint(run, st)
 
     executor, close = _executor(args)

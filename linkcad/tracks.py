@@ -80,12 +80,13 @@ def expanding_directions(points, edges, normals, tol=None, max_iter=60, free=Non
     points = np.asarray(points, float)
     edges = np.asarray(edges, np.int64)
     n0 = np.array(normals, float)
-    unit = slice(None) if free is None else np.asarray(free, bool)
+    free = None if free is None else np.asarray(free, bool)
+    unit = slice(None) if free is None else free
     n0[unit] /= np.linalg.norm(n0[unit], axis=1, keepdims=True)
-    tol = 1e-12 * (float(np.ptp(points, axis=0).max()) or 1.0) if tol is None else tol
+    size = float(np.ptp(points, axis=0).max()) or 1.0
+    tol = 1e-12 * size if tol is None else tol
     if free is None:
         n, r, it = _solve(points, edges, n0, np.ones(len(points), bool), tol, max_iter)
-        size = float(np.ptp(points, axis=0).max()) or 1.0
         if np.abs(r).max(initial=0.0) > max(tol, 1e-9 * size):
             m = len(edges)
             worst = np.argsort(-np.abs(r))[:5]
@@ -95,7 +96,6 @@ def expanding_directions(points, edges, normals, tol=None, max_iter=60, free=Non
                 f"{[edges[k].tolist() for k in worst]}", item="edges",
                 fix="remove one of the listed edges, or move its nodes")
     else:  # only the edges touching free nodes change; fixed n stay bit-exact
-        free = np.asarray(free, bool)
         n, r, it = _solve(points, edges[free[edges[:, 0]] | free[edges[:, 1]]], n0, free,
                           tol, max_iter)
     flip = np.einsum("ij,ij->i", n, n0) < 0  # orient like the given normals
@@ -103,6 +103,39 @@ def expanding_directions(points, edges, normals, tol=None, max_iter=60, free=Non
     angle = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", n, n0), -1, 1)))
     return n, {"max_residual": float(np.abs(r).max(initial=0.0)),
                "max_normal_angle_deg": float(angle.max()), "iterations": it}
+
+
+def resolve_near(points, edges, normals, hops, tol, rings=(1, 2, 3, 4, 6, None)):
+    """Re-solve directions after nodes moved, widening the free region until coplanar.
+
+    Parameters
+    ----------
+    points : (n, 3) float, mm
+        With the moved nodes at their new positions.
+    normals : (n, 3) float, unit
+        The directions before the move (the start, and kept where not freed).
+    hops : (n,) float
+        Graph distance of every node from the moved ones.
+    tol : float, mm
+        Largest coplanarity residual accepted.
+    rings : sequence of int or None
+        Hops freed in turn; None frees every node.
+
+    Returns
+    -------
+    n : (n, 3) float
+        The last solve's directions.
+    ring : int or None
+        The ring that sufficed.
+    ok : bool
+        False when even the last ring left a residual above tol.
+    """
+    for r in rings:
+        free = np.ones(len(points), bool) if r is None else hops <= r
+        n, info = expanding_directions(points, edges, normals, free=free)
+        if info["max_residual"] <= tol:
+            return n, r, True
+    return n, r, False
 
 
 def _solve(points, edges, n0, free, tol, max_iter):
