@@ -29,6 +29,18 @@ class Hardware:
         Bar size along the joint axis (one layer).
     axial_gap, clearance : float, mm
         Gap between stacked layers; free clearance between non-mating parts.
+    head_height, washer_thickness, nut_height, nut_width : float, mm
+    bolt_lengths : tuple of float, mm
+        Stock bolt lengths, ascending.
+    pilot_hole, pin_engagement : float, mm
+        Hub bosses: pilot hole for a thread-forming screw and its depth in use.
+    thread : str
+        bd_warehouse size name, e.g. ``"M3-0.5"``.
+    material : str
+    density : float, g/cm^3
+    plate : (2,) float, mm
+        Build plate size.
+    label_size, label_depth : float, mm
     """
 
     name: str
@@ -40,6 +52,19 @@ class Hardware:
     bar_thickness: float
     axial_gap: float
     clearance: float
+    head_height: float = 3.0
+    washer_thickness: float = 0.5
+    nut_height: float = 4.0
+    nut_width: float = 5.5
+    pilot_hole: float = 2.5
+    pin_engagement: float = 6.0
+    label_size: float = 3.0
+    label_depth: float = 0.4
+    density: float = 1.24
+    bolt_lengths: tuple = (6, 8, 10, 12, 16, 20, 25, 30, 35, 40, 45, 50)
+    thread: str = "M3-0.5"
+    material: str = "PLA"
+    plate: tuple = (220.0, 220.0)
 
     @property
     def joint_radius(self):
@@ -56,6 +81,15 @@ _KEYS = {
     "bar_thickness": ("bar", "thickness"),
     "axial_gap": ("gaps", "axial"),
     "clearance": ("gaps", "clearance"),
+    "head_height": ("bolt", "head_height"),
+    "washer_thickness": ("bolt", "washer_thickness"),
+    "nut_height": ("bolt", "nut_height"),
+    "nut_width": ("bolt", "nut_width"),
+    "pilot_hole": ("hub", "pilot_hole"),
+    "pin_engagement": ("hub", "engagement"),
+    "label_size": ("print", "label_size"),
+    "label_depth": ("print", "label_depth"),
+    "density": ("print", "density"),
 }
 
 
@@ -90,4 +124,18 @@ def load_hardware(name_or_path="m3"):
             raise LinkcadError(f"must be {'>= 0' if section == 'gaps' else '> 0'}, got {value}",
                                source=str(path), item=f"[{section}] {field}")
         values[key] = value
-    return Hardware(name=str(data.get("name", path.stem)), **values)
+    try:
+        lengths = tuple(sorted(float(x) for x in data["bolt"]["lengths"]))
+        plate = tuple(float(x) for x in data["print"]["plate"])
+        thread, material = str(data["bolt"]["thread"]), str(data["print"]["material"])
+        if not lengths or len(plate) != 2 or min(plate) <= 0 or lengths[0] <= 0:
+            raise ValueError
+    except (KeyError, TypeError, ValueError):
+        raise LinkcadError("missing or malformed list or name", source=str(path),
+                           item="[bolt] lengths, thread / [print] plate, material",
+                           fix="copy templates/hardware/m3.toml and edit it") from None
+    if values["pilot_hole"] >= values["bolt_diameter"]:
+        raise LinkcadError("pilot hole must be smaller than the bolt", source=str(path),
+                           item="[hub] pilot_hole")
+    return Hardware(name=str(data.get("name", path.stem)), bolt_lengths=lengths, plate=plate,
+                    thread=thread, material=material, **values)

@@ -1,0 +1,303 @@
+"""Joints and the layer stacking rule of the kit (paper Fig. 11).
+
+Every bar is a flat plate parallel to its scissor unit's plane, offset from
+the plane by its *layer* ``z`` along the unit's plane normal. Moving a bar
+along its rotation axis keeps the mechanism exact, so the offsets are free
+to choose; they are chosen so that parts never share a layer where they
+could meet:
+
+- Hub rule. At a graph node the units' planes all contain the node's track.
+  Looking down the track, the bar at the side -1 endpoint of the track is
+  offset counter-clockwise (towards ``n x m``, ``m`` the unit's direction
+  from the track to its hinge) and the bar at the side +1 endpoint
+  clockwise. The two bars of a unit therefore sit at ``+D_u`` and ``-D_u``
+  and never share a layer at their hinge.
+- Edge rule. The two units of a graph edge are coplanar (the CCD skips their
+  pairs); they use ``D_u = D`` (first unit) and ``D + pitch`` (second), so
+  the four bars of an edge lie on four distinct layers.
+- ``pitch = bar thickness + axial gap``. ``D`` is the smallest offset for
+  which, at every hub, no bar, washer or screw head of one unit comes within
+  the clearance of another unit's bar or of the hub's bosses (a 2D check in
+  the plane across the track, exact for every alpha because hubs only
+  translate and bars only turn in their planes).
+
+Joints: at a node endpoint whose units are not all coplanar, a printed
+*hub* carries one pin (a screw into a boss) per unit, each along its unit's
+plane normal; every other joint with two or more bars is a *stack*: one
+bolt through the bars, printed spacers filling empty layers, washers and a
+nut. An endpoint reached by one bar only is *free* (no hardware).
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import LinkcadError
+
+#: Modelled gap between parts that touch when assembled (head/washer/nut); avoids
+#: coplanar faces in the boolean checks.
+TOUCH = 0.02
+
+
+@dataclass
+class Joint:
+    """One joint of the kit.
+
+    Attributes
+    ----------
+    kind : {"hub", "stack", "free"}
+    at : tuple
+        ``("endpoint", track, side)`` or ``("hinge", hinge)``.
+    bars : list of int
+    axis : (3,) float or None
+        Bolt axis of a stack (unit; the head is on the + side).
+    z : list of float, mm
+        Each bar's mid-plane along ``axis`` (stack) or along its pin (hub).
+    pins : (P, 3) float or None
+        Hub pin directions, unit vectors from the joint outwards, one per bar.
+    """
+
+    kind: str
+    at: tuple
+    bars: list
+    axis: np.ndarray = None
+    z: list = field(default_factory=list)
+    pins: np.ndarray = None
+
+
+@dataclass
+class Stacking:
+    """Layers of all bars and the joints of the kit.
+
+    Attributes
+    ----------
+    D : float, mm
+        Layer offset of the first unit of every edge (second: ``D + pitch``).
+    pitch : float, mm
+    bar_z : (B,) float, mm
+        Bar mid-plane offsets along the bar's unit plane normal.
+    joints : list of Joint
+    """
+
+    D: float
+    pitch: float
+    bar_z: np.ndarray
+    joints: list
+
+
+def _unit(v):
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def node_track_of_units(linkage):
+    """(U,) track index of each unit's graph-node track."""
+    tr = linkage.unit_tracks
+    is_node = linkage.track_node[tr] >= 0
+    if not np.all(is_node.sum(axis=1) == 1):
+        bad = int(np.flatnonzero(is_node.sum(axis=1) != 1)[0])
+        raise LinkcadError("a scissor unit must join one node track and one mid track",
+                           source="linkage.json", item=f"scissor_units[{bad}]")
+    return np.where(is_node[:, 0], tr[:, 0], tr[:, 1])
+
+
+def unit_directions(linkage):
+    """Per unit, the direction m from its node track to its hinge across the track and
+    the counter-clockwise tangent ``tau = n x m`` (both (U, 3) unit)."""
+    k = node_track_of_units(linkage)
+    n = linkage.n[k]
+    d = linkage.v[linkage.unit_hinge] - linkage.p[k]
+    m = _unit(d - np.sum(d * n, axis=1, keepdims=True) * n)
+    return m, np.cross(n, m)
+
+
+def bar_layers(linkage, D, pitch):
+    """Bar mid-plane offsets along their unit's plane normal, (B,) float, mm."""
+    k = node_track_of_units(linkage)
+    _, tau = unit_directions(linkage)
+    s = np.sign(np.sum(tau * linkage.plane_normal, axis=1))
+    Du = np.where(np.arange(linkage.n_units) % 2 == 0, D, D + pitch)
+    z = np.zeros(linkage.n_bars)
+    for b in range(linkage.n_bars):
+        u = linkage.bar_unit[b]
+        ends = linkage.bar_ends[b]
+        side = ends[0, 1] if ends[0, 0] == k[u] else ends[1, 1]
+        z[b] = -side * s[u] * Du[u]
+    return z
+
+
+def _endpoint_bars(linkage):
+    at = {}
+    for b in range(linkage.n_bars):
+        for t, s in linkage.bar_ends[b]:
+            at.setdefault((int(t), int(s)), []).append(b)
+    return at
+
+
+def _coplanar(normals, tol=1e-6):
+    return np.all(np.linalg.norm(np.cross(normals[0], normals), axis=1) < tol)
+
+
+def classify_joints(linkage, bar_z):
+    """The kit's joints (hubs, stacks, free ends) from bar layers."""
+    N = linkage.plane_normal[linkage.bar_unit]
+    joints = []
+
+    def stack(at, bars):
+        axis = N[bars[0]]
+        z = [float(bar_z[b] * np.sign(N[b] @ axis)) for b in bars]
+        return Joint("stack", at, list(bars), axis=axis.copy(), z=z)
+
+    for (t, s), bars in sorted(_endpoint_bars(linkage).items()):
+        at = ("endpoint", t, s)
+        if len(bars) == 1:
+            joints.append(Joint("free", at, bars))
+        elif linkage.track_node[t] >= 0 and not _coplanar(N[bars]):
+            # a pin points from the joint towards its bar's layer
+            pins = N[bars] * np.sign(bar_z[bars])[:, None]
+            joints.append(Joint("hub", at, bars, z=[float(abs(bar_z[b])) for b in bars],
+                                pins=pins))
+        else:
+            joints.append(stack(at, bars))
+    for h in range(len(linkage.v)):
+        joints.append(stack(("hinge", h), list(np.flatnonzero(linkage.bar_hinge == h))))
+    return joints
+
+
+# -- hub cross-section check ---------------------------------------------------
+def _rect(b0, b1, c0, c1):
+    return np.array([[b0, c0], [b1, c0], [b1, c1], [b0, c1]], float)
+
+
+def _unit_elements(D, hw, pilot_depth):
+    """Rectangles (b along m, c along the pin) of one unit at a hub: the bar plate,
+    washer and screw head (bar side) and the boss (hub side)."""
+    t, g = hw.bar_thickness, hw.axial_gap
+    top = D + t / 2
+    parts = {
+        "plate": _rect(-hw.bar_width / 2, 1e4, D - t / 2, top),
+        "washer": _rect(-hw.washer_od / 2, hw.washer_od / 2, top + g, top + g + hw.washer_thickness),
+        "head": _rect(-hw.head_diameter / 2, hw.head_diameter / 2,
+                      top + g + hw.washer_thickness + TOUCH,
+                      top + g + hw.washer_thickness + TOUCH + hw.head_height),
+        "boss": _rect(-hw.joint_radius, hw.joint_radius, 0.0, D - t / 2 - g),
+    }
+    return parts
+
+
+def _place(rect, phi):
+    m = np.array([np.cos(phi), np.sin(phi)])
+    tau = np.array([-np.sin(phi), np.cos(phi)])
+    return rect[:, :1] * m + rect[:, 1:] * tau
+
+
+def _separated(P, Q):
+    for poly in (P, Q):
+        e = np.roll(poly, -1, axis=0) - poly
+        nrm = np.column_stack([-e[:, 1], e[:, 0]])
+        a, b = P @ nrm.T, Q @ nrm.T
+        if np.any((a.max(0) < b.min(0)) | (b.max(0) < a.min(0))):
+            return True
+    return False
+
+
+def _poly_distance(P, Q):
+    """Distance between convex polygons (k, 2); 0 when they overlap."""
+    if not _separated(P, Q):
+        return 0.0
+    best = np.inf
+    for A, B in ((P, Q), (Q, P)):
+        s0, s1 = B, np.roll(B, -1, axis=0)
+        d = s1 - s0
+        for pt in A:
+            u = np.clip(np.sum((pt - s0) * d, 1) / np.sum(d * d, 1), 0, 1)
+            best = min(best, float(np.min(np.linalg.norm(pt - s0 - u[:, None] * d, axis=1))))
+    return best
+
+
+def hub_clearance(phis, offsets, hw, pilot_depth=0.0):
+    """Smallest clearance between different units' parts at one hub, mm.
+
+    Parameters
+    ----------
+    phis : (d,) float, rad
+        Azimuth of each unit's direction m around the track (side -1 view).
+    offsets : (d,) float, mm
+        Each unit's layer offset D_u.
+    """
+    elems = [{k: _place(r, phi) for k, r in _unit_elements(D, hw, pilot_depth).items()}
+             for phi, D in zip(phis, offsets)]
+    best = np.inf
+    for i in range(len(elems)):
+        for j in range(len(elems)):
+            if i == j:
+                continue
+            for ki in ("plate", "washer", "head"):
+                for kj in ("plate", "washer", "head", "boss"):
+                    if kj != "boss" and j < i:
+                        continue  # symmetric pair done already
+                    best = min(best, _poly_distance(elems[i][ki], elems[j][kj]))
+    return best
+
+
+def hub_azimuths(linkage):
+    """Per hub node track: (units, azimuths (d,) rad) in a frame across the track."""
+    k = node_track_of_units(linkage)
+    m, _ = unit_directions(linkage)
+    out = {}
+    for t in np.unique(k):
+        units = np.flatnonzero(k == t)
+        if len(units) < 2 or _coplanar(linkage.plane_normal[units]):
+            continue
+        n = linkage.n[t]
+        e1 = m[units[0]]
+        e2 = np.cross(n, e1)
+        out[int(t)] = (units, np.arctan2(m[units] @ e2, m[units] @ e1))
+    return out
+
+
+def min_offset(hw, pitch):
+    """Smallest D the pins and bosses need, mm."""
+    boss = hw.pin_engagement + 0.5 + 2.0  # pilot hole depth plus 2 mm of core
+    return max(boss + hw.bar_thickness / 2 + hw.axial_gap, pitch / 2 + 1e-9)
+
+
+def stacking(linkage, hw, max_offset=80.0):
+    """The kit's layers and joints (see the module docstring).
+
+    Raises
+    ------
+    LinkcadError
+        When no offset up to ``max_offset`` clears a hub: its units are too
+        close in angle (the node and the angle are named).
+    """
+    pitch = hw.bar_thickness + hw.axial_gap
+    hubs = hub_azimuths(linkage)
+    need = hw.clearance
+
+    def ok(D, t):
+        units, phis = hubs[t]
+        offs = np.where(units % 2 == 0, D, D + pitch)
+        return hub_clearance(phis, offs, hw) >= need - 1e-9
+
+    D = min_offset(hw, pitch)
+    for t in hubs:
+        if ok(D, t):
+            continue
+        if not ok(max_offset, t):
+            units, phis = hubs[t]
+            gaps = np.diff(np.sort(np.r_[phis, phis[0] + 2 * np.pi] % (2 * np.pi)))
+            raise LinkcadError(
+                f"the units at this node are {np.degrees(gaps.min()):.1f} deg apart around "
+                f"its track; no hub layer offset up to {max_offset} mm clears them",
+                source="linkage.json", item=f"node {int(linkage.track_node[t])} (track {t})",
+                fix="move the node's neighbours apart (or optimise with a larger --min-dihedral)")
+        lo, hi = D, max_offset
+        for _ in range(30):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (lo, mid) if ok(mid, t) else (mid, hi)
+        D = hi
+        while not all(ok(D, s) for s in hubs if s <= t):  # non-monotone corner cases
+            D += 0.25
+    D = float(np.ceil(D * 20) / 20)  # 0.05 mm grid: reproducible, printable
+    z = bar_layers(linkage, D, pitch)
+    return Stacking(D=D, pitch=pitch, bar_z=z, joints=classify_joints(linkage, z))

@@ -1,0 +1,323 @@
+"""The kit's parts model: unique parts, placed instances and how they move.
+
+Everything later (solids, clearance check, STEP/STL, BOM, labels, assembly
+steps) reads this one model, so counts cannot disagree. Pure numpy.
+
+Frames (mm, right-handed):
+
+- bar: origin at the hinge on the bar's mid-plane, x along the longer arm,
+  the other arm at y >= 0, thickness along z (the joint axis);
+- hub: origin at the joint; x along one pin, the canonical choice being the
+  one that makes identical hubs (up to rotation) share a label;
+- spacer, screw, bolt, rod, nut, washer: axis z; screws and bolts have the
+  underside of the head at z = 0 and the shank along -z; spacers, nuts and
+  washers sit on z = 0 and extend to +z.
+"""
+
+from dataclasses import dataclass, field
+from itertools import permutations
+
+import numpy as np
+
+from .errors import LinkcadError
+from .joints import TOUCH
+
+PRINTED = ("bar", "hub", "spacer")
+
+
+@dataclass
+class Part:
+    """One unique part.
+
+    Attributes
+    ----------
+    label : str
+    kind : {"bar", "hub", "spacer", "screw", "bolt", "rod", "nut", "washer"}
+    params : dict
+        What the solid is built from (mm), in the part's frame.
+    quantity : int
+    """
+
+    label: str
+    kind: str
+    params: dict
+    quantity: int = 0
+
+    @property
+    def printed(self):
+        return self.kind in PRINTED
+
+
+@dataclass
+class Instance:
+    """One physical piece: its part, placement at alpha_max and what it moves with."""
+
+    label: str
+    placement: np.ndarray  # (4, 4) part frame -> assembly at alpha_max
+    moves_with: dict
+    joint: int  # index into KitModel.joints (-1: none)
+
+
+@dataclass
+class KitModel:
+    parts: dict  # label -> Part
+    instances: list
+    joints: list  # linkcad.joints.Joint
+    stacking: object  # linkcad.joints.Stacking
+    alpha_max: float
+    notes: list = field(default_factory=list)
+
+    def instance_labels(self):
+        return [i.label for i in self.instances]
+
+
+def _frame(origin, x, z):
+    x = x / np.linalg.norm(x)
+    z = z - (z @ x) * x
+    z = z / np.linalg.norm(z)
+    m = np.eye(4)
+    m[:3, 0], m[:3, 1], m[:3, 2], m[:3, 3] = x, np.cross(z, x), z, origin
+    return m
+
+
+def _key(values, nd=2):
+    return tuple(float(round(v, nd)) + 0.0 for v in np.ravel(values))
+
+
+class _Catalogue:
+    """Deduplicates parts by signature and hands out labels per kind."""
+
+    PREFIX = {"bar": "B", "hub": "H", "spacer": "S"}
+
+    def __init__(self):
+        self.parts, self.by_sig, self.count = {}, {}, {}
+
+    def get(self, kind, sig, params, label=None):
+        if (kind, sig) in self.by_sig:
+            part = self.by_sig[(kind, sig)]
+        else:
+            if label is None:
+                n = self.count[kind] = self.count.get(kind, 0) + 1
+                label = f"{self.PREFIX[kind]}{n:03d}" if kind == "bar" else \
+                    f"{self.PREFIX[kind]}{n:02d}"
+            part = Part(label, kind, params)
+            self.parts[label] = self.by_sig[(kind, sig)] = part
+        part.quantity += 1
+        return part.label
+
+
+def _bar_part(pts, holes, w, t):
+    """Canonical bar frame and shape for [end0, hinge, end1] and hole flags."""
+    h = pts[1]
+    a = [pts[0] - h, pts[2] - h]
+    la = [np.linalg.norm(a[0]), np.linalg.norm(a[1])]
+    order = (0, 1) if (round(la[0], 3), holes[0]) >= (round(la[1], 3), holes[2]) else (1, 0)
+    x = a[order[0]]
+    other = a[order[1]]
+    z = np.cross(x, other)
+    if np.linalg.norm(z) < 1e-9 * la[0] * la[1]:
+        raise LinkcadError("a bar's two arms are collinear; its unit plane is undefined",
+                           source="linkage.json")
+    frame = _frame(h, x, z)
+    R = frame[:3, :3]
+    o = R.T @ other
+    shape = {"arms": [[float(la[order[0]]), 0.0], [float(o[0]), float(o[1])]],
+             "holes": [bool(holes[0 if order[0] == 0 else 2]), bool(holes[1]),
+                       bool(holes[2 if order[0] == 0 else 0])],
+             "width": w, "thickness": t}
+    sig = _key(shape["arms"]) + tuple(shape["holes"])
+    return frame, shape, sig
+
+
+def pin_screw(hw):
+    """(length, engagement) of the screws that pin bars to hubs, mm.
+
+    The shortest stock screw that engages the boss by at least
+    ``pin_engagement - 1.5`` mm.
+    """
+    above = hw.washer_thickness + TOUCH + 2 * hw.axial_gap + hw.bar_thickness
+    L = choose_length(above + hw.pin_engagement - 1.5, hw)
+    if L is None:
+        raise LinkcadError("no stock screw is long enough for a hub pin",
+                           source=f"hardware preset {hw.name}", item="[bolt] lengths")
+    return L, L - above
+
+
+def _hub_part(pins, offsets, hw):
+    """Canonical hub frame: the pin pair whose frame gives the smallest signature."""
+    boss = [float(D - hw.bar_thickness / 2 - hw.axial_gap) for D in offsets]
+    best = None
+    for i, j in permutations(range(len(pins)), 2):
+        z = np.cross(pins[i], pins[j])
+        if np.linalg.norm(z) < 1e-6:
+            continue
+        f = _frame(np.zeros(3), pins[i], z)
+        local = pins @ f[:3, :3]
+        rows = sorted(_key(r, 3) + (round(b, 2),) for r, b in zip(local, boss))
+        sig = tuple(rows)
+        if best is None or sig < best[0]:
+            best = (sig, f)
+    sig, f = best
+    params = {"pins": [list(r[:3]) for r in sig], "boss_lengths": [r[3] for r in sig],
+              "boss_radius": hw.joint_radius, "pilot_hole": hw.pilot_hole,
+              "pilot_depth": pin_screw(hw)[1] + 0.5}
+    return f, params, sig
+
+
+def choose_length(need, hw):
+    """Shortest stock length >= need, or None when longer than all stock."""
+    for L in hw.bolt_lengths:
+        if L >= need - 1e-9:
+            return float(L)
+    return None
+
+
+def build_model(linkage, stacking, hw):
+    """The kit's parts and instances at alpha_max (see module docstring)."""
+    a_max = float(linkage.alpha_range[1])
+    pts = linkage.bar_points(a_max)
+    cat = _Catalogue()
+    insts = []
+    joints = stacking.joints
+    N = linkage.plane_normal[linkage.bar_unit]
+    jpos = {}
+    e = linkage.endpoints(a_max)
+    hpos = linkage.hinges(a_max)
+    bar_joint = {}
+    for ji, j in enumerate(joints):
+        if j.at[0] == "endpoint":
+            jpos[ji] = e[j.at[1], (j.at[2] + 1) // 2]
+            for b in j.bars:
+                bar_joint[(b, (j.at[1], j.at[2]))] = j.kind
+        else:
+            jpos[ji] = hpos[j.at[1]]
+
+    def moves(j):
+        return {"endpoint": [int(j.at[1]), int(j.at[2])]} if j.at[0] == "endpoint" \
+            else {"hinge": int(j.at[1])}
+
+    # bars
+    w, t = hw.bar_width, hw.bar_thickness
+    for b in range(linkage.n_bars):
+        ends = [tuple(int(x) for x in linkage.bar_ends[b, k]) for k in range(2)]
+        holes = [bar_joint.get((b, ends[0])) != "free", True,
+                 bar_joint.get((b, ends[1])) != "free"]
+        off = stacking.bar_z[b] * N[b]
+        frame, shape, sig = _bar_part(pts[b] + off, holes, w, t)
+        label = cat.get("bar", sig, shape)
+        insts.append(Instance(label, frame, {"bar": b}, -1))
+
+    g, wt = hw.axial_gap, hw.washer_thickness
+    for ji, j in enumerate(joints):
+        c = jpos[ji]
+        if j.kind == "hub":
+            f, params, sig = _hub_part(j.pins, j.z, hw)
+            f = f.copy()
+            f[:3, 3] = c
+            insts.append(Instance(cat.get("hub", sig, params), f, moves(j), ji))
+            L = pin_screw(hw)[0]
+            for pin, D in zip(j.pins, j.z):
+                top = D + t / 2 + g  # washer seat
+                _hardware(cat, insts, "screw", L, hw, c + pin * (top + wt + TOUCH), pin, moves(j),
+                          ji, washer_at=c + pin * top)
+        elif j.kind == "stack":
+            _stack(cat, insts, j, ji, c, hw, moves(j))
+    for ins in insts:
+        if ins.joint >= 0:
+            ins.placement = np.asarray(ins.placement, float)
+    return KitModel(cat.parts, insts, joints, stacking, a_max)
+
+
+def _zframe(origin, axis):
+    axis = axis / np.linalg.norm(axis)
+    ref = np.eye(3)[np.argmin(np.abs(axis))]
+    x = np.cross(ref, axis)
+    return _frame(origin, x, axis)
+
+
+def _hardware(cat, insts, kind, L, hw, head_at, axis, moves, ji, washer_at=None):
+    """A screw/bolt (head underside at ``head_at``, shank along -axis) and its washer."""
+    d = hw.bolt_diameter
+    label = f"{kind.upper()}-M{d:g}x{L:g}"
+    params = {"diameter": d, "length": float(L), "head_diameter": hw.head_diameter,
+              "head_height": hw.head_height, "thread": hw.thread}
+    insts.append(Instance(cat.get(kind, ("L", L), params, label=label),
+                          _zframe(head_at, axis), moves, ji))
+    if washer_at is not None:
+        _washer(cat, insts, washer_at, axis, hw, moves, ji)
+
+
+def _washer(cat, insts, at, axis, hw, moves, ji):
+    params = {"inner": hw.clearance_hole, "outer": hw.washer_od, "thickness": hw.washer_thickness}
+    label = f"WASHER-M{hw.bolt_diameter:g}"
+    insts.append(Instance(cat.get("washer", (), params, label=label), _zframe(at, axis), moves, ji))
+
+
+def _nut(cat, insts, at, axis, hw, moves, ji):
+    params = {"width": hw.nut_width, "height": hw.nut_height, "hole": hw.bolt_diameter,
+              "thread": hw.thread}
+    label = f"NUT-M{hw.bolt_diameter:g}"
+    insts.append(Instance(cat.get("nut", (), params, label=label), _zframe(at, axis), moves, ji))
+
+
+def _stack(cat, insts, j, ji, c, hw, moves):
+    """Bolt, washers, spacers and nut through the bars of one stack joint."""
+    t, g, wt = hw.bar_thickness, hw.axial_gap, hw.washer_thickness
+    a = j.axis / np.linalg.norm(j.axis)
+    z = np.sort(np.asarray(j.z, float))
+    if np.any(np.diff(z) < t + g - 1e-6):
+        raise LinkcadError("two bars share a layer at a stack joint", source="linkage.json",
+                           item=f"joint {j.at}")
+    for z0, z1 in zip(z[:-1], z[1:]):
+        length = (z1 - z0) - t - 2 * g
+        if length > 1e-6:
+            params = {"inner": hw.clearance_hole, "outer": hw.washer_od, "length": float(length)}
+            label = cat.get("spacer", _key([length]), params)
+            insts.append(Instance(label, _zframe(c + a * (z0 + t / 2 + g), a), moves, ji))
+    top, bottom = z[-1] + t / 2 + g, z[0] - t / 2 - g
+    _washer(cat, insts, c + a * top, a, hw, moves, ji)
+    _washer(cat, insts, c + a * (bottom - wt), a, hw, moves, ji)
+    nut_at = bottom - wt - TOUCH - hw.nut_height
+    head = top + wt + TOUCH
+    need = head - nut_at + 0.5 * hw.bolt_diameter  # a thread pitch or so past the nut
+    L = choose_length(need, hw)
+    _nut(cat, insts, c + a * nut_at, a, hw, moves, ji)
+    if L is not None:
+        _hardware(cat, insts, "bolt", L, hw, c + a * head, a, moves, ji)
+    else:  # longer than stock: threaded rod with a second nut on top
+        L = float(np.ceil(need + hw.nut_height + TOUCH))
+        params = {"diameter": hw.bolt_diameter, "length": L, "thread": hw.thread}
+        label = f"ROD-M{hw.bolt_diameter:g}x{L:g}"
+        insts.append(Instance(cat.get("rod", ("L", L), params, label=label),
+                              _zframe(c + a * (nut_at + L - 0.5 * hw.bolt_diameter), a), moves, ji))
+        _nut(cat, insts, c + a * head, a, hw, moves, ji)
+
+
+# -- motion -------------------------------------------------------------------
+def instance_poses(model, linkage, alpha):
+    """(I, 4, 4) transforms from each instance's part frame to assembly at alpha."""
+    a0 = model.alpha_max
+    e0, e1 = linkage.endpoints(a0), linkage.endpoints(alpha)
+    h0, h1 = linkage.hinges(a0), linkage.hinges(alpha)
+    bp0, bp1 = linkage.bar_points(a0), linkage.bar_points(alpha)
+    N = linkage.plane_normal[linkage.bar_unit]
+    out = np.empty((len(model.instances), 4, 4))
+    for i, ins in enumerate(model.instances):
+        mw = ins.moves_with
+        M = np.eye(4)
+        if "bar" in mw:
+            b = mw["bar"]
+            u0, u1 = bp0[b, 0] - bp0[b, 1], bp1[b, 0] - bp1[b, 1]
+            n = N[b]
+            ang = np.arctan2(np.cross(u0, u1) @ n, u0 @ u1)
+            K = np.array([[0, -n[2], n[1]], [n[2], 0, -n[0]], [-n[1], n[0], 0]])
+            R = np.eye(3) + np.sin(ang) * K + (1 - np.cos(ang)) * K @ K
+            M[:3, :3] = R
+            M[:3, 3] = bp1[b, 1] - R @ bp0[b, 1]
+        elif "endpoint" in mw:
+            k, s = mw["endpoint"]
+            M[:3, 3] = e1[k, (s + 1) // 2] - e0[k, (s + 1) // 2]
+        else:
+            M[:3, 3] = h1[mw["hinge"]] - h0[mw["hinge"]]
+        out[i] = M @ ins.placement
+    return out
