@@ -1,0 +1,211 @@
+"""B-rep solids of the kit's parts (build123d on OpenCascade), and their meshes.
+
+Each part is built in its own frame (see :mod:`linkcad.parts`) from small
+operations: a flat bar is the 2D offset of its centreline (slots round the
+arms, discs at the joints) extruded by the bar thickness, minus clearance
+holes along the joint axis; a hub is a core sphere plus one boss per pin
+with a pilot hole. Labels are engraved last. The clearance check uses the
+solids without engraving (engraving only removes material, so the check is
+conservative).
+
+build123d is imported lazily: ``import linkcad`` stays light.
+"""
+
+import os
+
+import numpy as np
+
+from .errors import LinkcadError
+
+#: Tessellation: linear deflection, mm, and angular deflection, rad.
+TESSELLATION = (0.05, 0.2)
+
+
+def _bd():
+    try:
+        import build123d as bd
+    except ImportError as exc:  # pragma: no cover - core dependency
+        raise LinkcadError(f"build123d is not importable ({exc})",
+                           fix="pip install 'build123d>=0.13,<0.14'") from None
+    return bd
+
+
+def font_path():
+    """A TTF that exists everywhere matplotlib does (DejaVu Sans Bold)."""
+    import matplotlib
+
+    path = os.path.join(matplotlib.get_data_path(), "fonts", "ttf", "DejaVuSans-Bold.ttf")
+    if not os.path.isfile(path):  # pragma: no cover
+        raise LinkcadError("no label font", source=path, fix="reinstall matplotlib")
+    return path
+
+
+def _engrave(bd, solid, label, size, depth, location):
+    """Cut ``label`` ``depth`` deep into the face at ``location`` (text on its XY plane)."""
+    text = bd.Text(label, font_size=size, font_path=font_path())
+    cutter = bd.extrude(text, amount=depth + 0.01)
+    cutter = location * bd.Pos(0, 0, -depth) * cutter
+    return solid - cutter
+
+
+def bar_solid(params, label=None, hw=None):
+    """A flat angulated bar, z in [-t/2, t/2], holes where ``params['holes']`` says."""
+    bd = _bd()
+    (ax, _), (bx, by) = params["arms"]
+    w, t = params["width"], params["thickness"]
+    pts = [(ax, 0.0), (0.0, 0.0), (bx, by)]
+    sk = bd.Circle(w / 2)
+    for x, y in (pts[0], pts[2]):
+        length = float(np.hypot(x, y))
+        ang = float(np.degrees(np.arctan2(y, x)))
+        slot = bd.SlotCenterToCenter(length, w)
+        sk = sk + bd.Rot(0, 0, ang) * bd.Pos(length / 2, 0) * slot
+    solid = bd.extrude(sk, amount=t / 2, both=True)
+    hole_d = hw.clearance_hole if hw is not None else params.get("hole", 3.4)
+    for (x, y), has in zip(pts, params["holes"]):
+        if has:
+            solid = solid - bd.Pos(x, y, 0) * bd.Cylinder(hole_d / 2, t + 2)
+    if label:
+        # on the longer arm's top face, between the hinge hole and the end hole
+        place = bd.Location((ax / 2, 0, t / 2))
+        size = min(hw.label_size if hw else 3.0, 0.6 * w)
+        solid = _engrave(bd, solid, label, size, hw.label_depth if hw else 0.4, place)
+    return _one_solid(solid, label or "bar")
+
+
+def _pin_rotation(pin):
+    """Euler angles (deg) turning +z onto ``pin``."""
+    x, y, z = pin / np.linalg.norm(pin)
+    tilt = np.degrees(np.arccos(np.clip(z, -1, 1)))
+    spin = np.degrees(np.arctan2(y, x))
+    return spin, tilt
+
+
+def hub_solid(params, label=None, hw=None):
+    """Core sphere + bosses along each pin, pilot holes from the boss faces."""
+    bd = _bd()
+    r = params["boss_radius"]
+    solid = bd.Sphere(r)
+    holes = []
+    for pin, L in zip(params["pins"], params["boss_lengths"]):
+        spin, tilt = _pin_rotation(np.asarray(pin))
+        rot = bd.Rot(0, 0, spin) * bd.Rot(0, tilt, 0)
+        solid = solid + rot * bd.Cylinder(r, L, align=(bd.Align.CENTER, bd.Align.CENTER,
+                                                       bd.Align.MIN))
+        depth = params["pilot_depth"]
+        holes.append(rot * bd.Pos(0, 0, L - depth) * bd.Cylinder(
+            params["pilot_hole"] / 2, depth + 1, align=(bd.Align.CENTER, bd.Align.CENTER,
+                                                        bd.Align.MIN)))
+    for h in holes:
+        solid = solid - h
+    if label:
+        # a flat on the first boss's side (hub frame: pin 0 = x, track = z), engraved
+        L0 = params["boss_lengths"][0]
+        flat = 0.5
+        cut = bd.Pos(r + L0 / 2, r - flat + 5, 0) * bd.Box(L0, 10, 2 * r + 2)
+        solid = solid - cut
+        size = min(hw.label_size if hw else 3.0, 2 * np.sqrt(r * r - (r - flat) ** 2) - 0.6)
+        place = bd.Location((r / 2 + L0 / 2, r - flat, 0)) * bd.Location((0, 0, 0), (-90, 0, 0))
+        solid = _engrave(bd, solid, label, size, 0.3, place)
+    return _one_solid(solid, label or "hub")
+
+
+def tube_solid(params, label=None, hw=None):
+    """A spacer: tube on z = 0 .. length."""
+    bd = _bd()
+    L = params["length"]
+    a = (bd.Align.CENTER, bd.Align.CENTER, bd.Align.MIN)
+    solid = bd.Cylinder(params["outer"] / 2, L, align=a) - \
+        bd.Pos(0, 0, -1) * bd.Cylinder(params["inner"] / 2, L + 2, align=a)
+    return _one_solid(solid, label or "spacer")
+
+
+def washer_solid(params, label=None, hw=None):
+    bd = _bd()
+    a = (bd.Align.CENTER, bd.Align.CENTER, bd.Align.MIN)
+    t = params["thickness"]
+    solid = bd.Cylinder(params["outer"] / 2, t, align=a) - \
+        bd.Pos(0, 0, -1) * bd.Cylinder(params["inner"] / 2, t + 2, align=a)
+    return _one_solid(solid, label or "washer")
+
+
+def nut_solid(params, label=None, hw=None):
+    """Hex nut on z = 0 .. height (the thread is not modelled: bore = nominal)."""
+    bd = _bd()
+    h = params["height"]
+    with bd.BuildPart() as p:
+        with bd.BuildSketch():
+            bd.RegularPolygon(params["width"] / 2, 6, major_radius=False)
+            bd.Circle(params["hole"] / 2, mode=bd.Mode.SUBTRACT)
+        bd.extrude(amount=h)
+    return _one_solid(p.part, label or "nut")
+
+
+def screw_solid(params, label=None, hw=None):
+    """Socket head screw: head on z = 0 .. head_height, shank to z = -length."""
+    bd = _bd()
+    try:
+        from bd_warehouse.fastener import SocketHeadCapScrew
+
+        s = SocketHeadCapScrew(params["thread"], params["length"], "iso4762", simple=True)
+        return _one_solid(s, label or "screw")
+    except Exception:  # a size bd_warehouse lacks: head and shank cylinders
+        a = (bd.Align.CENTER, bd.Align.CENTER, bd.Align.MIN)
+        solid = bd.Cylinder(params["head_diameter"] / 2, params["head_height"], align=a) + \
+            bd.Pos(0, 0, -params["length"]) * bd.Cylinder(params["diameter"] / 2,
+                                                           params["length"], align=a)
+        return _one_solid(solid, label or "screw")
+
+
+def rod_solid(params, label=None, hw=None):
+    """Threaded rod (nominal diameter), z = -length .. 0."""
+    bd = _bd()
+    a = (bd.Align.CENTER, bd.Align.CENTER, bd.Align.MAX)
+    return _one_solid(bd.Cylinder(params["diameter"] / 2, params["length"], align=a),
+                      label or "rod")
+
+
+BUILDERS = {"bar": bar_solid, "hub": hub_solid, "spacer": tube_solid, "washer": washer_solid,
+            "nut": nut_solid, "screw": screw_solid, "bolt": screw_solid, "rod": rod_solid}
+
+
+def _one_solid(shape, name):
+    bd = _bd()
+    solids = shape.solids() if hasattr(shape, "solids") else [shape]
+    if len(solids) != 1:
+        raise LinkcadError(f"part geometry has {len(solids)} solids, expected 1", item=name)
+    solid = solids[0]
+    if not solid.is_valid or solid.volume <= 0:
+        raise LinkcadError("part geometry is not a valid solid", item=name,
+                           fix="report this with the linkage.json")
+    solid.label = name
+    return bd.Solid(solid.wrapped) if not isinstance(solid, bd.Solid) else solid
+
+
+def part_solid(part, hw, engraved=True):
+    """The build123d Solid of a :class:`linkcad.parts.Part` in its own frame."""
+    label = part.label if (engraved and part.printed and _labelable(part)) else None
+    solid = BUILDERS[part.kind](part.params, label=label, hw=hw)
+    solid.label = part.label
+    return solid
+
+
+def _labelable(part):
+    # spacers are 7 mm tubes: too small to engrave; the label sheet has bag tags
+    return part.kind in ("bar", "hub")
+
+
+def to_trimesh(solid, tolerance=TESSELLATION):
+    """Watertight trimesh of a solid (vertices merged), mm."""
+    import trimesh
+
+    v, f = solid.tessellate(*tolerance)
+    mesh = trimesh.Trimesh(np.array([tuple(p) for p in v], float), np.array(f, np.int64),
+                           process=True)
+    mesh.merge_vertices(digits_vertex=6)
+    if not mesh.is_watertight:
+        trimesh.repair.fill_holes(mesh)
+    if not mesh.is_watertight or mesh.volume <= 0:
+        raise LinkcadError("the tessellated part is not watertight", item=solid.label,
+                           fix="report this with the linkage.json")
+    return mesh
