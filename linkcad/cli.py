@@ -195,6 +195,9 @@ def build_parser():
     from .cli_optimize import add_parser as add_optimize
 
     add_optimize(sub)
+    from .cli_kit import add_parsers as add_kit
+
+    add_kit(sub, _add_design_options)
     p = sub.add_parser("bench", help="benchmarks that print figures and ratios")
     p.add_argument("what", choices=["ccd", "optimize"])
     p.add_argument("-o", "--output", default="out/bench", help="folder for the JSON results")

@@ -7,14 +7,17 @@ to choose; they are chosen so that parts never share a layer where they
 could meet:
 
 - Hub rule. At a graph node the units' planes all contain the node's track.
-  Looking down the track, the bar at the side -1 endpoint of the track is
-  offset counter-clockwise (towards ``n x m``, ``m`` the unit's direction
-  from the track to its hinge) and the bar at the side +1 endpoint
-  clockwise. The two bars of a unit therefore sit at ``+D_u`` and ``-D_u``
-  and never share a layer at their hinge.
+  Looking down the track, every bar that ends on it is offset
+  counter-clockwise (towards ``n x m``, ``m`` the unit's direction from the
+  track to its hinge; clockwise at nodes of chirality -1, chosen by
+  :func:`node_chirality`): the bar at the side -1 endpoint by ``D_u``, the bar at
+  the side +1 endpoint by ``D_u + pitch``. The two bars of a unit sit on
+  adjacent layers, so the hinge stack is short.
 - Edge rule. The two units of a graph edge are coplanar (the CCD skips their
-  pairs); they use ``D_u = D`` (first unit) and ``D + pitch`` (second), so
-  the four bars of an edge lie on four distinct layers.
+  pairs). If their counter-clockwise sides agree, the second unit uses
+  ``D_u = D + 2 pitch`` (four adjacent layers); otherwise both use ``D`` and
+  lie on opposite sides of the plane. Either way the four bars of an edge
+  lie on four distinct layers.
 - ``pitch = bar thickness + axial gap``. ``D`` is the smallest offset for
   which, at every hub, no bar, washer or screw head of one unit comes within
   the clearance of another unit's bar or of the hub's bosses (a 2D check in
@@ -110,18 +113,59 @@ def unit_directions(linkage):
     return m, np.cross(n, m)
 
 
-def bar_layers(linkage, D, pitch):
-    """Bar mid-plane offsets along their unit's plane normal, (B,) float, mm."""
+def _sides(linkage, chirality):
+    """Per unit: +-1, the side of its plane (along its normal) its bars are offset to."""
     k = node_track_of_units(linkage)
     _, tau = unit_directions(linkage)
-    s = np.sign(np.sum(tau * linkage.plane_normal, axis=1))
-    Du = np.where(np.arange(linkage.n_units) % 2 == 0, D, D + pitch)
+    return np.sign(np.sum(tau * linkage.plane_normal, axis=1)) * chirality[k]
+
+
+def _agree(linkage, s):
+    U = linkage.n_units
+    ref = linkage.plane_normal[np.arange(U) & ~1]  # the edge's first unit
+    side = s * np.sign(np.sum(linkage.plane_normal * ref, axis=1))
+    return side[0::2] == side[1::2]
+
+
+def node_chirality(linkage):
+    """(T,) +-1 per track: which way the node's bars turn off their planes.
+
+    Chosen so that as many edges as possible have both units' bars on one
+    side of their plane (short mid-track stacks): a max-cut by greedy flips,
+    deterministic.
+    """
+    chi = np.ones(linkage.n_tracks)
+    k = node_track_of_units(linkage)
+    for _ in range(4 * linkage.n_tracks):
+        base = np.count_nonzero(_agree(linkage, _sides(linkage, chi)))
+        best, arg = base, None
+        for t in np.unique(k):
+            chi[t] *= -1
+            score = np.count_nonzero(_agree(linkage, _sides(linkage, chi)))
+            chi[t] *= -1
+            if score > best:
+                best, arg = score, t
+        if arg is None:
+            break
+        chi[arg] *= -1
+    return chi
+
+
+def bar_layers(linkage, D, pitch, chirality=None):
+    """Bar mid-plane offsets along their unit's plane normal, (B,) float, mm."""
+    k = node_track_of_units(linkage)
+    chi = np.ones(linkage.n_tracks) if chirality is None else chirality
+    s = _sides(linkage, chi)
+    U = linkage.n_units
+    same = _agree(linkage, s)
+    Du = np.full(U, float(D))
+    Du[1::2] += np.where(same, 2 * pitch, 0.0)
     z = np.zeros(linkage.n_bars)
     for b in range(linkage.n_bars):
         u = linkage.bar_unit[b]
         ends = linkage.bar_ends[b]
-        side = ends[0, 1] if ends[0, 0] == k[u] else ends[1, 1]
-        z[b] = -side * s[u] * Du[u]
+        at = ends[0, 1] if ends[0, 0] == k[u] else ends[1, 1]
+        z[b] = s[u] * (Du[u] + (pitch if at > 0 else 0.0))
     return z
 
 
@@ -239,19 +283,23 @@ def hub_clearance(phis, offsets, hw, pilot_depth=0.0):
     return best
 
 
-def hub_azimuths(linkage):
-    """Per hub node track: (units, azimuths (d,) rad) in a frame across the track."""
+def hub_azimuths(linkage, chirality):
+    """Hub endpoints: {(track, side): (bars, azimuths (d,) rad)}, azimuths of the bars'
+    unit directions m around the track, counter-clockwise seen along the track."""
     k = node_track_of_units(linkage)
     m, _ = unit_directions(linkage)
     out = {}
-    for t in np.unique(k):
-        units = np.flatnonzero(k == t)
-        if len(units) < 2 or _coplanar(linkage.plane_normal[units]):
+    for (t, s), bars in sorted(_endpoint_bars(linkage).items()):
+        units = linkage.bar_unit[bars]
+        if linkage.track_node[t] < 0 or len(bars) < 2 or \
+                _coplanar(linkage.plane_normal[units]):
             continue
         n = linkage.n[t]
         e1 = m[units[0]]
         e2 = np.cross(n, e1)
-        out[int(t)] = (units, np.arctan2(m[units] @ e2, m[units] @ e1))
+        # a clockwise node is the mirror image of a counter-clockwise one
+        out[(t, s)] = (np.asarray(bars),
+                       chirality[t] * np.arctan2(m[units] @ e2, m[units] @ e1))
     return out
 
 
@@ -261,8 +309,14 @@ def min_offset(hw, pitch):
     return max(boss + hw.bar_thickness / 2 + hw.axial_gap, pitch / 2 + 1e-9)
 
 
-def stacking(linkage, hw, max_offset=80.0):
+def stacking(linkage, hw, max_offset=80.0, chirality=None):
     """The kit's layers and joints (see the module docstring).
+
+    Parameters
+    ----------
+    chirality : (T,) +-1 or None
+        Per node track, counter-clockwise (+1, default) or clockwise offsets;
+        see :func:`node_chirality`.
 
     Raises
     ------
@@ -271,21 +325,23 @@ def stacking(linkage, hw, max_offset=80.0):
         close in angle (the node and the angle are named).
     """
     pitch = hw.bar_thickness + hw.axial_gap
-    hubs = hub_azimuths(linkage)
+    chi = np.ones(linkage.n_tracks) if chirality is None else np.asarray(chirality, float)
+    hubs = hub_azimuths(linkage, chi)
     need = hw.clearance
 
-    def ok(D, t):
-        units, phis = hubs[t]
-        offs = np.where(units % 2 == 0, D, D + pitch)
-        return hub_clearance(phis, offs, hw) >= need - 1e-9
+    def ok(D, h):
+        bars, phis = hubs[h]
+        z = np.abs(bar_layers(linkage, D, pitch, chi)[bars])
+        return hub_clearance(phis, z, hw) >= need - 1e-9
 
     D = min_offset(hw, pitch)
-    for t in hubs:
-        if ok(D, t):
+    for h in hubs:
+        if ok(D, h):
             continue
-        if not ok(max_offset, t):
-            units, phis = hubs[t]
+        if not ok(max_offset, h):
+            bars, phis = hubs[h]
             gaps = np.diff(np.sort(np.r_[phis, phis[0] + 2 * np.pi] % (2 * np.pi)))
+            t = h[0]
             raise LinkcadError(
                 f"the units at this node are {np.degrees(gaps.min()):.1f} deg apart around "
                 f"its track; no hub layer offset up to {max_offset} mm clears them",
@@ -294,10 +350,10 @@ def stacking(linkage, hw, max_offset=80.0):
         lo, hi = D, max_offset
         for _ in range(30):
             mid = 0.5 * (lo + hi)
-            lo, hi = (lo, mid) if ok(mid, t) else (mid, hi)
+            lo, hi = (lo, mid) if ok(mid, h) else (mid, hi)
         D = hi
-        while not all(ok(D, s) for s in hubs if s <= t):  # non-monotone corner cases
+        while not all(ok(D, g) for g in hubs if g <= h):  # non-monotone corner cases
             D += 0.25
     D = float(np.ceil(D * 20) / 20)  # 0.05 mm grid: reproducible, printable
-    z = bar_layers(linkage, D, pitch)
+    z = bar_layers(linkage, D, pitch, chi)
     return Stacking(D=D, pitch=pitch, bar_z=z, joints=classify_joints(linkage, z))

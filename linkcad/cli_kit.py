@@ -1,0 +1,140 @@
+"""``linkcad kit RUN`` and ``linkcad build SHAPE_OR_MESH``: write a fabrication kit."""
+
+import os
+import sys
+import time
+from pathlib import Path
+
+from .errors import LinkcadError
+
+
+def add_parsers(sub, add_design_options):
+    p = sub.add_parser("kit", help="run directory -> fabrication kit (STEP/STL, assembly, BOM, "
+                       "labels, clearance proof) in RUN/kit")
+    p.add_argument("run", help="run directory (or its linkage.json)")
+    _kit_options(p)
+    p.set_defaults(func=cmd_kit)
+    p = sub.add_parser("build", help="the whole pipeline: design (and optionally optimise), "
+                       "then the kit")
+    add_design_options(p)
+    p.add_argument("--optimize", default="0", metavar="DURATION",
+                   help="optimisation budget before the kit, e.g. 2m (default 0: none)")
+    p.add_argument("--seed", type=int, default=0)
+    _kit_options(p, hardware=False)
+    p.set_defaults(func=cmd_build)
+
+
+def _kit_options(p, hardware=True):
+    if hardware:
+        p.add_argument("--hardware", default=None,
+                       help="hardware preset name or .toml (default: the one the run used)")
+    p.add_argument("--samples", type=int, default=32,
+                   help="alphas of the exact clearance check across the range (default 32)")
+    p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
+                   help="processes for the clearance check")
+    p.add_argument("--kit-dir", default=None, help="output folder (default RUN/kit)")
+
+
+def _progress():
+    last = {"t": 0.0}
+
+    def say(stage, done, total):
+        now = time.perf_counter()
+        if done == total or now - last["t"] > 1.0:
+            last["t"] = now
+            end = "\n" if done == total else "\r"
+            print(f"  {stage}: {done}/{total}", end=end, file=sys.stderr, flush=True)
+    return say
+
+
+def write_kit(run, linkage, hw, args):
+    """Build, verify and write the kit of a run directory; returns (kit dir, kit)."""
+    from . import bom, export
+    from .files import atomic_dir, write_json
+    from .kit import build_kit, require_printable
+
+    if args.samples < 2:
+        raise LinkcadError("need at least 2 alphas", item="--samples")
+    t0 = time.perf_counter()
+    kit = build_kit(linkage, hw, samples=args.samples, workers=args.workers,
+                    progress=_progress())
+    require_printable(kit, hw)
+    out = Path(args.kit_dir) if args.kit_dir else run / "kit"
+    a_lo = kit.claim[0] if kit.claim is not None else linkage.alpha_range[1]
+    with atomic_dir(out) as tmp:
+        paths = export.write_parts(kit, tmp)
+        n1 = export.write_assembly(kit, linkage, kit.model.alpha_max, tmp / "assembly.step")
+        export.write_assembly(kit, linkage, a_lo, tmp / "assembly_contracted.step")
+        plates = export.write_plates(kit, hw, tmp)
+        (tmp / "bom.csv").write_text(bom.bom_csv(kit, hw))
+        (tmp / "bom.md").write_text(bom.bom_md(kit, hw))
+        (tmp / "labels.svg").write_text(bom.labels_svg(kit))
+        (tmp / "assembly.md").write_text(bom.assembly_md(kit, linkage))
+        rel = os.path.relpath(run / "linkage.json", out.resolve().parent / out.name) \
+            if run is not None else None
+        doc = export.parts_json(kit, linkage, paths, rel, plates)
+        doc["seconds"] = round(time.perf_counter() - t0, 1)
+        doc["hardware"] = hw.name
+        write_json(tmp / "parts.json", doc)
+    assert n1 == len(kit.model.instances)
+    return out, kit
+
+
+def _summary(out, kit):
+    m = kit.model
+    printed = sum(p.quantity for p in m.parts.values() if p.printed)
+    hw_n = sum(p.quantity for p in m.parts.values() if not p.printed)
+    r = kit.report
+    lines = [f"wrote {out}: {len(m.parts)} unique parts, {printed} printed, {hw_n} hardware",
+             f"  clearance: {len(r.alphas)} alphas, {r.pairs_checked} pairs, {r.seconds:.1f} s, "
+             f"{'ok' if r.ok else 'FAILED'}"]
+    if kit.claim is not None:
+        lines.append(f"  claimed alpha range [{kit.claim[0]:.4f}, {kit.claim[1]:.4f}], "
+                     f"contraction ratio {kit.ratio_solids:.3f} (solids) / "
+                     f"{kit.ratio_model:.3f} (joints)")
+    if kit.true_range is not None:
+        lines.append(f"  solids clean down to alpha = {kit.true_range[0]:.4f}")
+    for msg in kit.messages:
+        lines.append(f"  FLAGGED: {msg}")
+    return "\n".join(lines)
+
+
+def cmd_kit(args):
+    from .files import read_json, read_linkage
+    from .presets import load_hardware
+    from .runs import resolve
+
+    run = resolve(args.run)
+    linkage = read_linkage(run / "linkage.json")
+    name = args.hardware or read_json(run / "linkage.json").get("hardware") or "m3"
+    hw = load_hardware(name)
+    out, kit = write_kit(run, linkage, hw, args)
+    print(_summary(out, kit))
+    return 3 if kit.flagged else 0
+
+
+def cmd_build(args):
+    from .cli import run_design
+    from .files import read_linkage
+    from .presets import load_hardware
+
+    if args.hardware == "none":
+        raise LinkcadError("a kit needs real hardware", item="--hardware", fix="use m3 or a .toml")
+    out, linkage = run_design(args)
+    print(f"design: {out}/linkage.json")
+    if args.optimize not in ("0", "0s", ""):
+        import argparse
+
+        from . import cli_optimize
+
+        ns = argparse.Namespace(run=str(out), time_budget=args.optimize, samples=None,
+                                seed=args.seed, chains=None, workers=1, dask=None, resume=False,
+                                objective="volume", segment=200)
+        code = cli_optimize.cmd_optimize(ns)
+        if code:
+            return code
+        linkage = read_linkage(out / "linkage.json")
+    hw = load_hardware(args.hardware)
+    kdir, kit = write_kit(out, linkage, hw, args)
+    print(_summary(kdir, kit))
+    return 3 if kit.flagged else 0

@@ -1,0 +1,173 @@
+"""The fabrication stage: linkage -> layers and joints -> parts -> solids -> verified kit.
+
+Pure: no files, no printing (:mod:`linkcad.cli_kit` writes the kit).
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .clearance import check, envelope_range, theta_grid
+from .errors import LinkcadError
+from .joints import node_chirality, stacking
+from .parts import build_model, instance_poses
+from .solids import part_solid, to_trimesh
+
+
+@dataclass
+class Kit:
+    """A verified kit.
+
+    Attributes
+    ----------
+    model : linkcad.parts.KitModel
+    solids : dict label -> build123d.Solid
+        Engraved parts, each in its own frame.
+    meshes : dict label -> trimesh.Trimesh
+        Unengraved check meshes (conservative), own frames.
+    claim : (2,) float or None
+        The interference-free alpha range the kit claims.
+    report : linkcad.clearance.Report or None
+    true_range : (2,) float or None
+        Where the exact check of the solids stays clean (down from alpha_max).
+    flagged : bool
+    messages : list of str
+    """
+
+    model: object
+    solids: dict
+    meshes: dict
+    claim: object
+    report: object
+    true_range: object
+    flagged: bool
+    blocker: object = None
+    ratio_model: float = None
+    ratio_solids: float = None
+    messages: list = field(default_factory=list)
+
+
+def model_floor(linkage):
+    """Lowest alpha the zero-thickness model allows: the earliest collision or alpha_min."""
+    from .ccd import earliest_collision
+
+    a_star, _ = earliest_collision(linkage)
+    return max(float(linkage.alpha_range[0]), a_star or 0.0)
+
+
+def best_stacking(linkage, hw, lo):
+    """Try uniform and max-cut node chirality; keep the one whose capsules clear most."""
+    best = None
+    for chi in (np.ones(linkage.n_tracks), node_chirality(linkage)):
+        st = stacking(linkage, hw, chirality=chi)
+        model = build_model(linkage, st, hw)
+        claim, blocker = envelope_range(model, linkage, hw, lo)
+        score = -np.inf if claim is None else -claim[0]
+        if best is None or score > best[0]:
+            best = (score, model, claim, blocker)
+        if claim is not None and np.isclose(claim[0], lo):
+            break
+    return best[1:]
+
+
+def solids_bbox_volume(model, meshes, linkage, alpha):
+    """Bounding-box volume of all posed solids, mm^3."""
+    hull = {k: np.asarray(m.convex_hull.vertices) for k, m in meshes.items()}
+    poses = instance_poses(model, linkage, alpha)
+    lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+    for ins, T in zip(model.instances, poses):
+        v = hull[ins.label] @ T[:3, :3].T + T[:3, 3]
+        lo, hi = np.minimum(lo, v.min(0)), np.maximum(hi, v.max(0))
+    return float(np.prod(hi - lo))
+
+
+def build_kit(linkage, hw, samples=32, workers=2, progress=None, extend=8):
+    """Parts, solids and the clearance proof of a linkage's kit.
+
+    Parameters
+    ----------
+    samples : int
+        Alphas of the exact check across the claimed range (>= 32 by default).
+    extend : int
+        Extra exact checks below the claim to locate the solids' true limit.
+    progress : callable(stage: str, done: int, total: int) or None
+    """
+    say = progress or (lambda *a: None)
+    lo = model_floor(linkage)
+    say("layers", 0, 1)
+    model, claim, blocker = best_stacking(linkage, hw, lo)
+    solids, meshes = {}, {}
+    for k, (label, part) in enumerate(model.parts.items()):
+        solids[label] = part_solid(part, hw, engraved=True)
+        meshes[label] = to_trimesh(part_solid(part, hw, engraved=False)) if part.printed \
+            else to_trimesh(solids[label])
+        say("solids", k + 1, len(model.parts))
+    messages = []
+    a_max = model.alpha_max
+    if claim is None:
+        messages.append(f"parts meet already at alpha_max = {a_max:.4f} in the conservative "
+                        f"model; checking the solids there")
+        alphas = np.array([a_max])
+    else:
+        alphas = theta_grid(claim[0], claim[1], samples)
+    report = check(model, linkage, meshes, alphas, hw.clearance, workers=workers,
+                   progress=lambda d, n: say("clearance", d, n))
+    flagged = not report.ok or claim is None
+    true_range = None
+    if report.ok and claim is not None:
+        true_range = np.array(claim, float)
+        step = alphas[-2] - alphas[-1] if len(alphas) > 1 else 0.05
+        a = claim[0]
+        floor = float(linkage.alpha_range[0])
+        for _ in range(extend):
+            nxt = max(a - step, floor)
+            if nxt >= a - 1e-12:
+                break
+            if check(model, linkage, meshes, [nxt], hw.clearance).ok:
+                a = nxt
+            else:
+                bad = nxt
+                for _ in range(5):
+                    mid = 0.5 * (a + bad)
+                    a, bad = (mid, bad) if check(model, linkage, meshes, [mid],
+                                                 hw.clearance).ok else (a, mid)
+                break
+        true_range[0] = a
+    elif report.interferences or report.clearance_violations:
+        first = max(report.interferences + report.clearance_violations, key=lambda f: f.alpha)
+        ia, ib = model.instances[first.a], model.instances[first.b]
+        messages.append(
+            f"solids collide where the model said they would not: {ia.label} "
+            f"({_where(ia)}) and {ib.label} ({_where(ib)}) at alpha = {first.alpha:.4f} "
+            f"(volume {first.volume:.3f} mm^3, gap {first.gap:.3f} mm)")
+    v_max = solids_bbox_volume(model, meshes, linkage, a_max)
+    kit = Kit(model, solids, meshes, claim, report, true_range, flagged, blocker,
+              messages=messages)
+    if claim is not None:
+        from .ccd import contraction
+
+        kit.ratio_model = contraction(linkage, claim[0])[1]
+        kit.ratio_solids = solids_bbox_volume(model, meshes, linkage, claim[0]) / v_max
+    return kit
+
+
+def _where(ins):
+    mw = ins.moves_with
+    if "bar" in mw:
+        return f"bar {mw['bar']}"
+    if "endpoint" in mw:
+        return f"endpoint {mw['endpoint']}"
+    return f"hinge {mw['hinge']}"
+
+
+def require_printable(kit, hw):
+    """Raise when a printed part does not fit the build plate."""
+    W, H = hw.plate
+    for label, mesh in kit.meshes.items():
+        part = kit.model.parts[label]
+        if part.printed:
+            ext = np.sort(mesh.extents)[::-1]
+            if ext[0] > max(W, H) or ext[1] > min(W, H):
+                raise LinkcadError(f"part is {ext[0]:.0f} x {ext[1]:.0f} mm, larger than the "
+                                   f"{W:g} x {H:g} mm build plate", item=label,
+                                   fix="use a larger [print] plate or a smaller --size")
