@@ -105,34 +105,21 @@ def build_kit(linkage, hw, samples=32, workers=2, progress=None, extend=8):
     messages = []
     a_max = model.alpha_max
     if claim is None:
-        messages.append(f"parts meet already at alpha_max = {a_max:.4f} in the conservative "
-                        f"model; checking the solids there")
-        alphas = np.array([a_max])
+        claim, report, msg = _exact_claim(model, linkage, meshes, lo, a_max, samples, hw,
+                                          workers, say)
+        messages.append(msg)
     else:
         alphas = theta_grid(claim[0], claim[1], samples)
-    report = check(model, linkage, meshes, alphas, hw.clearance, workers=workers,
-                   progress=lambda d, n: say("clearance", d, n))
+        report = check(model, linkage, meshes, alphas, hw.clearance, workers=workers,
+                       progress=lambda d, n: say("clearance", d, n))
     flagged = not report.ok or claim is None
     true_range = None
     if report.ok and claim is not None:
         true_range = np.array(claim, float)
-        step = alphas[-2] - alphas[-1] if len(alphas) > 1 else 0.05
-        a = claim[0]
-        floor = float(linkage.alpha_range[0])
-        for _ in range(extend):
-            nxt = max(a - step, floor)
-            if nxt >= a - 1e-12:
-                break
-            if check(model, linkage, meshes, [nxt], hw.clearance).ok:
-                a = nxt
-            else:
-                bad = nxt
-                for _ in range(5):
-                    mid = 0.5 * (a + bad)
-                    a, bad = (mid, bad) if check(model, linkage, meshes, [mid],
-                                                 hw.clearance).ok else (a, mid)
-                break
-        true_range[0] = a
+        alphas = report.alphas
+        step = abs(alphas[-2] - alphas[-1]) if len(alphas) > 1 else 0.05
+        true_range[0] = _walk_down(model, linkage, meshes, hw, claim[0], step,
+                                   float(linkage.alpha_range[0]), extend)
     elif report.interferences or report.clearance_violations:
         first = max(report.interferences + report.clearance_violations, key=lambda f: f.alpha)
         ia, ib = model.instances[first.a], model.instances[first.b]
@@ -149,6 +136,51 @@ def build_kit(linkage, hw, samples=32, workers=2, progress=None, extend=8):
         kit.ratio_model = contraction(linkage, claim[0])[1]
         kit.ratio_solids = solids_bbox_volume(model, meshes, linkage, claim[0]) / v_max
     return kit
+
+
+def _walk_down(model, linkage, meshes, hw, a, step, floor, extend, bisect=5):
+    """Lowest alpha below ``a`` (in ``step``s, then bisected) where the solids stay clean."""
+    for _ in range(extend):
+        nxt = max(a - step, floor)
+        if nxt >= a - 1e-12:
+            break
+        if check(model, linkage, meshes, [nxt], hw.clearance).ok:
+            a = nxt
+            continue
+        bad = nxt
+        for _ in range(bisect):
+            mid = 0.5 * (a + bad)
+            a, bad = (mid, bad) if check(model, linkage, meshes, [mid], hw.clearance).ok \
+                else (a, mid)
+        break
+    return a
+
+
+def _exact_claim(model, linkage, meshes, lo, a_max, samples, hw, workers, say):
+    """When the capsules meet at alpha_max: claim the run of exact-clean samples from the top.
+
+    Between samples nothing is proven by a conservative model here, so the
+    message says so; the claim ends one bisected step above the first failure.
+    """
+    from .clearance import Report
+
+    alphas = theta_grid(lo, a_max, samples)
+    rep = check(model, linkage, meshes, alphas, hw.clearance, workers=workers,
+                progress=lambda d, n: say("clearance", d, n))
+    bad = sorted({f.alpha for f in rep.interferences + rep.clearance_violations}, reverse=True)
+    if bad and bad[0] >= a_max - 1e-12:
+        return None, rep, ("parts meet at alpha_max in the conservative capsule model and "
+                           "the exact check confirms it")
+    k = len(alphas) if not bad else int(np.flatnonzero(alphas <= bad[0] + 1e-15)[0])
+    clean = alphas[:k]
+    a = clean[-1]
+    if bad:
+        a = _walk_down(model, linkage, meshes, hw, a, a - bad[0], lo, 1)
+    kept = Report(clean, rep.pairs_checked)
+    kept.seconds = rep.seconds
+    msg = (f"the conservative capsule model meets at alpha_max; the claim [{a:.4f}, "
+           f"{a_max:.4f}] rests on {len(clean)} exact samples of the solids only")
+    return np.array([a, a_max]), kept, msg
 
 
 def _where(ins):

@@ -1,0 +1,228 @@
+"""The fabrication kit: parts, layers, solids, clearance proof and the written files."""
+
+import csv
+import json
+import time
+from collections import Counter
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from linkcad.clearance import check, theta_grid
+from linkcad.errors import LinkcadError
+from linkcad.joints import TOUCH, hub_azimuths, hub_clearance, stacking
+from linkcad.parts import build_model, instance_poses
+from linkcad.presets import load_hardware
+
+from conftest import builtin_linkage
+
+HW = load_hardware("m3")
+
+
+@pytest.fixture(scope="module")
+def cube_build(tmp_path_factory):
+    """`linkcad build cube` end to end (the paper's fabricated CUBE), timed."""
+    from linkcad.cli import main
+
+    out = tmp_path_factory.mktemp("cube") / "run"
+    t0 = time.perf_counter()
+    code = main(["build", "cube", "-o", str(out)])
+    return out, code, time.perf_counter() - t0
+
+
+@pytest.fixture(scope="module")
+def cube_doc(cube_build):
+    out, code, _ = cube_build
+    return json.loads((out / "kit" / "parts.json").read_text())
+
+
+def test_build_cube_whole_kit_within_three_minutes(cube_build):
+    out, code, seconds = cube_build
+    assert code == 0
+    assert seconds <= 180, f"linkcad build cube took {seconds:.0f} s"
+    kit = out / "kit"
+    for name in ("parts.json", "assembly.step", "assembly_contracted.step", "bom.csv", "bom.md",
+                 "labels.svg", "assembly.md"):
+        assert (kit / name).is_file() and (kit / name).stat().st_size > 0, name
+    assert list((kit / "plates").glob("*.stl"))
+    assert not [p for p in out.iterdir() if p.name.startswith(".kit")]  # no temp leftovers
+
+
+def test_parts_json_counts_and_schema(cube_doc):
+    doc = cube_doc
+    assert doc["format"] == "linkcad.parts/1" and doc["units"] == "mm"
+    assert doc["linkage"].endswith("linkage.json")
+    q = {p["label"]: p["quantity"] for p in doc["parts"]}
+    assert Counter(i["label"] for i in doc["instances"]) == Counter(q)
+    for ins in doc["instances"]:
+        M = np.array(ins["placement"]).reshape(4, 4)
+        assert np.allclose(M[3], [0, 0, 0, 1])
+        assert np.allclose(M[:3, :3] @ M[:3, :3].T, np.eye(3), atol=1e-9)
+        assert np.isclose(np.linalg.det(M[:3, :3]), 1.0)
+        (key,) = ins["moves_with"].keys()
+        assert key in ("bar", "endpoint", "hinge")
+    lo, hi = doc["alpha_range"]
+    assert 0 < lo < hi < 1
+    assert doc["clearance"]["ok"] and not doc["flagged"]
+    assert len(doc["clearance"]["alphas"]) >= 32
+    assert doc["true_alpha_range"][0] <= lo + 1e-12
+
+
+def test_step_and_stl_files_are_valid_solids(cube_build, cube_doc):
+    import build123d as bd
+    import trimesh
+
+    kit = cube_build[0] / "kit"
+    for p in cube_doc["parts"]:
+        shape = bd.import_step(str(kit / p["step"]))
+        solids = shape.solids()
+        assert len(solids) == 1 and solids[0].is_valid, p["label"]
+        assert abs(solids[0].volume - p["volume_mm3"]) < 1e-3 * p["volume_mm3"]
+        mesh = trimesh.load(str(kit / p["stl"]), force="mesh")
+        assert mesh.is_watertight and mesh.volume > 0, p["label"]
+        assert abs(mesh.volume - p["volume_mm3"]) < 0.02 * p["volume_mm3"]
+    asm = bd.import_step(str(kit / "assembly.step"))
+    names = Counter(c.label.split("#")[0] for c in asm.children)
+    assert names == Counter({p["label"]: p["quantity"] for p in cube_doc["parts"]})
+    assert len(asm.solids()) == len(cube_doc["instances"])
+
+
+def test_bom_counts_match_parts_and_holes_match_preset(cube_build, cube_doc):
+    import build123d as bd
+
+    kit = cube_build[0] / "kit"
+    rows = list(csv.DictReader((kit / "bom.csv").read_text().splitlines()))
+    bom = {r["label"]: int(r["quantity"]) for r in rows if r["section"] != "total"}
+    assert bom == {p["label"]: p["quantity"] for p in cube_doc["parts"]}
+    total = [r for r in rows if r["section"] == "total"][0]
+    assert int(total["quantity"]) == len(cube_doc["instances"])
+    bar = next(p for p in cube_doc["parts"] if p["kind"] == "bar")
+    solid = bd.import_step(str(kit / bar["step"])).solids()[0]
+    radii = sorted({round(f.radius, 4) for f in solid.faces()
+                    if f.geom_type == bd.GeomType.CYLINDER and f.radius < HW.bar_width / 2 - 0.1})
+    assert radii == [round(HW.clearance_hole / 2, 4)]
+    holes = [f for f in solid.faces() if f.geom_type == bd.GeomType.CYLINDER
+             and abs(f.radius - HW.clearance_hole / 2) < 1e-6]
+    assert len(holes) == sum(bar["params"]["holes"])
+    for f in holes:  # hole axes along the joint axis (the bar frame's z)
+        assert abs(abs(f.axis_of_rotation.direction.Z) - 1) < 1e-9
+
+
+def test_bars_follow_the_linkage_over_the_motion():
+    lk = builtin_linkage("cube")
+    st = stacking(lk, HW)
+    model = build_model(lk, st, HW)
+    N = lk.plane_normal[lk.bar_unit]
+    for a in theta_grid(lk.alpha_range[0], lk.alpha_range[1], 9):
+        poses = instance_poses(model, lk, a)
+        pts = lk.bar_points(a)
+        for ins, T in zip(model.instances, poses):
+            if "bar" not in ins.moves_with:
+                continue
+            b = ins.moves_with["bar"]
+            (ax, _), (bx, by) = model.parts[ins.label].params["arms"]
+            local = np.array([[ax, 0, 0, 1], [0, 0, 0, 1], [bx, by, 0, 1]])
+            world = (T @ local.T).T[:, :3]
+            want = pts[b] + st.bar_z[b] * N[b]
+            # the hinge and both ends, in some order of the ends
+            assert np.allclose(world[1], want[1], atol=1e-8)
+            ends = sorted(map(tuple, np.round(world[[0, 2]], 6)))
+            assert np.allclose(ends, sorted(map(tuple, np.round(want[[0, 2]], 6))), atol=1e-5)
+
+
+@pytest.mark.parametrize("name", ["cube", "sphere", "torus"])
+def test_stacking_rule(name):
+    lk = builtin_linkage(name)
+    st = stacking(lk, HW)
+    # four bars of each graph edge on four distinct layers (in the edge's frame)
+    N = lk.plane_normal[lk.bar_unit]
+    for e in range(lk.n_units // 2):
+        bars = np.flatnonzero(lk.bar_unit // 2 == e)
+        ref = N[bars[0]]
+        z = np.sort(st.bar_z[bars] * np.sign(N[bars] @ ref))
+        assert np.all(np.diff(z) >= st.pitch - 1e-9), (e, z)
+    for j in st.joints:
+        if j.kind == "stack":
+            assert np.all(np.diff(np.sort(j.z)) >= st.pitch - 1e-9)
+    chi = np.ones(lk.n_tracks)
+    for (t, s), (bars, phis) in hub_azimuths(lk, chi).items():
+        assert hub_clearance(phis, np.abs(st.bar_z[bars]), HW) >= HW.clearance - 1e-9
+
+
+def test_hub_check_sees_units_too_close():
+    # two units 20 degrees apart around a track cannot clear at a small offset
+    d = hub_clearance(np.radians([0.0, 20.0]), [10.0, 10.0], HW)
+    assert d < HW.clearance
+    assert hub_clearance(np.radians([0.0, 120.0]), [12.0, 12.0], HW) >= HW.clearance
+
+
+def test_clearance_check_finds_planted_interference():
+    from linkcad.kit import model_floor
+    from linkcad.solids import part_solid, to_trimesh
+
+    lk = builtin_linkage("cube")
+    model = build_model(lk, stacking(lk, HW), HW)
+    meshes = {k: to_trimesh(part_solid(p, HW, engraved=False)) for k, p in model.parts.items()}
+    a = float(lk.alpha_range[1])
+    clean = check(model, lk, meshes, [a], HW.clearance)
+    assert clean.ok
+    # plant: move a hub onto the middle of a bar it is not attached to
+    hub = next(i for i, ins in enumerate(model.instances) if model.parts[ins.label].kind == "hub")
+    bar = next(i for i, ins in enumerate(model.instances) if "bar" in ins.moves_with
+               and model.joints[model.instances[hub].joint].bars.count(ins.moves_with["bar"]) == 0)
+    P = model.instances[bar].placement
+    (ax, _), _ = model.parts[model.instances[bar].label].params["arms"]
+    model.instances[hub].placement = model.instances[hub].placement.copy()
+    model.instances[hub].placement[:3, 3] = (P @ [ax / 2, 0, 0, 1])[:3]
+    planted = check(model, lk, meshes, [a], HW.clearance)
+    assert not planted.ok
+    hit = {(f.a, f.b) for f in planted.interferences}
+    assert (min(hub, bar), max(hub, bar)) in hit
+    f = next(f for f in planted.interferences if {f.a, f.b} == {hub, bar})
+    assert f.volume > 1.0
+    # a near miss (a washer 0.2 mm above the bar's face) is a clearance violation
+    model.instances[hub].placement = model.instances[hub].placement.copy()
+    model.instances[hub].placement[:3, 3] = (P @ [ax / 2, 0, -50 * ax, 1])[:3]  # out of the way
+    washer = next(i for i, ins in enumerate(model.instances) if ins.label.startswith("WASHER"))
+    T = np.eye(4)
+    T[:3, 3] = [ax / 2, 0, HW.bar_thickness / 2 + 0.2]
+    model.instances[washer].placement = P @ T
+    near = check(model, lk, meshes, [a], HW.clearance)
+    assert any({f.a, f.b} == {washer, bar} and 0.15 < f.gap < 0.25 and f.volume <= 1e-3
+               for f in near.clearance_violations)
+    assert model_floor(lk) >= lk.alpha_range[0]
+
+
+def test_failed_kit_leaves_no_directory(tmp_path, monkeypatch):
+    from linkcad import export
+    from linkcad.cli_kit import write_kit
+
+    lk = builtin_linkage("cube")
+
+    def boom(*a, **k):
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr(export, "write_plates", boom)
+    args = SimpleNamespace(samples=2, workers=1, kit_dir=str(tmp_path / "kit"))
+    with pytest.raises(RuntimeError):
+        write_kit(tmp_path, lk, HW, args)
+    assert not (tmp_path / "kit").exists()
+    assert not list(tmp_path.glob(".kit*"))
+
+
+def test_bad_hardware_preset_is_named(tmp_path):
+    from linkcad.presets import templates_dir
+
+    text = (templates_dir() / "hardware" / "m3.toml").read_text()
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text.replace("engagement = 6.0", ""))
+    with pytest.raises(LinkcadError, match="engagement"):
+        load_hardware(str(bad))
+    bad.write_text(text.replace("pilot_hole = 2.5", "pilot_hole = 3.5"))
+    with pytest.raises(LinkcadError, match="pilot_hole"):
+        load_hardware(str(bad))
+
+
+def test_touching_parts_are_modelled_apart():
+    assert 0 < TOUCH < HW.axial_gap
