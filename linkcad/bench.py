@@ -215,6 +215,12 @@ def run(what, out, repeat=20, peer=True, time_budget=300.0, seed=0, shapes=None)
         print(HEADER, flush=True)
         rows = bench_ccd(repeat, peer=peer)
         extra = {"repeat": repeat}
+    elif what == "kit":
+        from .bench_kit import HEADER as KIT_HEADER, bench_kit
+
+        print(KIT_HEADER, flush=True)
+        rows = bench_kit(shapes)
+        extra = {"samples": 32, "workers": 2, "hardware": "m3"}
     else:
         print(OPTIMIZE_HEADER, flush=True)
         rows = bench_optimize(time_budget, seed, shapes)

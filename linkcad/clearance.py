@@ -1,189 +1,36 @@
-"""Proof that the kit folds: interference and clearance of the real solids.
+"""Proof that the kit folds: interference and clearance of the real solids (manifold3d).
 
-Two models, one claim:
+The check works on *bodies*, the rigid groups of the mechanism: each bar,
+and each joint's hub or stack with its hardware (they translate together).
+At every alpha each body is posed, pairs are pruned with bounding boxes and
+then with capsules that contain each part, and the remaining pairs are
+intersected with manifold3d (interference volume) and, for bodies that do
+not mate, measured with ``min_gap``. A body pair that fails is resolved into
+the instance pairs responsible, which the report names.
 
-- :func:`envelope_range` - conservative capsules (bars: a capsule round each
-  arm's layer centreline whose radius is the bar section's half diagonal;
-  joints: one capsule round each bolt stack or hub pin) sampled densely over
-  the linkage's range and bisected. Capsules contain the solids, so the range
-  they clear is the range the kit *claims*. Pairs that the stacking rule
-  separates for every alpha (parallel bars on distinct layers of one edge,
-  bars pinned to one hub, parts of one joint) are left to the exact check.
-- :func:`check` - the exact check: pose every instance at each alpha, prune
-  with bounding boxes, intersect the candidate pairs with manifold3d
-  (interference volume) and measure ``min_gap`` for parts that do not mate.
-  Pairs whose relative pose cannot change (parts of one joint; a bar and the
-  axisymmetric hardware on its own pivot) are checked once.
+Relations:
+
+- *mates*: a bar and a joint it is attached to; two bars sharing a joint.
+  They touch by design (axial gaps, bolts in clearance holes), so only
+  interference counts, not the clearance.
+- *fixed*: a bar and a bolt stack on its own pivot (the stack is
+  axisymmetric about the bar's rotation axis): their relative pose never
+  changes, so they are checked once. So are the parts within one body.
 """
 
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
+from itertools import product
 
 import numpy as np
 
-from .joints import TOUCH
+from .envelope import seg_dist
 from .parts import instance_poses
 
 #: An interference below this volume is numerical noise, mm^3.
 VOLUME_TOL = 1e-3
 
 
-# -- capsule envelope (the claim) ----------------------------------------------
-def _seg_dist(p0, p1, q0, q1):
-    """Distances between segments [p0, p1] and [q0, q1], (..., 3) -> (...)."""
-    d1, d2, r = p1 - p0, q1 - q0, p0 - q0
-    a, e = np.sum(d1 * d1, -1), np.sum(d2 * d2, -1)
-    b, c, f = np.sum(d1 * d2, -1), np.sum(d1 * r, -1), np.sum(d2 * r, -1)
-    den = np.maximum(a * e - b * b, 1e-300)
-    s = np.clip((b * f - c * e) / den, 0, 1)
-    s = np.where(a * e - b * b <= 1e-12 * np.maximum(a * e, 1e-300), 0.0, s)
-    t = (b * s + f) / np.maximum(e, 1e-300)
-    t_c = np.clip(t, 0, 1)
-    s = np.where(t != t_c, np.clip((b * t_c - c) / np.maximum(a, 1e-300), 0, 1), s)
-    return np.linalg.norm(r + s[..., None] * d1 - t_c[..., None] * d2, axis=-1)
-
-
-@dataclass
-class Capsules:
-    """Capsules of a kit: owner ids for exemptions and how each end moves."""
-
-    radius: np.ndarray  # (C,)
-    group: list  # per capsule: set of exemption keys
-    ends: list  # per capsule: two (kind, index, offset (3,)) end specs
-
-
-def kit_capsules(model, linkage, hw):
-    """Capsules that contain every part, with exemption keys per capsule."""
-    st = model.stacking
-    N = linkage.plane_normal[linkage.bar_unit]
-    c = hw.clearance
-    rho_bar = float(np.hypot(hw.bar_width / 2, hw.bar_thickness / 2)) + c / 2
-    rho_joint = 0.5 * max(hw.washer_od, hw.head_diameter, hw.nut_width / np.cos(np.pi / 6),
-                          2 * hw.joint_radius) + c / 2
-    radius, group, ends = [], [], []
-    joint_of = {}
-    for ji, j in enumerate(model.joints):
-        if j.kind == "free":
-            continue
-        key = ("joint", ji)
-        for b in j.bars:
-            joint_of.setdefault(b, set()).add(key)
-            if j.kind == "hub":
-                joint_of[b].add(("hub", ji))
-    edge = linkage.bar_unit // 2
-    for b in range(linkage.n_bars):
-        off = st.bar_z[b] * N[b]
-        keys = {("bar", b), ("edge", int(edge[b]))} | joint_of.get(b, set())
-        for k in range(2):
-            t, s = linkage.bar_ends[b, k]
-            radius.append(rho_bar)
-            group.append(keys)
-            ends.append((("endpoint", int(t), int(s), off), ("hinge", int(linkage.bar_hinge[b]), 0, off)))
-    for ji, j in enumerate(model.joints):
-        if j.kind == "free":
-            continue
-        spec = ("endpoint", j.at[1], j.at[2]) if j.at[0] == "endpoint" else ("hinge", j.at[1], 0)
-        keys = {("joint", ji)} | ({("hub", ji)} if j.kind == "hub" else set())
-        if j.kind == "hub":
-            reach = hw.bar_thickness / 2 + 2 * hw.axial_gap + hw.washer_thickness + TOUCH + \
-                hw.head_height
-            for pin, D in zip(j.pins, j.z):
-                radius.append(rho_joint)
-                group.append(keys)
-                ends.append((spec + (np.zeros(3),), spec + (pin * (D + reach),)))
-        else:
-            a = j.axis / np.linalg.norm(j.axis)
-            lo = min(j.z) - hw.bar_thickness / 2 - hw.axial_gap - hw.washer_thickness - \
-                TOUCH - hw.nut_height - hw.bolt_diameter
-            hi = max(j.z) + hw.bar_thickness / 2 + hw.axial_gap + hw.washer_thickness + \
-                TOUCH + max(hw.head_height, hw.nut_height + hw.bolt_diameter)
-            radius.append(rho_joint)
-            group.append(keys)
-            ends.append((spec + (a * lo,), spec + (a * hi,)))
-    return Capsules(np.array(radius), group, ends)
-
-
-def _capsule_points(caps, linkage, alpha):
-    """(C, 2, 3) capsule end points at alpha."""
-    e, h = linkage.endpoints(alpha), linkage.hinges(alpha)
-    out = np.empty((len(caps.ends), 2, 3))
-    for i, pair in enumerate(caps.ends):
-        for k, (kind, idx, side, off) in enumerate(pair):
-            base = e[idx, (side + 1) // 2] if kind == "endpoint" else h[idx]
-            out[i, k] = base + off
-    return out
-
-
-def _exempt(groups, i, j):
-    gi, gj = groups[i], groups[j]
-    if gi & gj:
-        return True
-    return False
-
-
-def candidate_pairs(caps, linkage, alphas):
-    """Capsule pairs whose boxes, swept over ``alphas``, overlap and are not exempt."""
-    P = np.stack([_capsule_points(caps, linkage, a) for a in alphas])  # (A, C, 2, 3)
-    lo = P.min(axis=(0, 2)) - caps.radius[:, None]
-    hi = P.max(axis=(0, 2)) + caps.radius[:, None]
-    C = len(lo)
-    pairs = []
-    for s in range(0, C, 512):
-        ov = np.all((lo[s:s + 512, None] <= hi[None]) & (lo[None] <= hi[s:s + 512, None]), axis=-1)
-        i, j = np.nonzero(ov)
-        i = i + s
-        keep = i < j
-        pairs.append(np.column_stack([i[keep], j[keep]]))
-    pairs = np.concatenate(pairs) if pairs else np.zeros((0, 2), int)
-    keep = [not _exempt(caps.group, i, j) for i, j in pairs]
-    return pairs[np.asarray(keep, bool)] if len(pairs) else pairs, P
-
-
-def _margin(caps, P, pairs):
-    """Smallest surface distance over pairs, per pose set P (A, C, 2, 3) -> (A,), and argmin."""
-    if len(pairs) == 0:
-        return np.full(len(P), np.inf), np.zeros(len(P), int)
-    i, j = pairs[:, 0], pairs[:, 1]
-    d = _seg_dist(P[:, i, 0], P[:, i, 1], P[:, j, 0], P[:, j, 1]) - caps.radius[i] - caps.radius[j]
-    return d.min(axis=1), d.argmin(axis=1)
-
-
-def theta_grid(lo, hi, n):
-    """n alphas from hi down to lo, uniform in theta = 2 acos(alpha)."""
-    th = np.linspace(2 * np.arccos(hi), 2 * np.arccos(lo), n)
-    return np.cos(th / 2)
-
-
-def envelope_range(model, linkage, hw, lo, samples=160, refine=30):
-    """The alpha range ``[a, alpha_max]`` the capsules clear, a >= lo.
-
-    Returns
-    -------
-    claim : (2,) float or None
-        None when the capsules meet already at alpha_max.
-    blocker : dict or None
-        Where the claim stops: ``{"alpha", "capsules": (i, j)}``.
-    """
-    caps = kit_capsules(model, linkage, hw)
-    hi = model.alpha_max
-    alphas = theta_grid(lo, hi, samples)
-    pairs, P = candidate_pairs(caps, linkage, alphas)
-    m, arg = _margin(caps, P, pairs)
-    bad = np.flatnonzero(m < -1e-6)
-    if len(bad) == 0:
-        return np.array([lo, hi]), None
-    k = int(bad[0])
-    if k == 0:
-        return None, {"alpha": float(hi), "pair": pairs[arg[0]].tolist()}
-    a_ok, a_bad = alphas[k - 1], alphas[k]
-    for _ in range(refine):
-        mid = 0.5 * (a_ok + a_bad)
-        mm, _ = _margin(caps, _capsule_points(caps, linkage, mid)[None], pairs)
-        a_ok, a_bad = (mid, a_bad) if mm[0] >= -1e-6 else (a_ok, mid)
-    return np.array([a_ok, hi]), {"alpha": float(a_bad), "pair": pairs[arg[k]].tolist()}
-
-
-# -- exact check ----------------------------------------------------------------
 @dataclass
 class Finding:
     alpha: float
@@ -199,7 +46,6 @@ class Report:
     pairs_checked: int
     interferences: list = field(default_factory=list)
     clearance_violations: list = field(default_factory=list)
-    min_gap: float = np.inf
     seconds: float = 0.0
 
     @property
@@ -207,52 +53,83 @@ class Report:
         return not self.interferences and not self.clearance_violations
 
 
-def _relations(model, linkage):
-    """(mates, fixed): sets of instance pairs that mate / never move relative to each other."""
+def bodies(model):
+    """(members per body, body of each instance, kind per body: 'bar' or 'joint')."""
+    members, kind, of = [], [], np.empty(len(model.instances), int)
     by_joint = {}
-    bar_inst = {}
     for i, ins in enumerate(model.instances):
-        if ins.joint >= 0:
-            by_joint.setdefault(ins.joint, []).append(i)
         if "bar" in ins.moves_with:
-            bar_inst[ins.moves_with["bar"]] = i
+            of[i] = len(members)
+            members.append([i])
+            kind.append(("bar", ins.moves_with["bar"]))
+        else:
+            by_joint.setdefault(ins.joint, []).append(i)
+    for ji, idx in sorted(by_joint.items()):
+        for i in idx:
+            of[i] = len(members)
+        members.append(idx)
+        kind.append(("joint", ji))
+    return members, of, kind
+
+
+def relations(model, kinds):
+    """(mates, fixed): sets of body pairs (i < j)."""
+    body_of_bar = {k[1]: b for b, k in enumerate(kinds) if k[0] == "bar"}
+    body_of_joint = {k[1]: b for b, k in enumerate(kinds) if k[0] == "joint"}
     mates, fixed = set(), set()
     for ji, j in enumerate(model.joints):
-        members = by_joint.get(ji, [])
-        bars = [bar_inst[b] for b in j.bars]
-        for x in members:
-            for y in members:
-                if x < y:
-                    mates.add((x, y))
-                    fixed.add((x, y))
+        bars = [body_of_bar[b] for b in j.bars]
+        jb = body_of_joint.get(ji)
         for x in bars:
             for y in bars:
                 if x < y:
                     mates.add((x, y))
-            for y in members:
-                p = (min(x, y), max(x, y))
+            if jb is not None:
+                p = (min(x, jb), max(x, jb))
                 mates.add(p)
-                if model.parts[model.instances[y].label].kind != "hub":
-                    fixed.add(p)  # axisymmetric about the bar's pivot
+                if j.kind == "stack":
+                    fixed.add(p)
     return mates, fixed
 
 
-def _world_boxes(local_boxes, poses):
-    """AABBs of posed local boxes: (I, 2, 3), (I, 4, 4) -> (I, 2, 3)."""
-    lo, hi = local_boxes[:, 0], local_boxes[:, 1]
-    R, t = poses[:, :3, :3], poses[:, :3, 3]
-    c = 0.5 * (lo + hi)
-    r = 0.5 * (hi - lo)
-    wc = np.einsum("nij,nj->ni", R, c) + t
-    wr = np.einsum("nij,nj->ni", np.abs(R), r)
+def part_capsules(part, mesh):
+    """Capsules (k, 2, 3) and radii (k,) in the part's frame that contain its mesh.
+
+    Bars: one per arm; hubs: one per pin; everything else: one along z. The
+    radii grow until every mesh vertex is inside (capsules are convex, so they
+    then contain the whole mesh).
+    """
+    v = np.asarray(mesh.vertices)
+    if part.kind == "bar":
+        (ax, _), (bx, by) = part.params["arms"]
+        segs = np.array([[[0, 0, 0], [ax, 0, 0]], [[0, 0, 0], [bx, by, 0]]], float)
+    elif part.kind == "hub":
+        segs = np.array([[[0, 0, 0], np.asarray(p) * L]
+                         for p, L in zip(part.params["pins"], part.params["boss_lengths"])])
+    else:
+        segs = np.array([[[0, 0, v[:, 2].min()], [0, 0, v[:, 2].max()]]])
+    d = np.min([_point_seg(v, s[0], s[1]) for s in segs], axis=0)
+    return segs, np.full(len(segs), float(d.max()) * (1 + 1e-9) + 1e-9)
+
+
+def _point_seg(pts, a, b):
+    ab = b - a
+    t = np.clip((pts - a) @ ab / max(ab @ ab, 1e-300), 0, 1)
+    return np.linalg.norm(pts - a - t[:, None] * ab, axis=1)
+
+
+def _boxes(lo_hi, T):
+    """AABBs (n, 2, 3) of boxes lo_hi (n, 2, 3) moved by T (n, 4, 4)."""
+    c, r = lo_hi.mean(axis=1), 0.5 * (lo_hi[:, 1] - lo_hi[:, 0])
+    wc = np.einsum("nij,nj->ni", T[:, :3, :3], c) + T[:, :3, 3]
+    wr = np.einsum("nij,nj->ni", np.abs(T[:, :3, :3]), r)
     return np.stack([wc - wr, wc + wr], axis=1)
 
 
 def _overlaps(boxes, pad):
-    n = len(boxes)
-    out = []
     lo, hi = boxes[:, 0] - pad / 2, boxes[:, 1] + pad / 2
-    for s in range(0, n, 512):
+    out = []
+    for s in range(0, len(boxes), 512):
         ov = np.all((lo[s:s + 512, None] <= hi[None]) & (lo[None] <= hi[s:s + 512, None]), axis=-1)
         i, j = np.nonzero(ov)
         i = i + s
@@ -261,43 +138,123 @@ def _overlaps(boxes, pad):
     return np.concatenate(out) if out else np.zeros((0, 2), int)
 
 
+class _Geometry:
+    """Per body: capsules and box in the assembly frame at alpha_max."""
+
+    def __init__(self, model, meshes, members):
+        caps = {k: part_capsules(model.parts[k], m) for k, m in meshes.items()}
+        self.segs, self.rad, self.owner, boxes = [], [], [], []
+        for b, idx in enumerate(members):
+            lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+            for i in idx:
+                ins = model.instances[i]
+                P = ins.placement
+                s, r = caps[ins.label]
+                self.segs.append(np.einsum("ij,kpj->kpi", P[:3, :3], s) + P[:3, 3])
+                self.rad.append(r)
+                self.owner.append(np.full(len(r), b))
+                box = _boxes(np.array(meshes[ins.label].bounds)[None], P[None])[0]
+                lo, hi = np.minimum(lo, box[0]), np.maximum(hi, box[1])
+            boxes.append([lo, hi])
+        self.segs, self.rad = np.concatenate(self.segs), np.concatenate(self.rad)
+        self.owner, self.boxes = np.concatenate(self.owner), np.array(boxes)
+        self.first = np.searchsorted(self.owner, np.arange(len(members)))
+        self.count = np.bincount(self.owner, minlength=len(members))
+
+    def candidates(self, M, pad):
+        """Body pairs whose boxes and then capsules come within ``pad`` under motions M."""
+        pairs = _overlaps(_boxes(self.boxes, M), pad)
+        if len(pairs) == 0:
+            return pairs
+        W = np.einsum("nij,nkj->nki", M[self.owner][:, :3, :3], self.segs) + \
+            M[self.owner][:, None, :3, 3]
+        ia, ib, own = [], [], []
+        ci, cj = self.count[pairs[:, 0]], self.count[pairs[:, 1]]
+        for (ni, nj), sel in _group(ci, cj):
+            P = pairs[sel]
+            a = self.first[P[:, 0]][:, None] + np.repeat(np.arange(ni), nj)[None]
+            b = self.first[P[:, 1]][:, None] + np.tile(np.arange(nj), ni)[None]
+            ia.append(a.ravel())
+            ib.append(b.ravel())
+            own.append(np.repeat(sel, ni * nj))
+        ia, ib, own = np.concatenate(ia), np.concatenate(ib), np.concatenate(own)
+        d = seg_dist(W[ia, 0], W[ia, 1], W[ib, 0], W[ib, 1]) - self.rad[ia] - self.rad[ib]
+        best = np.full(len(pairs), np.inf)
+        np.minimum.at(best, own, d)
+        return pairs[best < pad + 1e-6]
+
+
+def _group(ci, cj):
+    keys = ci * 100000 + cj
+    for k in np.unique(keys):
+        sel = np.flatnonzero(keys == k)
+        yield (int(ci[sel[0]]), int(cj[sel[0]])), sel
+
+
 _W = {}
 
 
-def _init_worker(meshes):
+def _init_worker(meshes, placements, labels, members):
     import manifold3d as m3d
 
-    _W["m"] = {}
+    parts = {}
     for label, (v, f) in meshes.items():
         man = m3d.Manifold(m3d.Mesh(np.ascontiguousarray(v, np.float32),
                                     np.ascontiguousarray(f, np.uint32)))
         if man.status() != m3d.Error.NoError:
             raise RuntimeError(f"part {label} is not a manifold mesh ({man.status()})")
-        _W["m"][label] = man
+        parts[label] = man
+    inst = [parts[labels[i]].transform(placements[i][:3].tolist()) for i in range(len(labels))]
+    _W.update(inst=inst, body=[m3d.Manifold.compose([inst[i] for i in idx]) for idx in members],
+              members=members)
+
+
+def _pair(a, b, need_gap, clearance):
+    vol = (a ^ b).volume()
+    if vol > VOLUME_TOL:
+        return vol, 0.0
+    if need_gap:
+        gap = a.min_gap(b, clearance * 2)
+        if gap < clearance - 1e-6:
+            return vol, gap
+    return None
 
 
 def _check_pairs(task):
-    """Worker: exact volume and gap for (alpha, labels, poses, pairs, need_gap, clearance)."""
-    alpha, labels, poses, pairs, need_gap, clearance = task
-    cache = {}
+    """Worker: body pairs at one alpha -> instance-level findings."""
+    alpha, M, pairs, need_gap, clearance = task
+    body, inst, members = _W["body"], _W["inst"], _W["members"]
+    posed = {}
 
-    def posed(i):
-        if i not in cache:
-            cache[i] = _W["m"][labels[i]].transform(poses[i][:3].tolist())
-        return cache[i]
+    def at(b):
+        if b not in posed:
+            posed[b] = body[b].transform(M[b][:3].tolist())
+        return posed[b]
 
     out = []
-    for (i, j), gap_needed in zip(pairs, need_gap):
-        a, b = posed(i), posed(j)
-        vol = (a ^ b).volume()
-        gap = 0.0
-        if vol <= VOLUME_TOL and gap_needed:
-            gap = a.min_gap(b, clearance * 2)
-            if gap >= clearance - 1e-6:
-                continue
-        elif vol <= VOLUME_TOL:
+    for (x, y), gap_needed in zip(pairs, need_gap):
+        if _pair(at(x), at(y), gap_needed, clearance) is None:
             continue
-        out.append(Finding(float(alpha), int(i), int(j), float(vol), float(gap)))
+        for i, j in product(members[x], members[y]):  # name the instances
+            hit = _pair(inst[i].transform(M[x][:3].tolist()), inst[j].transform(M[y][:3].tolist()),
+                        gap_needed, clearance)
+            if hit is not None:
+                out.append(Finding(float(alpha), int(min(i, j)), int(max(i, j)), *map(float, hit)))
+    return out
+
+
+def _self_pairs(model, members, meshes, clearance):
+    """Interference inside joint bodies (their parts never move relative to each other)."""
+    out = []
+    P = np.array([ins.placement for ins in model.instances])
+    box = _boxes(np.array([meshes[ins.label].bounds for ins in model.instances]), P)
+    for idx in members:
+        for k, i in enumerate(idx):
+            for j in idx[k + 1:]:
+                if np.all(box[i, 0] <= box[j, 1]) and np.all(box[j, 0] <= box[i, 1]):
+                    hit = _pair(_W["inst"][i], _W["inst"][j], False, clearance)
+                    if hit is not None:
+                        out.append(Finding(float(model.alpha_max), i, j, *map(float, hit)))
     return out
 
 
@@ -307,31 +264,35 @@ def check(model, linkage, meshes, alphas, clearance, workers=1, progress=None):
     Parameters
     ----------
     meshes : dict label -> trimesh.Trimesh
-        Part meshes in their own frames (watertight).
+        Part meshes in their own frames (watertight), e.g. from
+        :func:`linkcad.solids.check_mesh`.
     alphas : (A,) float
     clearance : float, mm
-        Required gap between parts that do not mate.
+        Required gap between bodies that do not mate.
 
     Returns
     -------
     Report
+        ``pairs_checked`` counts body pairs intersected with manifold3d.
     """
     import time
 
     t0 = time.perf_counter()
+    members, of, kinds = bodies(model)
+    mates, fixed = relations(model, kinds)
+    geo = _Geometry(model, meshes, members)
+    placements = np.array([ins.placement for ins in model.instances])
+    first = np.array([idx[0] for idx in members])
+    inv0 = np.linalg.inv(placements[first])
     labels = model.instance_labels()
-    local = {k: np.array(m.bounds) for k, m in meshes.items()}
-    local_boxes = np.array([local[k] for k in labels])
-    mates, fixed = _relations(model, linkage)
     arrays = {k: (np.asarray(m.vertices), np.asarray(m.faces)) for k, m in meshes.items()}
-    tasks, done_fixed = [], set()
-    n_pairs = 0
+    init = (arrays, placements, labels, members)
+    tasks, done_fixed, n_pairs = [], set(), 0
     for a in alphas:
-        poses = instance_poses(model, linkage, a)
-        pairs = _overlaps(_world_boxes(local_boxes, poses), clearance)
+        M = instance_poses(model, linkage, a)[first] @ inv0  # body motions from alpha_max
         keep, need = [], []
-        for i, j in pairs:
-            p = (int(i), int(j))
+        for x, y in geo.candidates(M, clearance):
+            p = (int(x), int(y))
             if p in fixed:
                 if p in done_fixed:
                     continue
@@ -339,18 +300,18 @@ def check(model, linkage, meshes, alphas, clearance, workers=1, progress=None):
             keep.append(p)
             need.append(p not in mates)
         n_pairs += len(keep)
-        for s in range(0, len(keep), 400):
-            tasks.append((float(a), labels, poses, keep[s:s + 400], need[s:s + 400], clearance))
+        for s in range(0, len(keep), 300):
+            tasks.append((float(a), M, keep[s:s + 300], need[s:s + 300], clearance))
     report = Report(np.asarray(alphas), n_pairs)
+    _init_worker(*init)
+    _collect(report, _self_pairs(model, members, meshes, clearance))
     if workers > 1 and len(tasks) > 1:
-        with ProcessPoolExecutor(workers, initializer=_init_worker, initargs=(arrays,)) as ex:
-            results = ex.map(_check_pairs, tasks)
-            for k, found in enumerate(results):
+        with ProcessPoolExecutor(workers, initializer=_init_worker, initargs=init) as ex:
+            for k, found in enumerate(ex.map(_check_pairs, tasks)):
                 _collect(report, found)
                 if progress:
                     progress(k + 1, len(tasks))
     else:
-        _init_worker(arrays)
         for k, task in enumerate(tasks):
             _collect(report, _check_pairs(task))
             if progress:

@@ -94,6 +94,8 @@ def _summary(out, kit):
                      f"{kit.ratio_model:.3f} (joints)")
     if kit.true_range is not None:
         lines.append(f"  solids clean down to alpha = {kit.true_range[0]:.4f}")
+    for msg in kit.notes:
+        lines.append(f"  note: {msg}")
     for msg in kit.messages:
         lines.append(f"  FLAGGED: {msg}")
     return "\n".join(lines)

@@ -154,7 +154,7 @@ def parts_json(kit, linkage, paths, linkage_path, plates):
             "alpha_max": float(m.alpha_max),
             "true_alpha_range": None if kit.true_range is None else
             [float(a) for a in kit.true_range],
-            "flagged": bool(kit.flagged), "messages": kit.messages,
+            "flagged": bool(kit.flagged), "messages": kit.messages, "notes": kit.notes,
             "contraction_ratio": {"model": kit.ratio_model, "solids": kit.ratio_solids},
             "stacking": {"D": st.D, "pitch": st.pitch,
                          "bar_layers": [float(z) for z in st.bar_z],

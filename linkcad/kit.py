@@ -7,11 +7,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .clearance import check, envelope_range, theta_grid
+from .clearance import check
+from .envelope import envelope_range, theta_grid
 from .errors import LinkcadError
 from .joints import node_chirality, stacking
 from .parts import build_model, instance_poses
-from .solids import part_solid, to_trimesh
+from .solids import check_mesh, part_solid
 
 
 @dataclass
@@ -32,6 +33,9 @@ class Kit:
         Where the exact check of the solids stays clean (down from alpha_max).
     flagged : bool
     messages : list of str
+        Why the kit is flagged (parts and alpha).
+    notes : list of str
+        What the claim rests on when it is not the capsule model.
     """
 
     model: object
@@ -45,6 +49,7 @@ class Kit:
     ratio_model: float = None
     ratio_solids: float = None
     messages: list = field(default_factory=list)
+    notes: list = field(default_factory=list)
 
 
 def model_floor(linkage):
@@ -99,15 +104,14 @@ def build_kit(linkage, hw, samples=32, workers=2, progress=None, extend=8):
     solids, meshes = {}, {}
     for k, (label, part) in enumerate(model.parts.items()):
         solids[label] = part_solid(part, hw, engraved=True)
-        meshes[label] = to_trimesh(part_solid(part, hw, engraved=False)) if part.printed \
-            else to_trimesh(solids[label])
+        meshes[label] = check_mesh(part, hw)
         say("solids", k + 1, len(model.parts))
-    messages = []
+    messages, notes = [], []
     a_max = model.alpha_max
     if claim is None:
         claim, report, msg = _exact_claim(model, linkage, meshes, lo, a_max, samples, hw,
                                           workers, say)
-        messages.append(msg)
+        (messages if claim is None else notes).append(msg)
     else:
         alphas = theta_grid(claim[0], claim[1], samples)
         report = check(model, linkage, meshes, alphas, hw.clearance, workers=workers,
@@ -129,7 +133,7 @@ def build_kit(linkage, hw, samples=32, workers=2, progress=None, extend=8):
             f"(volume {first.volume:.3f} mm^3, gap {first.gap:.3f} mm)")
     v_max = solids_bbox_volume(model, meshes, linkage, a_max)
     kit = Kit(model, solids, meshes, claim, report, true_range, flagged, blocker,
-              messages=messages)
+              messages=messages, notes=notes)
     if claim is not None:
         from .ccd import contraction
 
@@ -156,28 +160,40 @@ def _walk_down(model, linkage, meshes, hw, a, step, floor, extend, bisect=5):
     return a
 
 
-def _exact_claim(model, linkage, meshes, lo, a_max, samples, hw, workers, say):
+def _exact_claim(model, linkage, meshes, lo, a_max, samples, hw, workers, say, chunk=4):
     """When the capsules meet at alpha_max: claim the run of exact-clean samples from the top.
 
-    Between samples nothing is proven by a conservative model here, so the
-    message says so; the claim ends one bisected step above the first failure.
+    Samples are checked from alpha_max down, a few at a time, stopping at the
+    first that fails. Between samples nothing is proven by a conservative model
+    here, so the note says so; the claim ends at the last clean sample, refined
+    towards the first failure by bisection.
     """
     from .clearance import Report
 
     alphas = theta_grid(lo, a_max, samples)
-    rep = check(model, linkage, meshes, alphas, hw.clearance, workers=workers,
-                progress=lambda d, n: say("clearance", d, n))
-    bad = sorted({f.alpha for f in rep.interferences + rep.clearance_violations}, reverse=True)
-    if bad and bad[0] >= a_max - 1e-12:
-        return None, rep, ("parts meet at alpha_max in the conservative capsule model and "
-                           "the exact check confirms it")
-    k = len(alphas) if not bad else int(np.flatnonzero(alphas <= bad[0] + 1e-15)[0])
-    clean = alphas[:k]
+    first = check(model, linkage, meshes, alphas[:1], hw.clearance)
+    if not first.ok:
+        return None, first, ("parts meet at alpha_max in the conservative capsule model and "
+                             "the exact check of the solids confirms it")
+    clean, pairs, secs, bad = [alphas[0]], first.pairs_checked, first.seconds, None
+    for s in range(1, len(alphas), chunk):
+        part = alphas[s:s + chunk]
+        rep = check(model, linkage, meshes, part, hw.clearance, workers=workers)
+        pairs, secs = pairs + rep.pairs_checked, secs + rep.seconds
+        say("clearance", min(s + chunk, len(alphas)), len(alphas))
+        failed = {f.alpha for f in rep.interferences + rep.clearance_violations}
+        for a in part:
+            if a in failed:
+                bad = a
+                break
+            clean.append(a)
+        if bad is not None:
+            break
     a = clean[-1]
-    if bad:
-        a = _walk_down(model, linkage, meshes, hw, a, a - bad[0], lo, 1)
-    kept = Report(clean, rep.pairs_checked)
-    kept.seconds = rep.seconds
+    if bad is not None:
+        a = _walk_down(model, linkage, meshes, hw, a, a - bad, lo, 1)
+    kept = Report(np.array(clean), pairs)
+    kept.seconds = secs
     msg = (f"the conservative capsule model meets at alpha_max; the claim [{a:.4f}, "
            f"{a_max:.4f}] rests on {len(clean)} exact samples of the solids only")
     return np.array([a, a_max]), kept, msg

@@ -56,6 +56,7 @@ class Instance:
     placement: np.ndarray  # (4, 4) part frame -> assembly at alpha_max
     moves_with: dict
     joint: int  # index into KitModel.joints (-1: none)
+    pin: int = -1  # hub hardware: the bar whose pin it forms
 
 
 @dataclass
@@ -216,10 +217,11 @@ def build_model(linkage, stacking, hw):
             f[:3, 3] = c
             insts.append(Instance(cat.get("hub", sig, params), f, moves(j), ji))
             L = pin_screw(hw)[0]
-            for pin, D in zip(j.pins, j.z):
+            for b, pin, D in zip(j.bars, j.pins, j.z):
                 top = D + t / 2 + g  # washer seat
                 _hardware(cat, insts, "screw", L, hw, c + pin * (top + wt + TOUCH), pin, moves(j),
                           ji, washer_at=c + pin * top)
+                insts[-1].pin = insts[-2].pin = int(b)
         elif j.kind == "stack":
             _stack(cat, insts, j, ji, c, hw, moves(j))
     for ins in insts:
@@ -241,6 +243,8 @@ def _hardware(cat, insts, kind, L, hw, head_at, axis, moves, ji, washer_at=None)
     label = f"{kind.upper()}-M{d:g}x{L:g}"
     params = {"diameter": d, "length": float(L), "head_diameter": hw.head_diameter,
               "head_height": hw.head_height, "thread": hw.thread}
+    if kind == "screw":  # thread-forming into a hub boss
+        params["pilot_hole"] = hw.pilot_hole
     insts.append(Instance(cat.get(kind, ("L", L), params, label=label),
                           _zframe(head_at, axis), moves, ji))
     if washer_at is not None:

@@ -195,6 +195,61 @@ def _labelable(part):
     return part.kind in ("bar", "hub")
 
 
+def _circ(r, n):
+    """Radius of an n-gon that circumscribes a circle of radius r."""
+    return r / np.cos(np.pi / n)
+
+
+def hardware_check_mesh(part, segments=24):
+    """A light watertight mesh that contains a hardware part or spacer (trimesh).
+
+    Outer surfaces are circumscribed polygons, bores inscribed ones, so the
+    mesh contains the true solid: the clearance check stays conservative with
+    ~10x fewer triangles than the tessellated B-rep.
+    """
+    import manifold3d as m3d
+    import trimesh
+
+    P, n = part.params, segments
+    k = part.kind
+
+    def cyl(h, r, z0, sides=n, outer=True):
+        rr = _circ(r, sides) if outer else r
+        return m3d.Manifold.cylinder(h, rr, rr, sides).translate((0, 0, z0))
+
+    if k in ("screw", "bolt"):
+        # a thread-forming screw is checked at its pilot hole (less the tessellation's
+        # deflection): the thread it cuts is designed, a screw too long for its hole is not
+        shank = P["diameter"] / 2 if "pilot_hole" not in P else \
+            P["pilot_hole"] / 2 - 2 * TESSELLATION[0]
+        m = cyl(P["head_height"], P["head_diameter"] / 2, 0.0) + \
+            cyl(P["length"] + 0.01, shank, -P["length"], outer="pilot_hole" not in P)
+    elif k == "rod":
+        m = cyl(P["length"], P["diameter"] / 2, -P["length"])
+    elif k in ("washer", "spacer"):
+        h = P.get("thickness", P.get("length"))
+        m = cyl(h, P["outer"] / 2, 0.0) - cyl(h + 2, P["inner"] / 2, -1.0, outer=False)
+    elif k == "nut":
+        hexagon = m3d.Manifold.cylinder(P["height"], P["width"] / 2 / np.cos(np.pi / 6),
+                                        P["width"] / 2 / np.cos(np.pi / 6), 6)
+        # the thread the bolt engages is designed: bore the check mesh past the bolt's
+        m = hexagon - cyl(P["height"] + 2, _circ(P["hole"] / 2, n) + 0.02, -1.0, outer=False)
+    else:
+        raise ValueError(k)
+    mesh = m.to_mesh()
+    out = trimesh.Trimesh(np.asarray(mesh.vert_properties)[:, :3], np.asarray(mesh.tri_verts),
+                          process=True)
+    assert out.is_watertight and out.volume > 0
+    return out
+
+
+def check_mesh(part, hw):
+    """The mesh the clearance check uses: unengraved printed parts, light hardware."""
+    if part.printed:
+        return to_trimesh(part_solid(part, hw, engraved=False))
+    return hardware_check_mesh(part)
+
+
 def to_trimesh(solid, tolerance=TESSELLATION):
     """Watertight trimesh of a solid (vertices merged), mm."""
     import trimesh

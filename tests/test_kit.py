@@ -9,7 +9,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from linkcad.clearance import check, theta_grid
+from linkcad.clearance import check
+from linkcad.envelope import theta_grid
 from linkcad.errors import LinkcadError
 from linkcad.joints import TOUCH, hub_azimuths, hub_clearance, stacking
 from linkcad.parts import build_model, instance_poses
@@ -159,11 +160,11 @@ def test_hub_check_sees_units_too_close():
 
 def test_clearance_check_finds_planted_interference():
     from linkcad.kit import model_floor
-    from linkcad.solids import part_solid, to_trimesh
+    from linkcad.solids import check_mesh
 
     lk = builtin_linkage("cube")
     model = build_model(lk, stacking(lk, HW), HW)
-    meshes = {k: to_trimesh(part_solid(p, HW, engraved=False)) for k, p in model.parts.items()}
+    meshes = {k: check_mesh(p, HW) for k, p in model.parts.items()}
     a = float(lk.alpha_range[1])
     clean = check(model, lk, meshes, [a], HW.clearance)
     assert clean.ok
@@ -226,3 +227,32 @@ def test_bad_hardware_preset_is_named(tmp_path):
 
 def test_touching_parts_are_modelled_apart():
     assert 0 < TOUCH < HW.axial_gap
+
+
+def _builtin_at(name, size):
+    from linkcad.design import design_linkage
+    from linkcad.shapes import builtin_shape
+
+    mesh, graph = builtin_shape(name, size=size)
+    return design_linkage(mesh, graph, HW)[0]
+
+
+def test_sphere_kit_passes_over_its_claim():
+    """The Hoberman-like sphere at 400 mm: capsules claim a range, the solids honour it."""
+    from linkcad.kit import build_kit
+
+    kit = build_kit(_builtin_at("sphere", 400.0), HW, samples=32, workers=2, extend=0)
+    assert kit.claim is not None and kit.claim[1] - kit.claim[0] > 0.1
+    assert kit.report.ok and not kit.flagged and len(kit.report.alphas) >= 32
+    assert kit.ratio_solids < 0.85  # measured 0.785 (model joints 0.781)
+
+
+def test_sphere_kit_at_200mm_is_flagged_with_parts_named():
+    """With M3 hardware the 200 mm sphere's offset bars meet already expanded: said, not hidden."""
+    from linkcad.kit import build_kit
+
+    kit = build_kit(_builtin_at("sphere", 200.0), HW, samples=32, workers=2, extend=0)
+    assert kit.flagged and kit.claim is None
+    assert kit.report.interferences
+    text = " ".join(kit.messages)
+    assert "alpha" in text and "B0" in text

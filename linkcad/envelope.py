@@ -1,0 +1,172 @@
+"""The range the kit claims: conservative capsules round every part.
+
+(The exact check of the solids is :mod:`linkcad.clearance`.)
+
+- :func:`envelope_range` - conservative capsules (bars: a capsule round each
+  arm's layer centreline whose radius is the bar section's half diagonal;
+  joints: one capsule round each bolt stack or hub pin) sampled densely over
+  the linkage's range and bisected. Capsules contain the solids, so the range
+  they clear is the range the kit *claims*. Pairs that the stacking rule
+  separates for every alpha (parallel bars on distinct layers of one edge,
+  bars pinned to one hub, parts of one joint) are left to the exact check.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .joints import TOUCH
+
+
+def seg_dist(p0, p1, q0, q1):
+    """Distances between segments [p0, p1] and [q0, q1], (..., 3) -> (...)."""
+    d1, d2, r = p1 - p0, q1 - q0, p0 - q0
+    a, e = np.sum(d1 * d1, -1), np.sum(d2 * d2, -1)
+    b, c, f = np.sum(d1 * d2, -1), np.sum(d1 * r, -1), np.sum(d2 * r, -1)
+    den = np.maximum(a * e - b * b, 1e-300)
+    s = np.clip((b * f - c * e) / den, 0, 1)
+    s = np.where(a * e - b * b <= 1e-12 * np.maximum(a * e, 1e-300), 0.0, s)
+    t = (b * s + f) / np.maximum(e, 1e-300)
+    t_c = np.clip(t, 0, 1)
+    s = np.where(t != t_c, np.clip((b * t_c - c) / np.maximum(a, 1e-300), 0, 1), s)
+    return np.linalg.norm(r + s[..., None] * d1 - t_c[..., None] * d2, axis=-1)
+
+
+@dataclass
+class Capsules:
+    """Capsules of a kit: owner ids for exemptions and how each end moves."""
+
+    radius: np.ndarray  # (C,)
+    group: list  # per capsule: set of exemption keys
+    ends: list  # per capsule: two (kind, index, offset (3,)) end specs
+
+
+def kit_capsules(model, linkage, hw):
+    """Capsules that contain every part, with exemption keys per capsule."""
+    st = model.stacking
+    N = linkage.plane_normal[linkage.bar_unit]
+    c = hw.clearance
+    rho_bar = float(np.hypot(hw.bar_width / 2, hw.bar_thickness / 2)) + c / 2
+    rho_joint = 0.5 * max(hw.washer_od, hw.head_diameter, hw.nut_width / np.cos(np.pi / 6),
+                          2 * hw.joint_radius) + c / 2
+    radius, group, ends = [], [], []
+    joint_of = {}
+    for ji, j in enumerate(model.joints):
+        if j.kind == "free":
+            continue
+        key = ("joint", ji)
+        for b in j.bars:
+            joint_of.setdefault(b, set()).add(key)
+            if j.kind == "hub":
+                joint_of[b].add(("hub", ji))
+    edge = linkage.bar_unit // 2
+    for b in range(linkage.n_bars):
+        off = st.bar_z[b] * N[b]
+        keys = {("bar", b), ("edge", int(edge[b]))} | joint_of.get(b, set())
+        for k in range(2):
+            t, s = linkage.bar_ends[b, k]
+            radius.append(rho_bar)
+            group.append(keys)
+            ends.append((("endpoint", int(t), int(s), off), ("hinge", int(linkage.bar_hinge[b]), 0, off)))
+    for ji, j in enumerate(model.joints):
+        if j.kind == "free":
+            continue
+        spec = ("endpoint", j.at[1], j.at[2]) if j.at[0] == "endpoint" else ("hinge", j.at[1], 0)
+        keys = {("joint", ji)} | ({("hub", ji)} if j.kind == "hub" else set())
+        if j.kind == "hub":
+            reach = hw.bar_thickness / 2 + 2 * hw.axial_gap + hw.washer_thickness + TOUCH + \
+                hw.head_height
+            for pin, D in zip(j.pins, j.z):
+                radius.append(rho_joint)
+                group.append(keys)
+                ends.append((spec + (np.zeros(3),), spec + (pin * (D + reach),)))
+        else:
+            a = j.axis / np.linalg.norm(j.axis)
+            lo = min(j.z) - hw.bar_thickness / 2 - hw.axial_gap - hw.washer_thickness - \
+                TOUCH - hw.nut_height - hw.bolt_diameter
+            hi = max(j.z) + hw.bar_thickness / 2 + hw.axial_gap + hw.washer_thickness + \
+                TOUCH + max(hw.head_height, hw.nut_height + hw.bolt_diameter)
+            radius.append(rho_joint)
+            group.append(keys)
+            ends.append((spec + (a * lo,), spec + (a * hi,)))
+    return Capsules(np.array(radius), group, ends)
+
+
+def _capsule_points(caps, linkage, alpha):
+    """(C, 2, 3) capsule end points at alpha."""
+    e, h = linkage.endpoints(alpha), linkage.hinges(alpha)
+    out = np.empty((len(caps.ends), 2, 3))
+    for i, pair in enumerate(caps.ends):
+        for k, (kind, idx, side, off) in enumerate(pair):
+            base = e[idx, (side + 1) // 2] if kind == "endpoint" else h[idx]
+            out[i, k] = base + off
+    return out
+
+
+def _exempt(groups, i, j):
+    gi, gj = groups[i], groups[j]
+    if gi & gj:
+        return True
+    return False
+
+
+def candidate_pairs(caps, linkage, alphas):
+    """Capsule pairs whose boxes, swept over ``alphas``, overlap and are not exempt."""
+    P = np.stack([_capsule_points(caps, linkage, a) for a in alphas])  # (A, C, 2, 3)
+    lo = P.min(axis=(0, 2)) - caps.radius[:, None]
+    hi = P.max(axis=(0, 2)) + caps.radius[:, None]
+    C = len(lo)
+    pairs = []
+    for s in range(0, C, 512):
+        ov = np.all((lo[s:s + 512, None] <= hi[None]) & (lo[None] <= hi[s:s + 512, None]), axis=-1)
+        i, j = np.nonzero(ov)
+        i = i + s
+        keep = i < j
+        pairs.append(np.column_stack([i[keep], j[keep]]))
+    pairs = np.concatenate(pairs) if pairs else np.zeros((0, 2), int)
+    keep = [not _exempt(caps.group, i, j) for i, j in pairs]
+    return pairs[np.asarray(keep, bool)] if len(pairs) else pairs, P
+
+
+def _margin(caps, P, pairs):
+    """Smallest surface distance over pairs, per pose set P (A, C, 2, 3) -> (A,), and argmin."""
+    if len(pairs) == 0:
+        return np.full(len(P), np.inf), np.zeros(len(P), int)
+    i, j = pairs[:, 0], pairs[:, 1]
+    d = seg_dist(P[:, i, 0], P[:, i, 1], P[:, j, 0], P[:, j, 1]) - caps.radius[i] - caps.radius[j]
+    return d.min(axis=1), d.argmin(axis=1)
+
+
+def theta_grid(lo, hi, n):
+    """n alphas from hi down to lo, uniform in theta = 2 acos(alpha)."""
+    th = np.linspace(2 * np.arccos(hi), 2 * np.arccos(lo), n)
+    return np.cos(th / 2)
+
+
+def envelope_range(model, linkage, hw, lo, samples=160, refine=30):
+    """The alpha range ``[a, alpha_max]`` the capsules clear, a >= lo.
+
+    Returns
+    -------
+    claim : (2,) float or None
+        None when the capsules meet already at alpha_max.
+    blocker : dict or None
+        Where the claim stops: ``{"alpha", "capsules": (i, j)}``.
+    """
+    caps = kit_capsules(model, linkage, hw)
+    hi = model.alpha_max
+    alphas = theta_grid(lo, hi, samples)
+    pairs, P = candidate_pairs(caps, linkage, alphas)
+    m, arg = _margin(caps, P, pairs)
+    bad = np.flatnonzero(m < -1e-6)
+    if len(bad) == 0:
+        return np.array([lo, hi]), None
+    k = int(bad[0])
+    if k == 0:
+        return None, {"alpha": float(hi), "pair": pairs[arg[0]].tolist()}
+    a_ok, a_bad = alphas[k - 1], alphas[k]
+    for _ in range(refine):
+        mid = 0.5 * (a_ok + a_bad)
+        mm, _ = _margin(caps, _capsule_points(caps, linkage, mid)[None], pairs)
+        a_ok, a_bad = (mid, a_bad) if mm[0] >= -1e-6 else (a_ok, mid)
+    return np.array([a_ok, hi]), {"alpha": float(a_bad), "pair": pairs[arg[k]].tolist()}
