@@ -406,4 +406,9 @@ def final_linkage(problem, packed):
                                             model_size=float(problem.mesh.extents.max())))
     ccd_evaluate(link)
     link.extra["coplanarity_residual"] = float(np.abs(coplanarity_residuals(P, problem.E, n)).max())
+    from .mesh import surface_normals
+
+    n0 = surface_normals(problem.mesh, P)  # the moved nodes' own surface normals
+    cos = np.abs(np.einsum("ij,ij->i", n, n0)) / np.linalg.norm(n, axis=1)
+    link.extra["max_normal_angle_deg"] = float(np.degrees(np.arccos(np.clip(cos, 0, 1))).max())
     return link

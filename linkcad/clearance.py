@@ -95,12 +95,15 @@ def relations(model, kinds):
 def part_capsules(part, mesh):
     """Capsules (k, 2, 3) and radii (k,) in the part's frame that contain its mesh.
 
-    Bars: one per arm; hubs: one per pin; everything else: one along z. The
+    Bars: one per arm (per polyline segment when bent); hubs: one per pin; everything else: one along z. The
     radii grow until every mesh vertex is inside (capsules are convex, so they
     then contain the whole mesh).
     """
     v = np.asarray(mesh.vertices)
-    if part.kind == "bar":
+    if part.kind == "bar" and "polyline" in part.params:
+        q = np.asarray(part.params["polyline"], float)
+        segs = np.stack([q[:-1], q[1:]], axis=1)
+    elif part.kind == "bar":
         (ax, _), (bx, by) = part.params["arms"]
         segs = np.array([[[0, 0, 0], [ax, 0, 0]], [[0, 0, 0], [bx, by, 0]]], float)
     elif part.kind == "hub":

@@ -138,7 +138,7 @@ def cmd_optimize(args):
     design_link = final_linkage(problem, best["original"])
     tot = chains.totals(state)
     link.extra.update({k: v for k, v in linkage.extra.items()
-                       if k in ("hardware", "summary", "max_normal_angle_deg")})
+                       if k in ("hardware", "summary")})
     link.extra["summary"] = dict(linkage.extra.get("summary", {}),
                                  alpha_range=[float(a) for a in link.alpha_range])
     link.extra.update({

@@ -8,7 +8,8 @@
   the linkage's range and bisected. Capsules contain the solids, so the range
   they clear is the range the kit *claims*. Pairs that the stacking rule
   separates for every alpha (parallel bars on distinct layers of one edge,
-  bars pinned to one hub, parts of one joint) are left to the exact check.
+  flat bars pinned to one hub, parts of one joint) are left to the exact
+  check; a bar bent out of its plane loses the hub exemption.
 """
 
 from dataclasses import dataclass
@@ -51,18 +52,30 @@ def kit_capsules(model, linkage, hw):
                           2 * hw.joint_radius) + c / 2
     radius, group, ends = [], [], []
     joint_of = {}
+    flat = {b: float(np.ptp((np.asarray(q) - np.asarray(q)[0]) @ N[b])) < 1e-6
+            for b, q in linkage.polylines.items()}
     for ji, j in enumerate(model.joints):
         if j.kind == "free":
             continue
-        key = ("joint", ji)
         for b in j.bars:
-            joint_of.setdefault(b, set()).add(key)
-            if j.kind == "hub":
-                joint_of[b].add(("hub", ji))
+            keys = joint_of.setdefault(b, set())
+            if j.kind == "stack":
+                keys.add(("joint", ji))
+            else:  # its own pin; all of the hub while the bar is flat (cross-section proof)
+                keys.add(("pin", ji, int(b)))
+                if flat.get(b, True):
+                    keys.add(("hub", ji))
     edge = linkage.bar_unit // 2
     for b in range(linkage.n_bars):
         off = st.bar_z[b] * N[b]
         keys = {("bar", b), ("edge", int(edge[b]))} | joint_of.get(b, set())
+        if b in linkage.polylines:  # bent bar: one capsule per segment, moving with the bar
+            q = np.asarray(linkage.polylines[b], float) + off
+            for p0, p1 in zip(q[:-1], q[1:]):
+                radius.append(rho_bar)
+                group.append(keys)
+                ends.append((("bar", b, 0, p0), ("bar", b, 0, p1)))
+            continue
         for k in range(2):
             t, s = linkage.bar_ends[b, k]
             radius.append(rho_bar)
@@ -72,13 +85,13 @@ def kit_capsules(model, linkage, hw):
         if j.kind == "free":
             continue
         spec = ("endpoint", j.at[1], j.at[2]) if j.at[0] == "endpoint" else ("hinge", j.at[1], 0)
-        keys = {("joint", ji)} | ({("hub", ji)} if j.kind == "hub" else set())
+        keys = {("joint", ji)}
         if j.kind == "hub":
             reach = hw.bar_thickness / 2 + 2 * hw.axial_gap + hw.washer_thickness + TOUCH + \
                 hw.head_height
-            for pin, D in zip(j.pins, j.z):
+            for b, pin, D in zip(j.bars, j.pins, j.z):
                 radius.append(rho_joint)
-                group.append(keys)
+                group.append(keys | {("hub", ji), ("pin", ji, int(b))})
                 ends.append((spec + (np.zeros(3),), spec + (pin * (D + reach),)))
         else:
             a = j.axis / np.linalg.norm(j.axis)
@@ -92,12 +105,23 @@ def kit_capsules(model, linkage, hw):
     return Capsules(np.array(radius), group, ends)
 
 
+def _bar_motions(linkage, alpha):
+    """(B, 4, 4) rigid motions of the bars from alpha_max to alpha."""
+    from .parts import bar_motion
+
+    return bar_motion(linkage, linkage.alpha_range[1], alpha)
+
+
 def _capsule_points(caps, linkage, alpha):
     """(C, 2, 3) capsule end points at alpha."""
     e, h = linkage.endpoints(alpha), linkage.hinges(alpha)
+    M = _bar_motions(linkage, alpha) if linkage.polylines else None
     out = np.empty((len(caps.ends), 2, 3))
     for i, pair in enumerate(caps.ends):
         for k, (kind, idx, side, off) in enumerate(pair):
+            if kind == "bar":  # ``off`` is the point itself at alpha_max
+                out[i, k] = M[idx, :3, :3] @ off + M[idx, :3, 3]
+                continue
             base = e[idx, (side + 1) // 2] if kind == "endpoint" else h[idx]
             out[i, k] = base + off
     return out

@@ -47,6 +47,9 @@ class Linkage:
     plane_normal : (U, 3) float, unit
     alpha_range : (2,) float
         ``[alpha_min, alpha_max]``.
+    polylines : dict int -> (k, 3) float, mm
+        Bent bars (paper 5.3): the bar's centreline, end - hinge - end, in world
+        coordinates at alpha_max (``bars[b].polyline`` in linkage.json).
     extra : dict
         Other linkage.json keys (``collision``, ``contraction_ratio``, ...).
     """
@@ -67,6 +70,7 @@ class Linkage:
     plane_normal: np.ndarray
     alpha_range: np.ndarray = field(default_factory=lambda: np.array([0.0, 1.0]))
     extra: dict = field(default_factory=dict)
+    polylines: dict = field(default_factory=dict)
 
     # -- sizes ---------------------------------------------------------
     @property
@@ -142,7 +146,8 @@ class Linkage:
         from dataclasses import replace
 
         return replace(self, center=self.center * k, p=self.p * k, L=self.L * k, v=self.v * k,
-                       extra=dict(self.extra))
+                       extra=dict(self.extra),
+                       polylines={b: np.asarray(q) * k for b, q in self.polylines.items()})
 
     def arms(self):
         """Bar arms as (track, side, hinge, bar), (2B, 4) int: arm 2b + k is bar b's end k."""
@@ -157,6 +162,8 @@ class Linkage:
                   for k in range(self.n_tracks)]
         bars = [{"ends": self.bar_ends[b].tolist(), "hinge": int(self.bar_hinge[b]),
                  "unit": int(self.bar_unit[b])} for b in range(self.n_bars)]
+        for b, poly in self.polylines.items():
+            bars[b]["polyline"] = np.asarray(poly, float).tolist()
         units = [{"tracks": self.unit_tracks[u].tolist(), "hinge": int(self.unit_hinge[u]),
                   "bars": self.unit_bars[u].tolist(), "edge": self.unit_edge[u].tolist(),
                   "plane_normal": self.plane_normal[u].tolist()} for u in range(self.n_units)]
@@ -213,6 +220,7 @@ class Linkage:
         known = {"format", "units", "center", "alpha_range", "tracks", "hinges", "bars",
                  "scissor_units"}
         link.extra = {k: v for k, v in data.items() if k not in known}
+        link.polylines = _polylines(link, bs, source)
         link.check_indices(source)
         return link
 
@@ -236,6 +244,31 @@ class Linkage:
             raise LinkcadError(f"must be [alpha_min, alpha_max] with 0 <= alpha_min < alpha_max"
                                f" <= 1, got {self.alpha_range.tolist()}", source=source,
                                item="alpha_range")
+
+
+def _polylines(link, bars, source):
+    """Validated ``bars[b].polyline`` entries: they must pass through the bar's joints."""
+    out = {}
+    if not any(isinstance(b, dict) and "polyline" in b for b in bars):
+        return out
+    pts = link.bar_points(link.alpha_range[1])
+    tol = 1e-6 * max(link.size, 1.0) + 1e-6
+    for b, entry in enumerate(bars):
+        if "polyline" not in entry:
+            continue
+        try:
+            poly = np.asarray(entry["polyline"], float).reshape(-1, 3)
+        except (TypeError, ValueError):
+            raise LinkcadError("polyline must be a list of [x, y, z] points", source=source,
+                               item=f"bars[{b}].polyline") from None
+        hinge = np.min(np.linalg.norm(poly - pts[b, 1], axis=1)) if len(poly) else np.inf
+        if len(poly) < 3 or np.linalg.norm(poly[0] - pts[b, 0]) > tol or \
+                np.linalg.norm(poly[-1] - pts[b, 2]) > tol or hinge > tol:
+            raise LinkcadError("polyline must run end - hinge - end through the bar's joints "
+                               "at alpha_max", source=source, item=f"bars[{b}].polyline",
+                               fix="write it in world coordinates at alpha_range[1]")
+        out[b] = poly
+    return out
 
 
 def build_linkage(points, edges, normals, L, center=None):

@@ -107,8 +107,12 @@ class _Catalogue:
         return part.label
 
 
-def _bar_part(pts, holes, w, t):
-    """Canonical bar frame and shape for [end0, hinge, end1] and hole flags."""
+def _bar_part(pts, holes, w, t, polyline=None):
+    """Canonical bar frame and shape for [end0, hinge, end1] and hole flags.
+
+    ``polyline`` (k, 3), world, bent bars: stored in the part frame as
+    ``params["polyline"]`` (end - hinge - end in the frame's arm order).
+    """
     h = pts[1]
     a = [pts[0] - h, pts[2] - h]
     la = [np.linalg.norm(a[0]), np.linalg.norm(a[1])]
@@ -127,6 +131,13 @@ def _bar_part(pts, holes, w, t):
                        bool(holes[2 if order[0] == 0 else 0])],
              "width": w, "thickness": t}
     sig = _key(shape["arms"]) + tuple(shape["holes"])
+    if polyline is not None:
+        local = (np.asarray(polyline) - h) @ R
+        if order[0] == 1:
+            local = local[::-1]
+        shape["polyline"] = local.tolist()
+        shape["hinge_index"] = int(np.argmin(np.linalg.norm(local, axis=1)))
+        sig = sig + _key(local)
     return frame, shape, sig
 
 
@@ -204,7 +215,9 @@ def build_model(linkage, stacking, hw):
         holes = [bar_joint.get((b, ends[0])) != "free", True,
                  bar_joint.get((b, ends[1])) != "free"]
         off = stacking.bar_z[b] * N[b]
-        frame, shape, sig = _bar_part(pts[b] + off, holes, w, t)
+        poly = linkage.polylines.get(b)
+        frame, shape, sig = _bar_part(pts[b] + off, holes, w, t,
+                                      None if poly is None else np.asarray(poly) + off)
         label = cat.get("bar", sig, shape)
         insts.append(Instance(label, frame, {"bar": b}, -1))
 
@@ -298,27 +311,40 @@ def _stack(cat, insts, j, ji, c, hw, moves):
 
 
 # -- motion -------------------------------------------------------------------
+def bar_motion(linkage, a0, a1):
+    """(B, 4, 4) rigid motions taking each bar from its pose at a0 to a1.
+
+    Rotation about the unit's plane normal (the angle between the arm to
+    end 0 at a0 and at a1) plus the hinge's translation.
+    """
+    bp0, bp1 = linkage.bar_points(a0), linkage.bar_points(a1)
+    n = linkage.plane_normal[linkage.bar_unit]
+    u0, u1 = bp0[:, 0] - bp0[:, 1], bp1[:, 0] - bp1[:, 1]
+    ang = np.arctan2(np.einsum("ij,ij->i", np.cross(u0, u1), n), np.einsum("ij,ij->i", u0, u1))
+    K = np.zeros((len(n), 3, 3))
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -n[:, 2], n[:, 1], -n[:, 0]
+    K = K - K.transpose(0, 2, 1)
+    R = np.eye(3) + np.sin(ang)[:, None, None] * K + (1 - np.cos(ang))[:, None, None] * K @ K
+    M = np.tile(np.eye(4), (len(n), 1, 1))
+    M[:, :3, :3] = R
+    M[:, :3, 3] = bp1[:, 1] - np.einsum("nij,nj->ni", R, bp0[:, 1])
+    return M
+
+
 def instance_poses(model, linkage, alpha):
     """(I, 4, 4) transforms from each instance's part frame to assembly at alpha."""
     a0 = model.alpha_max
     e0, e1 = linkage.endpoints(a0), linkage.endpoints(alpha)
     h0, h1 = linkage.hinges(a0), linkage.hinges(alpha)
-    bp0, bp1 = linkage.bar_points(a0), linkage.bar_points(alpha)
-    N = linkage.plane_normal[linkage.bar_unit]
+    bars = bar_motion(linkage, a0, alpha)
     out = np.empty((len(model.instances), 4, 4))
     for i, ins in enumerate(model.instances):
         mw = ins.moves_with
-        M = np.eye(4)
         if "bar" in mw:
-            b = mw["bar"]
-            u0, u1 = bp0[b, 0] - bp0[b, 1], bp1[b, 0] - bp1[b, 1]
-            n = N[b]
-            ang = np.arctan2(np.cross(u0, u1) @ n, u0 @ u1)
-            K = np.array([[0, -n[2], n[1]], [n[2], 0, -n[0]], [-n[1], n[0], 0]])
-            R = np.eye(3) + np.sin(ang) * K + (1 - np.cos(ang)) * K @ K
-            M[:3, :3] = R
-            M[:3, 3] = bp1[b, 1] - R @ bp0[b, 1]
-        elif "endpoint" in mw:
+            out[i] = bars[mw["bar"]] @ ins.placement
+            continue
+        M = np.eye(4)
+        if "endpoint" in mw:
             k, s = mw["endpoint"]
             M[:3, 3] = e1[k, (s + 1) // 2] - e0[k, (s + 1) // 2]
         else:

@@ -48,26 +48,72 @@ def _engrave(bd, solid, label, size, depth, location):
     return solid - cutter
 
 
+def _flat_outline(bd, pts, w):
+    """The 2D offset of a polyline (k, 2) by w/2 with round ends and joins."""
+    sk = bd.Pos(*pts[0]) * bd.Circle(w / 2)
+    for (x0, y0), (x1, y1) in zip(pts[:-1], pts[1:]):
+        length = float(np.hypot(x1 - x0, y1 - y0))
+        if length < 1e-9:
+            continue
+        ang = float(np.degrees(np.arctan2(y1 - y0, x1 - x0)))
+        slot = bd.SlotCenterToCenter(length, w)
+        sk = sk + bd.Pos((x0 + x1) / 2, (y0 + y1) / 2) * bd.Rot(0, 0, ang) * slot
+    return sk
+
+
+def _lofted(bd, poly, w, t):
+    """A bar bent out of its plane: rectangles w x t normal to the path, the thickness
+    kept along the joint axis (z), lofted; flat discs at the three joints."""
+    poly = np.asarray(poly, float)
+    tang = np.gradient(poly, axis=0)
+    tang /= np.linalg.norm(tang, axis=1, keepdims=True)
+    sections = []
+    for p, T in zip(poly, tang):
+        u = np.cross([0.0, 0.0, 1.0], T)
+        u /= np.linalg.norm(u)
+        plane = bd.Plane(origin=tuple(p), x_dir=tuple(u), z_dir=tuple(T))
+        sections.append(plane * bd.Rectangle(w, t))
+    return bd.loft(sections, ruled=False)
+
+
 def bar_solid(params, label=None, hw=None):
-    """A flat angulated bar, z in [-t/2, t/2], holes where ``params['holes']`` says."""
+    """A flat angulated bar, z in [-t/2, t/2], holes where ``params['holes']`` says.
+
+    With ``params['polyline']`` (bent bars, paper 5.3) the centreline follows
+    the polyline: in the plane it is offset and extruded; out of the plane it
+    is lofted through sections that keep the thickness along the joint axis.
+    """
     bd = _bd()
     (ax, _), (bx, by) = params["arms"]
     w, t = params["width"], params["thickness"]
     pts = [(ax, 0.0), (0.0, 0.0), (bx, by)]
-    sk = bd.Circle(w / 2)
-    for x, y in (pts[0], pts[2]):
-        length = float(np.hypot(x, y))
-        ang = float(np.degrees(np.arctan2(y, x)))
-        slot = bd.SlotCenterToCenter(length, w)
-        sk = sk + bd.Rot(0, 0, ang) * bd.Pos(length / 2, 0) * slot
-    solid = bd.extrude(sk, amount=t / 2, both=True)
+    poly = params.get("polyline")
+    if poly is None:
+        solid = bd.extrude(_flat_outline(bd, [pts[0], pts[1], pts[2]], w), amount=t / 2,
+                           both=True)
+    elif np.max(np.abs(np.asarray(poly)[:, 2])) < 1e-6:
+        solid = bd.extrude(_flat_outline(bd, [tuple(q[:2]) for q in poly], w), amount=t / 2,
+                           both=True)
+    else:
+        solid = _lofted(bd, poly, w, t)
+        for x, y in pts:
+            solid = solid + bd.Pos(x, y, 0) * bd.Cylinder(w / 2, t)
     hole_d = hw.clearance_hole if hw is not None else params.get("hole", 3.4)
     for (x, y), has in zip(pts, params["holes"]):
         if has:
             solid = solid - bd.Pos(x, y, 0) * bd.Cylinder(hole_d / 2, t + 2)
     if label:
         # on the longer arm's top face, between the hinge hole and the end hole
-        place = bd.Location((ax / 2, 0, t / 2))
+        at, ang = (ax / 2, 0.0, 0.0), 0.0
+        if poly is not None:  # half way along the first arm's arc
+            q = np.asarray(poly, float)[:params["hinge_index"] + 1]
+            seg = np.linalg.norm(np.diff(q, axis=0), axis=1)
+            s_half = 0.5 * seg.sum()
+            k = int(np.searchsorted(np.cumsum(seg), s_half))
+            f = (s_half - np.r_[0, np.cumsum(seg)][k]) / max(seg[k], 1e-12)
+            at, d = q[k] + f * (q[k + 1] - q[k]), q[k + 1] - q[k]
+            ang = float(np.degrees(np.arctan2(d[1], d[0])))
+        place = bd.Location((at[0], at[1], at[2] + t / 2), (0, 0, ang))
         size = min(hw.label_size if hw else 3.0, 0.6 * w)
         solid = _engrave(bd, solid, label, size, hw.label_depth if hw else 0.4, place)
     return _one_solid(solid, label or "bar")

@@ -63,6 +63,15 @@ def test_optimised_linkage_is_rigid_and_scores_from_file(problem, tmp_path):
     ratio = back.bbox_volume(back.alpha_range[0] if a is None else a) / \
         back.bbox_volume(back.alpha_range[1])
     assert ratio == pytest.approx(back.extra["contraction_ratio"], rel=1e-12)
+    # the moved nodes' angle to their own surface normals, recomputed (not the design's)
+    import trimesh
+
+    nodes = link.p[link.track_node >= 0]
+    _, _, tri = trimesh.proximity.closest_point(problem.mesh, nodes)
+    n0 = problem.mesh.face_normals[tri]
+    n = link.n[link.track_node >= 0]
+    ang = np.degrees(np.arccos(np.clip(np.abs(np.sum(n * n0, axis=1)), 0, 1))).max()
+    assert back.extra["max_normal_angle_deg"] == pytest.approx(ang, abs=2.0)
 
 
 def test_resume_equals_uninterrupted(problem):

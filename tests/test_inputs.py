@@ -128,3 +128,39 @@ def test_auto_graph_on_shared_mesh(tmp_path):
                  "-o", str(tmp_path / "run")]) == 0
     data = json.loads((tmp_path / "run" / "linkage.json").read_text())
     assert data["coplanarity_residual"] <= 1e-9 * 200
+
+
+@pytest.mark.parametrize("suffix", [".obj", ".stl", ".ply", ".off", ".glb"])
+def test_every_mesh_format_loads_and_scales(tmp_path, suffix):
+    import trimesh
+
+    from linkcad.mesh import load_mesh, prepare_mesh
+
+    src = trimesh.creation.icosphere(subdivisions=2, radius=3.0)
+    path = tmp_path / f"ball{suffix}"
+    src.export(path)
+    mesh = prepare_mesh(load_mesh(path), size=150.0, source=str(path))
+    assert np.isclose(mesh.extents.max(), 150.0)
+    assert len(mesh.faces) == len(src.faces)
+    assert np.allclose(mesh.bounds.mean(axis=0), 0.0, atol=1e-9)
+
+
+def test_degenerate_faces_repaired_with_warning(tmp_path):
+    import warnings
+
+    import trimesh
+
+    from linkcad.errors import LinkcadWarning
+    from linkcad.mesh import load_mesh, prepare_mesh
+
+    src = trimesh.creation.icosphere(subdivisions=2)
+    v, f = src.vertices, src.faces
+    bad = np.vstack([f, [[0, 0, 1], [2, 3, 3]], f[:4]])  # two zero-area, four duplicates
+    path = tmp_path / "bad.obj"
+    trimesh.Trimesh(v, bad, process=False).export(path)
+    with warnings.catch_warnings(record=True) as rec:
+        warnings.simplefilter("always")
+        mesh = prepare_mesh(load_mesh(path), size=100.0, source=str(path))
+    text = " ".join(str(w.message) for w in rec if issubclass(w.category, LinkcadWarning))
+    assert "degenerate" in text and "duplicate" in text
+    assert len(mesh.faces) == len(f) and mesh.is_watertight

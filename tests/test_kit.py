@@ -256,3 +256,84 @@ def test_sphere_kit_at_200mm_is_flagged_with_parts_named():
     assert kit.report.interferences
     text = " ".join(kit.messages)
     assert "alpha" in text and "B0" in text
+
+
+def _bent(lk, bars, bulge, out_of_plane):
+    pts = lk.bar_points(lk.alpha_range[1])
+    N = lk.plane_normal[lk.bar_unit]
+    s = np.linspace(0.0, 1.0, 7)[:, None]
+    for b in bars:
+        arms = []
+        for a, c in ((pts[b, 0], pts[b, 1]), (pts[b, 1], pts[b, 2])):
+            d = N[b] if out_of_plane else np.cross(N[b], c - a) / np.linalg.norm(c - a)
+            arms.append(a + s * (c - a) + bulge * np.sin(np.pi * s) * d)
+        lk.polylines[b] = np.vstack([arms[0], arms[1][1:]])
+    return lk
+
+
+@pytest.mark.parametrize("out_of_plane", [False, True])
+def test_bent_bars_become_valid_solids(out_of_plane):
+    """Bent bars (polyline in linkage.json) keep their joints, holes and thickness."""
+    from copy import deepcopy
+
+    from linkcad.linkage import Linkage
+    from linkcad.solids import part_solid
+
+    lk = deepcopy(builtin_linkage("cube"))
+    lk.polylines = {}
+    _bent(lk, [0, 5], 4.0, out_of_plane)
+    again = Linkage.from_dict(json.loads(json.dumps(lk.to_dict())))
+    assert set(again.polylines) == {0, 5}
+    assert np.allclose(again.polylines[5], lk.polylines[5])
+    model = build_model(again, stacking(again, HW), HW)
+    bent = [i for i in model.instances if i.moves_with.get("bar") in (0, 5)]
+    straight = next(i for i in model.instances if i.moves_with.get("bar") == 1)
+    for ins in bent:
+        part = model.parts[ins.label]
+        assert "polyline" in part.params and part.label != straight.label
+        solid = part_solid(part, HW)
+        assert solid.is_valid
+        ref = part_solid(model.parts[straight.label], HW)
+        assert 1.0 < solid.volume / ref.volume < 1.2  # longer centreline, same section
+        bb = solid.bounding_box()
+        if not out_of_plane:
+            assert abs(bb.max.Z - HW.bar_thickness / 2) < 1e-6  # still flat
+        else:
+            assert max(bb.max.Z, -bb.min.Z) > HW.bar_thickness / 2 + 3.0
+        import build123d as bd
+
+        holes = [f for f in solid.faces() if f.geom_type == bd.GeomType.CYLINDER
+                 and f.radius is not None and abs(f.radius - HW.clearance_hole / 2) < 1e-6]
+        assert len(holes) == sum(part.params["holes"])
+
+
+def test_polyline_off_its_joints_is_refused():
+    from copy import deepcopy
+
+    from linkcad.linkage import Linkage
+
+    lk = deepcopy(builtin_linkage("cube"))
+    data = lk.to_dict()
+    pts = lk.bar_points(lk.alpha_range[1])[3]
+    data["bars"][3]["polyline"] = (pts + [0.0, 0.0, 1.0]).tolist()
+    with pytest.raises(LinkcadError, match=r"bars\[3\]\.polyline"):
+        Linkage.from_dict(data)
+
+
+def test_bent_bar_tilting_into_its_washer_is_flagged():
+    """Bars bent out of plane right from their joints tilt into their own washers: the
+    envelope exempts own pins, the exact check of the solids catches and names it."""
+    from copy import deepcopy
+
+    from linkcad.kit import build_kit
+
+    flat = deepcopy(builtin_linkage("cube"))
+    flat.polylines = {}
+    _bent(flat, range(0, 48, 3), 1.5, out_of_plane=False)
+    kit = build_kit(flat, HW, samples=8, workers=2, extend=0)
+    assert kit.report.ok and not kit.flagged
+    tilted = deepcopy(builtin_linkage("cube"))
+    tilted.polylines = {}
+    _bent(tilted, range(0, 48, 3), 1.5, out_of_plane=True)
+    kit = build_kit(tilted, HW, samples=8, workers=2, extend=0)
+    assert kit.flagged and "WASHER" in " ".join(kit.messages)

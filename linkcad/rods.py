@@ -1,0 +1,356 @@
+"""Bent bars (paper 5.3): particle chains in the bars' rigid frames, elastic energy
+plus collision penalties over contraction steps, solved by sparse least squares.
+
+Each bar arm is a chain of particles from its endpoint joint to its hinge;
+the two ends are fixed, the inner particles move in the bar's own frame
+(world coordinates at alpha_max; a bar moves rigidly, so a particle at alpha
+is ``R_b(alpha) x + t_b(alpha)``, see :func:`linkcad.parts.bar_motion`).
+
+Residuals (all squared in the objective):
+
+- stretching, per segment: ``sqrt(l0) (|e| / l0 - 1)``;
+- bending, per inner particle: ``sqrt(alpha_b / (l0_prev + l0_next)) kb`` with
+  the discrete curvature binormal ``kb = 2 e0 x e1 / (l0_prev l0_next + e0 . e1)``;
+- collision, per particle pair and step: ``sqrt(beta) (1 - d) / sqrt(d)`` for
+  ``d < 1`` (that is ``beta f(d)`` with ``f = 1/d + d - 2``), ``d`` the distance
+  over 1.1 times the sum of the radii.
+
+Particle radii: inner particles the half thickness of the bar section (the
+profile is width x thickness from the hardware preset); end particles the
+joint radius. Pairs that never count are those of the CCD (same bar, same
+unit, the two units of one edge, arms sharing an endpoint joint).
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.optimize import least_squares
+from scipy.spatial import cKDTree
+
+from .parts import bar_motion
+
+ALPHA_B, BETA, INFLATE = 0.8, 0.2, 1.1
+
+
+@dataclass
+class Limits:
+    """When a bend is no longer printable (mm, 1/mm)."""
+
+    max_deviation: float = 3.0  # from the straight arm
+    max_curvature: float = 1.0 / 30.0  # 1 / smallest bend radius
+
+
+@dataclass
+class Chains:
+    """Particle chains of a linkage.
+
+    Attributes
+    ----------
+    X0 : (C, m + 1, 3) float, mm
+        Rest (straight) particles, world at alpha_max; chain 2b + k runs from
+        bar b's end k to its hinge.
+    radius : (C, m + 1) float, mm
+    arm : (C, 4) int
+        (track, side, bar, unit) of each chain.
+    """
+
+    X0: np.ndarray
+    radius: np.ndarray
+    arm: np.ndarray
+    edge: np.ndarray
+    alpha_max: float
+
+    @property
+    def n_free(self):
+        return self.X0.shape[0] * (self.X0.shape[1] - 2)
+
+
+def make_chains(linkage, hw, segments=8):
+    """Straight chains with ``segments`` segments per arm."""
+    a = float(linkage.alpha_range[1])
+    pts = linkage.bar_points(a)
+    s = np.linspace(0.0, 1.0, segments + 1)[None, :, None]
+    starts = np.stack([pts[:, 0], pts[:, 2]], axis=1).reshape(-1, 3)
+    hinge = np.repeat(pts[:, 1], 2, axis=0)
+    X0 = starts[:, None] + s * (hinge - starts)[:, None]
+    radius = np.full(X0.shape[:2], hw.bar_thickness / 2)
+    radius[:, [0, -1]] = hw.joint_radius
+    b = np.repeat(np.arange(linkage.n_bars), 2)
+    ends = linkage.bar_ends.reshape(-1, 2)
+    arm = np.column_stack([ends, b, linkage.bar_unit[b]])
+    return Chains(X0, radius, arm, arm[:, 3] // 2, a)
+
+
+def never_count(ch, ci, cj):
+    """Chain pairs (arrays) that never count: same bar/unit/edge or a shared endpoint."""
+    A, B = ch.arm[ci], ch.arm[cj]
+    return (A[:, 2] == B[:, 2]) | (A[:, 3] == B[:, 3]) | (ch.edge[ci] == ch.edge[cj]) | \
+        ((A[:, 0] == B[:, 0]) & (A[:, 1] == B[:, 1]))
+
+
+def unpack(ch, z):
+    X = ch.X0.copy()
+    X[:, 1:-1] = z.reshape(X.shape[0], -1, 3)
+    return X
+
+
+def _free_index(ch):
+    """Variable index of (chain, particle) or -1 for fixed ends, (C, m + 1)."""
+    C, P = ch.X0.shape[:2]
+    idx = -np.ones((C, P), int)
+    idx[:, 1:-1] = np.arange(C * (P - 2)).reshape(C, P - 2)
+    return idx
+
+
+# -- elastic residuals ----------------------------------------------------------
+def elastic(ch, X):
+    """Stretching and bending residuals and their sparse Jacobian w.r.t. free particles."""
+    C, P = X.shape[:2]
+    idx = _free_index(ch)
+    l0 = np.linalg.norm(np.diff(ch.X0, axis=1), axis=2)  # (C, P-1)
+    e = np.diff(X, axis=1)
+    le = np.linalg.norm(e, axis=2)
+    rs = np.sqrt(l0) * (le / l0 - 1.0)  # (C, P-1)
+    rows, cols, vals = [], [], []
+    g = (np.sqrt(l0) / l0 / le)[..., None] * e  # d rs / d x_{i+1}
+    nrs = C * (P - 1)
+    r_id = np.arange(nrs).reshape(C, P - 1)
+    for which, sign in ((slice(1, None), 1.0), (slice(None, -1), -1.0)):
+        vi = idx[:, which]
+        ok = vi >= 0
+        for k in range(3):
+            rows.append(r_id[ok])
+            cols.append(3 * vi[ok] + k)
+            vals.append(sign * g[..., k][ok])
+    # bending at inner particles i (segments i-1, i)
+    a, b = e[:, :-1], e[:, 1:]
+    la0, lb0 = l0[:, :-1], l0[:, 1:]
+    D = la0 * lb0 + np.sum(a * b, axis=2)
+    N = np.cross(a, b)
+    w = np.sqrt(ALPHA_B / (la0 + lb0))
+    kb = 2 * N / D[..., None]
+    rb = (w[..., None] * kb).reshape(C, P - 2, 3)
+    base = nrs + 3 * np.arange(C * (P - 2)).reshape(C, P - 2)
+
+    def skew(v):
+        z = np.zeros(v.shape[:-1])
+        return np.stack([np.stack([z, -v[..., 2], v[..., 1]], -1),
+                         np.stack([v[..., 2], z, -v[..., 0]], -1),
+                         np.stack([-v[..., 1], v[..., 0], z], -1)], -2)
+
+    Dn = D[..., None, None]
+    dka = 2 * (-skew(b) / Dn - N[..., :, None] * b[..., None, :] / Dn ** 2)
+    dkb = 2 * (skew(a) / Dn - N[..., :, None] * a[..., None, :] / Dn ** 2)
+    Wn = w[..., None, None]
+    # a = x_i - x_{i-1}, b = x_{i+1} - x_i
+    for J, off in ((-Wn * dka, 0), (Wn * (dka - dkb), 1), (Wn * dkb, 2)):
+        vi = idx[:, off:off + P - 2]
+        ok = vi >= 0
+        for r in range(3):
+            for k in range(3):
+                rows.append((base + r)[ok])
+                cols.append(3 * vi[ok] + k)
+                vals.append(J[..., r, k][ok])
+    res = np.concatenate([rs.ravel(), rb.ravel()])
+    Jm = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                       shape=(len(res), ch.n_free * 3))
+    return res, Jm
+
+
+# -- collision residuals --------------------------------------------------------
+def posed(ch, X, motion):
+    """Particles at a pose: motion (B, 4, 4) of the bars, X (C, P, 3) -> (C, P, 3)."""
+    M = motion[ch.arm[:, 2]]
+    return np.einsum("cij,cpj->cpi", M[:, :3, :3], X) + M[:, None, :3, 3]
+
+
+def candidate_pairs(ch, Xa, reach=1.5):
+    """Particle pairs (flat ids) closer than ``reach`` x inflated radii sum at a pose."""
+    C, P = Xa.shape[:2]
+    flat = Xa.reshape(-1, 3)
+    rad = ch.radius.ravel()
+    tree = cKDTree(flat)
+    pairs = tree.query_pairs(reach * INFLATE * 2 * rad.max(), output_type="ndarray")
+    if len(pairs) == 0:
+        return pairs
+    ci, cj = pairs[:, 0] // P, pairs[:, 1] // P
+    keep = ~never_count(ch, ci, cj)
+    pairs = pairs[keep]
+    d = np.linalg.norm(flat[pairs[:, 0]] - flat[pairs[:, 1]], axis=1)
+    return pairs[d < reach * INFLATE * (rad[pairs[:, 0]] + rad[pairs[:, 1]])]
+
+
+def collision(ch, X, terms, motions):
+    """Collision residuals and Jacobian for terms [(pairs (n, 2), step)] -> (r, J)."""
+    C, P = X.shape[:2]
+    idx = _free_index(ch).ravel()
+    rad = ch.radius.ravel()
+    res, rows, cols, vals = [], [], [], []
+    start = 0
+    for pairs, step in terms:
+        M = motions[step]
+        Xa = posed(ch, X, M).reshape(-1, 3)
+        Rb = M[ch.arm[:, 2]][:, :3, :3]
+        i, j = pairs[:, 0], pairs[:, 1]
+        diff = Xa[i] - Xa[j]
+        dist = np.linalg.norm(diff, axis=1)
+        rho = INFLATE * (rad[i] + rad[j])
+        d = np.maximum(dist / rho, 1e-9)
+        active = d < 1.0
+        r = np.where(active, np.sqrt(BETA) * (1 - d) / np.sqrt(d), 0.0)
+        dg = np.where(active, -np.sqrt(BETA) * (1 + d) / (2 * d ** 1.5), 0.0)
+        u = diff / np.maximum(dist, 1e-300)[:, None]
+        rid = start + np.arange(len(pairs))
+        for side, sgn in ((i, 1.0), (j, -1.0)):
+            R = Rb[side // P]
+            grad = sgn * (dg / rho)[:, None] * np.einsum("nji,nj->ni", R, u)  # R^T u
+            v = idx[side]
+            ok = (v >= 0) & active
+            for k in range(3):
+                rows.append(rid[ok])
+                cols.append(3 * v[ok] + k)
+                vals.append(grad[ok, k])
+        res.append(r)
+        start += len(pairs)
+    n = start
+    res = np.concatenate(res) if res else np.zeros(0)
+    if not rows:
+        return res, sp.csr_matrix((n, ch.n_free * 3))
+    return res, sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows),
+                                                      np.concatenate(cols))),
+                              shape=(n, ch.n_free * 3))
+
+
+def residuals(ch, z, terms, motions):
+    X = unpack(ch, z)
+    r1, J1 = elastic(ch, X)
+    r2, J2 = collision(ch, X, terms, motions)
+    return np.concatenate([r1, r2]), sp.vstack([J1, J2]).tocsr()
+
+
+# -- checks -----------------------------------------------------------------------
+def deviation(ch, X):
+    """Per chain: largest distance of a particle from its straight arm, mm."""
+    a, b = ch.X0[:, :1], ch.X0[:, -1:]
+    ab = b - a
+    t = np.clip(np.sum((X - a) * ab, axis=2) / np.sum(ab * ab, axis=2), 0, 1)
+    return np.linalg.norm(X - a - t[..., None] * ab, axis=2).max(axis=1)
+
+
+def curvature(ch, X):
+    """Per chain: largest discrete curvature |kb| / (mean rest segment), 1/mm."""
+    e = np.diff(X, axis=1)
+    l0 = np.linalg.norm(np.diff(ch.X0, axis=1), axis=2)
+    a, b = e[:, :-1], e[:, 1:]
+    kb = 2 * np.linalg.norm(np.cross(a, b), axis=2) / (l0[:, :-1] * l0[:, 1:] +
+                                                         np.sum(a * b, axis=2))
+    return (kb / (0.5 * (l0[:, :-1] + l0[:, 1:]))).max(axis=1)
+
+
+def overlaps(ch, Xa):
+    """Particle pairs that count and overlap (uninflated radii) at a pose."""
+    pairs = candidate_pairs(ch, Xa, reach=1.0 / INFLATE)
+    if len(pairs) == 0:
+        return pairs
+    flat, rad = Xa.reshape(-1, 3), ch.radius.ravel()
+    d = np.linalg.norm(flat[pairs[:, 0]] - flat[pairs[:, 1]], axis=1)
+    return pairs[d < rad[pairs[:, 0]] + rad[pairs[:, 1]] - 1e-9]
+
+
+# -- contraction ------------------------------------------------------------------
+@dataclass
+class Result:
+    X: np.ndarray  # (C, P, 3) world at alpha_max
+    alpha: float  # lowest alpha reached without overlaps
+    step: int
+    straight_alpha: float
+    stop: str
+    history: list = field(default_factory=list)
+
+
+def step_alphas(linkage, steps):
+    """Contraction steps over theta in [0, pi] that lie in the mechanical range."""
+    th = np.linspace(0.0, np.pi, steps + 1)
+    a = np.cos(th / 2)
+    lo, hi = linkage.alpha_range
+    return a[(a <= hi + 1e-15) & (a >= lo - 1e-15)] if np.any(a <= hi) else np.array([hi])
+
+
+def straight_alpha(ch, linkage, alphas):
+    """Lowest step alpha before straight thick bars overlap."""
+    last = float(linkage.alpha_range[1])
+    for a in alphas:
+        M = bar_motion(linkage, ch.alpha_max, a)
+        if len(overlaps(ch, posed(ch, ch.X0, M))):
+            return last
+        last = float(a)
+    return last
+
+
+def deform(linkage, hw, steps=90, segments=8, limits=None, progress=None, start=None,
+           max_nfev=60):
+    """Bend bars step by step as the linkage contracts (paper 5.3).
+
+    Parameters
+    ----------
+    steps : int
+        Contraction steps over theta in [0, pi] (those in the linkage's range count).
+    start : dict or None
+        Resume state from :func:`Result` (``{"X": ..., "step": k}``).
+    progress : callable(step, n_steps, alpha) or None
+    """
+    limits = limits or Limits()
+    ch = make_chains(linkage, hw, segments)
+    alphas = step_alphas(linkage, steps)
+    motions = [bar_motion(linkage, ch.alpha_max, a) for a in alphas]
+    s_alpha = straight_alpha(ch, linkage, alphas)
+    X = ch.X0.copy() if start is None else np.asarray(start["X"], float)
+    first = 0 if start is None else int(start["step"]) + 1
+    best = Result(X.copy(), float(alphas[max(first - 1, 0)]), max(first - 1, 0), s_alpha, "")
+    terms = []
+    for k in range(first):
+        p = candidate_pairs(ch, posed(ch, X, motions[k]))
+        if len(p):
+            terms.append((p, k))
+    for s in range(first, len(alphas)):
+        for _ in range(3):  # re-gather pairs the solve moved into range
+            p = candidate_pairs(ch, posed(ch, X, motions[s]))
+            known = {tuple(q) for q in terms[-1][0]} if terms and terms[-1][1] == s else set()
+            new = [q for q in map(tuple, p) if q not in known]
+            if terms and terms[-1][1] == s:
+                terms[-1] = (p, s)
+            elif len(p):
+                terms.append((p, s))
+            if not new:
+                break
+            sol = least_squares(lambda z: residuals(ch, z, terms, motions)[0],
+                                X[:, 1:-1].ravel(),
+                                jac=lambda z: residuals(ch, z, terms, motions)[1],
+                                method="trf", tr_solver="lsmr", max_nfev=max_nfev,
+                                x_scale=1.0)
+            X = unpack(ch, sol.x)
+        if len(overlaps(ch, posed(ch, X, motions[s]))):
+            best.stop = f"collision at alpha {alphas[s]:.4f} cannot be removed"
+            break
+        dev, cur = deviation(ch, X).max(), curvature(ch, X).max()
+        if dev > limits.max_deviation or cur > limits.max_curvature:
+            best.stop = (f"bend limit at alpha {alphas[s]:.4f} (deviation {dev:.2f} mm, "
+                         f"curvature {cur:.4f} /mm)")
+            break
+        best = Result(X.copy(), float(alphas[s]), s, s_alpha, "", best.history)
+        best.history.append((s, float(alphas[s]), float(dev), float(cur)))
+        if progress:
+            progress(s + 1, len(alphas), float(alphas[s]))
+    else:
+        best.stop = "reached the end of the mechanical range"
+    best.straight_alpha = s_alpha
+    return ch, best
+
+
+def polylines(ch, X):
+    """Per bar: end0 ... hinge ... end1 (world at alpha_max), {b: (2m + 1, 3)}."""
+    out = {}
+    for b in range(ch.X0.shape[0] // 2):
+        out[b] = np.vstack([X[2 * b], X[2 * b + 1][::-1][1:]])
+    return out
