@@ -198,6 +198,9 @@ def build_parser():
     from .cli_kit import add_parsers as add_kit
 
     add_kit(sub, _add_design_options)
+    from .cli_deform import add_parser as add_deform
+
+    add_deform(sub)
     p = sub.add_parser("bench", help="benchmarks that print figures and ratios")
     p.add_argument("what", choices=["ccd", "optimize", "kit"])
     p.add_argument("-o", "--output", default="out/bench", help="folder for the JSON results")

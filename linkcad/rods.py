@@ -66,10 +66,15 @@ class Chains:
         return self.X0.shape[0] * (self.X0.shape[1] - 2)
 
 
-def make_chains(linkage, hw, segments=8):
-    """Straight chains with ``segments`` segments per arm."""
+def make_chains(linkage, hw, segments=None):
+    """Straight chains, ``segments`` per arm (default: particles no further apart than
+    their radius along the longest arm, so each chain is a closed tube)."""
     a = float(linkage.alpha_range[1])
     pts = linkage.bar_points(a)
+    if segments is None:
+        longest = max(np.linalg.norm(pts[:, 0] - pts[:, 1], axis=1).max(),
+                      np.linalg.norm(pts[:, 2] - pts[:, 1], axis=1).max())
+        segments = max(4, int(np.ceil(longest / (hw.bar_thickness / 2))))
     s = np.linspace(0.0, 1.0, segments + 1)[None, :, None]
     starts = np.stack([pts[:, 0], pts[:, 2]], axis=1).reshape(-1, 3)
     hinge = np.repeat(pts[:, 1], 2, axis=0)
@@ -288,8 +293,8 @@ def straight_alpha(ch, linkage, alphas):
     return last
 
 
-def deform(linkage, hw, steps=90, segments=8, limits=None, progress=None, start=None,
-           max_nfev=60):
+def deform(linkage, hw, steps=90, segments=None, limits=None, progress=None, start=None,
+           max_nfev=60, state=None):
     """Bend bars step by step as the linkage contracts (paper 5.3).
 
     Parameters
@@ -297,8 +302,11 @@ def deform(linkage, hw, steps=90, segments=8, limits=None, progress=None, start=
     steps : int
         Contraction steps over theta in [0, pi] (those in the linkage's range count).
     start : dict or None
-        Resume state from :func:`Result` (``{"X": ..., "step": k}``).
+        Resume from ``{"X": (C, P, 3), "step": k}`` (the last accepted step).
     progress : callable(step, n_steps, alpha) or None
+    state : dict or None
+        Updated with ``"best"`` (a :class:`Result`) after every accepted step,
+        so a caller interrupted mid-run still holds the best result.
     """
     limits = limits or Limits()
     ch = make_chains(linkage, hw, segments)
@@ -307,7 +315,11 @@ def deform(linkage, hw, steps=90, segments=8, limits=None, progress=None, start=
     s_alpha = straight_alpha(ch, linkage, alphas)
     X = ch.X0.copy() if start is None else np.asarray(start["X"], float)
     first = 0 if start is None else int(start["step"]) + 1
-    best = Result(X.copy(), float(alphas[max(first - 1, 0)]), max(first - 1, 0), s_alpha, "")
+    # nothing accepted yet: the linkage stands at alpha_max
+    best = Result(X.copy(), float(alphas[first - 1]) if first else float(ch.alpha_max),
+                  first - 1, s_alpha, "")
+    if state is not None:
+        state.update(best=best, chains=ch, alphas=alphas)
     terms = []
     for k in range(first):
         p = candidate_pairs(ch, posed(ch, X, motions[k]))
@@ -340,12 +352,21 @@ def deform(linkage, hw, steps=90, segments=8, limits=None, progress=None, start=
             break
         best = Result(X.copy(), float(alphas[s]), s, s_alpha, "", best.history)
         best.history.append((s, float(alphas[s]), float(dev), float(cur)))
+        if state is not None:
+            state["best"], state["chains"] = best, ch
         if progress:
             progress(s + 1, len(alphas), float(alphas[s]))
     else:
         best.stop = "reached the end of the mechanical range"
     best.straight_alpha = s_alpha
     return ch, best
+
+
+def bbox_volume(ch, linkage, X, alpha):
+    """Bounding-box volume of all particles (with their radii) at alpha, mm^3."""
+    Xa = posed(ch, X, bar_motion(linkage, ch.alpha_max, alpha)).reshape(-1, 3)
+    r = ch.radius.ravel()[:, None]
+    return float(np.prod((Xa + r).max(0) - (Xa - r).min(0)))
 
 
 def polylines(ch, X):

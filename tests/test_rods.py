@@ -1,0 +1,151 @@
+"""Bent bars (paper 5.3): energies, Jacobians, bending, and the contraction run."""
+
+import numpy as np
+import pytest
+
+from conftest import builtin_linkage
+from linkcad import rods
+from linkcad.parts import bar_motion
+from linkcad.presets import load_hardware
+
+HW = load_hardware("m3")
+
+
+def _fd(fun, z, h=1e-6):
+    r0 = fun(z)
+    J = np.zeros((len(r0), len(z)))
+    for k in range(len(z)):
+        dz = np.zeros_like(z)
+        dz[k] = h
+        J[:, k] = (fun(z + dz) - fun(z - dz)) / (2 * h)
+    return J
+
+
+@pytest.fixture(scope="module")
+def small():
+    lk = builtin_linkage("cube")
+    ch = rods.make_chains(lk, HW, segments=4)
+    return lk, ch
+
+
+def test_straight_chains_have_zero_elastic_energy(small):
+    lk, ch = small
+    r, _ = rods.elastic(ch, ch.X0)
+    assert np.abs(r).max() < 1e-12
+
+
+def test_elastic_jacobian_matches_finite_differences(small):
+    lk, ch = small
+    rng = np.random.default_rng(0)
+    z = ch.X0[:, 1:-1].ravel() + rng.normal(0, 0.5, ch.n_free * 3)
+    r, J = rods.elastic(ch, rods.unpack(ch, z))
+    Jfd = _fd(lambda q: rods.elastic(ch, rods.unpack(ch, q))[0], z)
+    assert np.abs(J.toarray() - Jfd).max() < 1e-6 * max(1.0, np.abs(Jfd).max())
+
+
+def test_collision_jacobian_matches_finite_differences(small):
+    lk, ch = small
+    rng = np.random.default_rng(1)
+    alphas = rods.step_alphas(lk, 40)
+    motions = [bar_motion(lk, ch.alpha_max, a) for a in alphas]
+    z = ch.X0[:, 1:-1].ravel() + rng.normal(0, 0.3, ch.n_free * 3)
+    X = rods.unpack(ch, z)
+    # plant pairs: particles of chains that count, put at inflated-overlap distance
+    P = ch.X0.shape[1]
+    pairs = []
+    for ci in range(0, ch.X0.shape[0], 7):
+        for cj in range(ch.X0.shape[0]):
+            if not rods.never_count(ch, np.array([ci]), np.array([cj]))[0]:
+                pairs.append([ci * P + 2, cj * P + 2])
+                break
+    pairs = np.array(pairs)
+    flat = rods.posed(ch, X, motions[-1]).reshape(-1, 3)
+    d = np.linalg.norm(flat[pairs[:, 0]] - flat[pairs[:, 1]], axis=1)
+    # residuals are active (d < 1) for some terms only when close; use a big inflate to test
+    terms = [(pairs, len(alphas) - 1)]
+    old = rods.INFLATE
+    rods.INFLATE = 2.0 * d.max() / (2 * HW.bar_thickness / 2)
+    try:
+        r, J = rods.collision(ch, X, terms, motions)
+        assert np.count_nonzero(r) >= len(pairs) // 2
+        Jfd = _fd(lambda q: rods.collision(ch, rods.unpack(ch, q), terms, motions)[0], z)
+    finally:
+        rods.INFLATE = old
+    assert np.abs(J.toarray() - Jfd).max() < 1e-5 * max(1.0, np.abs(Jfd).max())
+
+
+def test_chain_pushed_by_obstacle_bends_and_keeps_its_ends():
+    """One straight chain, a fixed obstacle particle on its path: the solve bends it."""
+    from scipy.optimize import least_squares
+
+    X0 = np.zeros((1, 9, 3))
+    X0[0, :, 0] = np.linspace(0, 80, 9)
+    ch = rods.Chains(X0, np.full((1, 9), 1.5), np.array([[0, -1, 0, 0]]), np.array([0]), 1.0)
+    ch.radius[0, [0, -1]] = 3.5
+    obstacle = np.array([40.0, 1.0, 0.0])
+    r_ob = 3.0
+
+    def fun(z):
+        X = rods.unpack(ch, z)
+        r, J = rods.elastic(ch, X)
+        d = np.linalg.norm(X[0] - obstacle, axis=1) / (rods.INFLATE * (1.5 + r_ob))
+        d = np.maximum(d, 1e-9)
+        rc = np.where(d < 1, np.sqrt(rods.BETA) * (1 - d) / np.sqrt(d), 0.0)
+        return np.concatenate([r, 10 * rc[1:-1]])
+
+    sol = least_squares(fun, X0[0, 1:-1].ravel())
+    X = rods.unpack(ch, sol.x)
+    assert np.allclose(X[0, [0, -1]], X0[0, [0, -1]])  # ends fixed
+    gap = np.linalg.norm(X[0] - obstacle, axis=1).min()
+    assert gap > 1.5 + r_ob  # pushed clear of the obstacle (uninflated)
+    assert X[0, 4, 1] < -0.5  # bent away from it
+    length = np.linalg.norm(np.diff(X[0], axis=0), axis=1).sum()
+    assert abs(length / 80.0 - 1) < 0.02
+
+
+def test_deform_run_is_collision_free_at_every_step():
+    """Independent check: every accepted step has no overlapping particles that count and
+    chains within 2% of their rest length; ends never move."""
+    lk = builtin_linkage("cube")
+    ch, res = rods.deform(lk, HW, steps=40, segments=6, max_nfev=30)
+    assert res.alpha <= res.straight_alpha + 1e-12
+    assert np.allclose(res.X[:, [0, -1]], ch.X0[:, [0, -1]])
+    alphas = rods.step_alphas(lk, 40)
+    for a in alphas[:res.step + 1]:
+        Xa = rods.posed(ch, res.X, bar_motion(lk, ch.alpha_max, a))
+        flat, rad = Xa.reshape(-1, 3), ch.radius.ravel()
+        P = Xa.shape[1]
+        # brute force over all particle pairs that count
+        d = np.linalg.norm(flat[:, None] - flat[None], axis=2)
+        ci = np.repeat(np.arange(Xa.shape[0]), P)
+        ok = ~rods.never_count(ch, ci[:, None].repeat(len(ci), 1).ravel(),
+                               np.tile(ci, len(ci))).reshape(len(ci), len(ci))
+        need = rad[:, None] + rad[None]
+        assert not np.any(ok & (d < need - 1e-9)), a
+    rest = np.linalg.norm(np.diff(ch.X0, axis=1), axis=2).sum(axis=1)
+    now = np.linalg.norm(np.diff(res.X, axis=1), axis=2).sum(axis=1)
+    assert np.all(np.abs(now / rest - 1) < 0.02)
+
+
+def test_deform_cli_writes_polylines_and_resumes(tmp_path):
+    import json
+
+    from linkcad.cli import main
+    from linkcad.files import read_linkage
+
+    run = tmp_path / "cube"
+    assert main(["design", "cube", "-o", str(run)]) == 0
+    assert main(["deform", str(run), "--steps", "30", "--segments", "6"]) == 0
+    doc = json.loads((run / "linkage.json").read_text())
+    assert doc["profile"] == {"width": HW.bar_width, "thickness": HW.bar_thickness}
+    assert doc["joint_radius"] == HW.joint_radius
+    for key in ("thick_collision_alpha", "deformed_contraction_ratio", "deform"):
+        assert key in doc
+    lk = read_linkage(run / "linkage.json")  # validates every polyline against its joints
+    assert len(lk.polylines) == lk.n_bars
+    assert (run / "linkage.straight.json").is_file()
+    # resume from the checkpoint: same answer, nothing re-solved past the end
+    assert main(["deform", str(run), "--steps", "30", "--segments", "6", "--resume"]) == 0
+    again = json.loads((run / "linkage.json").read_text())
+    assert again["deformed_alpha"] == doc["deformed_alpha"]
+    assert np.allclose(again["bars"][3]["polyline"], doc["bars"][3]["polyline"])
