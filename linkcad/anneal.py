@@ -209,6 +209,7 @@ class Sample:
     detector: object = field(repr=False, default=None)
     theta: tuple = field(repr=False, default=None)   # per-unit (lo, hi) rad
     frames: np.ndarray = field(repr=False, default=None)
+    surface: tuple = field(repr=False, default=None)  # (points, distances) checked
 
 
 def evaluate(problem, P, L, n, objective, base=None):
@@ -237,7 +238,14 @@ def evaluate(problem, P, L, n, objective, base=None):
     a_hi = link.alpha_range[1]
     mids = link.endpoints(a_hi)[len(P):].reshape(-1, 3)
     check = np.vstack([link.hinges(a_hi), mids])
-    if problem.surface_distance(check).max() > problem.surface_limit:
+    if base is not None and base.surface is not None and base.surface[0].shape == check.shape:
+        dist = base.surface[1].copy()
+        moved = np.flatnonzero(np.any(check != base.surface[0], axis=1))
+        if len(moved):
+            dist[moved] = problem.surface_distance(check[moved])
+    else:
+        dist = problem.surface_distance(check)
+    if dist.max() > problem.surface_limit:
         return None, "surface_distance"
     if len(problem.unit_pairs) and dihedral_min(link, problem.unit_pairs) < problem.min_dihedral:
         return None, "dihedral"
@@ -251,7 +259,8 @@ def evaluate(problem, P, L, n, objective, base=None):
     vol = float(link.bbox_volume(a))
     ratio = vol / float(link.bbox_volume(a_hi))
     energy = {"volume": vol / problem.V0, "ratio": ratio, "angle": float(a)}[objective]
-    return Sample(P, L, n, energy, alpha, ratio, link, det, (lo_t, hi_t), frames), None
+    return Sample(P, L, n, energy, alpha, ratio, link, det, (lo_t, hi_t), frames,
+                  (check, dist)), None
 
 
 def dihedral_min(linkage, unit_pairs):

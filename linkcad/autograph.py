@@ -13,6 +13,11 @@
    underdetermined as in the paper.
 4. If the tracks still cannot be made coplanar, the worst non-bridge edge is
    dropped and the solve repeated.
+5. Two edges that leave a node within ``min_angle`` of each other (around the
+   node's track) would put their scissor units in one plane on one side: the
+   bars meet as soon as the linkage folds. Extra edges that would do so are
+   not added, and after the tracks are solved the longer edge of any such
+   pair is dropped (when it is not a bridge).
 """
 
 import numpy as np
@@ -74,6 +79,33 @@ def propose_graph(mesh, nodes=None, max_valence=4, max_edge_ratio=1.8, max_gap=0
         except LinkcadError as exc:
             last, k = exc, int(np.ceil(k * 1.25))
     raise last
+
+
+MIN_ANGLE = 15.0  # deg, like the optimiser's smallest dihedral angle
+
+
+def _azimuth(points, axes, a, b):
+    """Unit direction from node a to b across the axis at a, (3,)."""
+    d = points[b] - points[a]
+    d = d - (d @ axes[a]) * axes[a]
+    return d / max(np.linalg.norm(d), 1e-300)
+
+
+def crowded_pairs(points, edges, axes, min_angle=MIN_ANGLE):
+    """Edge pairs (i, j) that leave a common node within ``min_angle`` deg of each other."""
+    out = []
+    cos = np.cos(np.radians(min_angle))
+    at = {}
+    for k, (a, b) in enumerate(edges):
+        at.setdefault(int(a), []).append((k, int(b)))
+        at.setdefault(int(b), []).append((k, int(a)))
+    for node, inc in at.items():
+        dirs = [(k, _azimuth(points, axes, node, other)) for k, other in inc]
+        for x in range(len(dirs)):
+            for y in range(x + 1, len(dirs)):
+                if dirs[x][1] @ dirs[y][1] > cos:
+                    out.append((dirs[x][0], dirs[y][0]))
+    return out
 
 
 def graph_with_nodes(mesh, nodes, max_valence=4, max_edge_ratio=1.8, max_gap=0.25, start=None):
@@ -151,25 +183,46 @@ def graph_with_nodes(mesh, nodes, max_valence=4, max_edge_ratio=1.8, max_gap=0.2
                            f"({len(roots)} groups left)", item="--nodes",
                            fix="try another --nodes or raise --max-valence")
     limit = int(np.floor(max_edge_ratio * k))
+    nodes_xyz = project(mesh, pts)[0]
+    normals = surface_normals(mesh, nodes_xyz)
     for idx in order:
         if chosen.sum() >= limit:
             break
         a, b = pairs[idx]
         if not chosen[idx] and val[a] < max_valence and val[b] < max_valence:
+            trial = pairs[chosen | (np.arange(len(pairs)) == idx)]
+            new = int(np.flatnonzero(np.all(trial == pairs[idx], axis=1))[0])
+            if any(new in p for p in crowded_pairs(nodes_xyz, trial, normals)):
+                continue
             val[a] += 1
             val[b] += 1
             chosen[idx] = True
     edges = pairs[chosen]
-    nodes_xyz = project(mesh, pts)[0]
-    normals = surface_normals(mesh, nodes_xyz)
-    for _ in range(len(edges)):
+    for _ in range(2 * len(edges)):
         try:
-            expanding_directions(nodes_xyz, edges, normals)
-            break
+            n, _ = expanding_directions(nodes_xyz, edges, normals)
         except LinkcadError:
             edges = _drop_worst(nodes_xyz, edges, normals)
+            continue
+        crowded = crowded_pairs(nodes_xyz, edges, n)
+        rest = _drop_crowded(nodes_xyz, edges, crowded) if crowded else None
+        if rest is None:
+            break
+        edges = rest
     return LinkageGraph(nodes_xyz, edges, meta={"generator": "linkcad.autograph",
                                                 "nodes_requested": k})
+
+
+def _drop_crowded(points, edges, crowded):
+    """Drop the longer edge of the first crowded pair that is not a bridge (or None)."""
+    length = np.linalg.norm(points[edges[:, 0]] - points[edges[:, 1]], axis=1)
+    for i, j in crowded:
+        for idx in sorted((i, j), key=lambda e: -length[e]):
+            rest = np.delete(edges, idx, axis=0)
+            g = LinkageGraph(points, rest)
+            if g.components().max() == 0 and (g.valence > 0).all():
+                return rest
+    return None
 
 
 def _drop_worst(points, edges, normals):

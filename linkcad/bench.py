@@ -215,6 +215,12 @@ def run(what, out, repeat=20, peer=True, time_budget=300.0, seed=0, shapes=None)
         print(HEADER, flush=True)
         rows = bench_ccd(repeat, peer=peer)
         extra = {"repeat": repeat}
+    elif what == "deform":
+        from .bench_deform import HEADER as DEFORM_HEADER, bench_deform
+
+        print(DEFORM_HEADER, flush=True)
+        rows = bench_deform(shapes)
+        extra = {"hardware": "m3", "steps": 90}
     elif what == "kit":
         from .bench_kit import HEADER as KIT_HEADER, bench_kit
 

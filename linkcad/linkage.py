@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import LinkcadError
+from .tracks import _cross
 
 LINKAGE_FORMAT = "linkcad.linkage/1"
 
@@ -306,7 +307,7 @@ def build_linkage(points, edges, normals, L, center=None):
     # only, so an edge whose nodes did not change gives bit-identical parts
     i, j = edges[:, 0], edges[:, 1]
     d = _units(points[j] - points[i])
-    a, b = np.cross(normals[i], d), np.cross(normals[j], d)
+    a, b = _cross(normals[i], d), _cross(normals[j], d)
     b = np.where(_rowdot(a, b)[:, None] < 0, -b, b)
     N = a + b
     flat = np.linalg.norm(N, axis=1) < 1e-9
@@ -316,7 +317,7 @@ def build_linkage(points, edges, normals, L, center=None):
                            "they span no plane", item=f"edges[{e}]",
                            fix="move a node off the line of the two tracks")
     N = _units(N)
-    wi, wj = np.cross(N, normals[i]), np.cross(N, normals[j])
+    wi, wj = _cross(N, normals[i]), _cross(N, normals[j])
     Li, Lj = L[i, None], L[j, None]
     cand_i = np.stack([points[i] + Li * wi, points[i] - Li * wi], axis=1)  # (m, 2, 3)
     cand_j = np.stack([points[j] + Lj * wj, points[j] - Lj * wj], axis=1)
@@ -331,7 +332,7 @@ def build_linkage(points, edges, normals, L, center=None):
         raise LinkcadError(f"the polygon side between nodes {i[e]} and {j[e]} has zero length "
                            f"(L = {L[i[e]]:.3g}, {L[j[e]]:.3g} mm)", item=f"edges[{e}]",
                            fix="shorten the tracks (L) of these nodes")
-    nk = _units(np.cross(N, side))
+    nk = _units(_cross(N, side))
     nk = np.where(_rowdot(nk, normals[i] + normals[j])[:, None] < 0, -nk, nk)
     pk = 0.5 * (vi + vj)
     Lk = 0.5 * np.linalg.norm(side, axis=1)
@@ -344,7 +345,7 @@ def build_linkage(points, edges, normals, L, center=None):
     Nu = np.repeat(N, 2, axis=0)
 
     def sense(t):  # side of track t whose arm turns the same way as the other bar's
-        return np.where(_rowdot(n[t], np.cross(Nu, p[t] - hinge)) > 0, 1, -1)
+        return np.where(_rowdot(n[t], _cross(Nu, p[t] - hinge)) > 0, 1, -1)
 
     s0, s1 = sense(node), sense(mid)
     U = 2 * m

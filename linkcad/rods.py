@@ -186,15 +186,14 @@ def candidate_pairs(ch, Xa, reach=1.5):
     return pairs[d < reach * INFLATE * (rad[pairs[:, 0]] + rad[pairs[:, 1]])]
 
 
-def collision(ch, X, terms, motions):
-    """Collision residuals and Jacobian for terms [(pairs (n, 2), step)] -> (r, J)."""
+def collision(ch, X, terms):
+    """Collision residuals and Jacobian for terms [(pairs (n, 2), bar motions (B, 4, 4))]."""
     C, P = X.shape[:2]
     idx = _free_index(ch).ravel()
     rad = ch.radius.ravel()
     res, rows, cols, vals = [], [], [], []
     start = 0
-    for pairs, step in terms:
-        M = motions[step]
+    for pairs, M in terms:
         Xa = posed(ch, X, M).reshape(-1, 3)
         Rb = M[ch.arm[:, 2]][:, :3, :3]
         i, j = pairs[:, 0], pairs[:, 1]
@@ -227,10 +226,10 @@ def collision(ch, X, terms, motions):
                               shape=(n, ch.n_free * 3))
 
 
-def residuals(ch, z, terms, motions):
+def residuals(ch, z, terms):
     X = unpack(ch, z)
     r1, J1 = elastic(ch, X)
-    r2, J2 = collision(ch, X, terms, motions)
+    r2, J2 = collision(ch, X, terms)
     return np.concatenate([r1, r2]), sp.vstack([J1, J2]).tocsr()
 
 
@@ -293,14 +292,39 @@ def straight_alpha(ch, linkage, alphas):
     return last
 
 
+def _solve(ch, X, terms, motion, max_nfev, rounds=3):
+    """Add the pairs near ``motion``'s pose to ``terms`` and minimise; returns (X, terms)."""
+    terms = list(terms)
+    mine = None
+    for _ in range(rounds):  # re-gather pairs the solve moved into range
+        p = candidate_pairs(ch, posed(ch, X, motion))
+        known = set() if mine is None else {tuple(q) for q in terms[mine][0]}
+        new = [q for q in map(tuple, p) if q not in known]
+        if mine is None and len(p):
+            terms.append((p, motion))
+            mine = len(terms) - 1
+        elif mine is not None:
+            terms[mine] = (p, motion)
+        if not new:
+            break
+        sol = least_squares(lambda z: residuals(ch, z, terms)[0], X[:, 1:-1].ravel(),
+                            jac=lambda z: residuals(ch, z, terms)[1], method="trf",
+                            tr_solver="lsmr", max_nfev=max_nfev)
+        X = unpack(ch, sol.x)
+    return X, terms
+
+
 def deform(linkage, hw, steps=90, segments=None, limits=None, progress=None, start=None,
-           max_nfev=60, state=None):
+           max_nfev=60, state=None, refine=5):
     """Bend bars step by step as the linkage contracts (paper 5.3).
 
     Parameters
     ----------
     steps : int
         Contraction steps over theta in [0, pi] (those in the linkage's range count).
+    refine : int
+        A step whose overlaps the solve cannot remove is split in theta up to
+        ``refine`` times, so contacts are met while they are shallow.
     start : dict or None
         Resume from ``{"X": (C, P, 3), "step": k}`` (the last accepted step).
     progress : callable(step, n_steps, alpha) or None
@@ -311,51 +335,56 @@ def deform(linkage, hw, steps=90, segments=None, limits=None, progress=None, sta
     limits = limits or Limits()
     ch = make_chains(linkage, hw, segments)
     alphas = step_alphas(linkage, steps)
-    motions = [bar_motion(linkage, ch.alpha_max, a) for a in alphas]
     s_alpha = straight_alpha(ch, linkage, alphas)
     X = ch.X0.copy() if start is None else np.asarray(start["X"], float)
     first = 0 if start is None else int(start["step"]) + 1
-    # nothing accepted yet: the linkage stands at alpha_max
-    best = Result(X.copy(), float(alphas[first - 1]) if first else float(ch.alpha_max),
-                  first - 1, s_alpha, "")
+    prev = float(alphas[first - 1]) if first else float(ch.alpha_max)
+    best = Result(X.copy(), prev, first - 1, s_alpha, "")
     if state is not None:
         state.update(best=best, chains=ch, alphas=alphas)
+
+    def motion(a):
+        return bar_motion(linkage, ch.alpha_max, a)
+
     terms = []
     for k in range(first):
-        p = candidate_pairs(ch, posed(ch, X, motions[k]))
+        p = candidate_pairs(ch, posed(ch, X, motion(alphas[k])))
         if len(p):
-            terms.append((p, k))
+            terms.append((p, motion(alphas[k])))
     for s in range(first, len(alphas)):
-        for _ in range(3):  # re-gather pairs the solve moved into range
-            p = candidate_pairs(ch, posed(ch, X, motions[s]))
-            known = {tuple(q) for q in terms[-1][0]} if terms and terms[-1][1] == s else set()
-            new = [q for q in map(tuple, p) if q not in known]
-            if terms and terms[-1][1] == s:
-                terms[-1] = (p, s)
-            elif len(p):
-                terms.append((p, s))
-            if not new:
+        target, stop = float(alphas[s]), None
+        a, depth = target, 0
+        while True:  # reach target, splitting the step when contacts come too deep
+            M = motion(a)
+            Xn, tn = _solve(ch, X, terms, M, max_nfev)
+            if len(overlaps(ch, posed(ch, Xn, M))):
+                if depth >= refine:
+                    stop = f"collision at alpha {a:.4f} cannot be removed"
+                    break
+                depth += 1
+                a = float(np.cos(0.5 * (np.arccos(prev) + np.arccos(a))))  # half step in theta
+                continue
+            dev, cur = deviation(ch, Xn).max(), curvature(ch, Xn).max()
+            if dev > limits.max_deviation or cur > limits.max_curvature:
+                stop = (f"bend limit at alpha {a:.4f} (deviation {dev:.2f} mm, "
+                        f"curvature {cur:.4f} /mm)")
                 break
-            sol = least_squares(lambda z: residuals(ch, z, terms, motions)[0],
-                                X[:, 1:-1].ravel(),
-                                jac=lambda z: residuals(ch, z, terms, motions)[1],
-                                method="trf", tr_solver="lsmr", max_nfev=max_nfev,
-                                x_scale=1.0)
-            X = unpack(ch, sol.x)
-        if len(overlaps(ch, posed(ch, X, motions[s]))):
-            best.stop = f"collision at alpha {alphas[s]:.4f} cannot be removed"
+            X, terms, prev = Xn, tn, a
+            if a == target:
+                break
+            a, depth = target, 0
+        if stop:
+            best.stop = stop
+            if prev < best.alpha:  # sub-steps got further than the last whole step
+                best = Result(X.copy(), prev, s - 1, s_alpha, stop, best.history)
             break
-        dev, cur = deviation(ch, X).max(), curvature(ch, X).max()
-        if dev > limits.max_deviation or cur > limits.max_curvature:
-            best.stop = (f"bend limit at alpha {alphas[s]:.4f} (deviation {dev:.2f} mm, "
-                         f"curvature {cur:.4f} /mm)")
-            break
-        best = Result(X.copy(), float(alphas[s]), s, s_alpha, "", best.history)
-        best.history.append((s, float(alphas[s]), float(dev), float(cur)))
+        best = Result(X.copy(), target, s, s_alpha, "", best.history)
+        best.history.append((s, target, float(deviation(ch, X).max()),
+                             float(curvature(ch, X).max())))
         if state is not None:
             state["best"], state["chains"] = best, ch
         if progress:
-            progress(s + 1, len(alphas), float(alphas[s]))
+            progress(s + 1, len(alphas), target)
     else:
         best.stop = "reached the end of the mechanical range"
     best.straight_alpha = s_alpha

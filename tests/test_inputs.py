@@ -164,3 +164,28 @@ def test_degenerate_faces_repaired_with_warning(tmp_path):
     text = " ".join(str(w.message) for w in rec if issubclass(w.category, LinkcadWarning))
     assert "degenerate" in text and "duplicate" in text
     assert len(mesh.faces) == len(f) and mesh.is_watertight
+
+
+@pytest.mark.parametrize("name", ["bunny", "bird", "whale", "bob", "octopus"])
+def test_auto_graph_units_never_start_in_one_plane(name):
+    """No two edges leave a node within 15 deg around its track, so no bars meet as soon
+    as the linkage folds (measured before: whale, bunny, bird, bob, octopus did)."""
+    from conftest import shared_mesh
+
+    from linkcad.autograph import crowded_pairs, propose_graph
+    from linkcad.ccd import earliest_collision
+    from linkcad.design import design_linkage
+    from linkcad.mesh import load_mesh, prepare_mesh
+
+    mesh = prepare_mesh(load_mesh(shared_mesh(name)), size=200.0)
+    graph = propose_graph(mesh)
+    link, graph = design_linkage(mesh, graph, None)
+    node_n = link.n[:len(graph.nodes)]
+    from linkcad.graph import LinkageGraph
+
+    for pair in crowded_pairs(graph.nodes, graph.edges, node_n):  # only bridges may stay
+        for e in pair:
+            rest = LinkageGraph(graph.nodes, np.delete(graph.edges, e, axis=0))
+            assert rest.components().max() > 0 or (rest.valence == 0).any(), (name, pair)
+    alpha, _ = earliest_collision(link)
+    assert alpha is None or alpha < 1 - 1e-6

@@ -62,13 +62,13 @@ def test_collision_jacobian_matches_finite_differences(small):
     flat = rods.posed(ch, X, motions[-1]).reshape(-1, 3)
     d = np.linalg.norm(flat[pairs[:, 0]] - flat[pairs[:, 1]], axis=1)
     # residuals are active (d < 1) for some terms only when close; use a big inflate to test
-    terms = [(pairs, len(alphas) - 1)]
+    terms = [(pairs, motions[-1])]
     old = rods.INFLATE
     rods.INFLATE = 2.0 * d.max() / (2 * HW.bar_thickness / 2)
     try:
-        r, J = rods.collision(ch, X, terms, motions)
+        r, J = rods.collision(ch, X, terms)
         assert np.count_nonzero(r) >= len(pairs) // 2
-        Jfd = _fd(lambda q: rods.collision(ch, rods.unpack(ch, q), terms, motions)[0], z)
+        Jfd = _fd(lambda q: rods.collision(ch, rods.unpack(ch, q), terms)[0], z)
     finally:
         rods.INFLATE = old
     assert np.abs(J.toarray() - Jfd).max() < 1e-5 * max(1.0, np.abs(Jfd).max())

@@ -1,0 +1,58 @@
+"""``linkcad bench deform``: straight thick bars vs bent bars (paper 5.3).
+
+Rows: the built-in shapes and the shared meshes (automatic graphs), designed
+with M3 hardware at 400 mm (shared meshes 450 mm); the paper compares its
+*repositioned* linkages, so run ``linkcad optimize`` first for that
+comparison; this bench measures the stage itself on designs.
+"""
+
+import time
+from pathlib import Path
+
+DEFORM_SUITE = (("cube", 400.0), ("sphere", 400.0), ("ellipsoid", 400.0), ("torus", 400.0),
+                ("bunny", 450.0), ("bird", 450.0), ("whale", 450.0))
+HEADER = (f"{'shape':10} {'units':>5} {'straight a':>10} {'ratio':>7} {'bent a':>8} "
+          f"{'ratio':>7} {'bent/str':>8} {'max dev':>7} {'s':>6}  stop")
+
+
+def bench_deform(shapes=None, meshes="../shared/meshes", steps=90):
+    from . import rods
+    from .autograph import propose_graph
+    from .design import design_linkage
+    from .mesh import load_mesh, prepare_mesh
+    from .presets import load_hardware
+    from .shapes import SHAPES, builtin_shape
+
+    hw = load_hardware("m3")
+    rows = []
+    for name, size in DEFORM_SUITE:
+        if shapes and name not in shapes:
+            continue
+        if name in SHAPES:
+            mesh, graph = builtin_shape(name, size=size)
+        else:
+            path = Path(meshes) / f"{name}.obj"
+            if not path.is_file():
+                print(f"{name:10} skipped: {path} is absent", flush=True)
+                continue
+            mesh = prepare_mesh(load_mesh(path), size=size)
+            graph = propose_graph(mesh)
+        lk = design_linkage(mesh, graph, hw)[0]
+        t0 = time.perf_counter()
+        ch, res = rods.deform(lk, hw, steps=steps)
+        secs = time.perf_counter() - t0
+        a_max = float(lk.alpha_range[1])
+        v0 = rods.bbox_volume(ch, lk, ch.X0, a_max)
+        r_s = rods.bbox_volume(ch, lk, ch.X0, res.straight_alpha) / v0
+        r_b = rods.bbox_volume(ch, lk, res.X, res.alpha) / rods.bbox_volume(ch, lk, res.X, a_max)
+        row = {"shape": name, "size_mm": size, "units": int(lk.n_units),
+               "straight_alpha": res.straight_alpha, "straight_ratio": r_s,
+               "deformed_alpha": res.alpha, "deformed_ratio": r_b,
+               "deformed_over_straight": r_b / r_s,
+               "max_deviation_mm": float(rods.deviation(ch, res.X).max()), "seconds": secs,
+               "stop": res.stop}
+        rows.append(row)
+        print(f"{name:10} {row['units']:5d} {res.straight_alpha:10.4f} {r_s:7.3f} "
+              f"{res.alpha:8.4f} {r_b:7.3f} {r_b / r_s:8.3f} {row['max_deviation_mm']:7.2f} "
+              f"{secs:6.1f}  {res.stop}", flush=True)
+    return rows
