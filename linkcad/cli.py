@@ -132,11 +132,34 @@ def run_design(args):
     return out, linkage
 
 
+def update_report(run, quiet=False):
+    """Regenerate RUN/report.html after a stage; a failure warns, never loses the stage."""
+    from .report import write_report
+
+    try:
+        path, secs = write_report(run)
+    except Exception as exc:  # the stage's files are written already
+        print(f"linkcad: warning: report not updated ({type(exc).__name__}: {exc}); "
+              f"retry with 'linkcad report {run}'", file=sys.stderr)
+        return None
+    if not quiet:
+        print(f"report: {path} ({secs:.1f} s)")
+    return path
+
+
 def cmd_design(args):
     out, linkage = run_design(args)
     print(f"wrote {out}/graph.json, {out}/linkage.json")
     print(_summary_text(linkage))
+    if not getattr(args, "no_report", False):
+        update_report(out)
     return 0
+
+
+def cmd_report(args):
+    from .runs import resolve
+
+    return 0 if update_report(resolve(args.run)) else 2
 
 
 def cmd_bench(args):
@@ -163,6 +186,7 @@ def _add_design_options(p):
                         "(default 2%% of --size)")
     p.add_argument("--allow-components", action="store_true",
                    help="accept a disconnected graph (each component folds on its own)")
+    p.add_argument("--no-report", action="store_true", help="do not write report.html")
 
 
 def _common(p):
@@ -201,6 +225,9 @@ def build_parser():
     from .cli_deform import add_parser as add_deform
 
     add_deform(sub)
+    p = sub.add_parser("report", help="regenerate RUN/report.html (pictures, Table 1, kit)")
+    p.add_argument("run", help="run directory")
+    p.set_defaults(func=cmd_report)
     p = sub.add_parser("bench", help="benchmarks that print figures and ratios")
     p.add_argument("what", choices=["ccd", "optimize", "kit", "deform"])
     p.add_argument("-o", "--output", default="out/bench", help="folder for the JSON results")

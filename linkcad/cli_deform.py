@@ -101,6 +101,9 @@ def cmd_deform(args):
           f"(ratio {out.extra['straight_contraction_ratio']:.3f}); bent to alpha "
           f"{res.alpha:.4f} (ratio {out.extra['deformed_contraction_ratio']:.3f}); "
           f"stopped: {res.stop}")
+    from .cli import update_report
+
+    update_report(run)
     if interrupted:
         print(f"interrupted: best so far written; continue with 'linkcad deform {run} --resume'",
               file=sys.stderr)

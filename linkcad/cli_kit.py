@@ -112,6 +112,9 @@ def cmd_kit(args):
     hw = load_hardware(name)
     out, kit = write_kit(run, linkage, hw, args)
     print(_summary(out, kit))
+    from .cli import update_report
+
+    update_report(run)
     return 3 if kit.flagged else 0
 
 
@@ -139,4 +142,8 @@ def cmd_build(args):
     hw = load_hardware(args.hardware)
     kdir, kit = write_kit(out, linkage, hw, args)
     print(_summary(kdir, kit))
+    if not args.no_report:
+        from .cli import update_report
+
+        update_report(out)
     return 3 if kit.flagged else 0

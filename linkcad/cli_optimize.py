@@ -165,6 +165,10 @@ def cmd_optimize(args):
           f"({r1 / r0:.3f} of the original) after {tot['evaluations']} evaluations in "
           f"{state['elapsed_s']:.1f} s; wrote {run}/graph.json, linkage.json, history.csv"
           + (", history.png" if rows else ""))
+    if not interrupted:
+        from .cli import update_report
+
+        update_report(run)
     if interrupted or not chains.finished(state):
         print(f"resume with: linkcad optimize {run} --resume", file=sys.stderr)
     return 130 if interrupted else 0

@@ -42,27 +42,39 @@ def design_files(run):
     return keep / "graph.json", keep / "linkage.json"
 
 
+def load_surface(gpath, base=None):
+    """The prepared mesh a graph.json names (built-in ``shape`` or ``mesh`` path).
+
+    A relative mesh path is resolved against ``base`` (default: the folder of
+    graph.json), then as given.
+    """
+    from .mesh import load_mesh, prepare_mesh
+    from .shapes import SHAPES, builtin_shape
+
+    gpath = Path(gpath)
+    raw = read_json(gpath)
+    size = float(raw.get("size", 200.0))
+    if raw.get("shape") in SHAPES:
+        return builtin_shape(raw["shape"], size)[0]
+    if raw.get("mesh"):
+        path = Path(raw["mesh"])
+        if not path.is_absolute():
+            path = Path(base or gpath.parent) / raw["mesh"]
+        if not path.is_file():
+            path = Path(raw["mesh"])
+        return prepare_mesh(load_mesh(str(path)), size=size, source=str(path))
+    raise LinkcadError("names neither 'shape' nor 'mesh'", source=str(gpath), item="mesh",
+                       fix="add the mesh path (relative to graph.json) or rerun design")
+
+
 def load_design(run):
     """(mesh, graph, linkage, hardware) of a run's design, the mesh re-prepared."""
-    from .mesh import load_mesh, prepare_mesh
     from .presets import load_hardware
-    from .shapes import SHAPES, builtin_shape
 
     gpath, lpath = design_files(run)
     raw = read_json(gpath)
     graph, linkage = read_graph(gpath), read_linkage(lpath)
-    size = float(raw.get("size", 200.0))
-    if raw.get("shape") in SHAPES:
-        mesh = builtin_shape(raw["shape"], size)[0]
-    elif raw.get("mesh"):
-        path = (gpath.parent.parent / raw["mesh"]) if not Path(raw["mesh"]).is_absolute() \
-            else Path(raw["mesh"])
-        if not path.is_file():
-            path = Path(raw["mesh"])
-        mesh = prepare_mesh(load_mesh(str(path)), size=size, source=str(path))
-    else:
-        raise LinkcadError("names neither 'shape' nor 'mesh'", source=str(gpath), item="mesh",
-                           fix="add the mesh path (relative to graph.json) or rerun design")
+    mesh = load_surface(gpath, base=gpath.parent.parent)
     hw = linkage.extra.get("hardware")
     return mesh, graph, linkage, (None if hw is None else load_hardware(hw)), raw
 
