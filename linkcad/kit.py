@@ -130,7 +130,9 @@ def build_kit(linkage, hw, samples=32, workers=2, progress=None, extend=8):
         messages.append(
             f"solids collide where the model said they would not: {ia.label} "
             f"({_where(ia)}) and {ib.label} ({_where(ib)}) at alpha = {first.alpha:.4f} "
-            f"(volume {first.volume:.3f} mm^3, gap {first.gap:.3f} mm)")
+            f"(volume {first.volume:.3f} mm^3, gap {first.gap:.3f} mm)"
+            + ("; the hub layer offsets are too large for this size: try a larger --size "
+               "(the built-in sphere kit passes at 400 mm with M3)" if claim is None else ""))
     v_max = solids_bbox_volume(model, meshes, linkage, a_max)
     kit = Kit(model, solids, meshes, claim, report, true_range, flagged, blocker,
               messages=messages, notes=notes)

@@ -77,6 +77,7 @@ def test_step_and_stl_files_are_valid_solids(cube_build, cube_doc):
     kit = cube_build[0] / "kit"
     for p in cube_doc["parts"]:
         shape = bd.import_step(str(kit / p["step"]))
+        assert shape.label == p["label"]  # the part's name travels with its STEP
         solids = shape.solids()
         assert len(solids) == 1 and solids[0].is_valid, p["label"]
         assert abs(solids[0].volume - p["volume_mm3"]) < 1e-3 * p["volume_mm3"]
