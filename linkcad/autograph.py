@@ -91,8 +91,10 @@ def _azimuth(points, axes, a, b):
     return d / max(np.linalg.norm(d), 1e-300)
 
 
-def crowded_pairs(points, edges, axes, min_angle=MIN_ANGLE):
-    """Edge pairs (i, j) that leave a common node within ``min_angle`` deg of each other."""
+def crowded_pairs(points, edges, axes, min_angle=None):
+    """Edge pairs (i, j) that leave a common node within ``min_angle`` deg (default
+    :data:`MIN_ANGLE`) of each other."""
+    min_angle = MIN_ANGLE if min_angle is None else min_angle
     out = []
     cos = np.cos(np.radians(min_angle))
     at = {}

@@ -20,6 +20,8 @@ def add_parsers(sub, add_design_options):
     p.add_argument("--optimize", default="0", metavar="DURATION",
                    help="optimisation budget before the kit, e.g. 2m (default 0: none)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--fit-size", action="store_true",
+                   help="grow --size by 25%% steps until the kit's parts clear each other")
     _kit_options(p, hardware=False)
     p.set_defaults(func=cmd_build)
 
@@ -118,6 +120,30 @@ def cmd_kit(args):
     return 3 if kit.flagged else 0
 
 
+FIT_GROWTH, FIT_TRIES, FIT_SPAN = 1.25, 8, 0.05
+
+
+def _fit_size(args, out, linkage, hw):
+    """Grow --size by 25% until the kit's capsules claim an alpha range of >= FIT_SPAN."""
+    from .cli import run_design
+    from .kit import best_stacking, model_floor
+
+    for _ in range(FIT_TRIES):
+        try:
+            claim = best_stacking(linkage, hw, model_floor(linkage))[1]
+        except LinkcadError as exc:  # e.g. hub angles: growing does not help
+            raise LinkcadError(f"no kit fits at any size: {exc.message}", item="--fit-size",
+                               fix=exc.fix) from None
+        span = 0.0 if claim is None else float(claim[1] - claim[0])
+        print(f"fit size: {args.size:.0f} mm -> claimed alpha span {span:.3f}")
+        if span >= FIT_SPAN:
+            return out, linkage
+        args.size *= FIT_GROWTH
+        out, linkage = run_design(args)
+    raise LinkcadError(f"no size up to {args.size:.0f} mm gives the kit an alpha span of "
+                       f"{FIT_SPAN}", item="--fit-size", fix="use smaller hardware or edit the graph")
+
+
 def cmd_build(args):
     from .cli import run_design
     from .files import read_linkage
@@ -126,6 +152,8 @@ def cmd_build(args):
     if args.hardware == "none":
         raise LinkcadError("a kit needs real hardware", item="--hardware", fix="use m3 or a .toml")
     out, linkage = run_design(args)
+    if args.fit_size:
+        out, linkage = _fit_size(args, out, linkage, load_hardware(args.hardware))
     print(f"design: {out}/linkage.json")
     if args.optimize not in ("0", "0s", ""):
         import argparse
@@ -134,7 +162,7 @@ def cmd_build(args):
 
         ns = argparse.Namespace(run=str(out), time_budget=args.optimize, samples=None,
                                 seed=args.seed, chains=None, workers=1, dask=None, resume=False,
-                                objective="volume", segment=200)
+                                objective="volume", segment=200, min_dihedral=30.0)
         code = cli_optimize.cmd_optimize(ns)
         if code:
             return code

@@ -35,6 +35,9 @@ def add_parser(sub):
                    help="run the chains on a Dask cluster (pip install 'linkcad[dask]')")
     p.add_argument("--resume", action="store_true", help="continue from the checkpoint")
     p.add_argument("--objective", choices=["volume", "ratio", "angle"], default="volume")
+    p.add_argument("--min-dihedral", type=float, default=15.0,
+                   help="smallest angle between the planes of units at a node, deg (default "
+                        "15; kits need room for their hubs: 30-45)")
     p.add_argument("--segment", type=int, default=200,
                    help="samples per chain between checkpoints")
     p.set_defaults(func=cmd_optimize)
@@ -100,7 +103,9 @@ def cmd_optimize(args):
                            for k, v in state["limits"].items()})
         problem = Problem(mesh, graph, linkage, hw, limits)
     else:
-        problem = Problem(mesh, graph, linkage, hw, Limits())
+        if not 0 <= args.min_dihedral < 90:
+            raise LinkcadError("must be in [0, 90) degrees", item="--min-dihedral")
+        problem = Problem(mesh, graph, linkage, hw, Limits(min_dihedral_deg=args.min_dihedral))
         schedule = Schedule(objective=args.objective)
         budget = None if args.time_budget is None and args.samples else \
             parse_duration(args.time_budget or "5m")

@@ -11,7 +11,7 @@ class LinkcadError(Exception):
     """A user-facing error: bad input, an impossible request, a missing extra."""
 
     def __init__(self, message, source=None, item=None, fix=None):
-        self.source, self.item, self.fix = source, item, fix
+        self.source, self.item, self.fix, self.message = source, item, fix, message
         parts = []
         if source:
             parts.append(f"{source}:")

@@ -340,7 +340,8 @@ def stacking(linkage, hw, max_offset=80.0, chirality=None):
             continue
         if not ok(max_offset, h):
             bars, phis = hubs[h]
-            gaps = np.diff(np.sort(np.r_[phis, phis[0] + 2 * np.pi] % (2 * np.pi)))
+            ang = np.sort(np.mod(phis, 2 * np.pi))
+            gaps = np.diff(np.r_[ang, ang[0] + 2 * np.pi])
             t = h[0]
             raise LinkcadError(
                 f"the units at this node are {np.degrees(gaps.min()):.1f} deg apart around "

@@ -338,3 +338,25 @@ def test_bent_bar_tilting_into_its_washer_is_flagged():
     _bent(tilted, range(0, 48, 3), 1.5, out_of_plane=True)
     kit = build_kit(tilted, HW, samples=8, workers=2, extend=0)
     assert kit.flagged and "WASHER" in " ".join(kit.messages)
+
+
+def test_fit_size_grows_until_the_kit_claims_a_range(monkeypatch, tmp_path):
+    from linkcad import cli_kit, kit
+
+    calls = []
+
+    def fake(linkage, hw, lo):
+        calls.append(float(linkage.size))
+        return None, (None if len(calls) < 3 else np.array([0.80, 0.95])), None
+
+    monkeypatch.setattr(kit, "best_stacking", fake)
+    monkeypatch.setattr(kit, "model_floor", lambda lk: 0.5)
+    args = SimpleNamespace(size=200.0, shape_or_mesh="cube", graph=None, output=str(tmp_path / "r"),
+                           nodes=None, max_valence=4, hardware="m3", surface_tol=None,
+                           allow_components=False)
+    from linkcad.cli import run_design
+
+    out, lk = run_design(args)
+    out, lk = cli_kit._fit_size(args, out, lk, HW)
+    assert args.size == pytest.approx(200.0 * 1.25 ** 2)
+    assert calls[2] / calls[0] == pytest.approx(1.25 ** 2, rel=1e-6)
