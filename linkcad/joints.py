@@ -15,11 +15,11 @@ could meet:
   adjacent layers, so the hinge stack is short.
 - Edge rule. The two units of a graph edge are coplanar (the CCD skips their
   pairs). If their counter-clockwise sides agree, the second unit uses
-  ``D_u = D + 2 pitch`` (four adjacent layers); otherwise both use ``D`` and
-  lie on opposite sides of the plane. Either way the four bars of an edge
-  lie on four distinct layers.
-- ``pitch = bar thickness + axial gap``. ``D`` is the smallest offset for
-  which, at every hub, no bar, washer or screw head of one unit comes within
+  an offset at least ``2 pitch`` away from the first's; otherwise they lie on
+  opposite sides of the plane. Either way the four bars of an edge lie on
+  four distinct layers.
+- ``pitch = bar thickness + axial gap``. ``D`` (one per node) is the smallest
+  offset for which, at the node's hubs, no bar, washer or screw head of one unit comes within
   the clearance of another unit's bar or of the hub's bosses (a 2D check in
   the plane across the track, exact for every alpha because hubs only
   translate and bars only turn in their planes).
@@ -74,8 +74,8 @@ class Stacking:
 
     Attributes
     ----------
-    D : float, mm
-        Layer offset of the first unit of every edge (second: ``D + pitch``).
+    D : (T,) float, mm
+        Layer offset per node track (the hubs of a node need it; mid tracks unused).
     pitch : float, mm
     bar_z : (B,) float, mm
         Bar mid-plane offsets along the bar's unit plane normal.
@@ -152,20 +152,26 @@ def node_chirality(linkage):
 
 
 def bar_layers(linkage, D, pitch, chirality=None):
-    """Bar mid-plane offsets along their unit's plane normal, (B,) float, mm."""
+    """Bar mid-plane offsets along their unit's plane normal, (B,) float, mm.
+
+    ``D`` is the layer offset per node track, (T,) float (or one float for all).
+    """
     k = node_track_of_units(linkage)
     chi = np.ones(linkage.n_tracks) if chirality is None else chirality
     s = _sides(linkage, chi)
-    U = linkage.n_units
     same = _agree(linkage, s)
-    Du = np.full(U, float(D))
-    Du[1::2] += np.where(same, 2 * pitch, 0.0)
+    D = np.broadcast_to(np.asarray(D, float), (linkage.n_tracks,))
+    Du = D[k].copy()
+    a, b = Du[0::2], Du[1::2]
+    # same side of the plane: the second unit's two layers must clear the first's
+    clash = same & (np.abs(b - a) < 2 * pitch - 1e-9)
+    Du[1::2] = np.where(clash, a + 2 * pitch, b)
     z = np.zeros(linkage.n_bars)
-    for b in range(linkage.n_bars):
-        u = linkage.bar_unit[b]
-        ends = linkage.bar_ends[b]
+    for bar in range(linkage.n_bars):
+        u = linkage.bar_unit[bar]
+        ends = linkage.bar_ends[bar]
         at = ends[0, 1] if ends[0, 0] == k[u] else ends[1, 1]
-        z[b] = s[u] * (Du[u] + (pitch if at > 0 else 0.0))
+        z[bar] = s[u] * (Du[u] + (pitch if at > 0 else 0.0))
     return z
 
 
@@ -334,27 +340,42 @@ def stacking(linkage, hw, max_offset=80.0, chirality=None):
         z = np.abs(bar_layers(linkage, D, pitch, chi)[bars])
         return hub_clearance(phis, z, hw) >= need - 1e-9
 
-    D = min_offset(hw, pitch)
-    for h in hubs:
-        if ok(D, h):
-            continue
-        if not ok(max_offset, h):
-            bars, phis = hubs[h]
-            ang = np.sort(np.mod(phis, 2 * np.pi))
-            gaps = np.diff(np.r_[ang, ang[0] + 2 * np.pi])
+    def too_close(h):
+        bars, phis = hubs[h]
+        ang = np.sort(np.mod(phis, 2 * np.pi))
+        gaps = np.diff(np.r_[ang, ang[0] + 2 * np.pi])
+        t = h[0]
+        return LinkcadError(
+            f"the units at this node are {np.degrees(gaps.min()):.1f} deg apart around "
+            f"its track; no hub layer offset up to {max_offset} mm clears them",
+            source="linkage.json", item=f"node {int(linkage.track_node[t])} (track {t})",
+            fix="move the node's neighbours apart (or optimise with a larger --min-dihedral)")
+
+    # one offset per node, each the smallest its own hubs need (a few passes, since
+    # an edge's second unit moves with its first)
+    D = np.full(linkage.n_tracks, min_offset(hw, pitch))
+    for _ in range(6):
+        changed = False
+        for h in hubs:
             t = h[0]
-            raise LinkcadError(
-                f"the units at this node are {np.degrees(gaps.min()):.1f} deg apart around "
-                f"its track; no hub layer offset up to {max_offset} mm clears them",
-                source="linkage.json", item=f"node {int(linkage.track_node[t])} (track {t})",
-                fix="move the node's neighbours apart (or optimise with a larger --min-dihedral)")
-        lo, hi = D, max_offset
-        for _ in range(30):
-            mid = 0.5 * (lo + hi)
-            lo, hi = (lo, mid) if ok(mid, h) else (mid, hi)
-        D = hi
-        while not all(ok(D, g) for g in hubs if g <= h):  # non-monotone corner cases
-            D += 0.25
-    D = float(np.ceil(D * 20) / 20)  # 0.05 mm grid: reproducible, printable
+            if ok(D, h):
+                continue
+            trial = D.copy()
+            trial[t] = max_offset
+            if not ok(trial, h):
+                raise too_close(h)
+            lo, hi = D[t], max_offset
+            for _ in range(30):
+                trial[t] = 0.5 * (lo + hi)
+                lo, hi = (lo, trial[t]) if ok(trial, h) else (trial[t], hi)
+            D[t] = np.ceil(hi * 20) / 20  # 0.05 mm grid: reproducible, printable
+            changed = True
+        if not changed:
+            break
+    for h in hubs:  # non-monotone corner cases
+        while not ok(D, h):
+            D[h[0]] += 0.25
+            if D[h[0]] > max_offset:
+                raise too_close(h)
     z = bar_layers(linkage, D, pitch, chi)
     return Stacking(D=D, pitch=pitch, bar_z=z, joints=classify_joints(linkage, z))
