@@ -360,12 +360,20 @@ def stacking(linkage, hw, max_offset=80.0, chirality=None):
             t = h[0]
             if ok(D, h):
                 continue
+            # the feasible offsets are an interval, not a half-line (at small angles a
+            # neighbour's screw head comes back into a plate): scan, then bisect
             trial = D.copy()
-            trial[t] = max_offset
-            if not ok(trial, h):
+            grid = np.arange(D[t], max_offset + 1e-9, 0.5)
+            first = None
+            for g in grid:
+                trial[t] = g
+                if ok(trial, h):
+                    first = g
+                    break
+            if first is None:
                 raise too_close(h)
-            lo, hi = D[t], max_offset
-            for _ in range(30):
+            lo, hi = max(D[t], first - 0.5), first
+            for _ in range(20):
                 trial[t] = 0.5 * (lo + hi)
                 lo, hi = (lo, trial[t]) if ok(trial, h) else (trial[t], hi)
             D[t] = np.ceil(hi * 20) / 20  # 0.05 mm grid: reproducible, printable
