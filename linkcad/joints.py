@@ -349,7 +349,7 @@ def stacking(linkage, hw, max_offset=80.0, chirality=None):
             f"the units at this node are {np.degrees(gaps.min()):.1f} deg apart around "
             f"its track; no hub layer offset up to {max_offset} mm clears them",
             source="linkage.json", item=f"node {int(linkage.track_node[t])} (track {t})",
-            fix="move the node's neighbours apart in graph.json, or use a larger --size")
+            fix="move the node's neighbours apart in graph.json")
 
     # one offset per node, each the smallest its own hubs need (a few passes, since
     # an edge's second unit moves with its first)
