@@ -360,3 +360,18 @@ def test_fit_size_grows_until_the_kit_claims_a_range(monkeypatch, tmp_path):
     out, lk = cli_kit._fit_size(args, out, lk, HW)
     assert args.size == pytest.approx(200.0 * 1.25 ** 2)
     assert calls[2] / calls[0] == pytest.approx(1.25 ** 2, rel=1e-6)
+
+
+def test_too_narrow_hub_is_refused_naming_the_node():
+    """An automatic graph on the bird has two units 16 deg apart at a node: no flat-plate
+    hub clears them, and the error says which node and what to do."""
+    from conftest import shared_mesh
+
+    from linkcad.autograph import propose_graph
+    from linkcad.design import design_linkage
+    from linkcad.mesh import load_mesh, prepare_mesh
+
+    mesh = prepare_mesh(load_mesh(shared_mesh("bird")), size=450.0)
+    lk = design_linkage(mesh, propose_graph(mesh), HW)[0]
+    with pytest.raises(LinkcadError, match=r"node \d+ \(track \d+\).*deg apart.*neighbours"):
+        stacking(lk, HW)
