@@ -41,10 +41,7 @@ def bench_deform(shapes=None, meshes="../shared/meshes", steps=90):
         t0 = time.perf_counter()
         ch, res = rods.deform(lk, hw, steps=steps)
         secs = time.perf_counter() - t0
-        a_max = float(lk.alpha_range[1])
-        v0 = rods.bbox_volume(ch, lk, ch.X0, a_max)
-        r_s = rods.bbox_volume(ch, lk, ch.X0, res.straight_alpha) / v0
-        r_b = rods.bbox_volume(ch, lk, res.X, res.alpha) / rods.bbox_volume(ch, lk, res.X, a_max)
+        r_s, r_b = rods.contraction_ratios(ch, lk, res)
         row = {"shape": name, "size_mm": size, "units": int(lk.n_units),
                "straight_alpha": res.straight_alpha, "straight_ratio": r_s,
                "deformed_alpha": res.alpha, "deformed_ratio": r_b,

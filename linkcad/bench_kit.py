@@ -9,7 +9,6 @@ range (or of the model's range when the capsules claim nothing) on
 
 import time
 
-import numpy as np
 
 KIT_SUITE = (("cube", 200.0), ("sphere", 400.0), ("torus 10x5", 500.0))
 HEADER = (f"{'linkage':12} {'units':>5} {'parts':>6} {'model s':>8} {'solids s':>8} "

@@ -36,3 +36,20 @@ def swept_boxes(hx, ex, ey, a_lo, a_hi):
     if inside.any():
         hi = np.where(inside, np.maximum(hi, np.hypot(ex, ey)), hi)
     return np.stack([lo, hi], axis=1)
+
+
+def box_pairs(lo, hi, block=512):
+    """Index pairs (i < j) of overlapping AABBs, (n, 2) int; lo, hi (N, 3) float.
+
+    Dense, in blocks of rows: for the kit's few thousand parts and capsules
+    this is faster in numpy than a tree and needs no sorted state.
+    """
+    out = []
+    for s in range(0, len(lo), block):
+        ov = np.all((lo[s:s + block, None] <= hi[None]) & (lo[None] <= hi[s:s + block, None]),
+                    axis=-1)
+        i, j = np.nonzero(ov)
+        i = i + s
+        k = i < j
+        out.append(np.column_stack([i[k], j[k]]))
+    return np.concatenate(out) if out else np.zeros((0, 2), int)

@@ -24,8 +24,9 @@ from itertools import product
 
 import numpy as np
 
+from .broadphase import box_pairs
 from .envelope import seg_dist
-from .parts import instance_poses
+from .parts import poses
 
 #: An interference below this volume is numerical noise, mm^3.
 VOLUME_TOL = 1e-3
@@ -129,18 +130,6 @@ def _boxes(lo_hi, T):
     return np.stack([wc - wr, wc + wr], axis=1)
 
 
-def _overlaps(boxes, pad):
-    lo, hi = boxes[:, 0] - pad / 2, boxes[:, 1] + pad / 2
-    out = []
-    for s in range(0, len(boxes), 512):
-        ov = np.all((lo[s:s + 512, None] <= hi[None]) & (lo[None] <= hi[s:s + 512, None]), axis=-1)
-        i, j = np.nonzero(ov)
-        i = i + s
-        k = i < j
-        out.append(np.column_stack([i[k], j[k]]))
-    return np.concatenate(out) if out else np.zeros((0, 2), int)
-
-
 class _Geometry:
     """Per body: capsules and box in the assembly frame at alpha_max."""
 
@@ -166,7 +155,8 @@ class _Geometry:
 
     def candidates(self, M, pad):
         """Body pairs whose boxes and then capsules come within ``pad`` under motions M."""
-        pairs = _overlaps(_boxes(self.boxes, M), pad)
+        boxes = _boxes(self.boxes, M)
+        pairs = box_pairs(boxes[:, 0] - pad / 2, boxes[:, 1] + pad / 2)
         if len(pairs) == 0:
             return pairs
         W = np.einsum("nij,nkj->nki", M[self.owner][:, :3, :3], self.segs) + \
@@ -287,12 +277,14 @@ def check(model, linkage, meshes, alphas, clearance, workers=1, progress=None):
     placements = np.array([ins.placement for ins in model.instances])
     first = np.array([idx[0] for idx in members])
     inv0 = np.linalg.inv(placements[first])
+    moves = [model.instances[i].moves_with for i in first]
     labels = model.instance_labels()
     arrays = {k: (np.asarray(m.vertices), np.asarray(m.faces)) for k, m in meshes.items()}
     init = (arrays, placements, labels, members)
     tasks, done_fixed, n_pairs = [], set(), 0
     for a in alphas:
-        M = instance_poses(model, linkage, a)[first] @ inv0  # body motions from alpha_max
+        # body motions from alpha_max: one pose per body (its first instance)
+        M = poses(placements[first], moves, linkage, model.alpha_max, a) @ inv0
         keep, need = [], []
         for x, y in geo.candidates(M, clearance):
             p = (int(x), int(y))

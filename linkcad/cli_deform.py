@@ -35,10 +35,7 @@ def cmd_deform(args):
     run = resolve(args.run)
     src = run / "linkage.json"
     straight = run / "linkage.straight.json"
-    if args.resume or straight.is_file():
-        base = straight if straight.is_file() else src
-    else:
-        base = src
+    base = straight if straight.is_file() else src  # always bend the straight design
     linkage = read_linkage(base)
     linkage.polylines = {}
     raw = read_json(base)
@@ -79,20 +76,18 @@ def cmd_deform(args):
         write_json(straight, raw)
     out = linkage
     out.polylines = rods.polylines(ch, res.X)
-    a_max = float(linkage.alpha_range[1])
-    v_max = rods.bbox_volume(ch, linkage, res.X, a_max)
+    r_straight, r_bent = rods.contraction_ratios(ch, linkage, res)
+    dev = rods.deviation(ch, res.X)  # per chain; a bar's two arms are chains 2b, 2b + 1
     out.extra.update({
         "profile": {"width": hw.bar_width, "thickness": hw.bar_thickness},
         "joint_radius": hw.joint_radius,
         "thick_collision_alpha": res.straight_alpha,
-        "straight_contraction_ratio": rods.bbox_volume(ch, linkage, ch.X0, res.straight_alpha)
-        / rods.bbox_volume(ch, linkage, ch.X0, a_max),
+        "straight_contraction_ratio": r_straight,
         "deformed_alpha": res.alpha,
-        "deformed_contraction_ratio": rods.bbox_volume(ch, linkage, res.X, res.alpha) / v_max,
+        "deformed_contraction_ratio": r_bent,
         "deform": {"steps": args.steps, "segments": ch.X0.shape[1] - 1, "stop": res.stop,
-                   "max_deviation_mm": float(rods.deviation(ch, res.X).max()),
-                   "per_bar_max_deviation_mm": np.maximum(
-                       *rods.deviation(ch, res.X).reshape(-1, 2).T).round(4).tolist(),
+                   "max_deviation_mm": float(dev.max()),
+                   "per_bar_max_deviation_mm": dev.reshape(-1, 2).max(axis=1).round(4).tolist(),
                    "elapsed_s": round(time.perf_counter() - t0, 2),
                    "interrupted": interrupted},
     })

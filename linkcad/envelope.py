@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .broadphase import box_pairs
 from .joints import TOUCH
 
 
@@ -127,28 +128,13 @@ def _capsule_points(caps, linkage, alpha):
     return out
 
 
-def _exempt(groups, i, j):
-    gi, gj = groups[i], groups[j]
-    if gi & gj:
-        return True
-    return False
-
-
 def candidate_pairs(caps, linkage, alphas):
     """Capsule pairs whose boxes, swept over ``alphas``, overlap and are not exempt."""
     P = np.stack([_capsule_points(caps, linkage, a) for a in alphas])  # (A, C, 2, 3)
     lo = P.min(axis=(0, 2)) - caps.radius[:, None]
     hi = P.max(axis=(0, 2)) + caps.radius[:, None]
-    C = len(lo)
-    pairs = []
-    for s in range(0, C, 512):
-        ov = np.all((lo[s:s + 512, None] <= hi[None]) & (lo[None] <= hi[s:s + 512, None]), axis=-1)
-        i, j = np.nonzero(ov)
-        i = i + s
-        keep = i < j
-        pairs.append(np.column_stack([i[keep], j[keep]]))
-    pairs = np.concatenate(pairs) if pairs else np.zeros((0, 2), int)
-    keep = [not _exempt(caps.group, i, j) for i, j in pairs]
+    pairs = box_pairs(lo, hi)
+    keep = [not (caps.group[i] & caps.group[j]) for i, j in pairs]
     return pairs[np.asarray(keep, bool)] if len(pairs) else pairs, P
 
 

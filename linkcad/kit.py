@@ -75,13 +75,15 @@ def best_stacking(linkage, hw, lo):
     return best[1:]
 
 
-def solids_bbox_volume(model, meshes, linkage, alpha):
-    """Bounding-box volume of all posed solids, mm^3."""
-    hull = {k: np.asarray(m.convex_hull.vertices) for k, m in meshes.items()}
+def solids_bbox_volume(model, hulls, linkage, alpha):
+    """Bounding-box volume of all posed solids, mm^3.
+
+    ``hulls``: label -> (k, 3) convex-hull vertices of each part (its frame).
+    """
     poses = instance_poses(model, linkage, alpha)
     lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
     for ins, T in zip(model.instances, poses):
-        v = hull[ins.label] @ T[:3, :3].T + T[:3, 3]
+        v = hulls[ins.label] @ T[:3, :3].T + T[:3, 3]
         lo, hi = np.minimum(lo, v.min(0)), np.maximum(hi, v.max(0))
     return float(np.prod(hi - lo))
 
@@ -133,14 +135,15 @@ def build_kit(linkage, hw, samples=32, workers=2, progress=None, extend=8):
             f"(volume {first.volume:.3f} mm^3, gap {first.gap:.3f} mm)"
             + ("; the hub layer offsets are too large for this size: try a larger --size "
                "(the built-in sphere kit passes at 400 mm with M3)" if claim is None else ""))
-    v_max = solids_bbox_volume(model, meshes, linkage, a_max)
+    hulls = {k: np.asarray(m.convex_hull.vertices) for k, m in meshes.items()}
+    v_max = solids_bbox_volume(model, hulls, linkage, a_max)
     kit = Kit(model, solids, meshes, claim, report, true_range, flagged, blocker,
               messages=messages, notes=notes)
     if claim is not None:
         from .ccd import contraction
 
         kit.ratio_model = contraction(linkage, claim[0])[1]
-        kit.ratio_solids = solids_bbox_volume(model, meshes, linkage, claim[0]) / v_max
+        kit.ratio_solids = solids_bbox_volume(model, hulls, linkage, claim[0]) / v_max
     return kit
 
 

@@ -237,9 +237,6 @@ def build_model(linkage, stacking, hw):
                 insts[-1].pin = insts[-2].pin = int(b)
         elif j.kind == "stack":
             _stack(cat, insts, j, ji, c, hw, moves(j))
-    for ins in insts:
-        if ins.joint >= 0:
-            ins.placement = np.asarray(ins.placement, float)
     return KitModel(cat.parts, insts, joints, stacking, a_max)
 
 
@@ -331,17 +328,20 @@ def bar_motion(linkage, a0, a1):
     return M
 
 
-def instance_poses(model, linkage, alpha):
-    """(I, 4, 4) transforms from each instance's part frame to assembly at alpha."""
-    a0 = model.alpha_max
+def poses(placements, moves_with, linkage, a0, alpha):
+    """Part-frame -> assembly transforms at alpha, (I, 4, 4).
+
+    ``placements`` (I, 4, 4) are at a0; ``moves_with`` per instance is
+    ``{"bar": b}`` (rigid with the bar), ``{"endpoint": [track, side]}`` or
+    ``{"hinge": j}`` (translate with that joint).
+    """
     e0, e1 = linkage.endpoints(a0), linkage.endpoints(alpha)
     h0, h1 = linkage.hinges(a0), linkage.hinges(alpha)
     bars = bar_motion(linkage, a0, alpha)
-    out = np.empty((len(model.instances), 4, 4))
-    for i, ins in enumerate(model.instances):
-        mw = ins.moves_with
+    out = np.empty((len(placements), 4, 4))
+    for i, (P, mw) in enumerate(zip(placements, moves_with)):
         if "bar" in mw:
-            out[i] = bars[mw["bar"]] @ ins.placement
+            out[i] = bars[mw["bar"]] @ P
             continue
         M = np.eye(4)
         if "endpoint" in mw:
@@ -349,5 +349,11 @@ def instance_poses(model, linkage, alpha):
             M[:3, 3] = e1[k, (s + 1) // 2] - e0[k, (s + 1) // 2]
         else:
             M[:3, 3] = h1[mw["hinge"]] - h0[mw["hinge"]]
-        out[i] = M @ ins.placement
+        out[i] = M @ P
     return out
+
+
+def instance_poses(model, linkage, alpha):
+    """(I, 4, 4) transforms from each instance's part frame to assembly at alpha."""
+    return poses([i.placement for i in model.instances], [i.moves_with for i in model.instances],
+                 linkage, model.alpha_max, alpha)

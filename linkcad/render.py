@@ -150,30 +150,6 @@ def export_glb(path, linkage, alpha, radius=1.5):
     trimesh.Scene(mesh).export(str(path))
 
 
-def kit_poses(instances, linkage, alpha):
-    """(I, 4, 4) poses of parts.json ``instances`` at alpha (their ``moves_with``)."""
-    from .parts import bar_motion
-
-    a0 = float(linkage.alpha_range[1])
-    bars = bar_motion(linkage, a0, alpha)
-    e0, e1 = linkage.endpoints(a0), linkage.endpoints(alpha)
-    h0, h1 = linkage.hinges(a0), linkage.hinges(alpha)
-    out = []
-    for ins in instances:
-        P = np.asarray(ins["placement"], float).reshape(4, 4)
-        mw = ins["moves_with"]
-        M = np.eye(4)
-        if "bar" in mw:
-            M = bars[mw["bar"]]
-        elif "endpoint" in mw:
-            k, s = mw["endpoint"]
-            M[:3, 3] = e1[k, (s + 1) // 2] - e0[k, (s + 1) // 2]
-        else:
-            M[:3, 3] = h1[mw["hinge"]] - h0[mw["hinge"]]
-        out.append(M @ P)
-    return np.array(out)
-
-
 def render_kit(path, kit_dir, linkage, alpha, size=(800, 600), faces=120, title=None):
     """The printed parts of a kit (from its STLs, decimated) posed at alpha."""
     import json
@@ -193,8 +169,11 @@ def render_kit(path, kit_dir, linkage, alpha, size=(800, 600), faces=120, title=
                 except Exception:  # cosmetic
                     pass
             light[label] = m
+    from .parts import poses as part_poses
+
     inst = [i for i in doc["instances"] if i["label"] in light]
-    poses = kit_poses(inst, linkage, alpha)
+    poses = part_poses([np.reshape(i["placement"], (4, 4)) for i in inst],
+                       [i["moves_with"] for i in inst], linkage, doc["alpha_max"], alpha)
     polys, colours = [], []
     for ins, T in zip(inst, poses):
         m = light[ins["label"]]

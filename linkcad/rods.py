@@ -307,9 +307,17 @@ def _solve(ch, X, terms, motion, max_nfev, rounds=3):
             terms[mine] = (p, motion)
         if not new:
             break
-        sol = least_squares(lambda z: residuals(ch, z, terms)[0], X[:, 1:-1].ravel(),
-                            jac=lambda z: residuals(ch, z, terms)[1], method="trf",
-                            tr_solver="lsmr", max_nfev=max_nfev)
+        last = {}
+
+        def both(z, terms=terms):  # least_squares asks for r and J at the same z
+            key = z.tobytes()
+            if last.get("z") != key:
+                last["z"], last["rJ"] = key, residuals(ch, z, terms)
+            return last["rJ"]
+
+        sol = least_squares(lambda z: both(z)[0], X[:, 1:-1].ravel(),
+                            jac=lambda z: both(z)[1], method="trf", tr_solver="lsmr",
+                            max_nfev=max_nfev)
         X = unpack(ch, sol.x)
     return X, terms
 
@@ -396,6 +404,15 @@ def bbox_volume(ch, linkage, X, alpha):
     Xa = posed(ch, X, bar_motion(linkage, ch.alpha_max, alpha)).reshape(-1, 3)
     r = ch.radius.ravel()[:, None]
     return float(np.prod((Xa + r).max(0) - (Xa - r).min(0)))
+
+
+def contraction_ratios(ch, linkage, res):
+    """(straight, bent): particle bounding-box volume at the reached alpha over alpha_max."""
+    a_max = float(linkage.alpha_range[1])
+    straight = bbox_volume(ch, linkage, ch.X0, res.straight_alpha) / \
+        bbox_volume(ch, linkage, ch.X0, a_max)
+    bent = bbox_volume(ch, linkage, res.X, res.alpha) / bbox_volume(ch, linkage, res.X, a_max)
+    return straight, bent
 
 
 def polylines(ch, X):

@@ -14,7 +14,6 @@ test suite runs end to end.
   model larger than 200 mm for M3 joints on the inner ring.
 """
 
-from itertools import permutations
 
 import numpy as np
 
