@@ -156,13 +156,13 @@ def cmd_build(args):
         out, linkage = _fit_size(args, out, linkage, load_hardware(args.hardware))
     print(f"design: {out}/linkage.json")
     if args.optimize not in ("0", "0s", ""):
-        import argparse
-
         from . import cli_optimize
+        from .cli import build_parser
 
-        ns = argparse.Namespace(run=str(out), time_budget=args.optimize, samples=None,
-                                seed=args.seed, chains=None, workers=1, dask=None, resume=False,
-                                objective="volume", segment=200, min_dihedral=30.0)
+        # through the optimize parser, so its defaults are not copied here
+        ns = build_parser().parse_args(["optimize", str(out), "--time-budget", args.optimize,
+                                        "--seed", str(args.seed), "--min-dihedral", "30"]
+                                       + (["--no-report"] if args.no_report else []))
         code = cli_optimize.cmd_optimize(ns)
         if code:
             return code

@@ -38,6 +38,7 @@ def add_parser(sub):
     p.add_argument("--min-dihedral", type=float, default=15.0,
                    help="smallest angle between the planes of units at a node, deg (default "
                         "15; kits need room for their hubs: 30-45)")
+    p.add_argument("--no-report", action="store_true", help="do not write report.html")
     p.add_argument("--segment", type=int, default=200,
                    help="samples per chain between checkpoints")
     p.set_defaults(func=cmd_optimize)
@@ -170,7 +171,7 @@ def cmd_optimize(args):
           f"({r1 / r0:.3f} of the original) after {tot['evaluations']} evaluations in "
           f"{state['elapsed_s']:.1f} s; wrote {run}/graph.json, linkage.json, history.csv"
           + (", history.png" if rows else ""))
-    if not interrupted:
+    if not interrupted and not args.no_report:
         from .cli import update_report
 
         update_report(run)
