@@ -67,6 +67,15 @@ def clearance_margin(frames, theta, hardware):
     -------
     margin : (U, K) float, mm
     """
+    frames = np.ascontiguousarray(frames, dtype=float)
+    theta = np.ascontiguousarray(np.broadcast_to(theta, (len(frames), np.shape(theta)[-1])),
+                                 dtype=float)
+    return _margin_kernel(frames, theta, float(hardware.joint_radius),
+                          float(hardware.bar_width), float(hardware.clearance))
+
+
+def clearance_margin_reference(frames, theta, hardware):
+    """:func:`clearance_margin` in plain numpy (the tests hold the kernel to it)."""
     r, w, c = hardware.joint_radius, hardware.bar_width, hardware.clearance
     a, b = frames[:, 0], frames[:, 1]
     # bar 0 and bar 1 ends: rotation by +theta/2 and -theta/2
@@ -82,7 +91,13 @@ def clearance_margin(frames, theta, hardware):
     return m
 
 
-def unit_theta_ranges(frames, hardware, samples=720, refine=50):
+def _margin_kernel(frames, theta, r, w, c):
+    from .mechanics_kernels import margin
+
+    return margin(frames, theta, r, w, c)
+
+
+def unit_theta_ranges(frames, hardware, samples=720, refine=50, extremes_only=False):
     """Per unit, the first feasible run of theta, refined by bisection.
 
     Parameters
@@ -90,6 +105,10 @@ def unit_theta_ranges(frames, hardware, samples=720, refine=50):
     frames : (U, 2, 2) float, mm
         From :func:`unit_frames`; units are independent, so callers may pass
         only the units that changed.
+    extremes_only : bool
+        Refine only the units whose grid bracket holds the largest theta_lo or
+        the smallest theta_hi (the others keep their last feasible grid
+        value); ``max(theta_lo)`` and ``min(theta_hi)`` are unchanged.
 
     Returns
     -------
@@ -105,25 +124,31 @@ def unit_theta_ranges(frames, hardware, samples=720, refine=50):
     blocked = ~after & (np.arange(len(grid)) > lo_idx[:, None])
     hi_idx = np.where(blocked.any(axis=1), blocked.argmax(axis=1), len(grid))
 
-    def bisect(lo, hi, want_ok_at_hi):
-        # invariant: ok(lo) != want_ok_at_hi, ok(hi) == want_ok_at_hi
+    def bisect(sel, lo, hi, want_ok_at_hi):
+        # invariant: ok(lo) != want_ok_at_hi, ok(hi) == want_ok_at_hi; units sel only
+        lo, hi, fr = lo[sel], hi[sel], frames[sel]
         for _ in range(refine):
             mid = 0.5 * (lo + hi)
-            good = clearance_margin(frames, mid[:, None], hardware)[:, 0] >= 0
+            good = clearance_margin(fr, mid[:, None], hardware)[:, 0] >= 0
             at_hi = good == want_ok_at_hi
             hi, lo = np.where(at_hi, mid, hi), np.where(at_hi, lo, mid)
         return hi if want_ok_at_hi else lo
 
     lo_t = grid[lo_idx]
     refine_lo = lo_idx > 0
+    if extremes_only:  # a unit below the top bracket cannot set max(theta_lo)
+        refine_lo &= lo_idx == lo_idx.max()
     if refine_lo.any():
-        lo_t = np.where(refine_lo, bisect(grid[np.maximum(lo_idx - 1, 0)], lo_t, True), lo_t)
+        lo_t[refine_lo] = bisect(refine_lo, grid[np.maximum(lo_idx - 1, 0)], lo_t, True)
     hi_t = np.full(U, np.pi)
     cut = hi_idx < len(grid)
+    last_ok = grid[np.minimum(hi_idx, len(grid) - 1) - 1]
+    if extremes_only:  # nor one above the bottom bracket min(theta_hi)
+        hi_t[cut] = last_ok[cut]
+        cut &= hi_idx == hi_idx.min()
     if cut.any():
-        last_ok = grid[np.minimum(hi_idx, len(grid) - 1) - 1]
         first_bad = grid[np.minimum(hi_idx, len(grid) - 1)]
-        hi_t = np.where(cut, bisect(last_ok, first_bad, False), hi_t)
+        hi_t[cut] = bisect(cut, last_ok, first_bad, False)
     never = ~ok.any(axis=1)
     lo_t[never], hi_t[never] = np.nan, np.nan
     return lo_t, hi_t
@@ -182,7 +207,7 @@ def alpha_range(linkage, hardware, samples=720, refine=50, suggest=True, model_s
         size = f" (--size {np.ceil(model_size * k * 1.01):.0f})" if model_size else ""
         return (f"scale the model up by {k * 1.01:.2f}x{size}, "
                 "or use longer tracks (L) or smaller hardware")
-    lo_t, hi_t = unit_theta_ranges(frames, hardware, samples, refine)
+    lo_t, hi_t = unit_theta_ranges(frames, hardware, samples, refine, extremes_only=True)
     if np.isnan(lo_t).any():
         u = int(np.flatnonzero(np.isnan(lo_t))[0])
         raise LinkcadError(

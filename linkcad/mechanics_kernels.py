@@ -1,0 +1,48 @@
+"""Compiled clearance margin (numba): the range of motion's inner loop.
+
+The same rule as :func:`linkcad.mechanics.clearance_margin_reference`, per
+unit and angle with no temporaries; the design stage, the editor and the
+annealer evaluate it for every unit at hundreds of angles.
+"""
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, inline="always")
+def _seg_dist(px, py, ex, ey):
+    """Distance from (px, py) to the segment from the origin to (ex, ey)."""
+    ee = ex * ex + ey * ey
+    t = (px * ex + py * ey) / max(ee, 1e-300)
+    t = min(max(t, 0.0), 1.0)
+    dx, dy = px - t * ex, py - t * ey
+    return math.sqrt(dx * dx + dy * dy)
+
+
+@njit(cache=True)
+def margin(frames, theta, r, w, c):
+    """(U, K) clearance surplus, mm; frames (U, 2, 2), theta (U, K) rad."""
+    U, K = theta.shape
+    out = np.empty((U, K))
+    need_jb, need_jj = r + w / 2 + c, 2 * r + c
+    for u in range(U):
+        ax, ay = frames[u, 0, 0], frames[u, 0, 1]
+        bx, by = frames[u, 1, 0], frames[u, 1, 1]
+        for k in range(K):
+            h = theta[u, k] / 2
+            cs, sn = math.cos(h), math.sin(h)
+            # bar 0 turned by +theta/2 (A0, B0), bar 1 by -theta/2 (A1, B1)
+            a0x, a0y = cs * ax - sn * ay, sn * ax + cs * ay
+            b0x, b0y = cs * bx - sn * by, sn * bx + cs * by
+            a1x, a1y = cs * ax + sn * ay, -sn * ax + cs * ay
+            b1x, b1y = cs * bx + sn * by, -sn * bx + cs * by
+            m = min(_seg_dist(a0x, a0y, a1x, a1y), _seg_dist(a0x, a0y, b1x, b1y),
+                    _seg_dist(b0x, b0y, a1x, a1y), _seg_dist(b0x, b0y, b1x, b1y),
+                    _seg_dist(a1x, a1y, a0x, a0y), _seg_dist(a1x, a1y, b0x, b0y),
+                    _seg_dist(b1x, b1y, a0x, a0y), _seg_dist(b1x, b1y, b0x, b0y)) - need_jb
+            jj = min(math.hypot(a0x - a1x, a0y - a1y), math.hypot(b0x - b1x, b0y - b1y),
+                     math.hypot(a0x - b1x, a0y - b1y), math.hypot(b0x - a1x, b0y - a1y))
+            out[u, k] = min(m, jj - need_jj)
+    return out

@@ -1,0 +1,46 @@
+"""The mechanical range of motion: compiled margin vs numpy, range vs brute force."""
+
+import numpy as np
+import pytest
+
+from conftest import BUILTINS, builtin_linkage
+from linkcad.mechanics import (clearance_margin, clearance_margin_reference, unit_frames,
+                               unit_theta_ranges)
+from linkcad.presets import load_hardware
+
+HW = load_hardware("m3")
+
+
+def test_kernel_matches_reference():
+    rng = np.random.default_rng(3)
+    frames = rng.normal(0, 20, (300, 2, 2))
+    theta = rng.uniform(0, np.pi, (300, 40))
+    got = clearance_margin(frames, theta, HW)
+    want = clearance_margin_reference(frames, theta, HW)
+    assert np.abs(got - want).max() <= 1e-12 * np.abs(want).max()
+
+
+@pytest.mark.parametrize("name", BUILTINS)
+def test_alpha_range_is_the_feasible_range(name):
+    """Inside the range every unit clears; just outside some unit is blocked."""
+    link = builtin_linkage(name)
+    lo, hi = link.alpha_range
+    frames = unit_frames(link)
+    inside = 2 * np.arccos(np.linspace(lo, hi, 400))
+    m = clearance_margin(frames, np.broadcast_to(inside, (len(frames), 400)), HW)
+    assert m.min() >= -1e-9
+    eps = 1e-7
+    for a in (hi + eps, lo - eps):
+        if 0 < a < 1:
+            t = np.full((len(frames), 1), 2 * np.arccos(a))
+            assert clearance_margin(frames, t, HW).min() < 0
+
+
+def test_extremes_only_keeps_the_extremes():
+    link = builtin_linkage("sphere")
+    frames = unit_frames(link)
+    full = unit_theta_ranges(frames, HW)
+    fast = unit_theta_ranges(frames, HW, extremes_only=True)
+    assert fast[0].max() == full[0].max() and fast[1].min() == full[1].min()
+    # the rest are feasible grid values: never wider than the refined range
+    assert (fast[0] >= full[0]).all() and (fast[1] <= full[1]).all()
