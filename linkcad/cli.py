@@ -225,6 +225,9 @@ def build_parser():
     from .cli_deform import add_parser as add_deform
 
     add_deform(sub)
+    from .cli_edit import add_parser as add_edit
+
+    add_edit(sub, _common)
     p = sub.add_parser("report", help="regenerate RUN/report.html (pictures, Table 1, kit)")
     p.add_argument("run", help="run directory")
     p.set_defaults(func=cmd_report)

@@ -9,6 +9,10 @@ import numpy as np
 from .errors import LinkcadError
 
 
+class TracksError(LinkcadError):
+    """The graph's tracks cannot be made coplanar (an edge too many, or badly placed)."""
+
+
 def _cross(a, b):
     """Row-wise cross product of (m, 3) arrays (np.cross costs more than this math)."""
     a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
@@ -90,7 +94,7 @@ def expanding_directions(points, edges, normals, tol=None, max_iter=60, free=Non
         if np.abs(r).max(initial=0.0) > max(tol, 1e-9 * size):
             m = len(edges)
             worst = np.argsort(-np.abs(r))[:5]
-            raise LinkcadError(
+            raise TracksError(
                 f"tracks cannot be made coplanar: residual {np.abs(r).max():.3g} mm after "
                 f"{it} iterations ({m} edges for {len(points)} nodes); worst edges "
                 f"{[edges[k].tolist() for k in worst]}", item="edges",

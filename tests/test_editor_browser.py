@@ -1,0 +1,139 @@
+"""The editor in a real browser: Debian Chromium driven by Playwright.
+
+The editor runs in this process on a free loopback port; the test clicks
+its panel, drags a node in the 3D view and moves the fold slider, saves,
+and checks the saved graph.json and a screenshot of the canvas.
+"""
+
+import json
+import shutil
+import socket
+import time
+
+import numpy as np
+import pytest
+
+pytest.importorskip("viser", reason="the editor needs viser: pip install 'linkcad[editor]'")
+sync_api = pytest.importorskip("playwright.sync_api",
+                               reason="browser tests need playwright: pip install '.[test]'")
+CHROMIUM = shutil.which("chromium")
+pytestmark = pytest.mark.skipif(CHROMIUM is None, reason="Debian chromium is not installed "
+                                "(apt-get install -y chromium; .ci/run does this)")
+
+FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+         "--disable-component-update", "--disable-sync", "--no-first-run"]
+
+
+def free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait(cond, timeout=30.0, what="condition"):
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        if cond():
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def screen_point(cam, x, width, height):
+    """Pixel of world point x for a viser camera (pinhole, vertical fov)."""
+    f = np.asarray(cam.look_at) - np.asarray(cam.position)
+    f /= np.linalg.norm(f)
+    r = np.cross(f, cam.up_direction)
+    r /= np.linalg.norm(r)
+    u = np.cross(r, f)
+    d = np.asarray(x) - np.asarray(cam.position)
+    fy = (height / 2) / np.tan(cam.fov / 2)
+    return width / 2 + fy * (d @ r) / (d @ f), height / 2 - fy * (d @ u) / (d @ f)
+
+
+@pytest.fixture
+def app(tmp_path):
+    from linkcad.editor import EditorApp
+    from linkcad.editor_model import GraphEditor
+    from linkcad.presets import load_hardware
+    from linkcad.shapes import builtin_shape
+
+    mesh, graph = builtin_shape("cube")
+    editor = GraphEditor(mesh, graph, load_hardware("m3"), meta={"shape": "cube", "size": 200.0})
+    a = EditorApp(editor, tmp_path / "graph.json", port=free_port())
+    yield a
+    a.server.stop()
+
+
+def field(page, label):
+    row = page.locator("div.mantine-Flex-root", has=page.locator("label", has_text=label))
+    return row.locator("input").first
+
+
+def test_edit_in_browser(app, tmp_path):
+    model = app.model
+    start_nodes = model.nodes.copy()
+    with sync_api.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
+        page = browser.new_page(viewport={"width": 1280, "height": 800})
+        page.goto(f"http://127.0.0.1:{app.port}/")
+        page.get_by_text("8 nodes, 12 edges").wait_for(timeout=60000)
+        # add an edge: a diagonal of the face x = -100
+        field(page, "Selected nodes").fill("0 3")
+        wait(lambda: app.picked == [0, 3], what="selection")
+        page.get_by_role("button", name="Add edge").click()
+        wait(lambda: len(model.edges) == 13, what="the new edge")
+        page.get_by_text("13 edges").wait_for(timeout=30000)
+        # a refused edit shows its reason: 1-6 would cut through the cube
+        field(page, "Selected nodes").fill("1 6")
+        wait(lambda: app.picked == [1, 6], what="selection")
+        page.get_by_role("button", name="Add edge").click()
+        page.get_by_text("would leave the surface").wait_for(timeout=30000)
+        assert len(model.edges) == 13
+        # delete an edge
+        field(page, "Selected nodes").fill("0 1")
+        wait(lambda: app.picked == [0, 1], what="selection")
+        page.get_by_role("button", name="Delete edge").click()
+        wait(lambda: len(model.edges) == 12, what="the deletion")
+        # drag node 5 over the face y = -100 in the 3D view
+        wait(lambda: app.server.get_clients(), what="the client")
+        cam = next(iter(app.server.get_clients().values())).camera
+        box = page.locator("canvas").first.bounding_box()
+        sx, sy = screen_point(cam, model.nodes[5] * app.S, box["width"], box["height"])
+        undo_before = model.mark()
+        page.mouse.move(box["x"] + sx, box["y"] + sy)
+        page.mouse.down()
+        for k in range(1, 13):
+            page.mouse.move(box["x"] + sx - 8 * k, box["y"] + sy + 3 * k)
+            time.sleep(0.05)
+        page.mouse.up()
+        wait(lambda: np.linalg.norm(model.nodes[5] - start_nodes[5]) > 10, what="the drag")
+        wait(lambda: model.mark() == undo_before + 1, what="one undo step for the drag")
+        assert abs(model.nodes[5, 1] + 100) < 1e-6  # stayed on its face
+        # fold: the slider's thumb, by keyboard
+        hi = float(app.fold.value)
+        page.get_by_role("slider").first.focus()
+        for _ in range(40):
+            page.keyboard.press("ArrowLeft")
+        wait(lambda: float(app.fold.value) < hi - 1e-3, what="the fold slider")
+        # save
+        page.get_by_role("button", name="Save").click()
+        wait(lambda: (tmp_path / "graph.json").is_file(), what="graph.json")
+        page.get_by_text("Saved").wait_for(timeout=30000)
+        shot = page.locator("canvas").first.screenshot()
+        browser.close()
+    saved = json.loads((tmp_path / "graph.json").read_text())
+    edges = {tuple(sorted(e)) for e in saved["edges"]}
+    assert (0, 3) in edges and (0, 1) not in edges and len(edges) == 12
+    assert saved["shape"] == "cube"
+    assert np.allclose(saved["nodes"], model.nodes)
+    assert np.linalg.norm(np.array(saved["nodes"][5]) - start_nodes[5]) > 10
+    from io import BytesIO
+
+    from PIL import Image
+
+    img = np.asarray(Image.open(BytesIO(shot)).convert("RGB")).astype(float)
+    assert img.std() > 10  # not blank
+    # the linkage's blue bars are drawn
+    blue = (img[..., 2] > 150) & (img[..., 0] < 150)
+    assert blue.mean() > 0.002
