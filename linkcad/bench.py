@@ -221,6 +221,12 @@ def run(what, out, repeat=20, peer=True, time_budget=300.0, seed=0, shapes=None)
         print(DEFORM_HEADER, flush=True)
         rows = bench_deform(shapes)
         extra = {"hardware": "m3", "steps": 90}
+    elif what == "edit":
+        from .bench_edit import HEADER as EDIT_HEADER, bench_edit
+
+        print(EDIT_HEADER, flush=True)
+        rows = bench_edit(shapes)
+        extra = {"hardware": "m3", "target_ms": 100}
     elif what == "kit":
         from .bench_kit import HEADER as KIT_HEADER, bench_kit
 

@@ -232,7 +232,7 @@ def build_parser():
     p.add_argument("run", help="run directory")
     p.set_defaults(func=cmd_report)
     p = sub.add_parser("bench", help="benchmarks that print figures and ratios")
-    p.add_argument("what", choices=["ccd", "optimize", "kit", "deform"])
+    p.add_argument("what", choices=["ccd", "optimize", "kit", "deform", "edit"])
     p.add_argument("-o", "--output", default="out/bench", help="folder for the JSON results")
     p.add_argument("--repeat", type=int, default=20, help="timed repetitions (median)")
     p.add_argument("--time-budget", default="5m", help="optimize: budget per shape")

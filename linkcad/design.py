@@ -13,7 +13,7 @@ from .tracks import default_lengths, expanding_directions
 
 
 def design_linkage(mesh, graph, hardware, max_valence=4, surface_tol=None,
-                   allow_components=False, source="graph.json"):
+                   allow_components=False, source="graph.json", normals=None, suggest_size=True):
     """Turn a linkage graph on a mesh into a deployable linkage.
 
     Parameters
@@ -23,6 +23,13 @@ def design_linkage(mesh, graph, hardware, max_valence=4, surface_tol=None,
     graph : linkcad.graph.LinkageGraph
     hardware : linkcad.presets.Hardware or None
         Sets the mechanical alpha range; None for ideal joints ([0, 1]).
+    normals : (n, 3) float, optional
+        Surface normals at the graph's nodes, for a caller that keeps its
+        nodes on the surface (the editor): the nodes are then validated but
+        not projected again.
+    suggest_size : bool
+        When the hardware leaves no range of motion, search the scale that
+        would (the error's fix); False skips that search (live previews).
 
     Returns
     -------
@@ -31,13 +38,15 @@ def design_linkage(mesh, graph, hardware, max_valence=4, surface_tol=None,
     graph : linkcad.graph.LinkageGraph
         The validated graph (nodes on the surface, L filled in).
     """
-    graph = validate_graph(graph, mesh, max_valence=max_valence, surface_tol=surface_tol,
-                           allow_components=allow_components, source=source)
-    normals = surface_normals(mesh, graph.nodes)
+    graph = validate_graph(graph, mesh if normals is None else None, max_valence=max_valence,
+                           surface_tol=surface_tol, allow_components=allow_components,
+                           source=source)
+    if normals is None:
+        normals = surface_normals(mesh, graph.nodes)
     n, info = expanding_directions(graph.nodes, graph.edges, normals)
     L = graph.L if graph.L is not None else default_lengths(graph.nodes, graph.edges)
     linkage = build_linkage(graph.nodes, graph.edges, n, L)
-    linkage.alpha_range = np.array(alpha_range(linkage, hardware,
+    linkage.alpha_range = np.array(alpha_range(linkage, hardware, suggest=suggest_size,
                                                model_size=float(mesh.extents.max())))
     graph.L = np.asarray(L, float)
     linkage.extra.update({

@@ -118,10 +118,10 @@ def crossing_pairs(points, edges, normals, new):
 
     s1, s2 = side(pa, pb, c), side(pa, pb, d)
     s3, s4 = side(c, d, pa), side(c, d, pb)
-    proper = (s1 * s2 < 0) & (s3 * s4 < 0)
-    near = _segment_distance(pa, pb, c, d) < 0.25 * np.minimum(
-        np.linalg.norm(pb - pa), np.linalg.norm(d - c, axis=1))
-    return idx[proper & near]
+    hit = np.flatnonzero((s1 * s2 < 0) & (s3 * s4 < 0))
+    near = _segment_distance(pa, pb, c[hit], d[hit]) < 0.25 * np.minimum(
+        np.linalg.norm(pb - pa), np.linalg.norm(d[hit] - c[hit], axis=1))
+    return idx[hit[near]]
 
 
 def _segment_distance(p0, p1, q0, q1):
@@ -270,9 +270,19 @@ class GraphEditor:
 
     # -- rules ---------------------------------------------------------
     def _normals(self, nodes):
+        """Surface normals at nodes, (n, 3); remembered per position (edits move few)."""
         from .mesh import surface_normals
 
-        return surface_normals(self.mesh, nodes) if len(nodes) else np.zeros((0, 3))
+        cache = self.__dict__.setdefault("_normal_cache", {})
+        keys = [p.tobytes() for p in np.asarray(nodes, float)]
+        todo = [k for k, key in enumerate(keys) if key not in cache]
+        if todo:
+            if len(cache) > 20000:
+                cache.clear()
+                todo = list(range(len(keys)))
+            for k, nrm in zip(todo, surface_normals(self.mesh, np.asarray(nodes)[todo])):
+                cache[keys[k]] = nrm
+        return np.array([cache[key] for key in keys]).reshape(-1, 3)
 
     def _check_tracks(self, nodes, edges):
         """Refuse a graph whose tracks cannot be made coplanar."""
@@ -326,24 +336,30 @@ class GraphEditor:
         for v in (i, j):
             if val[v] >= self.max_valence:
                 return f"node {v} already has {val[v]} edges (valence limit {self.max_valence})"
-        return self._placement_refusal(self.nodes, edges, self._normals(self.nodes), i, j)
+        return self._placement_refusal(self.nodes, edges, self._normals(self.nodes), [(i, j)])
 
-    def _placement_refusal(self, nodes, edges, normals, i, j):
-        """Why edge (i, j) at these node positions breaks a surface rule, or None."""
-        rest = edges[~(((edges[:, 0] == i) & (edges[:, 1] == j)) |
-                       ((edges[:, 0] == j) & (edges[:, 1] == i)))]
-        cross = crossing_pairs(nodes, rest, normals, (i, j))
-        if len(cross):
-            k = int(cross[0])
-            return f"edge {i}-{j} would cross edge {rest[k, 0]}-{rest[k, 1]} on the surface"
+    def _placement_refusal(self, nodes, edges, normals, pairs):
+        """Why some edge of ``pairs`` at these node positions breaks a surface rule, or None."""
         from .mesh import project
 
-        t = np.linspace(0.1, 0.9, 9)[:, None]
-        seg = nodes[i] + t * (nodes[j] - nodes[i])
-        gap = project(self.mesh, seg)[1].max()
-        length = float(np.linalg.norm(nodes[j] - nodes[i]))
-        if gap > MAX_GAP * length:
-            return (f"edge {i}-{j} would leave the surface ({gap:.3g} mm off it, more than "
+        for i, j in pairs:
+            rest = edges[~(((edges[:, 0] == i) & (edges[:, 1] == j)) |
+                           ((edges[:, 0] == j) & (edges[:, 1] == i)))]
+            cross = crossing_pairs(nodes, rest, normals, (i, j))
+            if len(cross):
+                k = int(cross[0])
+                return f"edge {i}-{j} would cross edge {rest[k, 0]}-{rest[k, 1]} on the surface"
+        pairs = np.asarray(pairs, np.int64).reshape(-1, 2)
+        t = np.linspace(0.1, 0.9, 9)[None, :, None]
+        a, b = nodes[pairs[:, 0]], nodes[pairs[:, 1]]
+        seg = a[:, None] + t * (b - a)[:, None]
+        gap = project(self.mesh, seg.reshape(-1, 3))[1].reshape(len(pairs), -1).max(axis=1)
+        length = np.linalg.norm(b - a, axis=1)
+        bad = np.flatnonzero(gap > MAX_GAP * length)
+        if len(bad):
+            k = int(bad[0])
+            i, j = pairs[k]
+            return (f"edge {i}-{j} would leave the surface ({gap[k]:.3g} mm off it, more than "
                     f"{MAX_GAP:g} of its length): join nearer nodes")
         return None
 
@@ -439,11 +455,10 @@ class GraphEditor:
             raise EditRefused("would land on another node", item=f"nodes[{i}]")
         normals = self._normals(nodes)
         moved = {i} if self.mirror is None else {i, int(self.mirror[i])}
-        for a, b in self.edges:
-            if a in moved or b in moved:
-                why = self._placement_refusal(nodes, self.edges, normals, int(a), int(b))
-                if why:
-                    raise EditRefused(why, item=f"nodes[{i}]")
+        touched = [(int(a), int(b)) for a, b in self.edges if a in moved or b in moved]
+        why = self._placement_refusal(nodes, self.edges, normals, touched) if touched else None
+        if why:
+            raise EditRefused(why, item=f"nodes[{i}]")
         self._commit(nodes, self.edges.copy(), self.L.copy(), self.mirror, self.plane)
         return p
 
@@ -541,7 +556,8 @@ class GraphEditor:
                 warnings.simplefilter("ignore")
                 link, _ = design_linkage(self.mesh, g, self.hardware,
                                          max_valence=self.max_valence, allow_components=True,
-                                         source="graph")
+                                         source="graph", normals=self._normals(g.nodes),
+                                         suggest_size=False)
             alpha, bars, ratio = evaluate(link)
         except LinkcadError as exc:
             out.error = str(exc)

@@ -125,14 +125,11 @@ def unit_theta_ranges(frames, hardware, samples=720, refine=50, extremes_only=Fa
     hi_idx = np.where(blocked.any(axis=1), blocked.argmax(axis=1), len(grid))
 
     def bisect(sel, lo, hi, want_ok_at_hi):
-        # invariant: ok(lo) != want_ok_at_hi, ok(hi) == want_ok_at_hi; units sel only
-        lo, hi, fr = lo[sel], hi[sel], frames[sel]
-        for _ in range(refine):
-            mid = 0.5 * (lo + hi)
-            good = clearance_margin(fr, mid[:, None], hardware)[:, 0] >= 0
-            at_hi = good == want_ok_at_hi
-            hi, lo = np.where(at_hi, mid, hi), np.where(at_hi, lo, mid)
-        return hi if want_ok_at_hi else lo
+        from .mechanics_kernels import bisect as kernel
+
+        return kernel(np.ascontiguousarray(frames[sel], dtype=float), lo[sel], hi[sel],
+                      want_ok_at_hi, refine, float(hardware.joint_radius),
+                      float(hardware.bar_width), float(hardware.clearance))
 
     lo_t = grid[lo_idx]
     refine_lo = lo_idx > 0
@@ -168,7 +165,7 @@ def min_scale(linkage, hardware, upper=64.0):
     if not fits(linkage.scaled(upper), hardware):
         return None
     lo, hi = 1.0, upper
-    for _ in range(30):
+    for _ in range(14):  # 64^(2^-14): 0.03%, finer than the x1.01 margin the fix adds
         mid = (lo * hi) ** 0.5
         lo, hi = (lo, mid) if fits(linkage.scaled(mid), hardware) else (mid, hi)
     return hi

@@ -21,6 +21,24 @@ def _seg_dist(px, py, ex, ey):
     return math.sqrt(dx * dx + dy * dy)
 
 
+@njit(cache=True, inline="always")
+def _margin_one(ax, ay, bx, by, theta, need_jb, need_jj):
+    h = theta / 2
+    cs, sn = math.cos(h), math.sin(h)
+    # bar 0 turned by +theta/2 (A0, B0), bar 1 by -theta/2 (A1, B1)
+    a0x, a0y = cs * ax - sn * ay, sn * ax + cs * ay
+    b0x, b0y = cs * bx - sn * by, sn * bx + cs * by
+    a1x, a1y = cs * ax + sn * ay, -sn * ax + cs * ay
+    b1x, b1y = cs * bx + sn * by, -sn * bx + cs * by
+    m = min(_seg_dist(a0x, a0y, a1x, a1y), _seg_dist(a0x, a0y, b1x, b1y),
+            _seg_dist(b0x, b0y, a1x, a1y), _seg_dist(b0x, b0y, b1x, b1y),
+            _seg_dist(a1x, a1y, a0x, a0y), _seg_dist(a1x, a1y, b0x, b0y),
+            _seg_dist(b1x, b1y, a0x, a0y), _seg_dist(b1x, b1y, b0x, b0y)) - need_jb
+    jj = min(math.hypot(a0x - a1x, a0y - a1y), math.hypot(b0x - b1x, b0y - b1y),
+             math.hypot(a0x - b1x, a0y - b1y), math.hypot(b0x - a1x, b0y - a1y))
+    return min(m, jj - need_jj)
+
+
 @njit(cache=True)
 def margin(frames, theta, r, w, c):
     """(U, K) clearance surplus, mm; frames (U, 2, 2), theta (U, K) rad."""
@@ -28,21 +46,30 @@ def margin(frames, theta, r, w, c):
     out = np.empty((U, K))
     need_jb, need_jj = r + w / 2 + c, 2 * r + c
     for u in range(U):
-        ax, ay = frames[u, 0, 0], frames[u, 0, 1]
-        bx, by = frames[u, 1, 0], frames[u, 1, 1]
         for k in range(K):
-            h = theta[u, k] / 2
-            cs, sn = math.cos(h), math.sin(h)
-            # bar 0 turned by +theta/2 (A0, B0), bar 1 by -theta/2 (A1, B1)
-            a0x, a0y = cs * ax - sn * ay, sn * ax + cs * ay
-            b0x, b0y = cs * bx - sn * by, sn * bx + cs * by
-            a1x, a1y = cs * ax + sn * ay, -sn * ax + cs * ay
-            b1x, b1y = cs * bx + sn * by, -sn * bx + cs * by
-            m = min(_seg_dist(a0x, a0y, a1x, a1y), _seg_dist(a0x, a0y, b1x, b1y),
-                    _seg_dist(b0x, b0y, a1x, a1y), _seg_dist(b0x, b0y, b1x, b1y),
-                    _seg_dist(a1x, a1y, a0x, a0y), _seg_dist(a1x, a1y, b0x, b0y),
-                    _seg_dist(b1x, b1y, a0x, a0y), _seg_dist(b1x, b1y, b0x, b0y)) - need_jb
-            jj = min(math.hypot(a0x - a1x, a0y - a1y), math.hypot(b0x - b1x, b0y - b1y),
-                     math.hypot(a0x - b1x, a0y - b1y), math.hypot(b0x - a1x, b0y - a1y))
-            out[u, k] = min(m, jj - need_jj)
+            out[u, k] = _margin_one(frames[u, 0, 0], frames[u, 0, 1], frames[u, 1, 0],
+                                    frames[u, 1, 1], theta[u, k], need_jb, need_jj)
+    return out
+
+
+@njit(cache=True)
+def bisect(frames, lo, hi, want_ok_at_hi, steps, r, w, c):
+    """Per unit, bisect [lo, hi] to the boundary where margin >= 0 changes.
+
+    Invariant: ok(lo) != want_ok_at_hi and ok(hi) == want_ok_at_hi. Returns hi
+    (want_ok_at_hi) or lo (otherwise): the feasible side, (U,) rad.
+    """
+    need_jb, need_jj = r + w / 2 + c, 2 * r + c
+    out = np.empty(len(lo))
+    for u in range(len(lo)):
+        a, b = lo[u], hi[u]
+        for _ in range(steps):
+            mid = 0.5 * (a + b)
+            good = _margin_one(frames[u, 0, 0], frames[u, 0, 1], frames[u, 1, 0],
+                               frames[u, 1, 1], mid, need_jb, need_jj) >= 0
+            if good == want_ok_at_hi:
+                b = mid
+            else:
+                a = mid
+        out[u] = b if want_ok_at_hi else a
     return out
