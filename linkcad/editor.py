@@ -231,11 +231,18 @@ class EditorApp:
     def _on_mesh_click(self, event):
         if not self.add_mode.value:
             return
-        o = np.asarray(event.ray_origin, float) / self.S
-        d = np.asarray(event.ray_direction, float)
-        hits, _, _ = self.model.mesh.ray.intersects_location([o], [d], multiple_hits=False)
-        if len(hits):
-            self._guarded(lambda: self._pick(self.model.add_node(hits[0])))
+        hit = self._first_hit(np.asarray(event.ray_origin, float) / self.S,
+                              np.asarray(event.ray_direction, float))
+        if hit is not None:
+            self._guarded(lambda: self._pick(self.model.add_node(hit)))
+
+    def _first_hit(self, origin, direction):
+        """Nearest point where a ray (model units) meets the mesh, or None."""
+        hits, _, _ = self.model.mesh.ray.intersects_location([origin], [direction],
+                                                            multiple_hits=True)
+        if not len(hits):
+            return None
+        return hits[np.argmin(np.linalg.norm(hits - origin, axis=1))]
 
     def _on_node_drag(self, k, event):
         if event.phase == "start":
@@ -248,10 +255,8 @@ class EditorApp:
             return
         p = np.asarray(event.end_position, float) / self.S
         cam = np.asarray(event.client.camera.position, float) / self.S
-        ray = p - cam
-        hits, _, _ = self.model.mesh.ray.intersects_location([cam], [ray / np.linalg.norm(ray)],
-                                                            multiple_hits=False)
-        target = hits[0] if len(hits) else p
+        hit = self._first_hit(cam, (p - cam) / np.linalg.norm(p - cam))
+        target = p if hit is None else hit
         self._guarded(lambda: self.model.move_node(k, target))
 
     # -- optimiser hand-off ------------------------------------------------

@@ -110,6 +110,21 @@ def test_edit_in_browser(app, tmp_path):
         wait(lambda: np.linalg.norm(model.nodes[5] - start_nodes[5]) > 10, what="the drag")
         wait(lambda: model.mark() == undo_before + 1, what="one undo step for the drag")
         assert abs(model.nodes[5, 1] + 100) < 1e-6  # stayed on its face
+        # add a node by clicking the middle of the face y = -100, then take a suggestion
+        page.get_by_text("Click surface adds a node").click()
+        wait(lambda: app.add_mode.value, what="add mode")
+        sx, sy = screen_point(cam, np.array([0.0, -100.0, 0.0]) * app.S, box["width"],
+                              box["height"])
+        page.mouse.click(box["x"] + sx, box["y"] + sy)
+        wait(lambda: len(model.nodes) == 9, what="the new node")
+        assert np.allclose(model.nodes[8], [0, -100, 0], atol=3.0)
+        wait(lambda: app.picked[-1:] == [8], what="the new node selected")
+        page.get_by_role("button", name="Suggest edges").click()
+        wait(lambda: app.suggested, what="suggestions")
+        n_edges = len(model.edges)
+        page.get_by_role("button", name="Apply suggestion").click()
+        wait(lambda: len(model.edges) > n_edges, what="the suggestion applied")
+        assert all(8 in e for e in model.edges[n_edges:].tolist())
         # fold: the slider's thumb, by keyboard
         hi = float(app.fold.value)
         page.get_by_role("slider").first.focus()
@@ -124,7 +139,8 @@ def test_edit_in_browser(app, tmp_path):
         browser.close()
     saved = json.loads((tmp_path / "graph.json").read_text())
     edges = {tuple(sorted(e)) for e in saved["edges"]}
-    assert (0, 3) in edges and (0, 1) not in edges and len(edges) == 12
+    assert (0, 3) in edges and (0, 1) not in edges and len(edges) == len(model.edges)
+    assert len(saved["nodes"]) == 9
     assert saved["shape"] == "cube"
     assert np.allclose(saved["nodes"], model.nodes)
     assert np.linalg.norm(np.array(saved["nodes"][5]) - start_nodes[5]) > 10
@@ -137,3 +153,19 @@ def test_edit_in_browser(app, tmp_path):
     # the linkage's blue bars are drawn
     blue = (img[..., 2] > 150) & (img[..., 0] < 150)
     assert blue.mean() > 0.002
+
+
+def test_optimise_hand_off(app):
+    """"Optimise" runs design + optimize on the edited graph; the result loads back."""
+    app.budget.value = 5
+    app._guarded(app._optimise)
+    wait(lambda: app.load_opt.visible, timeout=240, what="the optimiser to finish")
+    assert (app.run_dir / "run" / "history.csv").is_file()
+    before, mark = app.model.nodes.copy(), app.model.mark()
+    app._guarded(app._load_optimised)
+    assert app.model.mark() == mark + 1  # one undo step
+    from linkcad.files import read_graph
+
+    g = read_graph(app.run_dir / "run" / "graph.json")
+    assert np.allclose(app.model.nodes, g.nodes, atol=1e-6)
+    assert app.model.undo() and np.allclose(app.model.nodes, before)
