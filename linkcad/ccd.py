@@ -319,15 +319,18 @@ class CollisionDetector:
         lo, hi = (float(a) for a in linkage.alpha_range)
         if lo < self.search_range[0] or hi > self.search_range[1]:
             return self.full(linkage, (min(lo, self.search_range[0]), max(hi, self.search_range[1])))
-        old = (self.hx, self.ex, self.ey)
+        old = (self.hx, self.ex, self.ey, self._edge, self._joint)
         self._set(linkage)
+        # an arm can change endpoint side when a track's direction turns (build_linkage
+        # picks the side by sense): its never-count pairs change with it
+        self._edge, self._joint = arm_keys(linkage)
         moved = np.any(old[0] != self.hx, axis=1) | np.any(old[1] != self.ex, axis=1) \
-            | np.any(old[2] != self.ey, axis=1)
+            | np.any(old[2] != self.ey, axis=1) | (old[3] != self._edge) | (old[4] != self._joint)
         m = np.flatnonzero(moved)
         if len(m) == 0:
             return self
         if 3 * len(m) > self.n_arms:  # most arms moved: the sweep is cheaper
-            return self.full(linkage, self.search_range)
+            return self.full(linkage, self.search_range)  # (keys already set)
         A = self.n_arms
         gone = lambda c: moved[c // A] | moved[c % A]  # noqa: E731
         self._done[moved] = False

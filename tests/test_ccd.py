@@ -336,3 +336,25 @@ def test_node_move_incremental_equals_full():
         assert far.any() or ring is None  # untouched tracks stay bit for bit
         det.update(new)
         assert det.earliest() == ccd.CollisionDetector(new).earliest()
+
+
+def test_incremental_follows_arms_that_change_side():
+    """A node move can turn a track so that build_linkage gives an arm the other
+    endpoint (side): its never-count pairs change, and the cache must follow."""
+    from linkcad.bench import node_move
+    from linkcad.graph import LinkageGraph
+
+    link = random_linkage(5)
+    N = int((link.track_node >= 0).sum())
+    graph = LinkageGraph(link.p[:N], link.unit_edge[::2], link.L[:N])
+    det = ccd.CollisionDetector(link)
+    det.earliest()
+    rng = np.random.default_rng(0)
+    flipped = 0
+    for _ in range(12):
+        k = int(rng.integers(N))
+        new, _ = node_move(graph, link, k, rng.normal(size=3) * 0.02 * link.size)
+        flipped += int((ccd.arm_keys(new)[1] != det._joint).sum())
+        det.update(new)
+        assert det.earliest() == ccd.CollisionDetector(new).earliest()
+    assert flipped > 0  # the case this test is for did occur
