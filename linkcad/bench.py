@@ -4,12 +4,15 @@ Not timed tests: they measure this machine and write their table as JSON.
 """
 
 import time
+from pathlib import Path
 
 import numpy as np
 
-# (label, torus grid or None for the cube): 24 to ~380 scissor units
+# (label, torus grid or None for the cube): 24 to ~380 scissor units; then the
+# shared meshes with automatic graphs of the paper's sizes (150-212 units)
 CCD_SUITE = (("cube", None), ("torus 4x3", (4, 3)), ("torus 6x4", (6, 4)),
              ("torus 10x5", (10, 5)), ("torus 14x7", (14, 7)))
+CCD_MESHES = (("octopus", 71), ("bob", 58), ("beanbag", 59))
 
 
 def _median_ms(fn, repeat):
@@ -21,17 +24,21 @@ def _median_ms(fn, repeat):
     return 1000 * float(np.median(ts))
 
 
-def suite_linkage(grid, hardware="m3"):
+def suite_linkage(grid, hardware="m3", meshes="../shared/meshes"):
     """A linkage of the CCD suite at the smallest size its hardware fits (x1.05).
 
-    ``hardware=None``: ideal joints at 200 mm, alpha range [0, 1].
+    ``grid``: a torus grid, None for the cube, or (mesh name, nodes) for a
+    shared mesh with an automatic graph. ``hardware=None``: ideal joints at
+    200 mm, alpha range [0, 1].
 
     Returns
     -------
     linkage, graph, mesh
     """
+    from .autograph import propose_graph
     from .design import design_linkage
     from .mechanics import min_scale
+    from .mesh import load_mesh, prepare_mesh
     from .presets import load_hardware
     from .shapes import _torus, builtin_shape, prepared
 
@@ -40,6 +47,9 @@ def suite_linkage(grid, hardware="m3"):
     for _ in range(2):  # design, then redesign at the size the joints need
         if grid is None:
             mesh, graph = builtin_shape("cube", size)
+        elif isinstance(grid[0], str):
+            mesh = prepare_mesh(load_mesh(Path(meshes) / f"{grid[0]}.obj"), size=size)
+            graph = propose_graph(mesh, nodes=grid[1])
         else:
             mesh, graph = prepared(*_torus(1.0, 0.4, *grid), size=size, source="torus")
         link, graph = design_linkage(mesh, graph, None)
@@ -129,14 +139,20 @@ def peer_earliest(link, steps):
     return None, queries
 
 
-def bench_ccd(repeat=20, peer_steps=400, peer=True):
+def bench_ccd(repeat=20, peer_steps=400, peer=True, meshes="../shared/meshes"):
     """Full, incremental and peer CCD on the suite; one row per linkage."""
     from .ccd import CollisionDetector
 
     rows = []
     rng = np.random.default_rng(0)
-    for (label, grid), hw in [(s, h) for h in ("m3", None) for s in CCD_SUITE]:
-        link, graph, _ = suite_linkage(grid, hw)
+    suite = list(CCD_SUITE)
+    for name, nodes in CCD_MESHES:
+        if (Path(meshes) / f"{name}.obj").is_file():
+            suite.append((name, (name, nodes)))
+        else:
+            print(f"{name}: skipped, {Path(meshes) / (name + '.obj')} is absent", flush=True)
+    for (label, grid), hw in [(s, h) for h in ("m3", None) for s in suite]:
+        link, graph, _ = suite_linkage(grid, hw, meshes)
         CollisionDetector(link).earliest()  # compile the kernels
         full = _median_ms(lambda: CollisionDetector(link).earliest(), repeat)
         alpha, _ = CollisionDetector(link).earliest()

@@ -134,12 +134,43 @@ def resolve_near(points, edges, normals, hops, tol, rings=(1, 2, 3, 4, 6, None))
     ok : bool
         False when even the last ring left a residual above tol.
     """
-    for r in rings:
+    for k, r in enumerate(rings):
         free = np.ones(len(points), bool) if r is None else hops <= r
+        if k < len(rings) - 1 and not _linearly_feasible(points, edges, normals, free):
+            continue  # a ring the linearised system cannot satisfy: skip its solve
         n, info = expanding_directions(points, edges, normals, free=free)
         if info["max_residual"] <= tol:
             return n, r, True
     return n, r, False
+
+
+def _linearly_feasible(points, edges, n0, free, rel=1e-6):
+    """Can the free directions zero the residuals to first order (least squares)?"""
+    edges = edges[free[edges[:, 0]] | free[edges[:, 1]]]
+    r = coplanarity_residuals(points, edges, n0)
+    if not len(r) or np.abs(r).max() == 0:
+        return True
+    fid = np.flatnonzero(free)
+    col = np.full(len(points), -1)
+    col[fid] = np.arange(len(fid))
+    J = _jacobian(points, edges, n0, fid, col)[0]
+    x = np.linalg.lstsq(J, -r, rcond=None)[0]
+    return np.linalg.norm(J @ x + r) <= rel * np.linalg.norm(r)
+
+
+def _jacobian(points, edges, n, fid, col):
+    """d residuals / d (two tangent angles per free direction), (m, 2 f); and the bases."""
+    i, j = edges[:, 0], edges[:, 1]
+    d = points[i] - points[j]
+    rows = np.arange(len(edges))
+    t1, t2 = _tangent_basis(n[fid])
+    J = np.zeros((len(edges), 2 * len(fid)))
+    for ends, g in ((i, _cross(n[j], d)), (j, _cross(d, n[i]))):  # dr/dn_end
+        ok = col[ends] >= 0
+        c = col[ends[ok]]
+        J[rows[ok], 2 * c] += np.einsum("ij,ij->i", g[ok], t1[c])
+        J[rows[ok], 2 * c + 1] += np.einsum("ij,ij->i", g[ok], t2[c])
+    return J, t1, t2
 
 
 def _solve(points, edges, n0, free, tol, max_iter):
@@ -148,23 +179,10 @@ def _solve(points, edges, n0, free, tol, max_iter):
     col = np.full(len(points), -1)
     col[fid] = np.arange(len(fid))
     m = len(edges)
-    i, j = edges[:, 0], edges[:, 1]
-    d = points[i] - points[j]
-    rows = np.arange(m)
     n = n0.copy()
     r = coplanarity_residuals(points, edges, n)
     if m == 0:
         return n, r, 0
-
-    def jacobian(n):
-        t1, t2 = _tangent_basis(n[fid])
-        J = np.zeros((m, 2 * len(fid)))
-        for ends, g in ((i, _cross(n[j], d)), (j, _cross(d, n[i]))):  # dr/dn_end
-            ok = col[ends] >= 0
-            c = col[ends[ok]]
-            J[rows[ok], 2 * c] += np.einsum("ij,ij->i", g[ok], t1[c])
-            J[rows[ok], 2 * c + 1] += np.einsum("ij,ij->i", g[ok], t2[c])
-        return J, t1, t2
 
     # Levenberg-Marquardt in the row space: step = -J^T (J J^T + mu I)^-1 r is
     # the minimum-norm step as mu -> 0 and stays bounded where J is singular.
@@ -173,7 +191,7 @@ def _solve(points, edges, n0, free, tol, max_iter):
     for it in range(1, max_iter + 1):
         if np.abs(r).max() <= tol:
             break
-        J, t1, t2 = jacobian(n)
+        J, t1, t2 = _jacobian(points, edges, n, fid, col)
         JJ = J @ J.T
         scale = max(np.trace(JJ) / m, 1e-300)
         while True:

@@ -205,3 +205,31 @@ def test_sigint_writes_best_and_resumes(tmp_path):
     state = json.loads((run / "anneal.checkpoint.json").read_text())
     done = state["chains"][0]["samples"]
     assert 0 < done < 200000
+
+
+def test_linear_precheck_skips_only_rings_that_fail():
+    """resolve_near skips a ring when the linearised system is inconsistent; on
+    these moves such a ring's full solve indeed leaves a residual."""
+    from conftest import builtin_linkage_and_graph
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import shortest_path
+
+    from linkcad.tracks import _linearly_feasible, expanding_directions
+
+    link, graph = builtin_linkage_and_graph("torus", None)
+    N, E = len(graph.nodes), graph.edges
+    hops_all = shortest_path(coo_matrix((np.ones(len(E)), (E[:, 0], E[:, 1])), shape=(N, N)),
+                             unweighted=True, directed=False)
+    rng = np.random.default_rng(2)
+    skipped = 0
+    for _ in range(8):
+        k = int(rng.integers(N))
+        P = graph.nodes.copy()
+        P[k] += rng.normal(size=3) * 2.0
+        for r in (1, 2, 3):
+            free = hops_all[k] <= r
+            if not _linearly_feasible(P, E, link.n[:N], free):
+                skipped += 1
+                n, info = expanding_directions(P, E, link.n[:N], free=free)
+                assert info["max_residual"] > 1e-10 * link.size
+    assert skipped > 0
