@@ -171,8 +171,14 @@ def sweep_solve(hx, ex, ey, lo, hi, edge, joint, done, size, tols):
                 break
             if slo[b, 1] > y1 or y0 > shi[b, 1] or slo[b, 2] > z1 or z0 > shi[b, 2]:
                 continue
-            _visit(hx, ex, ey, order[a], order[b], edge, joint, done, size, tols, hits,
-                   planar, buf)
+            i, j = order[a], order[b]
+            if i > j:
+                i, j = j, i
+            # the skip tests inline: most overlapping pairs never count or are
+            # solved already, and a call per pair costs more than the tests
+            if done[i, j] or edge[i] == edge[j] or joint[i] == joint[j]:
+                continue
+            _visit(hx, ex, ey, i, j, edge, joint, done, size, tols, hits, planar, buf)
     return hits, planar
 
 
@@ -180,24 +186,23 @@ def sweep_solve(hx, ex, ey, lo, hi, edge, joint, done, size, tols):
 def subset_solve(hx, ex, ey, lo, hi, subset, edge, joint, done, size, tols):
     """Like :func:`sweep_solve` for the pairs with at least one arm in ``subset``.
 
-    Boxes sorted by min x: arm i can only meet those whose min x lies in
-    [min x_i - widest box, max x_i], two binary searches away.
+    Each subset arm's box is tested against every box: the subset is small
+    (the arms of one move), and a test costs less than sorting all boxes.
     """
-    order = np.argsort(lo[:, 0], kind="mergesort")
-    slo = lo[order, 0]
-    wide = (hi[:, 0] - lo[:, 0]).max()
+    A = lo.shape[0]
     hits = [(0, 0, 0.0)][:0]
     planar = [(0, 0)][:0]
     buf = np.empty(2)
     for i in subset:
-        b0 = np.searchsorted(slo, lo[i, 0] - wide)
-        b1 = np.searchsorted(slo, hi[i, 0], side="right")
-        for b in range(b0, b1):
-            j = order[b]
-            if i == j or lo[i, 0] > hi[j, 0] or lo[j, 1] > hi[i, 1] or lo[i, 1] > hi[j, 1] \
-                    or lo[j, 2] > hi[i, 2] or lo[i, 2] > hi[j, 2]:
+        x0, x1, y0, y1, z0, z1 = lo[i, 0], hi[i, 0], lo[i, 1], hi[i, 1], lo[i, 2], hi[i, 2]
+        for j in range(A):
+            if lo[j, 0] > x1 or x0 > hi[j, 0] or lo[j, 1] > y1 or y0 > hi[j, 1] \
+                    or lo[j, 2] > z1 or z0 > hi[j, 2] or i == j:
                 continue
-            _visit(hx, ex, ey, i, j, edge, joint, done, size, tols, hits, planar, buf)
+            p, q = (i, j) if i < j else (j, i)
+            if done[p, q] or edge[p] == edge[q] or joint[p] == joint[q]:
+                continue
+            _visit(hx, ex, ey, p, q, edge, joint, done, size, tols, hits, planar, buf)
     return hits, planar
 
 
