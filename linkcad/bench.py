@@ -251,7 +251,7 @@ def run(what, out, repeat=20, peer=True, time_budget=300.0, seed=0, shapes=None)
         extra = {"samples": 32, "workers": 2, "hardware": "m3"}
     else:
         print(OPTIMIZE_HEADER, flush=True)
-        rows = bench_optimize(time_budget, seed, shapes)
+        rows = bench_optimize(time_budget, seed, shapes, save=Path(out) / "optimize")
         extra = {"time_budget_s": time_budget, "seed": seed, "joints": "ideal"}
     out = Path(out)
     write_json(out / f"{what}.json", {"benchmark": what, **extra, "machine": _machine(),
@@ -274,9 +274,13 @@ OPTIMIZE_SUITE = (("cube", None), ("sphere", None), ("ellipsoid", None), ("torus
                   ("beanbag", 59))
 
 
-def bench_optimize(time_budget=300.0, seed=0, shapes=None, meshes="../shared/meshes"):
-    """Reposition every suite shape for ``time_budget`` s (ideal joints); one row each."""
-    from pathlib import Path
+def bench_optimize(time_budget=300.0, seed=0, shapes=None, meshes="../shared/meshes",
+                   save=None):
+    """Reposition every suite shape for ``time_budget`` s (ideal joints); one row each.
+
+    With ``save`` (a folder), each shape's original and repositioned linkage.json
+    are written to ``save/SHAPE/`` (``linkcad bench deform --repositioned`` reads them).
+    """
 
     from . import chains
     from .anneal import Problem, Schedule, final_linkage
@@ -307,8 +311,13 @@ def bench_optimize(time_budget=300.0, seed=0, shapes=None, meshes="../shared/mes
         chains.run(problem, state, None, segment=500, time_budget=time_budget)
         elapsed = time.perf_counter() - t
         best = chains.best_chain(state)
-        r0 = final_linkage(problem, best["original"]).extra["contraction_ratio"]
-        r1 = final_linkage(problem, best["best"]).extra["contraction_ratio"]
+        l0, l1 = final_linkage(problem, best["original"]), final_linkage(problem, best["best"])
+        r0, r1 = l0.extra["contraction_ratio"], l1.extra["contraction_ratio"]
+        if save is not None:
+            from .files import write_json
+
+            write_json(Path(save) / name / "original.json", l0.to_dict())
+            write_json(Path(save) / name / "linkage.json", l1.to_dict())
         tot = chains.totals(state)
         row = {"shape": name, "nodes": len(graph.nodes), "edges": len(graph.edges),
                "scissor_units": link.n_units, "joints": link.n_joints,
