@@ -221,7 +221,8 @@ def _format_row(r):
             + peer)
 
 
-def run(what, out, repeat=20, peer=True, time_budget=300.0, seed=0, shapes=None):
+def run(what, out, repeat=20, peer=True, time_budget=300.0, seed=0, shapes=None,
+        repositioned=None):
     """Run a benchmark, print its table and write ``out/WHAT.json``."""
     from pathlib import Path
 
@@ -231,6 +232,13 @@ def run(what, out, repeat=20, peer=True, time_budget=300.0, seed=0, shapes=None)
         print(HEADER, flush=True)
         rows = bench_ccd(repeat, peer=peer)
         extra = {"repeat": repeat}
+    elif what == "deform" and repositioned:
+        from .bench_deform import REPOSITIONED_HEADER, bench_deform_repositioned
+
+        print(REPOSITIONED_HEADER, flush=True)
+        rows = bench_deform_repositioned(repositioned, shapes=shapes)
+        extra = {"hardware": "m3", "steps": 90, "repositioned": str(repositioned)}
+        what = "deform_repositioned"
     elif what == "deform":
         from .bench_deform import HEADER as DEFORM_HEADER, bench_deform
 

@@ -9,6 +9,8 @@ comparison; this bench measures the stage itself on designs.
 import time
 from pathlib import Path
 
+import numpy as np
+
 DEFORM_SUITE = (("cube", 400.0), ("sphere", 400.0), ("ellipsoid", 400.0), ("torus", 400.0),
                 ("bunny", 450.0), ("bird", 450.0), ("whale", 450.0))
 HEADER = (f"{'shape':10} {'units':>5} {'straight a':>10} {'ratio':>7} {'bent a':>8} "
@@ -52,4 +54,58 @@ def bench_deform(shapes=None, meshes="../shared/meshes", steps=90):
         print(f"{name:10} {row['units']:5d} {res.straight_alpha:10.4f} {r_s:7.3f} "
               f"{res.alpha:8.4f} {r_b:7.3f} {r_b / r_s:8.3f} {row['max_deviation_mm']:7.2f} "
               f"{secs:6.1f}  {res.stop}", flush=True)
+    return rows
+
+
+REPOSITIONED_HEADER = (f"{'shape':10} {'units':>5} {'size':>6} {'ccd ratio':>9} {'straight':>8} "
+                       f"{'bent':>7} {'bent/ccd':>8} {'bent/str':>8} {'max dev':>7} {'s':>6}  stop")
+
+
+def bench_deform_repositioned(folder, steps=90, shapes=None):
+    """Bend the bars of the optimiser bench's repositioned linkages (paper Table 1).
+
+    ``folder/SHAPE/linkage.json`` come from ``linkcad bench optimize`` (ideal
+    joints, 200 mm). Each is scaled to the size at which M3 hardware leaves
+    it a range of motion (x1.05), given that range, and bent. Reported: the
+    zero-thickness CCD ratio of the repositioned linkage in that range, the
+    straight thick-bar ratio and the bent one.
+    """
+    from . import rods
+    from .ccd import evaluate
+    from .files import read_linkage
+    from .mechanics import alpha_range, min_scale
+    from .presets import load_hardware
+
+    hw = load_hardware("m3")
+    rows = []
+    for path in sorted(Path(folder).glob("*/linkage.json")):
+        name = path.parent.name
+        if shapes and name not in shapes:
+            continue
+        lk = read_linkage(path)
+        k = min_scale(lk, hw)
+        if k is None:
+            print(f"{name:10} skipped: M3 hardware does not fit at any scale", flush=True)
+            continue
+        lk = lk.scaled(max(k * 1.05, 1.0))
+        lk.alpha_range = np.array(alpha_range(lk, hw))
+        evaluate(lk)
+        r_ccd = lk.extra["contraction_ratio"]
+        t0 = time.perf_counter()
+        ch, res = rods.deform(lk, hw, steps=steps)
+        secs = time.perf_counter() - t0
+        r_s, r_b = rods.contraction_ratios(ch, lk, res)
+        row = {"shape": name, "units": int(lk.n_units), "size_mm": round(lk.size, 1),
+               "ccd_ratio": r_ccd, "straight_ratio": r_s, "deformed_ratio": r_b,
+               "deformed_over_ccd": r_b / r_ccd, "deformed_over_straight": r_b / r_s,
+               "max_deviation_mm": float(rods.deviation(ch, res.X).max()), "seconds": secs,
+               "stop": res.stop}
+        rows.append(row)
+        print(f"{name:10} {row['units']:5d} {row['size_mm']:6.0f} {r_ccd:9.3f} {r_s:8.3f} "
+              f"{r_b:7.3f} {r_b / r_ccd:8.3f} {r_b / r_s:8.3f} {row['max_deviation_mm']:7.2f} "
+              f"{secs:6.1f}  {res.stop}", flush=True)
+    if rows:
+        q = np.array([r["deformed_over_ccd"] for r in rows])
+        print(f"median bent/ccd {np.median(q):.3f}, bent/straight "
+              f"{np.median([r['deformed_over_straight'] for r in rows]):.3f}")
     return rows
