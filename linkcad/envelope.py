@@ -43,6 +43,9 @@ class Capsules:
     ends: list  # per capsule: two (kind, index, offset (3,)) end specs
 
 
+BEND_TOL = 0.25  # mm: how far a bent bar's capsules may cut its centreline's corners
+
+
 def kit_capsules(model, linkage, hw):
     """Capsules that contain every part, with exemption keys per capsule."""
     st = model.stacking
@@ -70,10 +73,11 @@ def kit_capsules(model, linkage, hw):
     for b in range(linkage.n_bars):
         off = st.bar_z[b] * N[b]
         keys = {("bar", b), ("edge", int(edge[b]))} | joint_of.get(b, set())
-        if b in linkage.polylines:  # bent bar: one capsule per segment, moving with the bar
+        if b in linkage.polylines:  # bent bar: capsules along a simplified centreline
             q = np.asarray(linkage.polylines[b], float) + off
-            for p0, p1 in zip(q[:-1], q[1:]):
-                radius.append(rho_bar)
+            keep = simplify_polyline(q, BEND_TOL)
+            for p0, p1 in zip(q[keep[:-1]], q[keep[1:]]):
+                radius.append(rho_bar + BEND_TOL)  # contains the points left out
                 group.append(keys)
                 ends.append((("bar", b, 0, p0), ("bar", b, 0, p1)))
             continue
@@ -104,6 +108,29 @@ def kit_capsules(model, linkage, hw):
             group.append(keys)
             ends.append((spec + (a * lo,), spec + (a * hi,)))
     return Capsules(np.array(radius), group, ends)
+
+
+def simplify_polyline(q, tol):
+    """Indices of a sub-polyline of q (k, 3) within tol of every point (Douglas-Peucker).
+
+    A capsule on each kept segment, its radius grown by ``tol``, contains the
+    capsules of the segments it replaces: a bent bar of a hundred particles
+    needs a handful of capsules, not a hundred.
+    """
+    keep = np.zeros(len(q), bool)
+    keep[[0, -1]] = True
+    todo = [(0, len(q) - 1)]
+    while todo:
+        a, b = todo.pop()
+        if b - a < 2:
+            continue
+        d = seg_dist(q[a + 1:b], q[a + 1:b], np.broadcast_to(q[a], (b - a - 1, 3)),
+                     np.broadcast_to(q[b], (b - a - 1, 3)))
+        k = int(d.argmax())
+        if d[k] > tol:
+            keep[a + 1 + k] = True
+            todo += [(a, a + 1 + k), (a + 1 + k, b)]
+    return np.flatnonzero(keep)
 
 
 def _bar_motions(linkage, alpha):
@@ -138,13 +165,22 @@ def candidate_pairs(caps, linkage, alphas):
     return pairs[np.asarray(keep, bool)] if len(pairs) else pairs, P
 
 
-def _margin(caps, P, pairs):
-    """Smallest surface distance over pairs, per pose set P (A, C, 2, 3) -> (A,), and argmin."""
-    if len(pairs) == 0:
-        return np.full(len(P), np.inf), np.zeros(len(P), int)
-    i, j = pairs[:, 0], pairs[:, 1]
-    d = seg_dist(P[:, i, 0], P[:, i, 1], P[:, j, 0], P[:, j, 1]) - caps.radius[i] - caps.radius[j]
-    return d.min(axis=1), d.argmin(axis=1)
+def _margin(caps, P, pairs, chunk=4_000_000):
+    """Smallest surface distance over pairs, per pose set P (A, C, 2, 3) -> (A,), and argmin.
+
+    Pairs go in chunks of about ``chunk`` distances, so memory stays bounded.
+    """
+    best, arg = np.full(len(P), np.inf), np.zeros(len(P), int)
+    step = max(1, chunk // max(len(P), 1))
+    for s in range(0, len(pairs), step):
+        i, j = pairs[s:s + step, 0], pairs[s:s + step, 1]
+        d = seg_dist(P[:, i, 0], P[:, i, 1], P[:, j, 0], P[:, j, 1]) - caps.radius[i] - \
+            caps.radius[j]
+        k = d.argmin(axis=1)
+        m = d[np.arange(len(P)), k]
+        better = m < best
+        best[better], arg[better] = m[better], s + k[better]
+    return best, arg
 
 
 def theta_grid(lo, hi, n):

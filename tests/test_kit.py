@@ -375,3 +375,28 @@ def test_too_narrow_hub_is_refused_naming_the_node():
     lk = design_linkage(mesh, propose_graph(mesh), HW)[0]
     with pytest.raises(LinkcadError, match=r"node \d+ \(track \d+\).*deg apart.*neighbours"):
         stacking(lk, HW)
+
+
+def test_bent_bar_capsules_contain_every_particle():
+    """A bent bar of many particles gets few capsules, grown so they still contain it."""
+    from linkcad.envelope import BEND_TOL, seg_dist, simplify_polyline
+
+    t = np.linspace(0, 1, 91)
+    q = np.column_stack([100 * t, 3.0 * np.sin(np.pi * t), 0.4 * np.sin(3 * np.pi * t)])
+    keep = simplify_polyline(q, BEND_TOL)
+    assert keep[0] == 0 and keep[-1] == 90 and len(keep) < 20
+    a, b = q[keep[:-1]], q[keep[1:]]
+    d = seg_dist(q[:, None], q[:, None], a[None], b[None]).min(axis=1)
+    assert d.max() <= BEND_TOL + 1e-12
+
+
+def test_envelope_margin_in_chunks_equals_whole():
+    from linkcad.envelope import _margin, candidate_pairs, kit_capsules, theta_grid
+
+    lk = builtin_linkage("cube")
+    model = build_model(lk, stacking(lk, HW), HW)
+    caps = kit_capsules(model, lk, HW)
+    pairs, P = candidate_pairs(caps, lk, theta_grid(lk.alpha_range[0], model.alpha_max, 12))
+    whole = _margin(caps, P, pairs, chunk=10 ** 9)
+    parts = _margin(caps, P, pairs, chunk=12 * 7)
+    assert np.array_equal(whole[0], parts[0]) and np.array_equal(whole[1], parts[1])
