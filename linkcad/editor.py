@@ -93,7 +93,7 @@ class EditorApp:
                 gui.add_button(label).on_click(lambda _, fn=fn: self._guarded(fn))
             self.move_to = gui.add_vector3("Move node to (mm)", (0.0, 0.0, 0.0))
             gui.add_button("Move node").on_click(lambda _: self._guarded(self._move_typed))
-            planes = ["off", "x = 0", "y = 0", "z = 0"]
+            planes = ["off", "detect", "x = 0", "y = 0", "z = 0"]
             self.symmetry = gui.add_dropdown("Symmetry", planes, initial_value=self._sym_label())
             self.symmetry.on_update(lambda _: self._guarded(self._set_symmetry))
         with gui.add_folder("Suggestions"):
@@ -105,7 +105,9 @@ class EditorApp:
             self.fold = gui.add_slider("Fold (alpha)", 0.0, 1.0, 0.001, 1.0)
             self.fold.on_update(lambda _: self._draw_linkage())
         with gui.add_folder("File"):
+            self.file = gui.add_text("Graph file", str(self.save_path))
             gui.add_button("Save").on_click(lambda _: self._guarded(self._save))
+            gui.add_button("Load").on_click(lambda _: self._guarded(self._load))
             self.budget = gui.add_number("Optimise budget (s)", 60, min=5, step=5)
             gui.add_button("Optimise").on_click(lambda _: self._guarded(self._optimise))
             self.progress = gui.add_progress_bar(0.0, visible=False)
@@ -186,6 +188,17 @@ class EditorApp:
         if label == "off":
             self.model.set_symmetry(None)
             return
+        if label == "detect":
+            from .editor_model import detect_symmetry
+
+            plane = detect_symmetry(self.model.mesh, self.model.nodes)
+            if plane is None:
+                self.symmetry.value = self._sym_label()
+                raise EditRefused("no plane x, y or z = 0 fits both the mesh and the graph",
+                                  item="symmetry", fix="pick a plane and make the graph fit it")
+            self.model.set_symmetry(plane)
+            self.symmetry.value = self._sym_label()
+            return
         nrm = np.eye(3)["xyz".index(label[0])]
         try:
             self.model.set_symmetry({"point": [0.0, 0.0, 0.0], "normal": nrm.tolist()})
@@ -220,13 +233,24 @@ class EditorApp:
     def _save(self):
         from .files import write_json
 
+        path = Path(self.file.value or self.save_path)
         data = self.model.to_dict()
         if data.get("mesh") and Path(data["mesh"]).is_absolute():
             import os
 
-            data["mesh"] = os.path.relpath(data["mesh"], self.save_path.resolve().parent)
-        write_json(self.save_path, data)
-        self.reason.content = f"Saved {self.save_path}"
+            data["mesh"] = os.path.relpath(data["mesh"], path.resolve().parent)
+        write_json(path, data)
+        self.reason.content = f"Saved {path}"
+
+    def _load(self):
+        """Replace the graph by a graph.json's (one undo step; the mesh stays)."""
+        from .files import read_graph
+
+        path = Path(self.file.value or self.save_path)
+        self.model.replace_graph(read_graph(path))
+        self.picked = []
+        self.picked_text.value = ""
+        self.reason.content = f"Loaded {path}"
 
     def _on_mesh_click(self, event):
         if not self.add_mode.value:
@@ -370,6 +394,27 @@ class EditorApp:
                 self.server.scene.add_line_segments("/linkage", np.zeros((0, 2, 3)), BAR)
                 return
             self._bars("/linkage", prev, float(self.fold.value), BAR)
+            self._mark_collision(prev)
+
+    def _mark_collision(self, prev):
+        """A label where the earliest collision happens (its two bars are red)."""
+        if prev.alpha is None:
+            if getattr(self, "hit_label", None) is not None:
+                self.hit_label.visible = False
+            return
+        link = prev.linkage
+        arms = link.extra["collision"]["arms"]
+        pts = link.bar_points(prev.alpha)  # (B, 3, 3): end0, hinge, end1
+        segs = [pts[a // 2][[0, 1]] if a % 2 == 0 else pts[a // 2][[2, 1]] for a in arms]
+
+        t = np.linspace(0, 1, 41)[:, None]
+        p = segs[0][0] + t * (segs[0][1] - segs[0][0])
+        q = segs[1][0] + t * (segs[1][1] - segs[1][0])
+        d = np.linalg.norm(p[:, None] - q[None], axis=-1)
+        i, j = np.unravel_index(d.argmin(), d.shape)
+        where = 0.5 * (p[i] + q[j]) * self.S
+        self.hit_label = self.server.scene.add_label(
+            "/collision", f"collision at alpha {prev.alpha:.4f}", position=tuple(where))
 
     def _bars(self, name, prev, alpha, color):
         link = prev.linkage

@@ -169,3 +169,35 @@ def test_optimise_hand_off(app):
     g = read_graph(app.run_dir / "run" / "graph.json")
     assert np.allclose(app.model.nodes, g.nodes, atol=1e-6)
     assert app.model.undo() and np.allclose(app.model.nodes, before)
+
+
+def test_load_detect_symmetry_and_collision_marker(app, tmp_path):
+    """Load replaces the graph (one undo step); 'detect' finds the cube's plane; a
+    linkage that collides gets its marker."""
+    from linkcad.files import write_json
+
+    other = app.model.to_dict()
+    other["edges"] = other["edges"] + [[0, 3]]
+    write_json(tmp_path / "other.json", other)
+    app.file.value = str(tmp_path / "other.json")
+    app._guarded(app._load)
+    assert len(app.model.edges) == 13 and "Loaded" in app.reason.content
+    assert app.model.undo() and len(app.model.edges) == 12
+    app.symmetry.value = "detect"
+    app._guarded(app._set_symmetry)
+    assert app.model.plane is not None and app.symmetry.value == "x = 0"
+    app.model.hardware = None  # ideal joints: the cube's bars collide at alpha 0.359
+    app.model._preview = None
+    app.redraw()
+    prev = app.model.preview()
+    assert prev.alpha is not None and app.hit_label.visible
+    assert f"{prev.alpha:.4f}" in app.status.content
+    # the marker sits where the two arms meet
+    from linkcad.envelope import seg_dist
+
+    link = prev.linkage
+    x = np.asarray(app.hit_label.position) / app.S
+    pts = link.bar_points(prev.alpha)
+    for a in link.extra["collision"]["arms"]:
+        s = pts[a // 2][[0, 1]] if a % 2 == 0 else pts[a // 2][[2, 1]]
+        assert seg_dist(x, x, s[0], s[1]) < 0.5
