@@ -167,7 +167,7 @@ def bench_ccd(repeat=20, peer_steps=400, peer=True, meshes="../shared/meshes"):
             new = build_linkage(graph.nodes, graph.edges, link.n[:N], L, center=link.center)
             new.alpha_range = link.alpha_range.copy()
             lmoves.append(new)
-        nmoves, rings, moved_arms = [], [], []
+        nmoves, rings = [], []
         scale = 0.01 * link.size
         for _ in range(repeat):
             new, r = node_move(graph, link, int(rng.integers(N)), rng.normal(size=3) * scale)

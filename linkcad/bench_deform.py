@@ -18,7 +18,6 @@ HEADER = (f"{'shape':10} {'units':>5} {'straight a':>10} {'ratio':>7} {'bent a':
 
 
 def bench_deform(shapes=None, meshes="../shared/meshes", steps=90):
-    from . import rods
     from .autograph import propose_graph
     from .design import design_linkage
     from .mesh import load_mesh, prepare_mesh
@@ -40,21 +39,29 @@ def bench_deform(shapes=None, meshes="../shared/meshes", steps=90):
             mesh = prepare_mesh(load_mesh(path), size=size)
             graph = propose_graph(mesh)
         lk = design_linkage(mesh, graph, hw)[0]
-        t0 = time.perf_counter()
-        ch, res = rods.deform(lk, hw, steps=steps)
-        secs = time.perf_counter() - t0
-        r_s, r_b = rods.contraction_ratios(ch, lk, res)
-        row = {"shape": name, "size_mm": size, "units": int(lk.n_units),
-               "straight_alpha": res.straight_alpha, "straight_ratio": r_s,
-               "deformed_alpha": res.alpha, "deformed_ratio": r_b,
-               "deformed_over_straight": r_b / r_s,
-               "max_deviation_mm": float(rods.deviation(ch, res.X).max()), "seconds": secs,
-               "stop": res.stop}
+        res, row = _bend(lk, hw, steps)
+        r_s, r_b, secs = row["straight_ratio"], row["deformed_ratio"], row["seconds"]
+        row = {"shape": name, "size_mm": size, **row}
         rows.append(row)
         print(f"{name:10} {row['units']:5d} {res.straight_alpha:10.4f} {r_s:7.3f} "
               f"{res.alpha:8.4f} {r_b:7.3f} {r_b / r_s:8.3f} {row['max_deviation_mm']:7.2f} "
               f"{secs:6.1f}  {res.stop}", flush=True)
     return rows
+
+
+def _bend(lk, hw, steps):
+    """Deform one linkage; (result, the row's measurements)."""
+    from . import rods
+
+    t0 = time.perf_counter()
+    ch, res = rods.deform(lk, hw, steps=steps)
+    secs = time.perf_counter() - t0
+    r_s, r_b = rods.contraction_ratios(ch, lk, res)
+    return res, {"units": int(lk.n_units), "straight_alpha": res.straight_alpha,
+                 "straight_ratio": r_s, "deformed_alpha": res.alpha, "deformed_ratio": r_b,
+                 "deformed_over_straight": r_b / r_s,
+                 "max_deviation_mm": float(rods.deviation(ch, res.X).max()), "seconds": secs,
+                 "stop": res.stop}
 
 
 REPOSITIONED_HEADER = (f"{'shape':10} {'units':>5} {'size':>6} {'ccd ratio':>9} {'straight':>8} "
@@ -70,7 +77,6 @@ def bench_deform_repositioned(folder, steps=90, shapes=None):
     zero-thickness CCD ratio of the repositioned linkage in that range, the
     straight thick-bar ratio and the bent one.
     """
-    from . import rods
     from .ccd import evaluate
     from .files import read_linkage
     from .mechanics import alpha_range, min_scale
@@ -91,15 +97,10 @@ def bench_deform_repositioned(folder, steps=90, shapes=None):
         lk.alpha_range = np.array(alpha_range(lk, hw))
         evaluate(lk)
         r_ccd = lk.extra["contraction_ratio"]
-        t0 = time.perf_counter()
-        ch, res = rods.deform(lk, hw, steps=steps)
-        secs = time.perf_counter() - t0
-        r_s, r_b = rods.contraction_ratios(ch, lk, res)
-        row = {"shape": name, "units": int(lk.n_units), "size_mm": round(lk.size, 1),
-               "ccd_ratio": r_ccd, "straight_ratio": r_s, "deformed_ratio": r_b,
-               "deformed_over_ccd": r_b / r_ccd, "deformed_over_straight": r_b / r_s,
-               "max_deviation_mm": float(rods.deviation(ch, res.X).max()), "seconds": secs,
-               "stop": res.stop}
+        res, row = _bend(lk, hw, steps)
+        r_s, r_b, secs = row["straight_ratio"], row["deformed_ratio"], row["seconds"]
+        row = {"shape": name, "size_mm": round(lk.size, 1), "ccd_ratio": r_ccd,
+               "deformed_over_ccd": r_b / r_ccd, **row}
         rows.append(row)
         print(f"{name:10} {row['units']:5d} {row['size_mm']:6.0f} {r_ccd:9.3f} {r_s:8.3f} "
               f"{r_b:7.3f} {r_b / r_ccd:8.3f} {r_b / r_s:8.3f} {row['max_deviation_mm']:7.2f} "

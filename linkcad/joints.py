@@ -292,7 +292,6 @@ def hub_clearance(phis, offsets, hw, pilot_depth=0.0):
 def hub_azimuths(linkage, chirality):
     """Hub endpoints: {(track, side): (bars, azimuths (d,) rad)}, azimuths of the bars'
     unit directions m around the track, counter-clockwise seen along the track."""
-    k = node_track_of_units(linkage)
     m, _ = unit_directions(linkage)
     out = {}
     for (t, s), bars in sorted(_endpoint_bars(linkage).items()):
