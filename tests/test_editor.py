@@ -225,3 +225,14 @@ def test_cli_edit_opens_a_run(tmp_path):
 
     ed, save = open_editor(Args)
     assert save == run / "graph.json" and len(ed.nodes) == 8 and ed.preview().linkage is not None
+
+
+def test_missing_viser_says_what_to_install(monkeypatch):
+    import sys
+
+    from linkcad.editor import _viser
+    from linkcad.errors import LinkcadError
+
+    monkeypatch.setitem(sys.modules, "viser", None)  # import viser -> ImportError
+    with pytest.raises(LinkcadError, match=r"pip install 'linkcad\[editor\]'"):
+        _viser()
