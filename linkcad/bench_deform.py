@@ -49,12 +49,12 @@ def bench_deform(shapes=None, meshes="../shared/meshes", steps=90):
     return rows
 
 
-def _bend(lk, hw, steps):
-    """Deform one linkage; (result, the row's measurements)."""
+def _bend(lk, hw, steps, time_budget=300.0):
+    """Deform one linkage within the issue's 5 minutes; (result, the row's measurements)."""
     from . import rods
 
     t0 = time.perf_counter()
-    ch, res = rods.deform(lk, hw, steps=steps)
+    ch, res = rods.deform(lk, hw, steps=steps, time_budget=time_budget)
     secs = time.perf_counter() - t0
     r_s, r_b = rods.contraction_ratios(ch, lk, res)
     return res, {"units": int(lk.n_units), "straight_alpha": res.straight_alpha,

@@ -22,6 +22,9 @@ def add_parser(sub):
     p.add_argument("--max-curvature", type=float, default=1 / 30,
                    help="largest curvature, 1/mm (default 1/30: bend radius >= 30 mm)")
     p.add_argument("--hardware", default=None, help="preset (default: the run's)")
+    p.add_argument("--time-budget", default=None,
+                   help="stop after this long, e.g. 5m; the best so far is written and "
+                        "--resume continues (default: no limit)")
     p.add_argument("--resume", action="store_true", help="continue from the checkpoint")
     p.set_defaults(func=cmd_deform)
 
@@ -51,6 +54,9 @@ def cmd_deform(args):
         data = read_json(ck)
         start = {"X": np.array(data["X"], float), "step": int(data["step"])}
     limits = rods.Limits(args.max_deviation, args.max_curvature)
+    from .cli_optimize import parse_duration
+
+    budget = None if args.time_budget is None else parse_duration(args.time_budget)
     state = {}
     t0 = time.perf_counter()
 
@@ -62,7 +68,8 @@ def cmd_deform(args):
     interrupted = False
     try:
         ch, res = rods.deform(linkage, hw, steps=args.steps, segments=args.segments,
-                              limits=limits, progress=progress, start=start, state=state)
+                              limits=limits, progress=progress, start=start, state=state,
+                              time_budget=budget)
     except KeyboardInterrupt:
         interrupted = True
         if "best" not in state:
@@ -86,6 +93,7 @@ def cmd_deform(args):
         "deformed_alpha": res.alpha,
         "deformed_contraction_ratio": r_bent,
         "deform": {"steps": args.steps, "segments": ch.X0.shape[1] - 1, "stop": res.stop,
+                   "time_budget_s": budget,
                    "max_deviation_mm": float(dev.max()),
                    "per_bar_max_deviation_mm": dev.reshape(-1, 2).max(axis=1).round(4).tolist(),
                    "elapsed_s": round(time.perf_counter() - t0, 2),
@@ -103,4 +111,6 @@ def cmd_deform(args):
         print(f"interrupted: best so far written; continue with 'linkcad deform {run} --resume'",
               file=sys.stderr)
         return 130
+    if res.stop.startswith("time budget"):
+        print(f"continue with 'linkcad deform {run} --resume'", file=sys.stderr)
     return 0

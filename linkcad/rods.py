@@ -323,7 +323,7 @@ def _solve(ch, X, terms, motion, max_nfev, rounds=3):
 
 
 def deform(linkage, hw, steps=90, segments=None, limits=None, progress=None, start=None,
-           max_nfev=60, state=None, refine=5):
+           max_nfev=60, state=None, refine=5, time_budget=None):
     """Bend bars step by step as the linkage contracts (paper 5.3).
 
     Parameters
@@ -339,7 +339,13 @@ def deform(linkage, hw, steps=90, segments=None, limits=None, progress=None, sta
     state : dict or None
         Updated with ``"best"`` (a :class:`Result`) after every accepted step,
         so a caller interrupted mid-run still holds the best result.
+    time_budget : float or None, s
+        Stop before a step that would start after this much time; the result
+        is the last accepted step (resumable like an interrupted run).
     """
+    import time
+
+    t0 = time.monotonic()
     limits = limits or Limits()
     ch = make_chains(linkage, hw, segments)
     alphas = step_alphas(linkage, steps)
@@ -360,6 +366,9 @@ def deform(linkage, hw, steps=90, segments=None, limits=None, progress=None, sta
         if len(p):
             terms.append((p, motion(alphas[k])))
     for s in range(first, len(alphas)):
+        if time_budget is not None and time.monotonic() - t0 > time_budget:
+            best.stop = f"time budget of {time_budget:g} s used (resume to go on)"
+            break
         target, stop = float(alphas[s]), None
         a, depth = target, 0
         while True:  # reach target, splitting the step when contacts come too deep

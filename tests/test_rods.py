@@ -149,3 +149,13 @@ def test_deform_cli_writes_polylines_and_resumes(tmp_path):
     again = json.loads((run / "linkage.json").read_text())
     assert again["deformed_alpha"] == doc["deformed_alpha"]
     assert np.allclose(again["bars"][3]["polyline"], doc["bars"][3]["polyline"])
+
+
+def test_time_budget_stops_early_and_resume_finishes_the_same():
+    lk = builtin_linkage("cube")
+    _, full = rods.deform(lk, HW, steps=30, segments=6, max_nfev=30)
+    ch, part = rods.deform(lk, HW, steps=30, segments=6, max_nfev=30, time_budget=0.0)
+    assert part.stop.startswith("time budget") and part.step < full.step
+    _, rest = rods.deform(lk, HW, steps=30, segments=6, max_nfev=30,
+                          start={"X": part.X, "step": part.step})
+    assert rest.alpha == full.alpha and np.allclose(rest.X, full.X)
