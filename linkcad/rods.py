@@ -372,6 +372,9 @@ def deform(linkage, hw, steps=90, segments=None, limits=None, progress=None, sta
         target, stop = float(alphas[s]), None
         a, depth = target, 0
         while True:  # reach target, splitting the step when contacts come too deep
+            if time_budget is not None and time.monotonic() - t0 > time_budget:
+                stop = f"time budget of {time_budget:g} s used (resume to go on)"
+                break
             M = motion(a)
             Xn, tn = _solve(ch, X, terms, M, max_nfev)
             if len(overlaps(ch, posed(ch, Xn, M))):
