@@ -24,6 +24,41 @@ def _median_ms(fn, repeat):
     return 1000 * float(np.median(ts))
 
 
+def _suite_surface(spec, size, meshes):
+    """(mesh, graph) of a benchmark entry at a size.
+
+    ``spec``: None for the cube, a built-in shape name, (mesh name, nodes) for
+    a shared mesh with an automatic graph, or a torus grid (nu, nv).
+    """
+    from .autograph import propose_graph
+    from .mesh import load_mesh, prepare_mesh
+    from .shapes import _torus, builtin_shape, prepared
+
+    if spec is None or isinstance(spec, str):
+        return builtin_shape(spec or "cube", size)
+    if isinstance(spec[0], str):
+        mesh = prepare_mesh(load_mesh(Path(meshes) / f"{spec[0]}.obj"), size=size)
+        return mesh, propose_graph(mesh, nodes=spec[1])
+    return prepared(*_torus(1.0, 0.4, *spec), size=size, source="torus")
+
+
+def fitted_surface(spec, hw, margin=1.05, meshes="../shared/meshes"):
+    """(mesh, graph) at 200 mm, or at ``margin`` x the size ``hw`` needs when larger."""
+    from .design import design_linkage
+    from .mechanics import min_scale
+
+    size = 200.0
+    for _ in range(2):  # design, then redesign at the size the joints need
+        mesh, graph = _suite_surface(spec, size, meshes)
+        if hw is None:
+            break
+        k = min_scale(design_linkage(mesh, graph, None)[0], hw)
+        if k is None or k <= 1.0:
+            break
+        size *= k * margin
+    return mesh, graph
+
+
 def suite_linkage(grid, hardware="m3", meshes="../shared/meshes"):
     """A linkage of the CCD suite at the smallest size its hardware fits (x1.05).
 
@@ -35,30 +70,11 @@ def suite_linkage(grid, hardware="m3", meshes="../shared/meshes"):
     -------
     linkage, graph, mesh
     """
-    from .autograph import propose_graph
     from .design import design_linkage
-    from .mechanics import min_scale
-    from .mesh import load_mesh, prepare_mesh
     from .presets import load_hardware
-    from .shapes import _torus, builtin_shape, prepared
 
     hw = None if hardware is None else load_hardware(hardware)
-    size = 200.0
-    for _ in range(2):  # design, then redesign at the size the joints need
-        if grid is None:
-            mesh, graph = builtin_shape("cube", size)
-        elif isinstance(grid[0], str):
-            mesh = prepare_mesh(load_mesh(Path(meshes) / f"{grid[0]}.obj"), size=size)
-            graph = propose_graph(mesh, nodes=grid[1])
-        else:
-            mesh, graph = prepared(*_torus(1.0, 0.4, *grid), size=size, source="torus")
-        link, graph = design_linkage(mesh, graph, None)
-        if hw is None:
-            return link, graph, mesh
-        k = min_scale(link, hw)
-        if k is None or k <= 1.0:
-            break
-        size *= k * 1.05
+    mesh, graph = fitted_surface(grid, hw, 1.05, meshes)
     link, graph = design_linkage(mesh, graph, hw)
     return link, graph, mesh
 

@@ -19,26 +19,14 @@ HEADER = (f"{'shape':10} {'nodes':>5} {'units':>5} {'move med':>9} {'move max':>
 
 
 def _editor(name, nodes, meshes):
-    from .autograph import propose_graph
-    from .design import design_linkage
+    from .bench import fitted_surface
     from .editor_model import GraphEditor
-    from .mechanics import min_scale
-    from .mesh import load_mesh, prepare_mesh
     from .presets import load_hardware
-    from .shapes import SHAPES, builtin_shape
+    from .shapes import SHAPES
 
     hw = load_hardware("m3")
-    size = 200.0
-    for _ in range(2):
-        if name in SHAPES:
-            mesh, graph = builtin_shape(name, size)
-        else:
-            mesh = prepare_mesh(load_mesh(Path(meshes) / f"{name}.obj"), size=size)
-            graph = propose_graph(mesh, nodes=nodes)
-        k = min_scale(design_linkage(mesh, graph, None)[0], hw)
-        if k is None or k <= 1.0:
-            break
-        size *= k * 1.5
+    spec = name if name in SHAPES else (name, nodes)
+    mesh, graph = fitted_surface(spec, hw, margin=1.5, meshes=meshes)
     return GraphEditor(mesh, graph, hw)
 
 

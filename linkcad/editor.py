@@ -67,6 +67,7 @@ class EditorApp:
         self.suggested = []
         self.node_handles = []
         self.job = None
+        self._drag_mark = None  # undo mark where the current drag began
         self._build_gui()
         cam = self.server.initial_camera
         cam.position, cam.look_at, cam.up = (2.2, -2.6, 1.8), (0.0, 0.0, 0.0), (0.0, 0.0, 1.0)
@@ -275,7 +276,9 @@ class EditorApp:
             return
         if event.phase == "end":
             with self.lock:
-                self.model.squash(getattr(self, "_drag_mark", self.model.mark()))
+                if self._drag_mark is not None:
+                    self.model.squash(self._drag_mark)
+                self._drag_mark = None
             return
         p = np.asarray(event.end_position, float) / self.S
         cam = np.asarray(event.client.camera.position, float) / self.S

@@ -76,6 +76,19 @@ class Suggestion:
     preview: Preview
 
 
+def _joins(edges, i, j):
+    """(m,) bool: which rows of ``edges`` join nodes i and j (either order)."""
+    return ((edges[:, 0] == i) & (edges[:, 1] == j)) | ((edges[:, 0] == j) & (edges[:, 1] == i))
+
+
+def _used_nodes(n, edges):
+    """Nodes that carry an edge and the edges renumbered over them: ((k,) int, (m, 2) int)."""
+    used = np.flatnonzero(np.bincount(edges.ravel(), minlength=n) > 0)
+    remap = np.full(n, -1)
+    remap[used] = np.arange(len(used))
+    return used, remap[edges]
+
+
 def mirror_points(points, plane):
     """Mirror images of points, (n, 3) float, mm, under plane (point, unit normal)."""
     o, nrm = plane
@@ -205,6 +218,7 @@ class GraphEditor:
         self.mirror = None
         self._undo, self._redo = [], []
         self._preview = None
+        self._normal_cache = {}  # node position (bytes) -> surface normal
         if graph.symmetry is not None:
             self.set_symmetry(graph.symmetry, record=False)
 
@@ -216,14 +230,6 @@ class GraphEditor:
     def _restore(self, state):
         self.nodes, self.edges, self.L, self.mirror, self.plane = state
         self._preview = None
-
-    @property
-    def can_undo(self):
-        return bool(self._undo)
-
-    @property
-    def can_redo(self):
-        return bool(self._redo)
 
     def undo(self):
         """Step back one edit; False when there is none."""
@@ -273,7 +279,7 @@ class GraphEditor:
         """Surface normals at nodes, (n, 3); remembered per position (edits move few)."""
         from .mesh import surface_normals
 
-        cache = self.__dict__.setdefault("_normal_cache", {})
+        cache = self._normal_cache
         keys = [p.tobytes() for p in np.asarray(nodes, float)]
         todo = [k for k, key in enumerate(keys) if key not in cache]
         if todo:
@@ -288,13 +294,11 @@ class GraphEditor:
         """Refuse a graph whose tracks cannot be made coplanar."""
         from .tracks import TracksError, expanding_directions
 
-        used = np.unique(edges)
+        used, sub = _used_nodes(len(nodes), edges)
         if not len(used):
             return
-        remap = np.full(len(nodes), -1)
-        remap[used] = np.arange(len(used))
         try:
-            expanding_directions(nodes[used], remap[edges], self._normals(nodes[used]))
+            expanding_directions(nodes[used], sub, self._normals(nodes[used]))
         except TracksError:
             raise EditRefused("the tracks could not be made coplanar with this edit (too many "
                               "edges near it for the directions to satisfy)", item="edges",
@@ -311,8 +315,7 @@ class GraphEditor:
                               item=f"nodes[{i}]")
 
     def _edge_index(self, i, j):
-        hit = np.flatnonzero(((self.edges[:, 0] == i) & (self.edges[:, 1] == j)) |
-                             ((self.edges[:, 0] == j) & (self.edges[:, 1] == i)))
+        hit = np.flatnonzero(_joins(self.edges, i, j))
         return int(hit[0]) if len(hit) else None
 
     def _mirror_edge(self, i, j):
@@ -329,8 +332,7 @@ class GraphEditor:
             return f"node {i if not 0 <= i < n else j} does not exist"
         if i == j:
             return f"an edge needs two different nodes (both are {i})"
-        if (((edges[:, 0] == i) & (edges[:, 1] == j)) |
-                ((edges[:, 0] == j) & (edges[:, 1] == i))).any():
+        if _joins(edges, i, j).any():
             return f"nodes {i} and {j} are already joined"
         val = np.bincount(edges.ravel(), minlength=n)
         for v in (i, j):
@@ -343,8 +345,7 @@ class GraphEditor:
         from .mesh import project
 
         for i, j in pairs:
-            rest = edges[~(((edges[:, 0] == i) & (edges[:, 1] == j)) |
-                           ((edges[:, 0] == j) & (edges[:, 1] == i)))]
+            rest = edges[~_joins(edges, i, j)]
             cross = crossing_pairs(nodes, rest, normals, (i, j))
             if len(cross):
                 k = int(cross[0])
@@ -512,13 +513,10 @@ class GraphEditor:
         out = L.copy()
         free = np.isnan(out)
         if free.any():
-            val = np.bincount(edges.ravel(), minlength=len(nodes))
+            used, sub = _used_nodes(len(nodes), edges)
             d = np.full(len(nodes), np.nan)
-            used = val > 0
-            if used.any():
-                remap = np.full(len(nodes), -1)
-                remap[used] = np.arange(used.sum())
-                d[used] = default_lengths(nodes[used], remap[edges])
+            if len(used):
+                d[used] = default_lengths(nodes[used], sub)
             out[free] = d[free]
         return out
 
@@ -535,17 +533,14 @@ class GraphEditor:
 
         t0 = time.perf_counter()
         out = Preview()
-        val = np.bincount(edges.ravel(), minlength=len(nodes))
-        used = np.flatnonzero(val > 0)
+        used, sub_edges = _used_nodes(len(nodes), edges)
         if len(used) < 2:
             out.error = "add at least one edge to see a linkage"
             return out
         if len(used) < len(nodes):
+            lone = int(np.setdiff1d(np.arange(len(nodes)), used)[0])
             out.notes.append(f"{len(nodes) - len(used)} node(s) without edges are left out "
-                             f"(node {int(np.flatnonzero(val == 0)[0])})")
-        remap = np.full(len(nodes), -1)
-        remap[used] = np.arange(len(used))
-        sub_edges = remap[edges]
+                             f"(node {lone})")
         fullL = self._filled_L(nodes, edges, L)[used]
         g = LinkageGraph(nodes[used], sub_edges, fullL)
         if g.components().max() > 0:
@@ -611,11 +606,7 @@ class GraphEditor:
                     break
             if not ok:
                 continue
-            try:
-                self._check_tracks(self.nodes, edges)
-            except EditRefused:
-                continue
-            prev = self.build(self.nodes, edges, self.L)
+            prev = self.build(self.nodes, edges, self.L)  # no linkage if tracks fail
             if prev.linkage is not None:
                 out.append(Suggestion(added, prev))
         out.sort(key=lambda s: s.preview.ratio)

@@ -67,16 +67,23 @@ def clearance_margin(frames, theta, hardware):
     -------
     margin : (U, K) float, mm
     """
+    from .mechanics_kernels import margin
+
     frames = np.ascontiguousarray(frames, dtype=float)
     theta = np.ascontiguousarray(np.broadcast_to(theta, (len(frames), np.shape(theta)[-1])),
                                  dtype=float)
-    return _margin_kernel(frames, theta, float(hardware.joint_radius),
-                          float(hardware.bar_width), float(hardware.clearance))
+    return margin(frames, theta, *_sizes(hardware))
+
+
+def _sizes(hardware):
+    """(joint radius, bar width, clearance), mm: the sizes the rule uses."""
+    return (float(hardware.joint_radius), float(hardware.bar_width),
+            float(hardware.clearance))
 
 
 def clearance_margin_reference(frames, theta, hardware):
     """:func:`clearance_margin` in plain numpy (the tests hold the kernel to it)."""
-    r, w, c = hardware.joint_radius, hardware.bar_width, hardware.clearance
+    r, w, c = _sizes(hardware)
     a, b = frames[:, 0], frames[:, 1]
     # bar 0 and bar 1 ends: rotation by +theta/2 and -theta/2
     A0, B0 = _rot(a, theta / 2), _rot(b, theta / 2)
@@ -89,12 +96,6 @@ def clearance_margin_reference(frames, theta, hardware):
     for x, y in ((A0, A1), (B0, B1), (A0, B1), (B0, A1)):
         m = np.minimum(m, np.linalg.norm(x - y, axis=-1) - need_jj)
     return m
-
-
-def _margin_kernel(frames, theta, r, w, c):
-    from .mechanics_kernels import margin
-
-    return margin(frames, theta, r, w, c)
 
 
 def unit_theta_ranges(frames, hardware, samples=720, refine=50, extremes_only=False):
@@ -128,8 +129,7 @@ def unit_theta_ranges(frames, hardware, samples=720, refine=50, extremes_only=Fa
         from .mechanics_kernels import bisect as kernel
 
         return kernel(np.ascontiguousarray(frames[sel], dtype=float), lo[sel], hi[sel],
-                      want_ok_at_hi, refine, float(hardware.joint_radius),
-                      float(hardware.bar_width), float(hardware.clearance))
+                      want_ok_at_hi, refine, *_sizes(hardware))
 
     lo_t = grid[lo_idx]
     refine_lo = lo_idx > 0

@@ -150,12 +150,18 @@ def _linearly_feasible(points, edges, n0, free, rel=1e-6):
     r = coplanarity_residuals(points, edges, n0)
     if not len(r) or np.abs(r).max() == 0:
         return True
-    fid = np.flatnonzero(free)
-    col = np.full(len(points), -1)
-    col[fid] = np.arange(len(fid))
+    fid, col = _free_columns(free)
     J = _jacobian(points, edges, n0, fid, col)[0]
     x = np.linalg.lstsq(J, -r, rcond=None)[0]
     return np.linalg.norm(J @ x + r) <= rel * np.linalg.norm(r)
+
+
+def _free_columns(free):
+    """Free node ids and each node's column pair in the Jacobian (-1: fixed)."""
+    fid = np.flatnonzero(free)
+    col = np.full(len(free), -1)
+    col[fid] = np.arange(len(fid))
+    return fid, col
 
 
 def _jacobian(points, edges, n, fid, col):
@@ -175,9 +181,7 @@ def _jacobian(points, edges, n, fid, col):
 
 def _solve(points, edges, n0, free, tol, max_iter):
     """Minimum-norm Levenberg-Marquardt on the free directions -> (n, residuals, iterations)."""
-    fid = np.flatnonzero(free)
-    col = np.full(len(points), -1)
-    col[fid] = np.arange(len(fid))
+    fid, col = _free_columns(free)
     m = len(edges)
     n = n0.copy()
     r = coplanarity_residuals(points, edges, n)
