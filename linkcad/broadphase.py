@@ -21,6 +21,8 @@ def alpha_grid(lo, hi, count):
 def swept_boxes(hx, ex, ey, a_lo, a_hi):
     """AABB of each arm over alpha in [a_lo, a_hi], (A, 2, 3) float, mm.
 
+    ``a_lo, a_hi`` may be (K, 1, 1) arrays of intervals: then (K, A, 2, 3).
+
     Relative to the centre a hinge moves as ``alpha x`` and an endpoint as
     ``x cos(phi) + y sin(phi)`` with phi = acos(alpha): per coordinate that is
     extreme at the interval ends or at phi0 = atan2(y, x), the maximum of
@@ -35,7 +37,7 @@ def swept_boxes(hx, ex, ey, a_lo, a_hi):
     inside = (phi0 > p0) & (phi0 < p1)
     if inside.any():
         hi = np.where(inside, np.maximum(hi, np.hypot(ex, ey)), hi)
-    return np.stack([lo, hi], axis=1)
+    return np.stack([lo, hi], axis=-2)
 
 
 def box_pairs(lo, hi, block=512):

@@ -265,7 +265,11 @@ class CollisionDetector:
         self._pl_code = np.zeros(0, np.int64)
         self._pl_alpha = np.zeros((0, 19))
         self._pl_hit = np.zeros((0, 19), bool)
-        self._union = None  # the arms' boxes over [floor, alpha_max]: for update
+        # the arms' boxes over [floor, alpha_max] and over each searched interval,
+        # (A, 3) and (A, level, 3) each, for update; never written in place, so
+        # copies of this detector can share them
+        self._union = None
+        self._lv_lo = self._lv_hi = np.zeros((self.n_arms, 0, 3))
         return self
 
     def _set(self, linkage):
@@ -281,31 +285,35 @@ class CollisionDetector:
 
     def _add(self, result):
         """Keep the kernels' verified roots and solve their planar pairs."""
-        hits, planar = result
-        if hits:
-            h = np.array(hits)
-            code = h[:, 0].astype(np.int64) * self.n_arms + h[:, 1].astype(np.int64)
+        code, alpha, planar = result
+        if len(code):
             self._hit_code = np.r_[self._hit_code, code]
-            self._hit_alpha = np.r_[self._hit_alpha, h[:, 2]]
-        if planar:
-            pairs = np.array(planar, np.int64).reshape(-1, 2)
+            self._hit_alpha = np.r_[self._hit_alpha, alpha]
+        if len(planar):
+            pairs = np.column_stack(divmod(planar, self.n_arms))
             a, h = kernels.planar_solve(self.hx, self.ex, self.ey, pairs, self.size, _TOLS)
-            self._pl_code = np.r_[self._pl_code, pairs[:, 0] * self.n_arms + pairs[:, 1]]
+            self._pl_code = np.r_[self._pl_code, planar]
             self._pl_alpha = np.vstack([self._pl_alpha, a])
             self._pl_hit = np.vstack([self._pl_hit, h])
 
     def _boxes(self, a_lo, a_hi, arms=slice(None)):
         b = swept_boxes(self.hx[arms], self.ex[arms], self.ey[arms], a_lo, a_hi)
-        return b[:, 0] - self.tol, b[:, 1] + self.tol
+        return b[..., 0, :] - self.tol, b[..., 1, :] + self.tol
 
-    def _descend(self):
-        """Search the next interval down for all pairs."""
-        k = self.level
-        lo, hi = self._boxes(self.grid[k + 1], self.grid[k])
-        self._add(kernels.sweep_solve(self.hx, self.ex, self.ey, lo, hi, self._edge,
+    def _descend(self, count=1):
+        """Search the next ``count`` intervals down, all pairs, in one sweep."""
+        k0, k1 = self.level, min(self.level + count, self.intervals)
+        g = self.grid[k0:k1 + 1, None, None]
+        llo, lhi = (np.ascontiguousarray(b.transpose(1, 0, 2)) for b in self._boxes(g[1:], g[:-1]))
+        lo, hi = llo.min(axis=1), lhi.max(axis=1)
+        self._add(kernels.sweep_solve(self.hx, self.ex, self.ey, lo, hi, llo, lhi, self._edge,
                                       self._joint, self._done, self.size, _TOLS))
-        self.level += 1
-        self._union = None
+        self._lv_lo = np.concatenate([self._lv_lo, llo], axis=1)
+        self._lv_hi = np.concatenate([self._lv_hi, lhi], axis=1)
+        if k0:
+            lo, hi = np.minimum(lo, self._union[0]), np.maximum(hi, self._union[1])
+        self._union = (lo, hi)
+        self.level = k1
 
     def copy(self):
         """An independent detector with the same cache (for trial updates)."""
@@ -329,8 +337,12 @@ class CollisionDetector:
         m = np.flatnonzero(moved)
         if len(m) == 0:
             return self
-        if 3 * len(m) > self.n_arms:  # most arms moved: the sweep is cheaper
-            return self.full(linkage, self.search_range)  # (keys already set)
+        if 3 * len(m) > 2 * self.n_arms:  # nearly all arms moved: the sweep is cheaper
+            level = self.level
+            self.full(linkage, self.search_range)  # (keys already set)
+            if level:  # the answer is most likely near the old one: one sweep to there
+                self._descend(level)
+            return self
         A = self.n_arms
         gone = lambda c: moved[c // A] | moved[c % A]  # noqa: E731
         self._done[moved] = False
@@ -340,19 +352,20 @@ class CollisionDetector:
         keep = ~gone(self._pl_code)
         self._pl_code, self._pl_alpha, self._pl_hit = (
             self._pl_code[keep], self._pl_alpha[keep], self._pl_hit[keep])
-        # the moved arms' pairs that can meet above the floor: one pass over
-        # their boxes for the whole searched range keeps the invariant
+        # the moved arms' pairs that can meet above the floor: their boxes over
+        # every searched interval keep the invariant
         if self.level == 0:
             return self
-        lo_f, hi_s = self.floor, self.search_range[1]
-        if self._union is None:
-            self._union = self._boxes(lo_f, hi_s)
-        else:  # copy on write: copies of this detector share the arrays
-            lo, hi = self._union[0].copy(), self._union[1].copy()
-            lo[m], hi[m] = self._boxes(lo_f, hi_s, m)
-            self._union = (lo, hi)
-        self._add(kernels.subset_solve(self.hx, self.ex, self.ey, *self._union, m, self._edge,
-                                       self._joint, self._done, self.size, _TOLS))
+        g = self.grid[:self.level + 1, None, None]
+        nlo, nhi = self._boxes(g[1:], g[:-1], m)
+        # copy on write: copies of this detector share the arrays
+        llo, lhi = self._lv_lo.copy(), self._lv_hi.copy()
+        llo[m], lhi[m] = nlo.transpose(1, 0, 2), nhi.transpose(1, 0, 2)
+        ulo, uhi = self._union[0].copy(), self._union[1].copy()
+        ulo[m], uhi[m] = nlo.min(axis=0), nhi.max(axis=0)
+        self._lv_lo, self._lv_hi, self._union = llo, lhi, (ulo, uhi)
+        self._add(kernels.subset_solve(self.hx, self.ex, self.ey, ulo, uhi, llo, lhi, m,
+                                       self._edge, self._joint, self._done, self.size, _TOLS))
         return self
 
     # -- queries -----------------------------------------------------------
@@ -385,8 +398,13 @@ class CollisionDetector:
         if lo < self.search_range[0] or hi > self.search_range[1]:
             self.full(self.linkage, (min(lo, self.search_range[0]), max(hi, self.search_range[1])))
         best, code = self._known(lo, hi)
+        # intervals wholly below lo need no search
+        need = int(np.argmax(self.grid <= lo)) if lo > self.grid[-1] else self.intervals
         while best < self.floor and self.floor > lo and self.level < self.intervals:
-            self._descend()
+            # two intervals a sweep: one sweep each costs more than the pairs this
+            # adds (measured on the bench suite; more overshoot near alpha = 0,
+            # where all arms crowd the centre)
+            self._descend(min(2, need - self.level))
             best, code = self._known(lo, hi)
         if not np.isfinite(best):
             return None, None

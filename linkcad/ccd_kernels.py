@@ -86,7 +86,7 @@ def segments_meet(e1, e2, e3, e4, dist_tol, param_tol):
     return np.sqrt(_dot(g, g)) <= dist_tol and max(t3, t4) >= lo and min(t3, t4) <= hi
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _solve_pair(hx, ex, ey, i, j, size, dist_tol, param_tol, plane_tol, alpha_collapse, out):
     """Verified collision alphas of arms i, j into out[0:2]; returns -1 if planar."""
     hi_, ei, yi = _row(hx, i), _row(ex, i), _row(ey, i)
@@ -120,32 +120,78 @@ def _solve_pair(hx, ex, ey, i, j, size, dist_tol, param_tol, plane_tol, alpha_co
 
 
 @njit(cache=True)
-def _visit(hx, ex, ey, i, j, edge, joint, done, size, tols, hits, planar, buf):
-    if i > j:
-        i, j = j, i
-    if edge[i] == edge[j] or joint[i] == joint[j] or done[i, j]:
-        return
+def _grow(a, n):
+    """``a`` with room for index n (doubled when full)."""
+    if n < a.shape[0]:
+        return a
+    b = np.empty(2 * a.shape[0], a.dtype)
+    b[:n] = a[:n]
+    return b
+
+
+@njit(cache=True, inline="always")
+def _visit(hx, ex, ey, i, j, done, size, tols, buf, found):
+    """Solve the pair (i < j, counting, not done) and record it in ``found``:
+    (hit codes i A + j, hit alphas, n hits, planar codes, n planar)."""
+    hc, ha, nh, pc, npl = found
     done[i, j] = True
     n = _solve_pair(hx, ex, ey, i, j, size, tols[0], tols[1], tols[2], tols[3], buf)
+    code = i * hx.shape[0] + j
     if n < 0:
-        planar.append((i, j))
+        pc = _grow(pc, npl)
+        pc[npl] = code
+        npl += 1
     for k in range(n):
-        hits.append((i, j, buf[k]))
+        hc, ha = _grow(hc, nh), _grow(ha, nh)
+        hc[nh], ha[nh] = code, buf[k]
+        nh += 1
+    return hc, ha, nh, pc, npl
 
 
 @njit(cache=True)
-def sweep_solve(hx, ex, ey, lo, hi, edge, joint, done, size, tols):
-    """Sort and sweep over boxes (lo, hi: (A, 3), already inflated); solve each new pair.
+def _start():
+    return np.empty(256, np.int64), np.empty(256), 0, np.empty(64, np.int64), 0
 
-    The sweep runs along the axis where the boxes are most spread out
-    relative to their size, over copies sorted along it (sequential memory).
+
+@njit(cache=True)
+def _finish(found):
+    hc, ha, nh, pc, npl = found
+    return hc[:nh], ha[:nh], pc[:npl]
+
+
+@njit(cache=True, inline="always")
+def _meet_in_one(llo, lhi, i, j):
+    """Do boxes i and j meet in one of the intervals (llo, lhi: (A, K, 3), arm-major
+    so that one arm's intervals are adjacent in memory)?"""
+    for k in range(llo.shape[1]):
+        if llo[j, k, 0] <= lhi[i, k, 0] and llo[i, k, 0] <= lhi[j, k, 0] \
+                and llo[j, k, 1] <= lhi[i, k, 1] and llo[i, k, 1] <= lhi[j, k, 1] \
+                and llo[j, k, 2] <= lhi[i, k, 2] and llo[i, k, 2] <= lhi[j, k, 2]:
+            return True
+    return False
+
+
+@njit(cache=True)
+def sweep_solve(hx, ex, ey, lo, hi, llo, lhi, edge, joint, done, size, tols):
+    """Sort and sweep over boxes; solve each new pair whose boxes meet in one interval.
+
+    ``lo, hi`` (A, 3) are the boxes over the whole range searched now (already
+    inflated), ``llo, lhi`` (A, K, 3) those over each of its K intervals: the
+    sweep runs over the first, the second decide (boxes over a long range
+    pass many pairs that are never near at one alpha). The sweep runs along
+    the axis where the boxes are most spread out relative to their size, over
+    copies sorted along it (sequential memory).
 
     Returns
     -------
-    hits : list of (i, j, alpha)
-        Verified collisions of pairs solved now (i < j).
-    planar : list of (i, j)
+    hit_code : (H,) int
+        Pairs (i < j, as i A + j) of the verified collisions found now.
+    hit_alpha : (H,) float
+    planar_code : (P,) int
         Pairs coplanar for every alpha, left to the in-plane solve.
+
+    Results are arrays, not lists of tuples: those cost a conversion per item
+    on the way back to Python.
     """
     A = lo.shape[0]
     best, ax = -1.0, 0
@@ -161,9 +207,9 @@ def sweep_solve(hx, ex, ey, lo, hi, edge, joint, done, size, tols):
             lo[order[a], (ax + 2) % 3]
         shi[a, 0], shi[a, 1], shi[a, 2] = hi[order[a], ax], hi[order[a], (ax + 1) % 3], \
             hi[order[a], (ax + 2) % 3]
-    hits = [(0, 0, 0.0)][:0]
-    planar = [(0, 0)][:0]
+    found = _start()
     buf = np.empty(2)
+    one = llo.shape[1] == 1
     for a in range(A):
         top, y0, y1, z0, z1 = shi[a, 0], slo[a, 1], shi[a, 1], slo[a, 2], shi[a, 2]
         for b in range(a + 1, A):
@@ -178,20 +224,24 @@ def sweep_solve(hx, ex, ey, lo, hi, edge, joint, done, size, tols):
             # solved already, and a call per pair costs more than the tests
             if done[i, j] or edge[i] == edge[j] or joint[i] == joint[j]:
                 continue
-            _visit(hx, ex, ey, i, j, edge, joint, done, size, tols, hits, planar, buf)
-    return hits, planar
+            if one or _meet_in_one(llo, lhi, i, j):
+                found = _visit(hx, ex, ey, i, j, done, size, tols, buf, found)
+    return _finish(found)
 
 
 @njit(cache=True)
-def subset_solve(hx, ex, ey, lo, hi, subset, edge, joint, done, size, tols):
+def subset_solve(hx, ex, ey, lo, hi, llo, lhi, subset, edge, joint, done, size, tols):
     """Like :func:`sweep_solve` for the pairs with at least one arm in ``subset``.
 
-    Each subset arm's box is tested against every box: the subset is small
+    ``lo, hi`` (A, 3) are the boxes over the whole searched range, ``llo, lhi``
+    (A, K, 3) those over each searched interval: a pair is solved only if its
+    boxes meet in one interval (the whole-range boxes are a cheap first
+    test; alone they would pass many pairs that are never near at one
+    alpha). Each subset arm is tested against every arm: the subset is small
     (the arms of one move), and a test costs less than sorting all boxes.
     """
     A = lo.shape[0]
-    hits = [(0, 0, 0.0)][:0]
-    planar = [(0, 0)][:0]
+    found = _start()
     buf = np.empty(2)
     for i in subset:
         x0, x1, y0, y1, z0, z1 = lo[i, 0], hi[i, 0], lo[i, 1], hi[i, 1], lo[i, 2], hi[i, 2]
@@ -202,8 +252,9 @@ def subset_solve(hx, ex, ey, lo, hi, subset, edge, joint, done, size, tols):
             p, q = (i, j) if i < j else (j, i)
             if done[p, q] or edge[p] == edge[q] or joint[p] == joint[q]:
                 continue
-            _visit(hx, ex, ey, p, q, edge, joint, done, size, tols, hits, planar, buf)
-    return hits, planar
+            if _meet_in_one(llo, lhi, p, q):
+                found = _visit(hx, ex, ey, p, q, done, size, tols, buf, found)
+    return _finish(found)
 
 
 @njit(cache=True)

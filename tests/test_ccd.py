@@ -358,3 +358,28 @@ def test_incremental_follows_arms_that_change_side():
         det.update(new)
         assert det.earliest() == ccd.CollisionDetector(new).earliest()
     assert flipped > 0  # the case this test is for did occur
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_trial_copies_from_a_deep_search(seed):
+    """The optimiser's pattern: copies of one searched detector take trial updates
+    that move few arms (subset solve over every searched interval), about half
+    (the same) and nearly all (fresh sweep down to the old floor); each equals a
+    fresh run on every query range, and the base is left as it was."""
+    link = random_linkage(seed)
+    base = ccd.CollisionDetector(link)
+    first = base.earliest()
+    rng = np.random.default_rng(seed)
+    lo, hi = link.alpha_range
+    for frac in (0.05, 0.5, 1.0):
+        new = link.scaled(1.0)
+        k = rng.choice(link.n_tracks, max(1, int(frac * link.n_tracks)), replace=False)
+        new.L = link.L.copy()
+        new.L[k] *= rng.uniform(0.7, 1.2, len(k))
+        new.v = link.v + rng.normal(size=link.v.shape) * 1e-3 * link.size * (frac > 0.9)
+        det = base.copy().update(new)
+        fresh = ccd.CollisionDetector(new)
+        for rng_q in (None, (lo, 0.5 * (lo + hi)), (0.5 * (lo + hi), hi)):
+            assert det.earliest(rng_q) == ccd.CollisionDetector(new).earliest(rng_q)
+        assert det.earliest() == fresh.earliest()
+    assert base.earliest() == first == ccd.CollisionDetector(link).earliest()
