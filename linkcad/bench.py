@@ -238,7 +238,7 @@ def _format_row(r):
 
 
 def run(what, out, repeat=20, peer=True, time_budget=300.0, seed=0, shapes=None,
-        repositioned=None):
+        repositioned=None, workers=1):
     """Run a benchmark, print its table and write ``out/WHAT.json``."""
     from pathlib import Path
 
@@ -275,8 +275,10 @@ def run(what, out, repeat=20, peer=True, time_budget=300.0, seed=0, shapes=None,
         extra = {"samples": 32, "workers": 2, "hardware": "m3"}
     else:
         print(OPTIMIZE_HEADER, flush=True)
-        rows = bench_optimize(time_budget, seed, shapes, save=Path(out) / "optimize")
-        extra = {"time_budget_s": time_budget, "seed": seed, "joints": "ideal"}
+        rows = bench_optimize(time_budget, seed, shapes, save=Path(out) / "optimize",
+                              workers=workers)
+        extra = {"time_budget_s": time_budget, "seed": seed, "joints": "ideal",
+                 "workers": workers, "chains": workers}
     out = Path(out)
     write_json(out / f"{what}.json", {"benchmark": what, **extra, "machine": _machine(),
                                        "rows": rows})
@@ -299,8 +301,11 @@ OPTIMIZE_SUITE = (("cube", None), ("sphere", None), ("ellipsoid", None), ("torus
 
 
 def bench_optimize(time_budget=300.0, seed=0, shapes=None, meshes="../shared/meshes",
-                   save=None):
+                   save=None, workers=1):
     """Reposition every suite shape for ``time_budget`` s (ideal joints); one row each.
+
+    ``workers`` independent chains run in as many local processes; the best
+    chain counts, and evaluations per second are reported in all and per chain.
 
     With ``save`` (a folder), each shape's original and repositioned linkage.json
     are written to ``save/SHAPE/`` (``linkcad bench deform --repositioned`` reads them).
@@ -329,10 +334,16 @@ def bench_optimize(time_budget=300.0, seed=0, shapes=None, meshes="../shared/mes
         link, graph = design_linkage(mesh, graph, None)
         problem = Problem(mesh, graph, link, None)
         schedule = Schedule(samples=chains.calibrate_samples(problem, Schedule(), time_budget,
-                                                             1, 1))
-        state = chains.new_run(problem, schedule, seed, 1)
+                                                             workers, workers))
+        state = chains.new_run(problem, schedule, seed, workers)
         t = time.perf_counter()
-        chains.run(problem, state, None, segment=500, time_budget=time_budget)
+        if workers > 1:
+            from concurrent.futures import ProcessPoolExecutor
+
+            with ProcessPoolExecutor(max_workers=workers) as ex:
+                chains.run(problem, state, ex, segment=500, time_budget=time_budget)
+        else:
+            chains.run(problem, state, None, segment=500, time_budget=time_budget)
         elapsed = time.perf_counter() - t
         best = chains.best_chain(state)
         l0, l1 = final_linkage(problem, best["original"]), final_linkage(problem, best["best"])
@@ -348,7 +359,8 @@ def bench_optimize(time_budget=300.0, seed=0, shapes=None, meshes="../shared/mes
                "original_ratio": r0, "repositioned_ratio": r1,
                "repositioned_over_original": r1 / r0, "time_s": round(elapsed, 1),
                "evaluations": tot["evaluations"],
-               "evaluations_per_s": round(tot["evaluations"] / elapsed, 1)}
+               "evaluations_per_s": round(tot["evaluations"] / elapsed, 1),
+               "evaluations_per_s_per_chain": round(tot["evaluations"] / elapsed / workers, 1)}
         rows.append(row)
         print(f"{name:<10} {row['nodes']:5d} {row['edges']:5d} {row['scissor_units']:5d} "
               f"{row['joints']:6d} {r0:8.4f} {r1:8.4f} {r1 / r0:7.3f} {elapsed:7.1f} "
