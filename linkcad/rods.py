@@ -293,8 +293,16 @@ def straight_alpha(ch, linkage, alphas):
     return last
 
 
-def _solve(ch, X, terms, motion, max_nfev, rounds=3):
-    """Add the pairs near ``motion``'s pose to ``terms`` and minimise; returns (X, terms)."""
+class _OutOfTime(Exception):
+    """The time budget ran out inside a solve (the step is not accepted)."""
+
+
+def _solve(ch, X, terms, motion, max_nfev, rounds=3, deadline=None):
+    """Add the pairs near ``motion``'s pose to ``terms`` and minimise; returns (X, terms).
+
+    Raises :class:`_OutOfTime` once ``time.monotonic()`` passes ``deadline``
+    (checked at every residual evaluation: one solve can run for minutes).
+    """
     terms = list(terms)
     mine = None
     for _ in range(rounds):  # re-gather pairs the solve moved into range
@@ -311,6 +319,8 @@ def _solve(ch, X, terms, motion, max_nfev, rounds=3):
         last = {}
 
         def both(z, terms=terms):  # least_squares asks for r and J at the same z
+            if deadline is not None and time.monotonic() > deadline:
+                raise _OutOfTime
             key = z.tobytes()
             if last.get("z") != key:
                 last["z"], last["rJ"] = key, residuals(ch, z, terms)
@@ -341,11 +351,12 @@ def deform(linkage, hw, steps=90, segments=None, limits=None, progress=None, sta
         Updated with ``"best"`` (a :class:`Result`) after every accepted step,
         so a caller interrupted mid-run still holds the best result.
     time_budget : float or None, s
-        Stop before a step's (or sub-step's) solve that would start after this
-        much time; the result is the last accepted step (resumable like an
-        interrupted run).
+        Stop when this much time is used, also inside a solve (that step is
+        then not accepted); the result is the last accepted step (resumable
+        like an interrupted run).
     """
     t0 = time.monotonic()
+    deadline = None if time_budget is None else t0 + time_budget
     limits = limits or Limits()
     ch = make_chains(linkage, hw, segments)
     alphas = step_alphas(linkage, steps)
@@ -369,11 +380,12 @@ def deform(linkage, hw, steps=90, segments=None, limits=None, progress=None, sta
         target, stop = float(alphas[s]), None
         a, depth = target, 0
         while True:  # reach target, splitting the step when contacts come too deep
-            if time_budget is not None and time.monotonic() - t0 > time_budget:
+            M = motion(a)
+            try:
+                Xn, tn = _solve(ch, X, terms, M, max_nfev, deadline=deadline)
+            except _OutOfTime:
                 stop = f"time budget of {time_budget:g} s used (resume to go on)"
                 break
-            M = motion(a)
-            Xn, tn = _solve(ch, X, terms, M, max_nfev)
             if len(overlaps(ch, posed(ch, Xn, M))):
                 if depth >= refine:
                     stop = f"collision at alpha {a:.4f} cannot be removed"

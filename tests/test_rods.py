@@ -159,3 +159,21 @@ def test_time_budget_stops_early_and_resume_finishes_the_same():
     _, rest = rods.deform(lk, HW, steps=30, segments=6, max_nfev=30,
                           start={"X": part.X, "step": part.step})
     assert rest.alpha == full.alpha and np.allclose(rest.X, full.X)
+
+
+def test_time_budget_holds_inside_a_solve(monkeypatch):
+    """The budget is checked at every residual evaluation, so a long solve stops
+    mid-way. A fake clock ticks 1 s a reading; the torus run reads it 45 times
+    (its solves bend bars), the budget allows 20."""
+    lk = builtin_linkage("torus")
+    _, full = rods.deform(lk, HW, steps=30, segments=6, max_nfev=30)
+    clock = iter(range(10 ** 6))
+    monkeypatch.setattr(rods.time, "monotonic", lambda: float(next(clock)))
+    _, part = rods.deform(lk, HW, steps=30, segments=6, max_nfev=30, time_budget=20.0)
+    used = next(clock)
+    monkeypatch.undo()
+    assert part.stop.startswith("time budget") and part.step <= full.step
+    assert used == 22  # the start, 20 readings within budget, the one past it
+    _, rest = rods.deform(lk, HW, steps=30, segments=6, max_nfev=30,
+                          start={"X": part.X, "step": part.step})
+    assert rest.alpha == full.alpha and np.allclose(rest.X, full.X)
