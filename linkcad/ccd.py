@@ -240,9 +240,11 @@ class CollisionDetector:
     at the first interval that holds a collision. Every solved pair's
     verified roots are kept, so the invariant is: every collision in
     ``[floor, alpha_max)`` is known. :meth:`update` re-solves only the pairs
-    of arms that moved (one node moved, one L changed) against everything
-    whose box over ``[floor, alpha_max]`` they meet, which keeps the
-    invariant; a query whose answer lies below the floor walks on down.
+    of arms that moved (one node moved, one L changed) against every arm
+    whose box they meet in one searched interval (the boxes over all of them
+    are a first test), which keeps the invariant; when nearly all arms moved
+    it searches afresh. A query whose answer lies below the floor walks on
+    down.
     """
 
     def __init__(self, linkage, intervals=INTERVALS):
@@ -300,20 +302,18 @@ class CollisionDetector:
         b = swept_boxes(self.hx[arms], self.ex[arms], self.ey[arms], a_lo, a_hi)
         return b[..., 0, :] - self.tol, b[..., 1, :] + self.tol
 
-    def _descend(self, count=1):
-        """Search the next ``count`` intervals down, all pairs, in one sweep."""
-        k0, k1 = self.level, min(self.level + count, self.intervals)
-        g = self.grid[k0:k1 + 1, None, None]
-        llo, lhi = (np.ascontiguousarray(b.transpose(1, 0, 2)) for b in self._boxes(g[1:], g[:-1]))
-        lo, hi = llo.min(axis=1), lhi.max(axis=1)
-        self._add(kernels.sweep_solve(self.hx, self.ex, self.ey, lo, hi, llo, lhi, self._edge,
-                                      self._joint, self._done, self.size, _TOLS))
-        self._lv_lo = np.concatenate([self._lv_lo, llo], axis=1)
-        self._lv_hi = np.concatenate([self._lv_hi, lhi], axis=1)
-        if k0:
+    def _descend(self):
+        """Search the next interval down for all pairs."""
+        k = self.level
+        lo, hi = self._boxes(self.grid[k + 1], self.grid[k])
+        self._add(kernels.sweep_solve(self.hx, self.ex, self.ey, lo, hi, lo[:, None], hi[:, None],
+                                      self._edge, self._joint, self._done, self.size, _TOLS))
+        self._lv_lo = np.concatenate([self._lv_lo, lo[:, None]], axis=1)
+        self._lv_hi = np.concatenate([self._lv_hi, hi[:, None]], axis=1)
+        if k:
             lo, hi = np.minimum(lo, self._union[0]), np.maximum(hi, self._union[1])
         self._union = (lo, hi)
-        self.level = k1
+        self.level += 1
 
     def copy(self):
         """An independent detector with the same cache (for trial updates)."""
@@ -338,11 +338,7 @@ class CollisionDetector:
         if len(m) == 0:
             return self
         if 3 * len(m) > 2 * self.n_arms:  # nearly all arms moved: the sweep is cheaper
-            level = self.level
-            self.full(linkage, self.search_range)  # (keys already set)
-            if level:  # the answer is most likely near the old one: one sweep to there
-                self._descend(level)
-            return self
+            return self.full(linkage, self.search_range)  # (keys already set)
         A = self.n_arms
         gone = lambda c: moved[c // A] | moved[c % A]  # noqa: E731
         self._done[moved] = False
@@ -398,13 +394,12 @@ class CollisionDetector:
         if lo < self.search_range[0] or hi > self.search_range[1]:
             self.full(self.linkage, (min(lo, self.search_range[0]), max(hi, self.search_range[1])))
         best, code = self._known(lo, hi)
-        # intervals wholly below lo need no search
-        need = int(np.argmax(self.grid <= lo)) if lo > self.grid[-1] else self.intervals
         while best < self.floor and self.floor > lo and self.level < self.intervals:
-            # two intervals a sweep: one sweep each costs more than the pairs this
-            # adds (measured on the bench suite; more overshoot near alpha = 0,
-            # where all arms crowd the centre)
-            self._descend(min(2, need - self.level))
+            # one interval a sweep: longer sweeps saved little once the kernels were
+            # lean, and an interval searched past the answer costs every later
+            # update its pairs (near alpha = 0, where all arms crowd the centre,
+            # nearly all pairs)
+            self._descend()
             best, code = self._known(lo, hi)
         if not np.isfinite(best):
             return None, None

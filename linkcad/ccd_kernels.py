@@ -163,7 +163,7 @@ def _finish(found):
 def _meet_in_one(llo, lhi, i, j):
     """Do boxes i and j meet in one of the intervals (llo, lhi: (A, K, 3), arm-major
     so that one arm's intervals are adjacent in memory)?"""
-    for k in range(llo.shape[1]):
+    for k in range(llo.shape[1] - 1, -1, -1):  # deepest first: its boxes are largest
         if llo[j, k, 0] <= lhi[i, k, 0] and llo[i, k, 0] <= lhi[j, k, 0] \
                 and llo[j, k, 1] <= lhi[i, k, 1] and llo[i, k, 1] <= lhi[j, k, 1] \
                 and llo[j, k, 2] <= lhi[i, k, 2] and llo[i, k, 2] <= lhi[j, k, 2]:
