@@ -330,7 +330,21 @@ def run_chain(problem, state, schedule, samples):
     -------
     state : dict
         Updated; ``history`` rows appended.
+
+    Notes
+    -----
+    Runs with one BLAS thread: chains run one per core, and a multithreaded
+    BLAS in each oversubscribes the cores (beanbag: 5x slower with two
+    workers); its reduction order also depends on the thread count, so the
+    result would depend on the machine.
     """
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1):
+        return _run_chain(problem, state, schedule, samples)
+
+
+def _run_chain(problem, state, schedule, samples):
     rng = np.random.default_rng()
     rng.bit_generator.state = state["rng"]
     obj = schedule.objective
