@@ -231,7 +231,9 @@ class CollisionDetector:
     ----------
     linkage : linkcad.linkage.Linkage
     intervals : int
-        Alpha intervals (uniform in theta) of the broad phase.
+        Broad-phase intervals (uniform in theta) over the whole motion, theta in
+        [0, pi]; a narrower range gets proportionally fewer, at least one: over
+        a short range the boxes barely grow, and every interval costs a sweep.
 
     Notes
     -----
@@ -259,7 +261,9 @@ class CollisionDetector:
         self._set(linkage)
         lo, hi = search_range or self.range
         self.search_range = (float(lo), float(hi))
-        self.grid = alpha_grid(lo, hi, self.intervals)
+        span = np.arccos(max(lo, 0.0)) - np.arccos(min(hi, 1.0))  # theta / 2
+        self.grid = alpha_grid(lo, hi, max(1, int(np.ceil(self.intervals * span / (np.pi / 2)
+                                                         - 1e-9))))
         self.level = 0  # all collisions in [grid[level], hi) are known
         self._done = np.zeros((self.n_arms, self.n_arms), bool)  # pairs solved (i < j)
         self._hit_code = np.zeros(0, np.int64)
@@ -394,7 +398,7 @@ class CollisionDetector:
         if lo < self.search_range[0] or hi > self.search_range[1]:
             self.full(self.linkage, (min(lo, self.search_range[0]), max(hi, self.search_range[1])))
         best, code = self._known(lo, hi)
-        while best < self.floor and self.floor > lo and self.level < self.intervals:
+        while best < self.floor and self.floor > lo and self.level < len(self.grid) - 1:
             # one interval a sweep: longer sweeps saved little once the kernels were
             # lean, and an interval searched past the answer costs every later
             # update its pairs (near alpha = 0, where all arms crowd the centre,
