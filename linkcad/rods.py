@@ -355,8 +355,7 @@ def deform(linkage, hw, steps=90, segments=None, limits=None, progress=None, sta
         then not accepted); the result is the last accepted step (resumable
         like an interrupted run).
     """
-    t0 = time.monotonic()
-    deadline = None if time_budget is None else t0 + time_budget
+    deadline = None if time_budget is None else time.monotonic() + time_budget
     limits = limits or Limits()
     ch = make_chains(linkage, hw, segments)
     alphas = step_alphas(linkage, steps)
