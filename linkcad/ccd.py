@@ -37,6 +37,7 @@ DIST_TOL = 1e-7
 PLANE_TOL = 1e-11
 ALPHA_COLLAPSE = 1e-9
 INTERVALS = 16
+RESULT_CAP = 1024  # first size of the kernels' result buffers (they grow 4x)
 _TOLS = np.array([DIST_TOL, PARAM_TOL, PLANE_TOL, ALPHA_COLLAPSE])  # as the kernels take them
 
 
@@ -289,9 +290,20 @@ class CollisionDetector:
     def floor(self):
         return float(self.grid[self.level])
 
-    def _add(self, result):
+    def _solve(self, kernel, *args):
+        """Run a sweep kernel into result buffers, growing them until it completes
+        (it resumes where it stopped: solved pairs are marked done); keep the results."""
+        cap = RESULT_CAP
+        while True:
+            hc, ha, pc = np.empty(cap, np.int64), np.empty(cap), np.empty(cap // 4, np.int64)
+            nh, npl, complete = kernel(*args, hc, ha, pc)
+            self._add(hc[:nh], ha[:nh], pc[:npl])
+            if complete:
+                return
+            cap *= 4
+
+    def _add(self, code, alpha, planar):
         """Keep the kernels' verified roots and solve their planar pairs."""
-        code, alpha, planar = result
         if len(code):
             self._hit_code = np.r_[self._hit_code, code]
             self._hit_alpha = np.r_[self._hit_alpha, alpha]
@@ -310,8 +322,8 @@ class CollisionDetector:
         """Search the next interval down for all pairs."""
         k = self.level
         lo, hi = self._boxes(self.grid[k + 1], self.grid[k])
-        self._add(kernels.sweep_solve(self.hx, self.ex, self.ey, lo, hi, lo[:, None], hi[:, None],
-                                      self._edge, self._joint, self._done, self.size, _TOLS))
+        self._solve(kernels.sweep_solve, self.hx, self.ex, self.ey, lo, hi, self._edge,
+                    self._joint, self._done, self.size, _TOLS)
         self._lv_lo = np.concatenate([self._lv_lo, lo[:, None]], axis=1)
         self._lv_hi = np.concatenate([self._lv_hi, hi[:, None]], axis=1)
         if k:
@@ -364,8 +376,8 @@ class CollisionDetector:
         ulo, uhi = self._union[0].copy(), self._union[1].copy()
         ulo[m], uhi[m] = nlo.min(axis=0), nhi.max(axis=0)
         self._lv_lo, self._lv_hi, self._union = llo, lhi, (ulo, uhi)
-        self._add(kernels.subset_solve(self.hx, self.ex, self.ey, ulo, uhi, llo, lhi, m,
-                                       self._edge, self._joint, self._done, self.size, _TOLS))
+        self._solve(kernels.subset_solve, self.hx, self.ex, self.ey, ulo, uhi, llo, lhi, m,
+                    self._edge, self._joint, self._done, self.size, _TOLS)
         return self
 
     # -- queries -----------------------------------------------------------

@@ -119,44 +119,32 @@ def _solve_pair(hx, ex, ey, i, j, size, dist_tol, param_tol, plane_tol, alpha_co
     return n
 
 
-@njit(cache=True)
-def _grow(a, n):
-    """``a`` with room for index n (doubled when full)."""
-    if n < a.shape[0]:
-        return a
-    b = np.empty(2 * a.shape[0], a.dtype)
-    b[:n] = a[:n]
-    return b
-
-
 @njit(cache=True, inline="always")
-def _visit(hx, ex, ey, i, j, done, size, tols, buf, found):
-    """Solve the pair (i < j, counting, not done) and record it in ``found``:
-    (hit codes i A + j, hit alphas, n hits, planar codes, n planar)."""
-    hc, ha, nh, pc, npl = found
+def _visit(hx, ex, ey, i, j, done, size, tols, buf, hc, ha, nh, pc, npl):
+    """Solve the pair (i < j, counting, not done) and record it: hit codes i A + j
+    in ``hc`` and alphas in ``ha`` from index nh, planar codes in ``pc`` from npl.
+
+    The kernels write into caller-given buffers and return only counts:
+    numba boxes a returned array through a Python call, where a Ctrl-C would
+    surface as a SystemError instead of a KeyboardInterrupt.
+    Returns the new (nh, npl).
+    """
     done[i, j] = True
     n = _solve_pair(hx, ex, ey, i, j, size, tols[0], tols[1], tols[2], tols[3], buf)
     code = i * hx.shape[0] + j
     if n < 0:
-        pc = _grow(pc, npl)
         pc[npl] = code
         npl += 1
     for k in range(n):
-        hc, ha = _grow(hc, nh), _grow(ha, nh)
         hc[nh], ha[nh] = code, buf[k]
         nh += 1
-    return hc, ha, nh, pc, npl
+    return nh, npl
 
 
-@njit(cache=True)
-def _start():
-    return np.empty(256, np.int64), np.empty(256), 0, np.empty(64, np.int64), 0
-
-
-@njit(cache=True)
-def _finish(found):
-    hc, ha, nh, pc, npl = found
-    return hc[:nh], ha[:nh], pc[:npl]
+@njit(cache=True, inline="always")
+def _full(hc, nh, pc, npl):
+    """No room for one more pair (two hits or one planar code)?"""
+    return nh + 2 > hc.shape[0] or npl + 1 > pc.shape[0]
 
 
 @njit(cache=True, inline="always")
@@ -172,26 +160,20 @@ def _meet_in_one(llo, lhi, i, j):
 
 
 @njit(cache=True)
-def sweep_solve(hx, ex, ey, lo, hi, llo, lhi, edge, joint, done, size, tols):
-    """Sort and sweep over boxes; solve each new pair whose boxes meet in one interval.
+def sweep_solve(hx, ex, ey, lo, hi, edge, joint, done, size, tols, hc, ha, pc):
+    """Sort and sweep over boxes (lo, hi: (A, 3), already inflated); solve each new pair.
 
-    ``lo, hi`` (A, 3) are the boxes over the whole range searched now (already
-    inflated), ``llo, lhi`` (A, K, 3) those over each of its K intervals: the
-    sweep runs over the first, the second decide (boxes over a long range
-    pass many pairs that are never near at one alpha). The sweep runs along
-    the axis where the boxes are most spread out relative to their size, over
-    copies sorted along it (sequential memory).
+    The sweep runs along the axis where the boxes are most spread out
+    relative to their size, over copies sorted along it (sequential memory).
+    Results go into ``hc, ha, pc``, see :func:`_visit`.
 
     Returns
     -------
-    hit_code : (H,) int
-        Pairs (i < j, as i A + j) of the verified collisions found now.
-    hit_alpha : (H,) float
-    planar_code : (P,) int
-        Pairs coplanar for every alpha, left to the in-plane solve.
-
-    Results are arrays, not lists of tuples: those cost a conversion per item
-    on the way back to Python.
+    nh, npl : int
+        Hits and planar pairs written.
+    complete : bool
+        False if the buffers filled up first: the pairs solved so far are
+        written and marked done; call again with larger buffers to go on.
     """
     A = lo.shape[0]
     best, ax = -1.0, 0
@@ -207,9 +189,8 @@ def sweep_solve(hx, ex, ey, lo, hi, llo, lhi, edge, joint, done, size, tols):
             lo[order[a], (ax + 2) % 3]
         shi[a, 0], shi[a, 1], shi[a, 2] = hi[order[a], ax], hi[order[a], (ax + 1) % 3], \
             hi[order[a], (ax + 2) % 3]
-    found = _start()
+    nh = npl = 0
     buf = np.empty(2)
-    one = llo.shape[1] == 1
     for a in range(A):
         top, y0, y1, z0, z1 = shi[a, 0], slo[a, 1], shi[a, 1], slo[a, 2], shi[a, 2]
         for b in range(a + 1, A):
@@ -224,13 +205,14 @@ def sweep_solve(hx, ex, ey, lo, hi, llo, lhi, edge, joint, done, size, tols):
             # solved already, and a call per pair costs more than the tests
             if done[i, j] or edge[i] == edge[j] or joint[i] == joint[j]:
                 continue
-            if one or _meet_in_one(llo, lhi, i, j):
-                found = _visit(hx, ex, ey, i, j, done, size, tols, buf, found)
-    return _finish(found)
+            if _full(hc, nh, pc, npl):
+                return nh, npl, False
+            nh, npl = _visit(hx, ex, ey, i, j, done, size, tols, buf, hc, ha, nh, pc, npl)
+    return nh, npl, True
 
 
 @njit(cache=True)
-def subset_solve(hx, ex, ey, lo, hi, llo, lhi, subset, edge, joint, done, size, tols):
+def subset_solve(hx, ex, ey, lo, hi, llo, lhi, subset, edge, joint, done, size, tols, hc, ha, pc):
     """Like :func:`sweep_solve` for the pairs with at least one arm in ``subset``.
 
     ``lo, hi`` (A, 3) are the boxes over the whole searched range, ``llo, lhi``
@@ -239,9 +221,10 @@ def subset_solve(hx, ex, ey, lo, hi, llo, lhi, subset, edge, joint, done, size, 
     test; alone they would pass many pairs that are never near at one
     alpha). Each subset arm is tested against every arm: the subset is small
     (the arms of one move), and a test costs less than sorting all boxes.
+    Buffers and returns as :func:`sweep_solve`.
     """
     A = lo.shape[0]
-    found = _start()
+    nh = npl = 0
     buf = np.empty(2)
     for i in subset:
         x0, x1, y0, y1, z0, z1 = lo[i, 0], hi[i, 0], lo[i, 1], hi[i, 1], lo[i, 2], hi[i, 2]
@@ -253,8 +236,10 @@ def subset_solve(hx, ex, ey, lo, hi, llo, lhi, subset, edge, joint, done, size, 
             if done[p, q] or edge[p] == edge[q] or joint[p] == joint[q]:
                 continue
             if _meet_in_one(llo, lhi, p, q):
-                found = _visit(hx, ex, ey, p, q, done, size, tols, buf, found)
-    return _finish(found)
+                if _full(hc, nh, pc, npl):
+                    return nh, npl, False
+                nh, npl = _visit(hx, ex, ey, p, q, done, size, tols, buf, hc, ha, nh, pc, npl)
+    return nh, npl, True
 
 
 @njit(cache=True)

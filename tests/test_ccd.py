@@ -383,3 +383,20 @@ def test_trial_copies_from_a_deep_search(seed):
             assert det.earliest(rng_q) == ccd.CollisionDetector(new).earliest(rng_q)
         assert det.earliest() == fresh.earliest()
     assert base.earliest() == first == ccd.CollisionDetector(link).earliest()
+
+
+def test_kernels_resume_when_their_result_buffers_fill(monkeypatch):
+    """The sweep kernels stop when their buffers are full and go on when called
+    again; with 4-entry buffers (hundreds of refills) the answers and the cache
+    equal those of the default size, full search and updates alike."""
+    link = random_linkage(0)
+    new = link.scaled(1.0)
+    new.L = link.L * np.where(np.arange(link.n_tracks) % 5 == 0, 1.1, 1.0)
+    ref = ccd.CollisionDetector(link)
+    ref_a = ref.earliest()
+    ref_b = ref.copy().update(new).earliest()
+    monkeypatch.setattr(ccd, "RESULT_CAP", 4)
+    det = ccd.CollisionDetector(link)
+    assert det.earliest() == ref_a
+    assert np.array_equal(np.sort(det._hit_code), np.sort(ref._hit_code))
+    assert det.copy().update(new).earliest() == ref_b == ccd.CollisionDetector(new).earliest()
