@@ -2,9 +2,11 @@
 
 The search for the earliest collision walks alpha intervals from the expanded
 end down. Over a short interval every arm's swept box is small, so a sort
-and sweep along x (:func:`linkcad.ccd_kernels.sweep_solve`) finds the few
-arm pairs that can meet there without enumerating all pairs (their count
-grows with the square of the arms).
+and sweep along the most spread axis (:func:`linkcad.ccd_kernels.sweep_solve`)
+finds the few arm pairs that can meet there without enumerating all pairs
+(their count grows with the square of the arms). :func:`swept_boxes` is the
+reference; the CCD uses its compiled twin,
+:func:`linkcad.ccd_kernels.swept_boxes_into`, which the tests hold to it.
 """
 
 import numpy as np
@@ -25,18 +27,23 @@ def swept_boxes(hx, ex, ey, a_lo, a_hi):
 
     Relative to the centre a hinge moves as ``alpha x`` and an endpoint as
     ``x cos(phi) + y sin(phi)`` with phi = acos(alpha): per coordinate that is
-    extreme at the interval ends or at phi0 = atan2(y, x), the maximum of
-    ``R cos(phi - phi0)``; its minimum on [0, pi/2] lies at an end.
+    ``R cos(phi - phi0)``, phi0 = atan2(y, x), extreme at the interval ends, at
+    its maximum phi0 or at its minimum phi0 + pi (atan2(-y, -x)), whichever
+    lie inside the interval.
     """
     p0, p1 = np.arccos(a_hi), np.arccos(a_lo)
     c0, s0, c1, s1 = np.cos(p0), np.sin(p0), np.cos(p1), np.sin(p1)
     ends = np.stack([hx * a_hi, hx * a_lo, ex * c0 + ey * s0, ex * c1 + ey * s1])
     lo = ends.min(axis=0)
     hi = ends.max(axis=0)
-    phi0 = np.arctan2(ey, ex)
-    inside = (phi0 > p0) & (phi0 < p1)
-    if inside.any():
-        hi = np.where(inside, np.maximum(hi, np.hypot(ex, ey)), hi)
+    for sign in (1.0, -1.0):  # the maximum, then the minimum (the maximum of -x, -y)
+        phi0 = np.arctan2(sign * ey, sign * ex)
+        inside = (phi0 > p0) & (phi0 < p1)
+        if inside.any():
+            if sign > 0:
+                hi = np.where(inside, np.maximum(hi, np.hypot(ex, ey)), hi)
+            else:
+                lo = np.where(inside, np.minimum(lo, -np.hypot(ex, ey)), lo)
     return np.stack([lo, hi], axis=-2)
 
 

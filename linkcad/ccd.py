@@ -30,7 +30,7 @@ every alpha <= ALPHA_COLLAPSE = 1e-9 is that collapse, not a collision).
 import numpy as np
 
 from . import ccd_kernels as kernels
-from .broadphase import alpha_grid, swept_boxes
+from .broadphase import alpha_grid
 
 PARAM_TOL = 1e-9
 DIST_TOL = 1e-7
@@ -314,14 +314,18 @@ class CollisionDetector:
             self._pl_alpha = np.vstack([self._pl_alpha, a])
             self._pl_hit = np.vstack([self._pl_hit, h])
 
-    def _boxes(self, a_lo, a_hi, arms=slice(None)):
-        b = swept_boxes(self.hx[arms], self.ex[arms], self.ey[arms], a_lo, a_hi)
-        return b[..., 0, :] - self.tol, b[..., 1, :] + self.tol
+    def _boxes(self, grid, arms):
+        """Inflated boxes of ``arms`` over each interval of ``grid``, (len(arms), K, 3) x 2."""
+        shape = (len(arms), len(grid) - 1, 3)
+        lo, hi = np.empty(shape), np.empty(shape)
+        kernels.swept_boxes_into(self.hx, self.ex, self.ey, arms, grid, self.tol, lo, hi)
+        return lo, hi
 
     def _descend(self):
         """Search the next interval down for all pairs."""
         k = self.level
-        lo, hi = self._boxes(self.grid[k + 1], self.grid[k])
+        lo, hi = self._boxes(self.grid[k:k + 2], np.arange(self.n_arms))
+        lo, hi = lo[:, 0], hi[:, 0]
         self._solve(kernels.sweep_solve, self.hx, self.ex, self.ey, lo, hi, self._edge,
                     self._joint, self._done, self.size, _TOLS)
         self._lv_lo = np.concatenate([self._lv_lo, lo[:, None]], axis=1)
@@ -368,13 +372,12 @@ class CollisionDetector:
         # every searched interval keep the invariant
         if self.level == 0:
             return self
-        g = self.grid[:self.level + 1, None, None]
-        nlo, nhi = self._boxes(g[1:], g[:-1], m)
+        nlo, nhi = self._boxes(self.grid[:self.level + 1], m)
         # copy on write: copies of this detector share the arrays
         llo, lhi = self._lv_lo.copy(), self._lv_hi.copy()
-        llo[m], lhi[m] = nlo.transpose(1, 0, 2), nhi.transpose(1, 0, 2)
+        llo[m], lhi[m] = nlo, nhi
         ulo, uhi = self._union[0].copy(), self._union[1].copy()
-        ulo[m], uhi[m] = nlo.min(axis=0), nhi.max(axis=0)
+        ulo[m], uhi[m] = nlo.min(axis=1), nhi.max(axis=1)
         self._lv_lo, self._lv_hi, self._union = llo, lhi, (ulo, uhi)
         self._solve(kernels.subset_solve, self.hx, self.ex, self.ey, ulo, uhi, llo, lhi, m,
                     self._edge, self._joint, self._done, self.size, _TOLS)

@@ -148,15 +148,58 @@ def _full(hc, nh, pc, npl):
 
 
 @njit(cache=True, inline="always")
+def _gap(lo, hi, i, j):
+    """Smallest overlap of boxes i and j over the three axes (< 0: apart).
+
+    Min and max instead of six compares: the compiled test has no branches,
+    and a branch per compare that fails at random costs more than the test.
+    """
+    gx = min(hi[i, 0], hi[j, 0]) - max(lo[i, 0], lo[j, 0])
+    gy = min(hi[i, 1], hi[j, 1]) - max(lo[i, 1], lo[j, 1])
+    gz = min(hi[i, 2], hi[j, 2]) - max(lo[i, 2], lo[j, 2])
+    return min(gx, min(gy, gz))
+
+
+@njit(cache=True, inline="always")
 def _meet_in_one(llo, lhi, i, j):
     """Do boxes i and j meet in one of the intervals (llo, lhi: (A, K, 3), arm-major
     so that one arm's intervals are adjacent in memory)?"""
     for k in range(llo.shape[1] - 1, -1, -1):  # deepest first: its boxes are largest
-        if llo[j, k, 0] <= lhi[i, k, 0] and llo[i, k, 0] <= lhi[j, k, 0] \
-                and llo[j, k, 1] <= lhi[i, k, 1] and llo[i, k, 1] <= lhi[j, k, 1] \
-                and llo[j, k, 2] <= lhi[i, k, 2] and llo[i, k, 2] <= lhi[j, k, 2]:
+        gx = min(lhi[i, k, 0], lhi[j, k, 0]) - max(llo[i, k, 0], llo[j, k, 0])
+        gy = min(lhi[i, k, 1], lhi[j, k, 1]) - max(llo[i, k, 1], llo[j, k, 1])
+        gz = min(lhi[i, k, 2], lhi[j, k, 2]) - max(llo[i, k, 2], llo[j, k, 2])
+        if min(gx, min(gy, gz)) >= 0:
             return True
     return False
+
+
+@njit(cache=True)
+def swept_boxes_into(hx, ex, ey, arms, grid, tol, lo, hi):
+    """Compiled :func:`linkcad.broadphase.swept_boxes` for the intervals of a grid.
+
+    Box of arm ``arms[n]`` over [grid[k + 1], grid[k]], inflated by ``tol``,
+    into ``lo[n, k], hi[n, k]`` (``(len(arms), len(grid) - 1, 3)``).
+    """
+    for k in range(len(grid) - 1):
+        a_hi, a_lo = grid[k], grid[k + 1]
+        p0, p1 = np.arccos(a_hi), np.arccos(a_lo)
+        c0, s0, c1, s1 = np.cos(p0), np.sin(p0), np.cos(p1), np.sin(p1)
+        for n in range(len(arms)):
+            a = arms[n]
+            for d in range(3):
+                x, y, h = ex[a, d], ey[a, d], hx[a, d]
+                v0, v1 = x * c0 + y * s0, x * c1 + y * s1
+                b0 = min(min(h * a_hi, h * a_lo), min(v0, v1))
+                b1 = max(max(h * a_hi, h * a_lo), max(v0, v1))
+                # R cos(phi - phi0) has its maximum inside where its slope
+                # -x sin + y cos turns from + to -, its minimum from - to + (the
+                # interval is shorter than pi: at most one of them)
+                g0, g1 = y * c0 - x * s0, y * c1 - x * s1
+                if g0 > 0.0 and g1 < 0.0:
+                    b1 = max(b1, np.sqrt(x * x + y * y))
+                elif g0 < 0.0 and g1 > 0.0:
+                    b0 = min(b0, -np.sqrt(x * x + y * y))
+                lo[n, k, d], hi[n, k, d] = b0 - tol, b1 + tol
 
 
 @njit(cache=True)
@@ -183,20 +226,21 @@ def sweep_solve(hx, ex, ey, lo, hi, edge, joint, done, size, tols, hc, ha, pc):
         if score > best:
             best, ax = score, k
     order = np.argsort(lo[:, ax], kind="mergesort")
-    slo, shi = np.empty((A, 3)), np.empty((A, 3))
+    ay, az = (ax + 1) % 3, (ax + 2) % 3
+    s = np.empty((A, 6))  # per sorted box: x lo, x hi, y lo, y hi, z lo, z hi
     for a in range(A):
-        slo[a, 0], slo[a, 1], slo[a, 2] = lo[order[a], ax], lo[order[a], (ax + 1) % 3], \
-            lo[order[a], (ax + 2) % 3]
-        shi[a, 0], shi[a, 1], shi[a, 2] = hi[order[a], ax], hi[order[a], (ax + 1) % 3], \
-            hi[order[a], (ax + 2) % 3]
+        o = order[a]
+        s[a, 0], s[a, 1], s[a, 2] = lo[o, ax], hi[o, ax], lo[o, ay]
+        s[a, 3], s[a, 4], s[a, 5] = hi[o, ay], lo[o, az], hi[o, az]
     nh = npl = 0
     buf = np.empty(2)
     for a in range(A):
-        top, y0, y1, z0, z1 = shi[a, 0], slo[a, 1], shi[a, 1], slo[a, 2], shi[a, 2]
+        top, y0, y1, z0, z1 = s[a, 1], s[a, 2], s[a, 3], s[a, 4], s[a, 5]
         for b in range(a + 1, A):
-            if slo[b, 0] > top:
+            if s[b, 0] > top:
                 break
-            if slo[b, 1] > y1 or y0 > shi[b, 1] or slo[b, 2] > z1 or z0 > shi[b, 2]:
+            # branch-free y, z test (see _gap)
+            if min(min(s[b, 3], y1) - max(s[b, 2], y0), min(s[b, 5], z1) - max(s[b, 4], z0)) < 0:
                 continue
             i, j = order[a], order[b]
             if i > j:
@@ -227,10 +271,8 @@ def subset_solve(hx, ex, ey, lo, hi, llo, lhi, subset, edge, joint, done, size, 
     nh = npl = 0
     buf = np.empty(2)
     for i in subset:
-        x0, x1, y0, y1, z0, z1 = lo[i, 0], hi[i, 0], lo[i, 1], hi[i, 1], lo[i, 2], hi[i, 2]
         for j in range(A):
-            if lo[j, 0] > x1 or x0 > hi[j, 0] or lo[j, 1] > y1 or y0 > hi[j, 1] \
-                    or lo[j, 2] > z1 or z0 > hi[j, 2] or i == j:
+            if _gap(lo, hi, i, j) < 0 or i == j:
                 continue
             p, q = (i, j) if i < j else (j, i)
             if done[p, q] or edge[p] == edge[q] or joint[p] == joint[q]:

@@ -319,6 +319,39 @@ def test_kernels_match_numpy_reference(seed):
     assert np.allclose(a, a2, rtol=1e-9, atol=1e-10) and (h == h2).all()
 
 
+def _sampled_extent(hx, ex, ey, a_lo, a_hi, samples=4001):
+    """Per arm: the min and max of every coordinate over densely sampled alpha."""
+    al = np.linspace(a_lo, a_hi, samples)
+    s = np.sqrt(1 - al * al)
+    P = np.concatenate([ex[:, None] * al[None, :, None] + ey[:, None] * s[None, :, None],
+                        hx[:, None] * al[None, :, None]], axis=1)
+    return P.min(axis=1), P.max(axis=1)
+
+
+@pytest.mark.parametrize("interval", [(0.6, 0.9), (0.0, 1.0), (0.95, 0.99), (0.1, 0.3)])
+def test_swept_boxes_contain_the_motion(interval):
+    # endpoints with x, y both negative reach their minimum inside the interval
+    # (phi = atan2(-y, -x)): a box from the ends alone misses it
+    from linkcad import ccd_kernels as K
+    from linkcad.broadphase import swept_boxes
+
+    rng = np.random.default_rng(1)
+    hx, ex, ey = (rng.normal(size=(3000, 3)) for _ in range(3))
+    lo_s, hi_s = _sampled_extent(hx, ex, ey, *interval)
+    b = swept_boxes(hx, ex, ey, *interval)
+    assert (b[:, 0] <= lo_s + 1e-12).all() and (b[:, 1] >= hi_s - 1e-12).all()
+    # tight: no more than the sampling's own error
+    assert np.abs(b[:, 0] - lo_s).max() < 1e-3 and np.abs(b[:, 1] - hi_s).max() < 1e-3
+    # the compiled twin, over a grid of intervals, inflated by tol
+    grid = np.array([interval[1], 0.5 * (interval[0] + interval[1]), interval[0]])
+    lo, hi = np.empty((3000, 2, 3)), np.empty((3000, 2, 3))
+    K.swept_boxes_into(hx, ex, ey, np.arange(3000), grid, 0.25, lo, hi)
+    for k in range(2):
+        ref = swept_boxes(hx, ex, ey, grid[k + 1], grid[k])
+        assert np.allclose(lo[:, k], ref[:, 0] - 0.25, atol=1e-12)
+        assert np.allclose(hi[:, k], ref[:, 1] + 0.25, atol=1e-12)
+
+
 def test_node_move_incremental_equals_full():
     """A node move re-solves nearby tracks only; the cache then equals a fresh run."""
     from conftest import builtin_linkage_and_graph
