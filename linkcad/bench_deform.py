@@ -45,8 +45,12 @@ def bench_deform(shapes=None, meshes="../shared/meshes", steps=90):
         rows.append(row)
         print(f"{name:10} {row['units']:5d} {res.straight_alpha:10.4f} {r_s:7.3f} "
               f"{res.alpha:8.4f} {r_b:7.3f} {r_b / r_s:8.3f} {row['max_deviation_mm']:7.2f} "
-              f"{secs:6.1f}  {res.stop}", flush=True)
+              f"{secs:6.1f}  {res.stop}{_planes(row)}", flush=True)
     return rows
+
+
+def _planes(row):
+    return "" if row["layers"] else " [bent on the unit planes: the kit cannot stack it]"
 
 
 def _bend(lk, hw, steps, time_budget=300.0):
@@ -54,10 +58,11 @@ def _bend(lk, hw, steps, time_budget=300.0):
     from . import rods
 
     t0 = time.perf_counter()
-    ch, res = rods.deform(lk, hw, steps=steps, time_budget=time_budget)
+    offset, _, why = rods.layers_or_planes(lk, hw)
+    ch, res = rods.deform(lk, hw, steps=steps, time_budget=time_budget, bar_offset=offset)
     secs = time.perf_counter() - t0
     r_s, r_b = rods.contraction_ratios(ch, lk, res)
-    return res, {"units": int(lk.n_units), "straight_alpha": res.straight_alpha,
+    return res, {"units": int(lk.n_units), "layers": why is None, "straight_alpha": res.straight_alpha,
                  "straight_ratio": r_s, "deformed_alpha": res.alpha, "deformed_ratio": r_b,
                  "deformed_over_straight": r_b / r_s,
                  "max_deviation_mm": float(rods.deviation(ch, res.X).max()), "seconds": secs,
@@ -104,7 +109,7 @@ def bench_deform_repositioned(folder, steps=90, shapes=None):
         rows.append(row)
         print(f"{name:10} {row['units']:5d} {row['size_mm']:6.0f} {r_ccd:9.3f} {r_s:8.3f} "
               f"{r_b:7.3f} {r_b / r_ccd:8.3f} {r_b / r_s:8.3f} {row['max_deviation_mm']:7.2f} "
-              f"{secs:6.1f}  {res.stop}", flush=True)
+              f"{secs:6.1f}  {res.stop}{_planes(row)}", flush=True)
     if rows:
         q = np.array([r["deformed_over_ccd"] for r in rows])
         print(f"median bent/ccd {np.median(q):.3f}, bent/straight "

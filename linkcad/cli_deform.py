@@ -5,7 +5,7 @@ import time
 
 import numpy as np
 
-from .errors import LinkcadError
+from .errors import LinkcadError, warn
 
 CHECKPOINT = "deform.checkpoint.json"
 
@@ -65,11 +65,16 @@ def cmd_deform(args):
         print(f"\r  deform [{'#' * done}{'.' * (30 - done)}] step {s}/{n} alpha {a:.4f} "
               f"{time.perf_counter() - t0:6.1f} s", end="", file=sys.stderr, flush=True)
 
+    # the kit's layers (paper Fig. 11): bend the bars where the kit will put them
+    offset, chirality, why = rods.layers_or_planes(linkage, hw)
+    if why:  # the kit cannot be built either; still bend, on the planes
+        warn(f"no kit layers ({why}); bending the bars on their unit planes, which the "
+             "kit cannot build as they are", source=str(base))
     interrupted = False
     try:
         ch, res = rods.deform(linkage, hw, steps=args.steps, segments=args.segments,
                               limits=limits, progress=progress, start=start, state=state,
-                              time_budget=budget)
+                              time_budget=budget, bar_offset=offset)
     except KeyboardInterrupt:
         interrupted = True
         if "best" not in state:
@@ -93,6 +98,8 @@ def cmd_deform(args):
         "deformed_alpha": res.alpha,
         "deformed_contraction_ratio": r_bent,
         "deform": {"steps": args.steps, "segments": ch.X0.shape[1] - 1, "stop": res.stop,
+                   "layers": offset is not None,
+                   "chirality": None if chirality is None else [int(c) for c in chirality],
                    "time_budget_s": budget,
                    "max_deviation_mm": float(dev.max()),
                    "per_bar_max_deviation_mm": dev.reshape(-1, 2).max(axis=1).round(4).tolist(),

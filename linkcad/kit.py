@@ -61,9 +61,15 @@ def model_floor(linkage):
 
 
 def best_stacking(linkage, hw, lo):
-    """Try uniform and max-cut node chirality; keep the one whose capsules clear most."""
+    """Try uniform and max-cut node chirality; keep the one whose capsules clear most.
+
+    Bent bars keep the layers they were bent on (``deform.chirality``).
+    """
     best = None
-    for chi in (np.ones(linkage.n_tracks), node_chirality(linkage)):
+    bent = linkage.extra.get("deform", {}).get("chirality") if linkage.polylines else None
+    choices = [np.asarray(bent, float)] if bent is not None else \
+        (np.ones(linkage.n_tracks), node_chirality(linkage))
+    for chi in choices:
         st = stacking(linkage, hw, chirality=chi)
         model = build_model(linkage, st, hw)
         claim, blocker = envelope_range(model, linkage, hw, lo)

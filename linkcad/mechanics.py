@@ -151,6 +151,21 @@ def unit_theta_ranges(frames, hardware, samples=720, refine=50, extremes_only=Fa
     return lo_t, hi_t
 
 
+def joint_limit(linkage, hardware):
+    """Lowest alpha before a unit's two endpoint joints meet (``2 r + clearance``).
+
+    The mechanical range also stops where a joint blocks the other bar of its
+    unit; bent bars (:mod:`linkcad.rods`) can pass around such a joint, so
+    they may contract down to this limit instead.
+    """
+    from types import SimpleNamespace
+
+    only_joints = SimpleNamespace(joint_radius=hardware.joint_radius, bar_width=-np.inf,
+                                  clearance=hardware.clearance)  # bar rule never binds
+    _, hi_t = unit_theta_ranges(unit_frames(linkage), only_joints)
+    return float(np.cos(np.nanmin(hi_t) / 2))
+
+
 def fits(linkage, hardware):
     """True when the hardware leaves the linkage a range of motion."""
     try:

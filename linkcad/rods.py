@@ -19,6 +19,20 @@ Particle radii: inner particles the half thickness of the bar section (the
 profile is width x thickness from the hardware preset); end particles the
 joint radius. Pairs that never count are those of the CCD (same bar, same
 unit, the two units of one edge, arms sharing an endpoint joint).
+
+Layers (paper Fig. 11): each chain sits on its bar's layer, offset along its
+unit's plane normal by the kit's stacking rule (:mod:`linkcad.joints`), so
+the straight thick bars do not meet where the kit keeps them apart. A bar's
+motion turns about that normal, so the offset is carried rigidly.
+
+Bars and joints of one unit (paper Fig. 10b): a unit's two bars lie on
+adjacent layers and never meet, but an endpoint joint spans its stack and
+can block the other bar. Those pairs (an endpoint particle of one bar, an
+inner particle of the other) count with the in-plane distance and the
+mechanical rule's reach ``r + width / 2 + clearance``
+(:mod:`linkcad.mechanics`): straight bars stop where the mechanical range
+ends, and a bent bar can pass around the joint, down to where the unit's
+two endpoint joints meet (:func:`linkcad.mechanics.joint_limit`).
 """
 
 import time
@@ -61,15 +75,26 @@ class Chains:
     arm: np.ndarray
     edge: np.ndarray
     alpha_max: float
+    offset: np.ndarray = None  # (C, 3) mm: the chain's layer offset (in X0)
+    normal: np.ndarray = None  # (C, 3): its unit's plane normal (world, fixed)
+    unit_reach: float = 0.0  # mm: joint-to-other-bar reach in a unit (0: not counted)
+    unit_pairs: np.ndarray = None  # (n, 2) flat particle ids of those pairs
 
     @property
     def n_free(self):
         return self.X0.shape[0] * (self.X0.shape[1] - 2)
 
 
-def make_chains(linkage, hw, segments=None):
+def make_chains(linkage, hw, segments=None, bar_offset=None):
     """Straight chains, ``segments`` per arm (default: particles no further apart than
-    their radius along the longest arm, so each chain is a closed tube)."""
+    their radius along the longest arm, so each chain is a closed tube).
+
+    Parameters
+    ----------
+    bar_offset : (B, 3) float, mm, or None
+        Each bar's layer offset (along its unit's plane normal); None: all on
+        their unit planes.
+    """
     a = float(linkage.alpha_range[1])
     pts = linkage.bar_points(a)
     if segments is None:
@@ -85,7 +110,43 @@ def make_chains(linkage, hw, segments=None):
     b = np.repeat(np.arange(linkage.n_bars), 2)
     ends = linkage.bar_ends.reshape(-1, 2)
     arm = np.column_stack([ends, b, linkage.bar_unit[b]])
-    return Chains(X0, radius, arm, arm[:, 3] // 2, a)
+    off = np.zeros((len(b), 3)) if bar_offset is None else np.asarray(bar_offset, float)[b]
+    ch = Chains(X0 + off[:, None], radius, arm, arm[:, 3] // 2, a, offset=off,
+                normal=linkage.plane_normal[arm[:, 3]],
+                unit_reach=hw.joint_radius + hw.bar_width / 2 + hw.clearance)
+    ch.unit_pairs = _unit_pairs(ch)
+    return ch
+
+
+def _unit_pairs(ch):
+    """Endpoint particle of each chain against the inner particles of the other bar of
+    its unit, (n, 2) flat ids (chains 2b, 2b + 1 are bar b; bars of a unit differ)."""
+    C, P = ch.X0.shape[:2]
+    out = []
+    inner = np.arange(1, P - 1)
+    for c in range(C):
+        others = np.flatnonzero((ch.arm[:, 3] == ch.arm[c, 3]) & (ch.arm[:, 2] != ch.arm[c, 2]))
+        for o in others:
+            out.append(np.column_stack([np.full(len(inner), c * P), o * P + inner]))
+    return np.concatenate(out) if out else np.zeros((0, 2), int)
+
+
+def pair_reach(ch, i, j):
+    """Uninflated contact distance of particle pairs (flat ids), and which are
+    joint-to-bar pairs inside one unit (measured in the unit's plane)."""
+    P = ch.X0.shape[1]
+    rad = ch.radius.ravel()
+    same = ch.arm[i // P, 3] == ch.arm[j // P, 3]
+    return np.where(same, ch.unit_reach, rad[i] + rad[j]), same
+
+
+def _pair_diff(ch, flat, i, j, same):
+    """Particle differences, in-plane for the pairs inside one unit."""
+    diff = flat[i] - flat[j]
+    if same.any():
+        n = ch.normal[i[same] // ch.X0.shape[1]]
+        diff[same] -= np.sum(diff[same] * n, axis=1)[:, None] * n
+    return diff
 
 
 def never_count(ch, ci, cj):
@@ -107,6 +168,48 @@ def _free_index(ch):
     idx = -np.ones((C, P), int)
     idx[:, 1:-1] = np.arange(C * (P - 2)).reshape(C, P - 2)
     return idx
+
+
+def layer_offsets(linkage, hw):
+    """Each bar's layer offset from the kit's stacking rule, (B, 3) float, mm.
+
+    Returns
+    -------
+    offset : (B, 3) float, mm
+    chirality : (T,) float
+        The node chirality used (counter-clockwise everywhere, else the
+        max-cut choice of :func:`linkcad.joints.node_chirality`).
+
+    Raises
+    ------
+    LinkcadError
+        When the stacking rule cannot clear a node's hubs with either choice
+        (the kit could not be built either).
+    """
+    from .errors import LinkcadError
+    from .joints import node_chirality, stacking
+
+    N = linkage.plane_normal[linkage.bar_unit]
+    err = None
+    for chi in (np.ones(linkage.n_tracks), node_chirality(linkage)):
+        try:
+            st = stacking(linkage, hw, chirality=chi)
+        except LinkcadError as e:
+            err = e
+            continue
+        return st.bar_z[:, None] * N, chi
+    raise err
+
+
+def layers_or_planes(linkage, hw):
+    """:func:`layer_offsets`, or (None, None) and the reason when the kit cannot
+    stack the linkage (the bars are then bent on their unit planes)."""
+    from .errors import LinkcadError
+
+    try:
+        return (*layer_offsets(linkage, hw), None)
+    except LinkcadError as e:
+        return None, None, str(e)
 
 
 # -- elastic residuals ----------------------------------------------------------
@@ -178,29 +281,36 @@ def candidate_pairs(ch, Xa, reach=1.5):
     rad = ch.radius.ravel()
     tree = cKDTree(flat)
     pairs = tree.query_pairs(reach * INFLATE * 2 * rad.max(), output_type="ndarray")
-    if len(pairs) == 0:
-        return pairs
+    pairs = pairs.reshape(-1, 2)
     ci, cj = pairs[:, 0] // P, pairs[:, 1] // P
     keep = ~never_count(ch, ci, cj)
     pairs = pairs[keep]
     d = np.linalg.norm(flat[pairs[:, 0]] - flat[pairs[:, 1]], axis=1)
-    return pairs[d < reach * INFLATE * (rad[pairs[:, 0]] + rad[pairs[:, 1]])]
+    pairs = pairs[d < reach * INFLATE * (rad[pairs[:, 0]] + rad[pairs[:, 1]])]
+    if ch.unit_reach > 0 and ch.unit_pairs is not None and len(ch.unit_pairs):
+        up = ch.unit_pairs
+        same = np.ones(len(up), bool)
+        d = np.linalg.norm(_pair_diff(ch, flat, up[:, 0], up[:, 1], same), axis=1)
+        pairs = np.concatenate([pairs, up[d < reach * INFLATE * ch.unit_reach]])
+    return pairs
 
 
 def collision(ch, X, terms):
     """Collision residuals and Jacobian for terms [(pairs (n, 2), bar motions (B, 4, 4))]."""
     C, P = X.shape[:2]
     idx = _free_index(ch).ravel()
-    rad = ch.radius.ravel()
     res, rows, cols, vals = [], [], [], []
     start = 0
     for pairs, M in terms:
         Xa = posed(ch, X, M).reshape(-1, 3)
         Rb = M[ch.arm[:, 2]][:, :3, :3]
         i, j = pairs[:, 0], pairs[:, 1]
-        diff = Xa[i] - Xa[j]
+        reach, same = pair_reach(ch, i, j)
+        # in-plane pairs: the projection commutes with the bars' turns about the
+        # normal, so the gradient below (R^T u, u in the plane) holds for both
+        diff = _pair_diff(ch, Xa, i, j, same)
         dist = np.linalg.norm(diff, axis=1)
-        rho = INFLATE * (rad[i] + rad[j])
+        rho = INFLATE * reach
         d = np.maximum(dist / rho, 1e-9)
         active = d < 1.0
         r = np.where(active, np.sqrt(BETA) * (1 - d) / np.sqrt(d), 0.0)
@@ -258,9 +368,10 @@ def overlaps(ch, Xa):
     pairs = candidate_pairs(ch, Xa, reach=1.0 / INFLATE)
     if len(pairs) == 0:
         return pairs
-    flat, rad = Xa.reshape(-1, 3), ch.radius.ravel()
-    d = np.linalg.norm(flat[pairs[:, 0]] - flat[pairs[:, 1]], axis=1)
-    return pairs[d < rad[pairs[:, 0]] + rad[pairs[:, 1]] - 1e-9]
+    i, j = pairs[:, 0], pairs[:, 1]
+    reach, same = pair_reach(ch, i, j)
+    d = np.linalg.norm(_pair_diff(ch, Xa.reshape(-1, 3), i, j, same), axis=1)
+    return pairs[d < reach - 1e-9]
 
 
 # -- contraction ------------------------------------------------------------------
@@ -274,11 +385,13 @@ class Result:
     history: list = field(default_factory=list)
 
 
-def step_alphas(linkage, steps):
-    """Contraction steps over theta in [0, pi] that lie in the mechanical range."""
+def step_alphas(linkage, steps, floor=None):
+    """Contraction steps over theta in [0, pi] from alpha_max down to ``floor``
+    (default: the mechanical alpha_min)."""
     th = np.linspace(0.0, np.pi, steps + 1)
     a = np.cos(th / 2)
     lo, hi = linkage.alpha_range
+    lo = lo if floor is None else floor
     return a[(a <= hi + 1e-15) & (a >= lo - 1e-15)] if np.any(a <= hi) else np.array([hi])
 
 
@@ -334,13 +447,19 @@ def _solve(ch, X, terms, motion, max_nfev, rounds=3, deadline=None):
 
 
 def deform(linkage, hw, steps=90, segments=None, limits=None, progress=None, start=None,
-           max_nfev=60, state=None, refine=5, time_budget=None):
+           max_nfev=60, state=None, refine=5, time_budget=None, bar_offset=None, floor=None):
     """Bend bars step by step as the linkage contracts (paper 5.3).
 
     Parameters
     ----------
     steps : int
-        Contraction steps over theta in [0, pi] (those in the linkage's range count).
+        Contraction steps over theta in [0, pi] (those from alpha_max down to
+        ``floor`` count).
+    bar_offset : (B, 3) float, mm, or None
+        The bars' layer offsets (:func:`layer_offsets`); None: on the unit planes.
+    floor : float or None
+        Lowest alpha to try; default :func:`linkcad.mechanics.joint_limit`
+        (bars may bend around the joints that end the mechanical range).
     refine : int
         A step whose overlaps the solve cannot remove is split in theta up to
         ``refine`` times, so contacts are met while they are shallow.
@@ -357,8 +476,12 @@ def deform(linkage, hw, steps=90, segments=None, limits=None, progress=None, sta
     """
     deadline = None if time_budget is None else time.monotonic() + time_budget
     limits = limits or Limits()
-    ch = make_chains(linkage, hw, segments)
-    alphas = step_alphas(linkage, steps)
+    ch = make_chains(linkage, hw, segments, bar_offset)
+    if floor is None:
+        from .mechanics import joint_limit
+
+        floor = min(joint_limit(linkage, hw), float(linkage.alpha_range[0]))
+    alphas = step_alphas(linkage, steps, floor)
     s_alpha = straight_alpha(ch, linkage, alphas)
     X = ch.X0.copy() if start is None else np.asarray(start["X"], float)
     first = 0 if start is None else int(start["step"]) + 1
@@ -438,6 +561,8 @@ def contraction_ratios(ch, linkage, res):
 def polylines(ch, X):
     """Per bar: end0 ... hinge ... end1 (world at alpha_max), {b: (2m + 1, 3)}."""
     out = {}
+    if ch.offset is not None:
+        X = X - ch.offset[:, None]  # centrelines: the kit adds its own layer offsets
     for b in range(ch.X0.shape[0] // 2):
         out[b] = np.vstack([X[2 * b], X[2 * b + 1][::-1][1:]])
     return out

@@ -103,14 +103,36 @@ def test_chain_pushed_by_obstacle_bends_and_keeps_its_ends():
     assert abs(length / 80.0 - 1) < 0.02
 
 
-def test_deform_run_is_collision_free_at_every_step():
-    """Independent check: every accepted step has no overlapping particles that count and
-    chains within 2% of their rest length; ends never move."""
+def _unit_gaps(lk, ch, Xa):
+    """Independent: per chain pair of one unit, the in-plane distance from each bar's
+    endpoint particle to the other bar's inner particles, minus the mechanical reach."""
+    C, P = Xa.shape[:2]
+    reach = HW.joint_radius + HW.bar_width / 2 + HW.clearance
+    gaps = []
+    for c in range(C):
+        for o in range(C):
+            if ch.arm[o, 3] != ch.arm[c, 3] or ch.arm[o, 2] == ch.arm[c, 2]:
+                continue
+            n = lk.plane_normal[ch.arm[c, 3]]
+            d = Xa[o, 1:-1] - Xa[c, 0]
+            d = d - np.outer(d @ n, n)
+            gaps.append(np.linalg.norm(d, axis=1).min() - reach)
+    return np.array(gaps)
+
+
+@pytest.mark.parametrize("layers", [False, True])
+def test_deform_run_is_collision_free_at_every_step(layers):
+    """Independent check: every accepted step has no overlapping particles that count
+    (bars of one unit: no endpoint joint within the mechanical reach of the other bar,
+    in the unit plane) and chains within 2% of their rest length; ends never move."""
     lk = builtin_linkage("cube")
-    ch, res = rods.deform(lk, HW, steps=40, segments=6, max_nfev=30)
+    off = rods.layer_offsets(lk, HW)[0] if layers else None
+    ch, res = rods.deform(lk, HW, steps=40, segments=6, max_nfev=30, bar_offset=off)
     assert res.alpha <= res.straight_alpha + 1e-12
     assert np.allclose(res.X[:, [0, -1]], ch.X0[:, [0, -1]])
-    alphas = rods.step_alphas(lk, 40)
+    from linkcad.mechanics import joint_limit
+
+    alphas = rods.step_alphas(lk, 40, min(joint_limit(lk, HW), lk.alpha_range[0]))
     for a in alphas[:res.step + 1]:
         Xa = rods.posed(ch, res.X, bar_motion(lk, ch.alpha_max, a))
         flat, rad = Xa.reshape(-1, 3), ch.radius.ravel()
@@ -122,6 +144,7 @@ def test_deform_run_is_collision_free_at_every_step():
                                np.tile(ci, len(ci))).reshape(len(ci), len(ci))
         need = rad[:, None] + rad[None]
         assert not np.any(ok & (d < need - 1e-9)), a
+        assert _unit_gaps(lk, ch, Xa).min() >= -1e-9, a
     rest = np.linalg.norm(np.diff(ch.X0, axis=1), axis=2).sum(axis=1)
     now = np.linalg.norm(np.diff(res.X, axis=1), axis=2).sum(axis=1)
     assert np.all(np.abs(now / rest - 1) < 0.02)
@@ -177,3 +200,72 @@ def test_time_budget_holds_inside_a_solve(monkeypatch):
     _, rest = rods.deform(lk, HW, steps=30, segments=6, max_nfev=30,
                           start={"X": part.X, "step": part.step})
     assert rest.alpha == full.alpha and np.allclose(rest.X, full.X)
+
+
+def test_unit_joint_pairs_follow_the_mechanical_rule():
+    """Straight bars: a unit's endpoint joint meets its other bar where the mechanical
+    range ends (segment distance, world coordinates, computed here), not earlier."""
+    from linkcad.mechanics import joint_limit
+
+    lk = builtin_linkage("torus")  # its range ends where a joint meets a bar
+    lo, hi = lk.alpha_range
+    floor = joint_limit(lk, HW)
+    assert floor < lo - 0.02
+    ch = rods.make_chains(lk, HW)
+    reach = HW.joint_radius + HW.bar_width / 2 + HW.clearance
+    P = ch.X0.shape[1]
+    seen_block = False
+    for a in np.linspace(hi, floor, 25):
+        pts = lk.bar_points(a)  # (B, 3, 3): end 0, hinge, end 1
+        margin = np.inf
+        for u in range(lk.n_units):
+            b0, b1 = np.flatnonzero(lk.bar_unit == u)
+            for j, o in ((b0, b1), (b1, b0)):
+                for e in (0, 2):
+                    for k in (0, 2):
+                        s0, s1 = pts[o, 1], pts[o, k]
+                        t = np.clip((pts[j, e] - s0) @ (s1 - s0) / ((s1 - s0) @ (s1 - s0)), 0, 1)
+                        margin = min(margin, np.linalg.norm(pts[j, e] - s0 - t * (s1 - s0)) - reach)
+        ov = rods.overlaps(ch, rods.posed(ch, ch.X0, bar_motion(lk, ch.alpha_max, a)))
+        unit_ov = ov[ch.arm[ov[:, 0] // P, 3] == ch.arm[ov[:, 1] // P, 3]] if len(ov) else ov
+        if margin >= 0:
+            assert len(unit_ov) == 0, a  # the particles never block where the rule does not
+        elif margin < -0.5:
+            assert len(unit_ov) > 0, a  # and they see a joint well inside a bar
+            seen_block = True
+    assert seen_block
+
+
+def test_layers_move_bars_along_their_normals_and_polylines_stay_centrelines():
+    lk = builtin_linkage("cube")
+    off, chi = rods.layer_offsets(lk, HW)
+    assert set(np.unique(chi)) <= {-1.0, 1.0}
+    N = lk.plane_normal[lk.bar_unit]
+    assert np.allclose(np.cross(off, N), 0) and np.abs(off).max() > 1
+    flat = rods.make_chains(lk, HW, segments=4)
+    ch = rods.make_chains(lk, HW, segments=4, bar_offset=off)
+    assert np.allclose(ch.X0 - off[ch.arm[:, 2]][:, None], flat.X0)
+    got, want = rods.polylines(ch, ch.X0), rods.polylines(flat, flat.X0)
+    assert all(np.allclose(got[b], want[b]) for b in want)
+    # a bar turns about its unit normal: the offset rides along rigidly
+    M = bar_motion(lk, ch.alpha_max, 0.8)
+    assert np.allclose(rods.posed(ch, ch.X0, M) - off[ch.arm[:, 2]][:, None],
+                       rods.posed(flat, flat.X0, M))
+
+
+def test_in_plane_collision_jacobian_matches_finite_differences(small):
+    lk, ch = small
+    rng = np.random.default_rng(2)
+    z = ch.X0[:, 1:-1].ravel() + rng.normal(0, 0.3, ch.n_free * 3)
+    X = rods.unpack(ch, z)
+    pairs = ch.unit_pairs[::5]
+    M = bar_motion(lk, ch.alpha_max, 0.5)
+    old = ch.unit_reach
+    ch.unit_reach = 2 * lk.size  # every planted pair active
+    try:
+        r, J = rods.collision(ch, X, [(pairs, M)])
+        assert np.count_nonzero(r) == len(pairs)
+        Jfd = _fd(lambda q: rods.collision(ch, rods.unpack(ch, q), [(pairs, M)])[0], z)
+    finally:
+        ch.unit_reach = old
+    assert np.abs(J.toarray() - Jfd).max() < 1e-5 * max(1.0, np.abs(Jfd).max())
