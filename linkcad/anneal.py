@@ -222,7 +222,7 @@ def evaluate(problem, P, L, n, objective, base=None):
         link = build_linkage(P, problem.E, n, L, center=problem.center)
     except LinkcadError:
         return None, "build"
-    frames = unit_frames(link)
+    frames = None if problem.hardware is None else unit_frames(link)  # only ranges use them
     if problem.hardware is None:
         lo_t, hi_t = np.zeros(link.n_units), np.full(link.n_units, np.pi)
     elif base is not None:
