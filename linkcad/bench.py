@@ -155,8 +155,16 @@ def peer_earliest(link, steps):
     return None, queries
 
 
+MOVE_REPEATS = 3
+
+
 def bench_ccd(repeat=20, peer_steps=400, peer=True, meshes="../shared/meshes"):
-    """Full, incremental and peer CCD on the suite; one row per linkage."""
+    """Full, incremental and peer CCD on the suite; one row per linkage.
+
+    Full: median of ``repeat`` searches. Incremental: ``repeat`` random moves,
+    each timed ``MOVE_REPEATS`` times from a fresh detector (the best counts),
+    then the median over the moves.
+    """
     from .ccd import CollisionDetector
 
     rows = []
@@ -193,13 +201,16 @@ def bench_ccd(repeat=20, peer_steps=400, peer=True, meshes="../shared/meshes"):
         for kind, moves in (("L", lmoves), ("node", nmoves)):
             ts, arms_moved, agree = [], [], True
             for new in moves:
-                det = CollisionDetector(link)
-                det.earliest()
-                old = det.hx.copy()
-                t = time.perf_counter()
-                det.update(new)
-                got = det.earliest()
-                ts.append(time.perf_counter() - t)
+                best = np.inf
+                for _ in range(MOVE_REPEATS):  # best of a few: one timing is noisy
+                    det = CollisionDetector(link)
+                    det.earliest()
+                    old = det.hx.copy()
+                    t = time.perf_counter()
+                    det.update(new)
+                    got = det.earliest()
+                    best = min(best, time.perf_counter() - t)
+                ts.append(best)
                 arms_moved.append(int(np.any(old != det.hx, axis=1).sum()))
                 agree &= got == CollisionDetector(new).earliest()
             inc[kind] = (1000 * float(np.median(ts)), int(np.median(arms_moved)), agree)
@@ -247,7 +258,7 @@ def run(what, out, repeat=20, peer=True, time_budget=300.0, seed=0, shapes=None,
     if what == "ccd":
         print(HEADER, flush=True)
         rows = bench_ccd(repeat, peer=peer)
-        extra = {"repeat": repeat}
+        extra = {"repeat": repeat, "move_repeats": MOVE_REPEATS}
     elif what == "deform" and repositioned:
         from .bench_deform import REPOSITIONED_HEADER, bench_deform_repositioned
 
