@@ -164,6 +164,8 @@ def test_deform_cli_writes_polylines_and_resumes(tmp_path):
     assert doc["joint_radius"] == HW.joint_radius
     for key in ("thick_collision_alpha", "deformed_contraction_ratio", "deform"):
         assert key in doc
+    assert doc["deform"]["layers"] is True  # bent where the kit puts the bars
+    assert set(doc["deform"]["chirality"]) <= {-1, 1}
     lk = read_linkage(run / "linkage.json")  # validates every polyline against its joints
     assert len(lk.polylines) == lk.n_bars
     assert (run / "linkage.straight.json").is_file()
@@ -269,3 +271,24 @@ def test_in_plane_collision_jacobian_matches_finite_differences(small):
     finally:
         ch.unit_reach = old
     assert np.abs(J.toarray() - Jfd).max() < 1e-5 * max(1.0, np.abs(Jfd).max())
+
+
+def test_deform_cli_bends_on_the_planes_when_the_kit_cannot_stack(tmp_path, monkeypatch, capsys):
+    import json
+
+    from linkcad import joints
+    from linkcad.cli import main
+    from linkcad.errors import LinkcadError
+
+    run = tmp_path / "cube"
+    assert main(["design", "cube", "-o", str(run), "--no-report"]) == 0
+
+    def refuse(*a, **k):
+        raise LinkcadError("no hub layer offset clears them", item="node 3 (track 3)")
+
+    monkeypatch.setattr(joints, "stacking", refuse)
+    assert main(["deform", str(run), "--steps", "8", "--segments", "4"]) == 0
+    err = capsys.readouterr().err
+    assert "no kit layers" in err and "node 3 (track 3)" in err
+    doc = json.loads((run / "linkage.json").read_text())
+    assert doc["deform"]["layers"] is False and doc["deform"]["chirality"] is None
