@@ -148,27 +148,13 @@ def _full(hc, nh, pc, npl):
 
 
 @njit(cache=True, inline="always")
-def _gap(lo, hi, i, j):
-    """Smallest overlap of boxes i and j over the three axes (< 0: apart).
-
-    Min and max instead of six compares: the compiled test has no branches,
-    and a branch per compare that fails at random costs more than the test.
-    """
-    gx = min(hi[i, 0], hi[j, 0]) - max(lo[i, 0], lo[j, 0])
-    gy = min(hi[i, 1], hi[j, 1]) - max(lo[i, 1], lo[j, 1])
-    gz = min(hi[i, 2], hi[j, 2]) - max(lo[i, 2], lo[j, 2])
-    return min(gx, min(gy, gz))
-
-
-@njit(cache=True, inline="always")
 def _meet_in_one(llo, lhi, i, j):
     """Do boxes i and j meet in one of the intervals (llo, lhi: (A, K, 3), arm-major
     so that one arm's intervals are adjacent in memory)?"""
     for k in range(llo.shape[1] - 1, -1, -1):  # deepest first: its boxes are largest
-        gx = min(lhi[i, k, 0], lhi[j, k, 0]) - max(llo[i, k, 0], llo[j, k, 0])
-        gy = min(lhi[i, k, 1], lhi[j, k, 1]) - max(llo[i, k, 1], llo[j, k, 1])
-        gz = min(lhi[i, k, 2], lhi[j, k, 2]) - max(llo[i, k, 2], llo[j, k, 2])
-        if min(gx, min(gy, gz)) >= 0:
+        if llo[j, k, 0] <= lhi[i, k, 0] and llo[i, k, 0] <= lhi[j, k, 0] \
+                and llo[j, k, 1] <= lhi[i, k, 1] and llo[i, k, 1] <= lhi[j, k, 1] \
+                and llo[j, k, 2] <= lhi[i, k, 2] and llo[i, k, 2] <= lhi[j, k, 2]:
             return True
     return False
 
@@ -239,7 +225,8 @@ def sweep_solve(hx, ex, ey, lo, hi, edge, joint, done, size, tols, hc, ha, pc):
         for b in range(a + 1, A):
             if s[b, 0] > top:
                 break
-            # branch-free y, z test (see _gap)
+            # branch-free y, z test: after an x overlap it passes or fails at
+            # random, and a mispredicted branch per compare costs more than min/max
             if min(min(s[b, 3], y1) - max(s[b, 2], y0), min(s[b, 5], z1) - max(s[b, 4], z0)) < 0:
                 continue
             i, j = order[a], order[b]
@@ -271,8 +258,12 @@ def subset_solve(hx, ex, ey, lo, hi, llo, lhi, subset, edge, joint, done, size, 
     nh = npl = 0
     buf = np.empty(2)
     for i in subset:
+        x0, x1, y0, y1, z0, z1 = lo[i, 0], hi[i, 0], lo[i, 1], hi[i, 1], lo[i, 2], hi[i, 2]
         for j in range(A):
-            if _gap(lo, hi, i, j) < 0 or i == j:
+            # short-circuit: nearly every arm fails the first compare, a branch
+            # that almost always goes one way is free (unlike the sweep's y, z test)
+            if lo[j, 0] > x1 or x0 > hi[j, 0] or lo[j, 1] > y1 or y0 > hi[j, 1] \
+                    or lo[j, 2] > z1 or z0 > hi[j, 2] or i == j:
                 continue
             p, q = (i, j) if i < j else (j, i)
             if done[p, q] or edge[p] == edge[q] or joint[p] == joint[q]:
