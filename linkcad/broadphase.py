@@ -36,14 +36,10 @@ def swept_boxes(hx, ex, ey, a_lo, a_hi):
     ends = np.stack([hx * a_hi, hx * a_lo, ex * c0 + ey * s0, ex * c1 + ey * s1])
     lo = ends.min(axis=0)
     hi = ends.max(axis=0)
-    for sign in (1.0, -1.0):  # the maximum, then the minimum (the maximum of -x, -y)
-        phi0 = np.arctan2(sign * ey, sign * ex)
-        inside = (phi0 > p0) & (phi0 < p1)
-        if inside.any():
-            if sign > 0:
-                hi = np.where(inside, np.maximum(hi, np.hypot(ex, ey)), hi)
-            else:
-                lo = np.where(inside, np.minimum(lo, -np.hypot(ex, ey)), lo)
+    R = np.hypot(ex, ey)
+    top, bottom = np.arctan2(ey, ex), np.arctan2(-ey, -ex)
+    hi = np.where((top > p0) & (top < p1), np.maximum(hi, R), hi)
+    lo = np.where((bottom > p0) & (bottom < p1), np.minimum(lo, -R), lo)
     return np.stack([lo, hi], axis=-2)
 
 

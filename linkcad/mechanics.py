@@ -158,10 +158,9 @@ def joint_limit(linkage, hardware):
     unit; bent bars (:mod:`linkcad.rods`) can pass around such a joint, so
     they may contract down to this limit instead.
     """
-    from types import SimpleNamespace
+    from dataclasses import replace
 
-    only_joints = SimpleNamespace(joint_radius=hardware.joint_radius, bar_width=-np.inf,
-                                  clearance=hardware.clearance)  # bar rule never binds
+    only_joints = replace(hardware, bar_width=-np.inf)  # the joint-to-bar reach never binds
     _, hi_t = unit_theta_ranges(unit_frames(linkage), only_joints)
     return float(np.cos(np.nanmin(hi_t) / 2))
 

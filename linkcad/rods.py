@@ -43,6 +43,7 @@ import scipy.sparse as sp
 from scipy.optimize import least_squares
 from scipy.spatial import cKDTree
 
+from .errors import LinkcadError
 from .parts import bar_motion
 
 ALPHA_B, BETA, INFLATE = 0.8, 0.2, 1.1
@@ -186,7 +187,6 @@ def layer_offsets(linkage, hw):
         When the stacking rule cannot clear a node's hubs with either choice
         (the kit could not be built either).
     """
-    from .errors import LinkcadError
     from .joints import node_chirality, stacking
 
     N = linkage.plane_normal[linkage.bar_unit]
@@ -204,8 +204,6 @@ def layer_offsets(linkage, hw):
 def layers_or_planes(linkage, hw):
     """:func:`layer_offsets`, or (None, None) and the reason when the kit cannot
     stack the linkage (the bars are then bent on their unit planes)."""
-    from .errors import LinkcadError
-
     try:
         return (*layer_offsets(linkage, hw), None)
     except LinkcadError as e:
