@@ -36,7 +36,7 @@ import numpy as np
 
 from .ccd import CollisionDetector
 from .errors import LinkcadError
-from .linkage import build_linkage, dihedral_angles, node_unit_pairs
+from .linkage import build_linkage, dihedral_angles, node_unit_pairs, rebuild_linkage
 from .mechanics import unit_frames, unit_theta_ranges
 from .tracks import resolve_near
 
@@ -88,8 +88,8 @@ class Problem:
     def __init__(self, mesh, graph, linkage, hardware, limits=None):
         from scipy.sparse import coo_matrix
         from scipy.sparse.csgraph import shortest_path
-        from scipy.spatial import cKDTree
 
+        from .proximity import SurfaceIndex
         from .saliency import point_saliency
 
         self.mesh, self.hardware = mesh, hardware
@@ -112,11 +112,7 @@ class Problem:
         self.hops = shortest_path(adj, unweighted=True, directed=False)
         self.plane = _plane(graph.symmetry)
         self.mirror = _mirror_map(self.P0, self.plane, mesh)
-        # surface distance: nearest of dense samples (error <= their spacing),
-        # refined exactly near the threshold
-        pts, _ = _surface_samples(mesh, 40000)
-        self._samples = cKDTree(pts)
-        self._spacing = float(np.sqrt(mesh.area / len(pts)))
+        self._surface = SurfaceIndex(mesh)  # exact closest points, ~40 us a call
         self.unit_pairs = node_unit_pairs(self.E, N)[0]  # the dihedral check
         self.V0 = float(linkage.bbox_volume(linkage.alpha_range[1]))
         # a check the given design already fails is relaxed to where it stands,
@@ -145,30 +141,17 @@ class Problem:
 
     # -- geometry helpers --------------------------------------------------
     def project(self, points):
-        from .mesh import project
-
-        return project(self.mesh, points)[0]
+        return self._surface.closest(points)[0]
 
     def surface_distance(self, points):
-        d, _ = self._samples.query(points)
-        near = np.abs(d - self.surface_limit) <= 2 * self._spacing
-        if near.any():
-            from .mesh import project
-
-            d[near] = project(self.mesh, points[near])[1]
-        return d
+        """Surface distances, mm: exact where above the limit, else upper bounds."""
+        return self._surface.distance_bound(points, self.surface_limit)
 
     def tangent_step(self, i, rng, scale):
         """Gaussian step in the tangent plane at node i, mm."""
         n = self.n0[i]
         g = rng.normal(size=3) * scale
         return g - (g @ n) * n
-
-
-def _surface_samples(mesh, count):
-    import trimesh
-
-    return trimesh.sample.sample_surface_even(mesh, count, seed=0)
 
 
 def _plane(symmetry):
@@ -219,7 +202,10 @@ def evaluate(problem, P, L, n, objective, base=None):
     updated incrementally: only units and arms that changed are recomputed.
     """
     try:
-        link = build_linkage(P, problem.E, n, L, center=problem.center)
+        if base is not None and base.linkage is not None:
+            link = rebuild_linkage(base.linkage, P, n, L)  # only the changed edges
+        else:
+            link = build_linkage(P, problem.E, n, L, center=problem.center)
     except LinkcadError:
         return None, "build"
     frames = None if problem.hardware is None else unit_frames(link)  # only ranges use them

@@ -302,65 +302,82 @@ def build_linkage(points, edges, normals, L, center=None):
     nn, m = len(points), len(edges)
     if center is None:
         center = 0.5 * (points.min(axis=0) + points.max(axis=0))
-    size = float(np.ptp(points, axis=0).max())
-    # vectorised over edges; every row is computed from its own edge's data
-    # only, so an edge whose nodes did not change gives bit-identical parts
-    i, j = edges[:, 0], edges[:, 1]
-    d = _units(points[j] - points[i])
-    a, b = _cross(normals[i], d), _cross(normals[j], d)
-    b = np.where(_rowdot(a, b)[:, None] < 0, -b, b)
-    N = a + b
-    flat = np.linalg.norm(N, axis=1) < 1e-9
-    if flat.any():
-        e = int(np.flatnonzero(flat)[0])
-        raise LinkcadError(f"tracks of nodes {i[e]} and {j[e]} are both along the edge, so "
-                           "they span no plane", item=f"edges[{e}]",
-                           fix="move a node off the line of the two tracks")
-    N = _units(N)
-    wi, wj = _cross(N, normals[i]), _cross(N, normals[j])
-    Li, Lj = L[i, None], L[j, None]
-    cand_i = np.stack([points[i] + Li * wi, points[i] - Li * wi], axis=1)  # (m, 2, 3)
-    cand_j = np.stack([points[j] + Lj * wj, points[j] - Lj * wj], axis=1)
-    gap = np.linalg.norm(cand_i[:, :, None] - cand_j[:, None, :], axis=-1).reshape(m, 4)
-    pick = np.argmin(gap, axis=1)  # closest pair of side endpoints (first on ties)
-    rows = np.arange(m)
-    vi, vj = cand_i[rows, pick // 2], cand_j[rows, pick % 2]
-    side = vj - vi
-    short = np.linalg.norm(side, axis=1) <= 1e-9 * size
-    if short.any():
-        e = int(np.flatnonzero(short)[0])
-        raise LinkcadError(f"the polygon side between nodes {i[e]} and {j[e]} has zero length "
-                           f"(L = {L[i[e]]:.3g}, {L[j[e]]:.3g} mm)", item=f"edges[{e}]",
-                           fix="shorten the tracks (L) of these nodes")
-    nk = _units(_cross(N, side))
-    nk = np.where(_rowdot(nk, normals[i] + normals[j])[:, None] < 0, -nk, nk)
-    pk = 0.5 * (vi + vj)
-    Lk = 0.5 * np.linalg.norm(side, axis=1)
-    k = nn + rows
-    p, n, Ls = np.vstack([points, pk]), np.vstack([normals, nk]), np.r_[L, Lk]
-    # units 2e (node i, hinge vi) and 2e + 1 (node j, hinge vj); bars 2u, 2u + 1
-    node = np.column_stack([i, j]).ravel()
-    hinge = np.stack([vi, vj], axis=1).reshape(-1, 3)
-    mid = np.repeat(k, 2)
-    Nu = np.repeat(N, 2, axis=0)
-
-    def sense(t):  # side of track t whose arm turns the same way as the other bar's
-        return np.where(_rowdot(n[t], _cross(Nu, p[t] - hinge)) > 0, 1, -1)
-
-    s0, s1 = sense(node), sense(mid)
+    r = _edge_rows(points, edges, normals, L, np.arange(m))
     U = 2 * m
-    bar_ends = np.zeros((U, 2, 2, 2), np.int64)
-    bar_ends[:, 0, 0] = np.column_stack([node, s0])
-    bar_ends[:, 0, 1] = np.column_stack([mid, s1])
-    bar_ends[:, 1, 0] = np.column_stack([node, -s0])
-    bar_ends[:, 1, 1] = np.column_stack([mid, -s1])
-    return Linkage(center=np.asarray(center, float), p=p, n=n, L=Ls,
+    return Linkage(center=np.asarray(center, float), p=np.vstack([points, r["pk"]]),
+                   n=np.vstack([normals, r["nk"]]), L=np.r_[L, r["Lk"]],
                    track_node=np.r_[np.arange(nn), -np.ones(m, np.int64)],
-                   v=hinge.reshape(-1, 3), bar_ends=bar_ends.reshape(2 * U, 2, 2),
+                   v=r["hinge"], bar_ends=r["bar_ends"],
                    bar_hinge=np.repeat(np.arange(U), 2), bar_unit=np.repeat(np.arange(U), 2),
-                   unit_tracks=np.column_stack([node, mid]), unit_hinge=np.arange(U),
+                   unit_tracks=r["unit_tracks"], unit_hinge=np.arange(U),
                    unit_bars=np.arange(2 * U).reshape(U, 2),
-                   unit_edge=np.repeat(edges, 2, axis=0), plane_normal=Nu)
+                   unit_edge=np.repeat(edges, 2, axis=0), plane_normal=r["plane_normal"])
+
+
+def rebuild_linkage(base, points, normals, L):
+    """:func:`build_linkage` of the same graph and centre, recomputing only changed edges.
+
+    Every part of an edge is computed from that edge's own nodes, so an edge
+    whose two nodes kept p, n and L keeps bit-identical parts: the result
+    equals ``build_linkage(points, edges, normals, L, base.center)``.
+
+    Parameters
+    ----------
+    base : Linkage
+        Built by :func:`build_linkage` (or this function) from the same edges.
+    points, normals, L
+        As in :func:`build_linkage`, for all nodes.
+
+    Returns
+    -------
+    Linkage
+        With ``alpha_range`` [0, 1], no ``extra`` and no polylines.
+    """
+    from dataclasses import replace
+
+    points, normals, L = (np.asarray(x, float) for x in (points, normals, L))
+    nn = len(points)
+    changed = (np.any(points != base.p[:nn], axis=1) | np.any(normals != base.n[:nn], axis=1)
+               | (L != base.L[:nn]))
+    edges = base.unit_edge[::2]
+    rows = np.flatnonzero(changed[edges[:, 0]] | changed[edges[:, 1]])
+    p, n, Ls = base.p.copy(), base.n.copy(), base.L.copy()
+    p[:nn], n[:nn], Ls[:nn] = points, normals, L
+    v, bar_ends, unit_tracks = base.v.copy(), base.bar_ends.copy(), base.unit_tracks.copy()
+    plane_normal = base.plane_normal.copy()
+    if len(rows):
+        r = _edge_rows(points, edges, normals, L, rows)
+        p[nn + rows], n[nn + rows], Ls[nn + rows] = r["pk"], r["nk"], r["Lk"]
+        units = np.column_stack([2 * rows, 2 * rows + 1]).ravel()
+        bars = np.column_stack([2 * units, 2 * units + 1]).ravel()
+        v[units], unit_tracks[units], plane_normal[units] = (r["hinge"], r["unit_tracks"],
+                                                             r["plane_normal"])
+        bar_ends[bars] = r["bar_ends"]
+    return replace(base, p=p, n=n, L=Ls, v=v, bar_ends=bar_ends, unit_tracks=unit_tracks,
+                   plane_normal=plane_normal, alpha_range=np.array([0.0, 1.0]), extra={},
+                   polylines={})
+
+
+def _edge_rows(points, edges, normals, L, rows):
+    """The parts of graph edges ``rows``: mid tracks, hinges, units and bars, in id order."""
+    from .linkage_kernels import FLAT, edge_rows
+
+    size = float(np.ptp(points, axis=0).max())
+    pk, nk, Lk, hinge, plane, bar_ends, unit_tracks, status = edge_rows(
+        points, edges, normals, L, np.asarray(rows, np.int64), size)
+    bad = np.flatnonzero(status)
+    if len(bad):
+        k = int(bad[0])
+        i, j = edges[rows[k]]
+        if status[k] == FLAT:
+            raise LinkcadError(f"tracks of nodes {i} and {j} are both along the edge, so "
+                               "they span no plane", item=f"edges[{rows[k]}]",
+                               fix="move a node off the line of the two tracks")
+        raise LinkcadError(f"the polygon side between nodes {i} and {j} has zero length "
+                           f"(L = {L[i]:.3g}, {L[j]:.3g} mm)", item=f"edges[{rows[k]}]",
+                           fix="shorten the tracks (L) of these nodes")
+    return {"pk": pk, "nk": nk, "Lk": Lk, "hinge": hinge, "plane_normal": plane,
+            "bar_ends": bar_ends, "unit_tracks": unit_tracks}
 
 
 def node_unit_pairs(edges, n_nodes):

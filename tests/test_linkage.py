@@ -102,3 +102,49 @@ def test_counts_match_paper_vocabulary():
     s = link.extra["summary"]
     assert (s["nodes"], s["edges"], s["scissor_units"], s["bars"]) == (8, 12, 24, 48)
     assert s["tracks"] == 8 + 12 and s["joints"] == 2 * 20 + 24
+
+
+_PARTS = ("p", "n", "L", "v", "bar_ends", "unit_tracks", "plane_normal", "bar_hinge",
+          "bar_unit", "unit_hinge", "unit_bars", "unit_edge", "track_node", "center")
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_rebuild_equals_build(seed):
+    """Rebuilding only the changed edges gives exactly the full build."""
+    from linkcad.linkage import build_linkage, rebuild_linkage
+    from linkcad.tracks import expanding_directions
+
+    link = random_linkage(seed)
+    nn = int((link.track_node >= 0).sum())
+    edges = link.unit_edge[::2]
+    rng = np.random.default_rng(seed)
+    P, n, L = link.p[:nn].copy(), link.n[:nn].copy(), link.L[:nn].copy()
+    for step in range(4):
+        k = rng.choice(nn, size=1 + step % 2, replace=False)
+        L[k] *= rng.uniform(0.9, 1.1, len(k))
+        if step % 2:  # move nodes: directions re-solved, so many edges change
+            P[k] += rng.normal(scale=0.01 * link.size, size=(len(k), 3))
+            n = expanding_directions(P, edges, n)[0]
+        full = build_linkage(P, edges, n, L, center=link.center)
+        fast = rebuild_linkage(link, P, n, L)
+        for name in _PARTS:
+            assert np.array_equal(getattr(full, name), getattr(fast, name)), name
+        link = fast
+
+
+def test_rebuild_names_the_bad_edge():
+    from linkcad.errors import LinkcadError
+    from linkcad.linkage import build_linkage, rebuild_linkage
+
+    link = builtin_linkage("cube", None)
+    nn = 8
+    P, n = link.p[:nn], link.n[:nn].copy()
+    e = link.unit_edge[6]  # edge 3
+    d = P[e[1]] - P[e[0]]
+    n[e[0]] = n[e[1]] = d / np.linalg.norm(d)  # both tracks along the edge
+    with pytest.raises(LinkcadError) as full:
+        build_linkage(P, link.unit_edge[::2], n, link.L[:nn], center=link.center)
+    with pytest.raises(LinkcadError) as fast:
+        rebuild_linkage(link, P, n, link.L[:nn])
+    assert str(full.value) == str(fast.value)
+    assert str(fast.value).startswith("edges[3]: tracks of nodes 1 and 3 are both along")
