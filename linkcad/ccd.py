@@ -37,6 +37,11 @@ DIST_TOL = 1e-7
 PLANE_TOL = 1e-11
 ALPHA_COLLAPSE = 1e-9
 INTERVALS = 16
+# boxes are inflated by DRIFT x size beyond the tolerance, so that arms moved
+# less than that (summed over updates) keep their boxes and their candidate
+# pairs: after a node move that re-solves every track by ~1e-5 x size, an
+# update solves the known pairs again instead of searching afresh
+DRIFT = 1e-3
 RESULT_CAP = 1024  # first size of the kernels' result buffers (they grow 4x)
 _TOLS = np.array([DIST_TOL, PARAM_TOL, PLANE_TOL, ALPHA_COLLAPSE])  # as the kernels take them
 
@@ -246,8 +251,11 @@ class CollisionDetector:
     of arms that moved (one node moved, one L changed) against every arm
     whose box they meet in one searched interval (the boxes over all of them
     are a first test), which keeps the invariant; when nearly all arms moved
-    it searches afresh. A query whose answer lies below the floor walks on
-    down.
+    it searches afresh. Boxes carry a slack of ``DRIFT x size``: an arm whose
+    moves since its boxes were made add up to less keeps its boxes, so its
+    candidate pairs are the pairs it has solved, and only those are solved
+    again (a node move that re-solves every track nudges most arms by
+    ~1e-5 x size). A query whose answer lies below the floor walks on down.
     """
 
     def __init__(self, linkage, intervals=INTERVALS):
@@ -266,7 +274,9 @@ class CollisionDetector:
         self.grid = alpha_grid(lo, hi, max(1, int(np.ceil(self.intervals * span / (np.pi / 2)
                                                          - 1e-9))))
         self.level = 0  # all collisions in [grid[level], hi) are known
-        self._done = np.zeros((self.n_arms, self.n_arms), bool)  # pairs solved (i < j)
+        self._done = np.zeros((self.n_arms, self.n_arms), bool)  # pairs solved (symmetric)
+        self._slack = DRIFT * self.size
+        self._drift = np.zeros(self.n_arms)  # bound on each arm's move since its boxes
         self._hit_code = np.zeros(0, np.int64)
         self._hit_alpha = np.zeros(0)
         self._pl_code = np.zeros(0, np.int64)
@@ -318,7 +328,8 @@ class CollisionDetector:
         """Inflated boxes of ``arms`` over each interval of ``grid``, (len(arms), K, 3) x 2."""
         shape = (len(arms), len(grid) - 1, 3)
         lo, hi = np.empty(shape), np.empty(shape)
-        kernels.swept_boxes_into(self.hx, self.ex, self.ey, arms, grid, self.tol, lo, hi)
+        kernels.swept_boxes_into(self.hx, self.ex, self.ey, arms, grid, self.tol + self._slack,
+                                 lo, hi)
         return lo, hi
 
     def _descend(self):
@@ -343,45 +354,79 @@ class CollisionDetector:
         return new
 
     def update(self, linkage):
-        """Re-evaluate after a change of geometry (same topology)."""
+        """Re-evaluate after a change of geometry (same topology).
+
+        An arm whose moves since its boxes were made add up to less than the
+        boxes' slack keeps them, and with them its candidate pairs: its done
+        pairs are solved again. Other moved arms get new boxes and are
+        searched against every arm.
+        """
         lo, hi = (float(a) for a in linkage.alpha_range)
         if lo < self.search_range[0] or hi > self.search_range[1]:
             return self.full(linkage, (min(lo, self.search_range[0]), max(hi, self.search_range[1])))
-        old = (self.hx, self.ex, self.ey, self._edge, self._joint)
+        old = (self.hx, self.ex, self.ey, self._edge, self._joint, self.size)
         self._set(linkage)
         # an arm can change endpoint side when a track's direction turns (build_linkage
         # picks the side by sense): its never-count pairs change with it
         self._edge, self._joint = arm_keys(linkage)
+        keys = (old[3] != self._edge) | (old[4] != self._joint)
         moved = np.any(old[0] != self.hx, axis=1) | np.any(old[1] != self.ex, axis=1) \
-            | np.any(old[2] != self.ey, axis=1) | (old[3] != self._edge) | (old[4] != self._joint)
+            | np.any(old[2] != self.ey, axis=1) | keys
         m = np.flatnonzero(moved)
         if len(m) == 0:
             return self
-        if 3 * len(m) > 2 * self.n_arms:  # nearly all arms moved: the sweep is cheaper
+        # how far any point of the arm moved at any alpha (alpha^2 + s^2 = 1),
+        # plus the change of the tolerance the boxes are inflated by
+        step = np.maximum(np.linalg.norm(self.hx[m] - old[0][m], axis=1),
+                          np.sqrt(np.sum((self.ex[m] - old[1][m]) ** 2, axis=1)
+                                  + np.sum((self.ey[m] - old[2][m]) ** 2, axis=1)))
+        drift = self._drift[m] + step + DIST_TOL * abs(self.size - old[5])
+        fresh = keys[m] | (drift > self._slack)
+        big, small = m[fresh], m[~fresh]
+        if 3 * len(big) > 2 * self.n_arms:  # nearly all arms moved far: the sweep is cheaper
             return self.full(linkage, self.search_range)  # (keys already set)
         A = self.n_arms
         gone = lambda c: moved[c // A] | moved[c % A]  # noqa: E731
-        self._done[moved] = False
-        self._done[:, moved] = False
         keep = ~gone(self._hit_code)
         self._hit_code, self._hit_alpha = self._hit_code[keep], self._hit_alpha[keep]
         keep = ~gone(self._pl_code)
         self._pl_code, self._pl_alpha, self._pl_hit = (
             self._pl_code[keep], self._pl_alpha[keep], self._pl_hit[keep])
-        # the moved arms' pairs that can meet above the floor: their boxes over
-        # every searched interval keep the invariant
+        self._drift = self._drift.copy()  # copy on write
+        self._drift[small] = drift[~fresh]
+        self._drift[big] = 0.0
+        self._done[big] = False
+        self._done[:, big] = False
         if self.level == 0:
             return self
-        nlo, nhi = self._boxes(self.grid[:self.level + 1], m)
+        if len(small):
+            fresh_mask = np.zeros(A, bool)
+            fresh_mask[big] = True
+            self._solve_done(small, fresh_mask)
+        if not len(big):
+            return self
+        # the far-moved arms' pairs that can meet above the floor: their boxes
+        # over every searched interval keep the invariant
+        nlo, nhi = self._boxes(self.grid[:self.level + 1], big)
         # copy on write: copies of this detector share the arrays
         llo, lhi = self._lv_lo.copy(), self._lv_hi.copy()
-        llo[m], lhi[m] = nlo, nhi
+        llo[big], lhi[big] = nlo, nhi
         ulo, uhi = self._union[0].copy(), self._union[1].copy()
-        ulo[m], uhi[m] = nlo.min(axis=1), nhi.max(axis=1)
+        ulo[big], uhi[big] = nlo.min(axis=1), nhi.max(axis=1)
         self._lv_lo, self._lv_hi, self._union = llo, lhi, (ulo, uhi)
-        self._solve(kernels.subset_solve, self.hx, self.ex, self.ey, ulo, uhi, llo, lhi, m,
+        self._solve(kernels.subset_solve, self.hx, self.ex, self.ey, ulo, uhi, llo, lhi, big,
                     self._edge, self._joint, self._done, self.size, _TOLS)
         return self
+
+    def _solve_done(self, rows, skip):
+        """Solve again the done pairs of arms ``rows`` (not those with a ``skip`` arm)."""
+        cap, start = RESULT_CAP + 2 * self.n_arms, 0
+        while start < len(rows):
+            hc, ha, pc = np.empty(cap, np.int64), np.empty(cap), np.empty(cap, np.int64)
+            nh, npl, start = kernels.done_solve(self.hx, self.ex, self.ey, self._done, rows, skip,
+                                                start, self.size, _TOLS, hc, ha, pc)
+            self._add(hc[:nh], ha[:nh], pc[:npl])
+            cap *= 4
 
     # -- queries -----------------------------------------------------------
     def _known(self, lo, hi):

@@ -129,7 +129,7 @@ def _visit(hx, ex, ey, i, j, done, size, tols, buf, hc, ha, nh, pc, npl):
     surface as a SystemError instead of a KeyboardInterrupt.
     Returns the new (nh, npl).
     """
-    done[i, j] = True
+    done[i, j] = done[j, i] = True  # symmetric: an arm's pairs are one contiguous row
     n = _solve_pair(hx, ex, ey, i, j, size, tols[0], tols[1], tols[2], tols[3], buf)
     code = i * hx.shape[0] + j
     if n < 0:
@@ -273,6 +273,46 @@ def subset_solve(hx, ex, ey, lo, hi, llo, lhi, subset, edge, joint, done, size, 
                     return nh, npl, False
                 nh, npl = _visit(hx, ex, ey, p, q, done, size, tols, buf, hc, ha, nh, pc, npl)
     return nh, npl, True
+
+
+@njit(cache=True)
+def done_solve(hx, ex, ey, done, rows, skip, start, size, tols, hc, ha, pc):
+    """Solve again every done pair of the arms ``rows`` (their geometry changed).
+
+    Pairs with an arm in ``skip`` are left out (the caller cleared and
+    re-searches those arms), and a pair of two ``rows`` arms is solved once.
+    ``done`` is symmetric. The pairs stay done. Buffers as :func:`sweep_solve`.
+
+    Returns
+    -------
+    nh, npl : int
+    stop : int
+        Index into ``rows`` where the buffers ran short (``len(rows)``: all
+        solved); call again from there with larger buffers.
+    """
+    A = done.shape[0]
+    in_rows = np.zeros(A, np.bool_)
+    for i in rows:
+        in_rows[i] = True
+    nh = npl = 0
+    buf = np.empty(2)
+    for k in range(start, len(rows)):
+        if nh + 2 * A > hc.shape[0] or npl + A > pc.shape[0]:
+            return nh, npl, k
+        i = rows[k]
+        for j in range(A):
+            if not done[i, j] or skip[j] or (in_rows[j] and j < i):
+                continue
+            p, q = (i, j) if i < j else (j, i)
+            n = _solve_pair(hx, ex, ey, p, q, size, tols[0], tols[1], tols[2], tols[3], buf)
+            code = p * A + q
+            if n < 0:
+                pc[npl] = code
+                npl += 1
+            for m in range(n):
+                hc[nh], ha[nh] = code, buf[m]
+                nh += 1
+    return nh, npl, len(rows)
 
 
 @njit(cache=True)

@@ -433,3 +433,35 @@ def test_kernels_resume_when_their_result_buffers_fill(monkeypatch):
     assert det.earliest() == ref_a
     assert np.array_equal(np.sort(det._hit_code), np.sort(ref._hit_code))
     assert det.copy().update(new).earliest() == ref_b == ccd.CollisionDetector(new).earliest()
+
+
+@pytest.mark.parametrize("cap", [None, 4])
+@pytest.mark.parametrize("seed", range(3))
+def test_updates_that_move_every_arm_a_little(seed, cap, monkeypatch):
+    """After a node move the track solve nudges every arm (~1e-5 x size): arms
+    within their boxes' slack keep them and their pairs are solved again; once
+    the nudges add up past the slack the arms get new boxes. Every answer
+    equals a fresh run, the small-move path is taken, and the slack is crossed."""
+    if cap is not None:
+        monkeypatch.setattr(ccd, "RESULT_CAP", cap)
+    link = random_linkage(seed)
+    det = ccd.CollisionDetector(link)
+    det.earliest()
+    rng = np.random.default_rng(seed)
+    size, kept, renewed = link.size, 0, 0
+    for step in range(14):
+        new = link.scaled(1.0)
+        eps = 4e-5 * size
+        new.v = link.v + rng.normal(size=link.v.shape) * eps
+        new.p = link.p + rng.normal(size=link.p.shape) * eps
+        if step % 3 == 2:  # and one track far
+            k = int(rng.integers(link.n_tracks))
+            new.L = link.L.copy()
+            new.L[k] *= 0.85
+        det.update(new)
+        kept += int(det._drift.max() > 0)
+        if step % 3 != 2:  # arms whose nudges added up past the slack
+            renewed += int((det._drift == 0).sum())
+        assert det.earliest() == ccd.CollisionDetector(new).earliest()
+        link = new
+    assert kept >= 10 and renewed > 0
