@@ -18,7 +18,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import LinkcadError
-from .tracks import _cross
 
 LINKAGE_FORMAT = "linkcad.linkage/1"
 
