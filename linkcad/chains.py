@@ -80,15 +80,26 @@ def run(problem, state, executor=None, segment=500, time_budget=None, on_segment
     return state
 
 
-def calibrate_samples(problem, schedule, time_budget, chains, workers, probe=60):
-    """Samples per chain that fit a time budget, from a short probe on this machine."""
-    probe_schedule = Schedule(**{**asdict(schedule), "samples": probe})
+def calibrate_samples(problem, schedule, time_budget, chains, workers, warmup=30,
+                      probe_seconds=1.0, max_probe=2000):
+    """Samples per chain that fit a time budget, from a short probe on this machine.
+
+    The first ``warmup`` samples are not timed: they load the compiled kernels
+    and build the first detector, which made a 60-sample probe read the rate
+    2x low (chains then ended after 150-220 s of a 300 s budget). The probe
+    then runs until ``probe_seconds`` or ``max_probe`` samples.
+    """
+    probe_schedule = Schedule(**{**asdict(schedule), "samples": warmup + max_probe})
     st = new_chain(problem, probe_schedule, 0)
-    t = time.perf_counter()
-    run_chain(problem, st, probe_schedule, probe)
-    rate = probe / max(time.perf_counter() - t, 1e-9)  # samples / s for one chain
+    st = run_chain(problem, st, probe_schedule, warmup)
+    t, done = time.perf_counter(), 0
+    while done < max_probe and time.perf_counter() - t < probe_seconds:
+        step = min(100, max_probe - done)  # a segment starts with a full search, as in runs
+        st = run_chain(problem, st, probe_schedule, step)
+        done += step
+    rate = done / max(time.perf_counter() - t, 1e-9)  # samples / s for one chain
     parallel = min(chains, max(workers, 1))
-    return max(int(rate * time_budget * parallel / chains * 0.9), probe)
+    return max(int(rate * time_budget * parallel / chains * 0.9), 60)
 
 
 def history_rows(state):

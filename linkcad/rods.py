@@ -506,9 +506,13 @@ def deform(linkage, hw, steps=90, segments=None, limits=None, progress=None, sta
             except _OutOfTime:
                 stop = f"time budget of {time_budget:g} s used (resume to go on)"
                 break
-            if len(overlaps(ch, posed(ch, Xn, M))):
+            ov = overlaps(ch, posed(ch, Xn, M))
+            if len(ov):
                 if depth >= refine:
-                    stop = f"collision at alpha {a:.4f} cannot be removed"
+                    joints = int(_joint_pairs(ch, ov).sum())
+                    stop = (f"collision at alpha {a:.4f} cannot be removed ({joints} of "
+                            f"{len(ov)} overlapping particle pairs are joints on both sides, "
+                            "which bending does not move)")
                     break
                 depth += 1
                 a = float(np.cos(0.5 * (np.arccos(prev) + np.arccos(a))))  # half step in theta
@@ -538,6 +542,13 @@ def deform(linkage, hw, steps=90, segments=None, limits=None, progress=None, sta
         best.stop = "reached the end of the mechanical range"
     best.straight_alpha = s_alpha
     return ch, best
+
+
+def _joint_pairs(ch, pairs):
+    """Which particle pairs are fixed particles (endpoint joints, hinges) on both sides."""
+    k = np.asarray(pairs) % ch.X0.shape[1]
+    fixed = (k == 0) | (k == ch.X0.shape[1] - 1)
+    return fixed[:, 0] & fixed[:, 1]
 
 
 def bbox_volume(ch, linkage, X, alpha):

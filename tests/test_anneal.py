@@ -236,3 +236,24 @@ def test_linear_precheck_skips_only_rings_that_fail():
                 n, info = expanding_directions(P, E, link.n[:N], free=free)
                 assert info["max_residual"] > 1e-10 * link.size
     assert skipped > 0
+
+
+def test_calibration_leaves_out_the_warmup(problem, monkeypatch):
+    """The probe's first samples (kernel loading, the first full search) are not
+    timed: with a clock that charges 2 s for them and 1 ms a sample after, the
+    budget gets 0.9 x 1000 samples/s x budget."""
+    clock = [0.0]
+    real = chains.run_chain
+
+    def fake(problem, state, schedule, samples):
+        clock[0] += 2.0 if state["samples"] == 0 else 1e-3 * samples
+        out = real(problem, state, schedule, min(samples, 2))  # keep the state valid
+        out["samples"] = state["samples"] - min(samples, 2) + samples
+        return out
+
+    monkeypatch.setattr(chains, "run_chain", fake)
+    monkeypatch.setattr(chains.time, "perf_counter", lambda: clock[0])
+    n = chains.calibrate_samples(problem, anneal.Schedule(), 100.0, chains=2, workers=2)
+    assert abs(n - 1000 * 100 * 0.9) <= 1  # (rounding of the rate)
+    one = chains.calibrate_samples(problem, anneal.Schedule(), 100.0, chains=2, workers=1)
+    assert abs(one - 1000 * 100 * 0.9 / 2) <= 1

@@ -292,3 +292,13 @@ def test_deform_cli_bends_on_the_planes_when_the_kit_cannot_stack(tmp_path, monk
     assert "no kit layers" in err and "node 3 (track 3)" in err
     doc = json.loads((run / "linkage.json").read_text())
     assert doc["deform"]["layers"] is False and doc["deform"]["chirality"] is None
+
+
+def test_joint_pairs_are_fixed_particles_on_both_sides(small):
+    _, ch = small
+    P = ch.X0.shape[1]  # particles per chain: 0 the endpoint joint, P - 1 the hinge
+    pairs = np.array([[0, P + P - 1],          # joint - hinge of another chain: fixed
+                      [P - 1, 3 * P],          # hinge - endpoint joint: fixed
+                      [1, 2 * P],              # a free particle - a joint
+                      [2, 3 * P + 2]])         # two free particles
+    assert rods._joint_pairs(ch, pairs).tolist() == [True, True, False, False]
