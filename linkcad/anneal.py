@@ -10,7 +10,7 @@ collision found incrementally, and accepted by the Metropolis rule.
 
 Schedule (all options of :class:`Schedule`): the temperature falls
 geometrically per node sample from ``t_start x E_0`` to ``t_end`` times that
-over the budget of length samples. Node steps are Gaussian in the tangent
+over the budget of length samples (:func:`temperature`). Node steps are Gaussian in the tangent
 plane with sigma ``step x`` the node's move radius; L steps are log-normal
 with sigma ``length_step``.
 
@@ -69,6 +69,17 @@ class Schedule:
     t_end: float = 1e-3         # final / initial temperature
     objective: str = "volume"
     history_every: int = 50
+    # (sample, fraction): the schedule's fraction at that sample, after which it
+    # runs linearly to 1 at ``samples`` (a run re-fitted to its time budget
+    # moves ``samples`` without a jump in temperature)
+    frac_from: tuple = (0, 0.0)
+
+
+def temperature(schedule, t0, done):
+    """Temperature after ``done`` length samples (geometric from t0 to t0 x t_end)."""
+    d0, f0 = schedule.frac_from
+    frac = f0 + (done - d0) * (1.0 - f0) / max(schedule.samples - d0, 1)
+    return t0 * schedule.t_end ** frac
 
 
 class Problem:
@@ -343,8 +354,7 @@ def _run_chain(problem, state, schedule, samples):
     end = min(total, done + samples)
     window = state.setdefault("window", [0, 0])
     while done < end:
-        frac = done / max(total, 1)
-        T = t0 * schedule.t_end ** frac
+        T = temperature(schedule, t0, done)
         prop = propose_node(problem, cur, rng, schedule, stats)
         k_len = min(schedule.n_lengths, end - done)
         if prop is None:  # a rejected node sample counts as one sample

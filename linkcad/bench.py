@@ -346,7 +346,7 @@ def bench_optimize(time_budget=300.0, seed=0, shapes=None, meshes="../shared/mes
         problem = Problem(mesh, graph, link, None)
         schedule = Schedule(samples=chains.calibrate_samples(problem, Schedule(), time_budget,
                                                              workers, workers))
-        state = chains.new_run(problem, schedule, seed, workers)
+        state = chains.new_run(problem, schedule, seed, workers, calibrated=True)
         t = time.perf_counter()
         if workers > 1:
             from concurrent.futures import ProcessPoolExecutor

@@ -19,11 +19,16 @@ from .anneal import Schedule, new_chain, run_chain
 STATE_FORMAT = "linkcad.anneal/1"
 
 
-def new_run(problem, schedule, seed=0, chains=1):
-    """A run's starting state: ``chains`` chains seeded from ``seed``."""
+def new_run(problem, schedule, seed=0, chains=1, calibrated=False):
+    """A run's starting state: ``chains`` chains seeded from ``seed``.
+
+    ``calibrated``: the schedule's samples came from :func:`calibrate_samples`,
+    so :func:`run` re-fits them to the time budget as it goes (:func:`refit`).
+    """
     seeds = [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(seed).spawn(chains)]
     return {"format": STATE_FORMAT, "seed": seed, "schedule": asdict(schedule),
-            "chains": [new_chain(problem, schedule, s) for s in seeds], "elapsed_s": 0.0}
+            "chains": [new_chain(problem, schedule, s) for s in seeds], "elapsed_s": 0.0,
+            "refit": list(REFIT_AT) if calibrated else []}
 
 
 def schedule_of(state):
@@ -60,11 +65,11 @@ def run(problem, state, executor=None, segment=500, time_budget=None, on_segment
     """
     state.setdefault("segment", segment)
     segment = state["segment"]
-    schedule = schedule_of(state)
     start = time.monotonic() - state["elapsed_s"]
     while not finished(state):
         if time_budget is not None and time.monotonic() - start >= time_budget:
             break
+        schedule = schedule_of(state)  # a re-fit may have moved it
         todo = [k for k, c in enumerate(state["chains"]) if c["samples"] < schedule.samples]
         if executor is None:
             results = [run_chain(problem, state["chains"][k], schedule, segment) for k in todo]
@@ -75,9 +80,46 @@ def run(problem, state, executor=None, segment=500, time_budget=None, on_segment
         for k, r in zip(todo, results):
             state["chains"][k] = r
         state["elapsed_s"] = time.monotonic() - start
+        if time_budget is not None:
+            refit(state, time_budget)
         if on_segment is not None:
             on_segment(state)
     return state
+
+
+# fractions of the time budget at which a calibrated run re-fits its length
+REFIT_AT = (0.1, 0.3, 0.6, 0.85)
+
+
+def refit(state, time_budget, margin=0.95):
+    """Re-fit a calibrated run's sample budget to its time budget, from its own rate.
+
+    A run whose samples came from :func:`calibrate_samples` (``state["refit"]``
+    lists the fractions of the budget still to re-fit at, see
+    :func:`new_run`) measures its rate since the last fit and moves
+    ``samples`` so that the chains end at ``margin`` x the budget: the probe
+    cannot see how the rate changes as the linkage contracts (later samples
+    are rejected more often and cost less; deeper collisions cost more). The
+    schedule's fraction carries on from where it is (:func:`linkcad.anneal.temperature`),
+    so the temperature does not jump. Runs given a sample budget never re-fit.
+    """
+    marks = state.get("refit") or []
+    el = state["elapsed_s"]
+    if not marks or el < marks[0] * time_budget:
+        return
+    state["refit"] = [m for m in marks if el < m * time_budget]
+    sch = schedule_of(state)
+    done = min(c["samples"] for c in state["chains"])
+    t_last, d_last = state.get("refit_last", (0.0, 0))
+    if done <= d_last or el <= t_last or done >= sch.samples:
+        return
+    rate = (done - d_last) / (el - t_last)  # samples per chain per second, lately
+    total = max(done + 1, int(done + rate * (margin * time_budget - el)))
+    d0, f0 = sch.frac_from
+    f = f0 + (done - d0) * (1.0 - f0) / max(sch.samples - d0, 1)
+    state["schedule"]["samples"] = total
+    state["schedule"]["frac_from"] = [done, f]
+    state["refit_last"] = [el, done]
 
 
 def calibrate_samples(problem, schedule, time_budget, chains, workers, warmup=30,
@@ -86,8 +128,9 @@ def calibrate_samples(problem, schedule, time_budget, chains, workers, warmup=30
 
     The first ``warmup`` samples are not timed: they load the compiled kernels
     and build the first detector, which made a 60-sample probe read the rate
-    2x low (chains then ended after 150-220 s of a 300 s budget). The probe
-    then runs until ``probe_seconds`` or ``max_probe`` samples.
+    low (6 of the 10 bench shapes then ended after 110-260 s of a 300 s
+    budget). The probe then runs until ``probe_seconds`` or ``max_probe``
+    samples.
     """
     probe_schedule = Schedule(**{**asdict(schedule), "samples": warmup + max_probe})
     st = new_chain(problem, probe_schedule, 0)

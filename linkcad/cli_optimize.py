@@ -78,6 +78,7 @@ class Progress:
         tot = chains.totals(state)
         best = chains.best_chain(state)["best"]
         done = sum(c["samples"] for c in state["chains"])
+        self.total = state["schedule"]["samples"] * len(state["chains"])  # a re-fit moves it
         frac = done / max(self.total, 1)
         el = max(state["elapsed_s"], 1e-9)
         bar = "#" * int(24 * frac)
@@ -117,7 +118,8 @@ def cmd_optimize(args):
                                                         args.workers)
             print(f"linkcad: {schedule.samples} samples per chain fit the {budget:.0f} s budget",
                   file=sys.stderr)
-        state = chains.new_run(problem, schedule, args.seed, n_chains)
+        state = chains.new_run(problem, schedule, args.seed, n_chains,
+                               calibrated=not args.samples)
         state["limits"] = asdict(problem.limits)
         state["time_budget_s"] = budget
     budget = state.get("time_budget_s")

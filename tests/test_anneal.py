@@ -257,3 +257,40 @@ def test_calibration_leaves_out_the_warmup(problem, monkeypatch):
     assert abs(n - 1000 * 100 * 0.9) <= 1  # (rounding of the rate)
     one = chains.calibrate_samples(problem, anneal.Schedule(), 100.0, chains=2, workers=1)
     assert abs(one - 1000 * 100 * 0.9 / 2) <= 1
+
+
+def test_time_budget_refit_keeps_the_temperature_and_fills_the_budget(problem, monkeypatch):
+    """A calibrated run re-fits its samples to its own rate: with a clock of 1 ms
+    a sample and a calibration 4x too low, the chains still run to ~95% of the
+    budget, and the temperature is continuous where the schedule moved."""
+    clock = [0.0]
+    real = chains.run_chain
+    temps = []
+
+    def fake(problem, state, schedule, samples):  # 1 ms a sample, 2 real ones
+        clock[0] += 1e-3 * samples
+        temps.append(anneal.temperature(schedule, state["t0"], state["samples"]))
+        n = state["samples"]
+        out = real(problem, state, schedule, min(samples, 2))
+        out["samples"] = n + samples
+        return out
+
+    monkeypatch.setattr(chains, "run_chain", fake)
+    monkeypatch.setattr(chains.time, "monotonic", lambda: clock[0])
+    budget = 20.0  # s: 20,000 samples at 1 ms
+    sch = anneal.Schedule(samples=5000)
+    state = chains.new_run(problem, sch, 0, 1, calibrated=True)
+    chains.run(problem, state, None, segment=100, time_budget=budget)
+    total = state["schedule"]["samples"]
+    assert 0.9 * budget * 1000 <= total <= budget * 1000
+    assert state["chains"][0]["samples"] == total
+    assert state["refit"] == []
+    # each segment's starting temperature falls, no jump upwards at a re-fit
+    assert all(b <= a * (1 + 1e-12) for a, b in zip(temps, temps[1:]))
+    end = anneal.temperature(chains.schedule_of(state), state["chains"][0]["t0"], total)
+    assert end == pytest.approx(state["chains"][0]["t0"] * sch.t_end)
+    # a run given samples (not calibrated) never re-fits
+    clock[0] = 0.0
+    fixed = chains.new_run(problem, sch, 0, 1)
+    chains.run(problem, fixed, None, segment=100, time_budget=budget)
+    assert fixed["schedule"]["samples"] == 5000
