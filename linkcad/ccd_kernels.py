@@ -130,6 +130,12 @@ def _visit(hx, ex, ey, i, j, done, size, tols, buf, hc, ha, nh, pc, npl):
     Returns the new (nh, npl).
     """
     done[i, j] = done[j, i] = True  # symmetric: an arm's pairs are one contiguous row
+    return _record(hx, ex, ey, i, j, size, tols, buf, hc, ha, nh, pc, npl)
+
+
+@njit(cache=True, inline="always")
+def _record(hx, ex, ey, i, j, size, tols, buf, hc, ha, nh, pc, npl):
+    """Solve the pair (i < j) and append its hits or its planar code; the new (nh, npl)."""
     n = _solve_pair(hx, ex, ey, i, j, size, tols[0], tols[1], tols[2], tols[3], buf)
     code = i * hx.shape[0] + j
     if n < 0:
@@ -304,14 +310,7 @@ def done_solve(hx, ex, ey, done, rows, skip, start, size, tols, hc, ha, pc):
             if not done[i, j] or skip[j] or (in_rows[j] and j < i):
                 continue
             p, q = (i, j) if i < j else (j, i)
-            n = _solve_pair(hx, ex, ey, p, q, size, tols[0], tols[1], tols[2], tols[3], buf)
-            code = p * A + q
-            if n < 0:
-                pc[npl] = code
-                npl += 1
-            for m in range(n):
-                hc[nh], ha[nh] = code, buf[m]
-                nh += 1
+            nh, npl = _record(hx, ex, ey, p, q, size, tols, buf, hc, ha, nh, pc, npl)
     return nh, npl, len(rows)
 
 
