@@ -75,11 +75,15 @@ class Schedule:
     frac_from: tuple = (0, 0.0)
 
 
+def schedule_fraction(schedule, done):
+    """How far the schedule is after ``done`` length samples, 0 to 1."""
+    d0, f0 = schedule.frac_from
+    return f0 + (done - d0) * (1.0 - f0) / max(schedule.samples - d0, 1)
+
+
 def temperature(schedule, t0, done):
     """Temperature after ``done`` length samples (geometric from t0 to t0 x t_end)."""
-    d0, f0 = schedule.frac_from
-    frac = f0 + (done - d0) * (1.0 - f0) / max(schedule.samples - d0, 1)
-    return t0 * schedule.t_end ** frac
+    return t0 * schedule.t_end ** schedule_fraction(schedule, done)
 
 
 class Problem:

@@ -14,7 +14,7 @@ from dataclasses import asdict
 
 import numpy as np
 
-from .anneal import Schedule, new_chain, run_chain
+from .anneal import Schedule, new_chain, run_chain, schedule_fraction
 
 STATE_FORMAT = "linkcad.anneal/1"
 
@@ -115,10 +115,8 @@ def refit(state, time_budget, margin=0.95):
         return
     rate = (done - d_last) / (el - t_last)  # samples per chain per second, lately
     total = max(done + 1, int(done + rate * (margin * time_budget - el)))
-    d0, f0 = sch.frac_from
-    f = f0 + (done - d0) * (1.0 - f0) / max(sch.samples - d0, 1)
+    state["schedule"]["frac_from"] = [done, schedule_fraction(sch, done)]
     state["schedule"]["samples"] = total
-    state["schedule"]["frac_from"] = [done, f]
     state["refit_last"] = [el, done]
 
 

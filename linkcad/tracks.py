@@ -154,10 +154,20 @@ def _linearly_feasible(points, edges, n0, free, rel=1e-6):
     J = _jacobian(points, edges, n0, fid, col)[0]
     # the solver's own regularised minimum-norm step (3x cheaper than an SVD
     # lstsq, same verdicts on 548 beanbag rings); the test of the step is exact
-    JJ = J @ J.T
-    scale = max(np.trace(JJ) / len(r), 1e-300)
-    x = J.T @ np.linalg.solve(JJ + 1e-12 * scale * np.eye(len(r)), -r)
+    x = _row_space_step(J, _row_gram(J), r, 1e-12)
     return np.linalg.norm(J @ x + r) <= rel * np.linalg.norm(r)
+
+
+def _row_gram(J):
+    """J J^T and its mean diagonal (the damping's scale)."""
+    JJ = J @ J.T
+    return JJ, max(np.trace(JJ) / len(JJ), 1e-300)
+
+
+def _row_space_step(J, gram, r, mu):
+    """Levenberg-Marquardt step in the row space: -J^T (J J^T + mu scale I)^-1 r."""
+    JJ, scale = gram
+    return J.T @ np.linalg.solve(JJ + mu * scale * np.eye(len(r)), -r)
 
 
 def _free_columns(free):
@@ -200,10 +210,9 @@ def _solve(points, edges, n0, free, tol, max_iter):
         if np.abs(r).max() <= tol:
             break
         J, t1, t2 = _jacobian(points, edges, n, fid, col)
-        JJ = J @ J.T
-        scale = max(np.trace(JJ) / m, 1e-300)
+        gram = _row_gram(J)
         while True:
-            step = (J.T @ np.linalg.solve(JJ + mu * scale * np.eye(m), -r)).reshape(-1, 2)
+            step = _row_space_step(J, gram, r, mu).reshape(-1, 2)
             cand = n.copy()
             moved = n[fid] + step[:, :1] * t1 + step[:, 1:] * t2
             cand[fid] = moved / np.linalg.norm(moved, axis=1, keepdims=True)
