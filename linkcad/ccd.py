@@ -259,8 +259,7 @@ class CollisionDetector:
     """
 
     def __init__(self, linkage, intervals=INTERVALS):
-        self._edge, self._joint = arm_keys(linkage)
-        self.n_arms = len(self._edge)
+        self.n_arms = 2 * linkage.n_bars
         self.intervals = int(intervals)
         self.full(linkage)
 
@@ -274,7 +273,8 @@ class CollisionDetector:
         self.grid = alpha_grid(lo, hi, max(1, int(np.ceil(self.intervals * span / (np.pi / 2)
                                                          - 1e-9))))
         self.level = 0  # all collisions in [grid[level], hi) are known
-        self._done = np.zeros((self.n_arms, self.n_arms), bool)  # pairs solved (symmetric)
+        # pairs solved (symmetric); rows padded to whole uint64 words (see _words)
+        self._done = np.zeros((self.n_arms, -(-self.n_arms // 8) * 8), bool)
         self._slack = DRIFT * self.size
         self._drift = np.zeros(self.n_arms)  # bound on each arm's move since its boxes
         self._hit_code = np.zeros(0, np.int64)
@@ -290,10 +290,16 @@ class CollisionDetector:
         return self
 
     def _set(self, linkage):
+        """Take the linkage's arms (coordinates and never-count keys) and size."""
         self.linkage = linkage
-        self.size = linkage.size
         self.range = tuple(float(a) for a in linkage.alpha_range)
-        self.hx, self.ex, self.ey = arm_coordinates(linkage)
+        A = 2 * linkage.n_bars
+        self.hx, self.ex, self.ey = np.empty((A, 3)), np.empty((A, 3)), np.empty((A, 3))
+        self._edge, self._joint = np.empty(A, np.int64), np.empty(A, np.int64)
+        self.size = kernels.arm_state_into(
+            linkage.p, linkage.n, linkage.L, linkage.v, linkage.center, linkage.bar_ends,
+            linkage.bar_hinge, linkage.bar_unit, self.hx, self.ex, self.ey, self._edge,
+            self._joint)
         self.tol = DIST_TOL * self.size
 
     @property
@@ -365,10 +371,9 @@ class CollisionDetector:
         if lo < self.search_range[0] or hi > self.search_range[1]:
             return self.full(linkage, (min(lo, self.search_range[0]), max(hi, self.search_range[1])))
         old = (self.hx, self.ex, self.ey, self._edge, self._joint, self.size)
-        self._set(linkage)
         # an arm can change endpoint side when a track's direction turns (build_linkage
         # picks the side by sense): its never-count pairs change with it
-        self._edge, self._joint = arm_keys(linkage)
+        self._set(linkage)
         keys = (old[3] != self._edge) | (old[4] != self._joint)
         moved = np.any(old[0] != self.hx, axis=1) | np.any(old[1] != self.ex, axis=1) \
             | np.any(old[2] != self.ey, axis=1) | keys
@@ -395,8 +400,7 @@ class CollisionDetector:
         self._drift = self._drift.copy()  # copy on write
         self._drift[small] = drift[~fresh]
         self._drift[big] = 0.0
-        self._done[big] = False
-        self._done[:, big] = False
+        kernels.clear_arms(self._done, self._words(), big)
         if self.level == 0:
             return self
         if len(small):
@@ -412,19 +416,26 @@ class CollisionDetector:
         llo, lhi = self._lv_lo.copy(), self._lv_hi.copy()
         llo[big], lhi[big] = nlo, nhi
         ulo, uhi = self._union[0].copy(), self._union[1].copy()
-        ulo[big], uhi[big] = nlo.min(axis=1), nhi.max(axis=1)
+        blo, bhi = np.empty((len(big), 3)), np.empty((len(big), 3))
+        kernels.box_union(nlo, nhi, blo, bhi)
+        ulo[big], uhi[big] = blo, bhi
         self._lv_lo, self._lv_hi, self._union = llo, lhi, (ulo, uhi)
         self._solve(kernels.subset_solve, self.hx, self.ex, self.ey, ulo, uhi, llo, lhi, big,
                     self._edge, self._joint, self._done, self.size, _TOLS)
         return self
+
+    def _words(self):
+        """The done matrix as uint64 words, 8 pairs each (kernels skip empty words)."""
+        return self._done.view(np.uint64)
 
     def _solve_done(self, rows, skip):
         """Solve again the done pairs of arms ``rows`` (not those with a ``skip`` arm)."""
         cap, start = RESULT_CAP + 2 * self.n_arms, 0
         while start < len(rows):
             hc, ha, pc = np.empty(cap, np.int64), np.empty(cap), np.empty(cap, np.int64)
-            nh, npl, start = kernels.done_solve(self.hx, self.ex, self.ey, self._done, rows, skip,
-                                                start, self.size, _TOLS, hc, ha, pc)
+            nh, npl, start = kernels.done_solve(self.hx, self.ex, self.ey, self._done,
+                                                self._words(), rows, skip, start, self.size,
+                                                _TOLS, hc, ha, pc)
             self._add(hc[:nh], ha[:nh], pc[:npl])
             cap *= 4
 

@@ -166,6 +166,59 @@ def _meet_in_one(llo, lhi, i, j):
 
 
 @njit(cache=True)
+def arm_state_into(p, n, L, v, center, bar_ends, bar_hinge, bar_unit, hx, ex, ey, edge, joint):
+    """Compiled :func:`linkcad.ccd.arm_coordinates` and :func:`linkcad.ccd.arm_keys`
+    into (2B, 3) and (2B,) arrays; returns the linkage's size (its ``size``)."""
+    for b in range(bar_ends.shape[0]):
+        for k in range(2):
+            a, t, side = 2 * b + k, bar_ends[b, k, 0], bar_ends[b, k, 1]
+            h = bar_hinge[b]
+            for d in range(3):
+                hx[a, d] = v[h, d] - center[d]
+                ex[a, d] = p[t, d] - center[d]
+                ey[a, d] = side * L[t] * n[t, d]
+            edge[a] = bar_unit[b] // 2
+            joint[a] = 2 * t + (1 if side > 0 else 0)
+    size = 0.0
+    for d in range(3):
+        lo, hi = np.inf, -np.inf
+        for i in range(p.shape[0]):
+            lo, hi = min(lo, p[i, d]), max(hi, p[i, d])
+        for i in range(v.shape[0]):
+            lo, hi = min(lo, v[i, d]), max(hi, v[i, d])
+        size = max(size, hi - lo)
+    return size
+
+
+@njit(cache=True)
+def box_union(lo, hi, out_lo, out_hi):
+    """Boxes over all intervals: (n, K, 3) per-interval boxes -> (n, 3) each."""
+    for i in range(lo.shape[0]):
+        for d in range(3):
+            a, b = lo[i, 0, d], hi[i, 0, d]
+            for k in range(1, lo.shape[1]):
+                a, b = min(a, lo[i, k, d]), max(b, hi[i, k, d])
+            out_lo[i, d], out_hi[i, d] = a, b
+
+
+@njit(cache=True)
+def clear_arms(done, words, arms):
+    """Forget every solved pair of ``arms`` (``done`` is symmetric: clear both sides).
+
+    ``words`` is ``done`` viewed as uint64 (its rows padded to a multiple of 8),
+    so that a row is scanned 8 pairs at a time: most pairs are not done.
+    """
+    for i in arms:
+        for w in range(words.shape[1]):
+            if words[i, w] == 0:
+                continue
+            for j in range(8 * w, 8 * w + 8):
+                if done[i, j]:
+                    done[j, i] = False
+            words[i, w] = 0
+
+
+@njit(cache=True)
 def swept_boxes_into(hx, ex, ey, arms, grid, tol, lo, hi):
     """Compiled :func:`linkcad.broadphase.swept_boxes` for the intervals of a grid.
 
@@ -282,12 +335,13 @@ def subset_solve(hx, ex, ey, lo, hi, llo, lhi, subset, edge, joint, done, size, 
 
 
 @njit(cache=True)
-def done_solve(hx, ex, ey, done, rows, skip, start, size, tols, hc, ha, pc):
+def done_solve(hx, ex, ey, done, words, rows, skip, start, size, tols, hc, ha, pc):
     """Solve again every done pair of the arms ``rows`` (their geometry changed).
 
     Pairs with an arm in ``skip`` are left out (the caller cleared and
     re-searches those arms), and a pair of two ``rows`` arms is solved once.
-    ``done`` is symmetric. The pairs stay done. Buffers as :func:`sweep_solve`.
+    ``done`` is symmetric and scanned through ``words`` (see :func:`clear_arms`).
+    The pairs stay done. Buffers as :func:`sweep_solve`.
 
     Returns
     -------
@@ -306,11 +360,14 @@ def done_solve(hx, ex, ey, done, rows, skip, start, size, tols, hc, ha, pc):
         if nh + 2 * A > hc.shape[0] or npl + A > pc.shape[0]:
             return nh, npl, k
         i = rows[k]
-        for j in range(A):
-            if not done[i, j] or skip[j] or (in_rows[j] and j < i):
+        for w in range(words.shape[1]):
+            if words[i, w] == 0:
                 continue
-            p, q = (i, j) if i < j else (j, i)
-            nh, npl = _record(hx, ex, ey, p, q, size, tols, buf, hc, ha, nh, pc, npl)
+            for j in range(8 * w, 8 * w + 8):
+                if not done[i, j] or skip[j] or (in_rows[j] and j < i):
+                    continue
+                p, q = (i, j) if i < j else (j, i)
+                nh, npl = _record(hx, ex, ey, p, q, size, tols, buf, hc, ha, nh, pc, npl)
     return nh, npl, len(rows)
 
 
@@ -351,24 +408,22 @@ def _planar_pair(hx, ex, ey, i, j, size, tols, alpha, hit):
                 r[k] = a
             k += 1
     r = np.sort(r)
-    for m in range(10):
-        alpha[m] = r[m]
+    for m in range(10):  # roots and the midpoints between them, interleaved: sorted
+        alpha[2 * m] = r[m]
     for m in range(9):
-        alpha[10 + m] = 0.5 * (r[m] + r[m + 1])
-    alpha[:] = np.sort(alpha)
-    for m in range(19):
+        alpha[2 * m + 1] = 0.5 * (r[m] + r[m + 1])
+    hit[0] = False  # the collapse onto the centre, see ccd.planar_samples
+    last = 0
+    for m in range(1, 19):
         a = alpha[m]
+        if a >= top:  # the 1- end samples take the last answer below them
+            hit[m] = hit[last]
+            continue
+        last = m
         s = np.sqrt(max(1 - a * a, 0.0))
         hit[m] = segments_meet(_scale(a, px[0]), _axpy(s, py[1], _scale(a, px[1])),
                                _scale(a, px[2]), _axpy(s, py[3], _scale(a, px[3])),
                                tols[0] * size, tols[1])
-    hit[0] = False  # the collapse onto the centre, see ccd.planar_samples
-    last = 0
-    for m in range(19):  # the 1- end samples take the last answer below them
-        if alpha[m] < top:
-            last = m
-        else:
-            hit[m] = hit[last]
 
 
 @njit(cache=True)

@@ -319,6 +319,37 @@ def test_kernels_match_numpy_reference(seed):
     assert np.allclose(a, a2, rtol=1e-9, atol=1e-10) and (h == h2).all()
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_arm_state_kernel_and_done_helpers_match_numpy(seed):
+    """The detector's compiled arm set-up, box union and done-matrix clearing
+    against plain numpy."""
+    from linkcad import ccd_kernels as K
+
+    link = random_linkage(seed)
+    det = ccd.CollisionDetector(link)
+    hx, ex, ey = ccd.arm_coordinates(link)
+    edge, joint = ccd.arm_keys(link)
+    for a, b in ((det.hx, hx), (det.ex, ex), (det.ey, ey), (det._edge, edge), (det._joint, joint)):
+        assert np.array_equal(a, b)
+    assert det.size == link.size
+    rng = np.random.default_rng(seed)
+    lo = rng.normal(size=(50, 7, 3))
+    hi = lo + rng.uniform(0, 1, size=lo.shape)
+    ulo, uhi = np.empty((50, 3)), np.empty((50, 3))
+    K.box_union(lo, hi, ulo, uhi)
+    assert np.array_equal(ulo, lo.min(axis=1)) and np.array_equal(uhi, hi.max(axis=1))
+    # symmetric done matrix with rows padded to whole words (A = 37 -> 40)
+    A = 37
+    done = np.zeros((A, 40), bool)
+    m = np.triu(rng.uniform(size=(A, A)) < 0.2, 1)
+    done[:, :A] = m | m.T
+    arms = np.array([3, 17, 36, 5])
+    ref = done.copy()
+    ref[arms], ref[:, arms] = False, False
+    K.clear_arms(done, done.view(np.uint64), arms)
+    assert np.array_equal(done, ref)
+
+
 def _sampled_extent(hx, ex, ey, a_lo, a_hi, samples=4001):
     """Per arm: the min and max of every coordinate over densely sampled alpha."""
     al = np.linspace(a_lo, a_hi, samples)
