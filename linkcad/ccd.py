@@ -221,7 +221,11 @@ def planar_samples(hx, ex, ey, pairs, size):
 
 
 def _planar_earliest(alpha, hit, lo, hi):
-    """Per row: largest alpha in [lo, hi) inside a hit interval (-inf if none)."""
+    """Per row: largest alpha in [lo, hi) inside a hit interval (-inf if none).
+
+    The numpy reference of the planar part of :func:`linkcad.ccd_kernels.known`
+    (the tests hold the kernel to it).
+    """
     pt = np.where(hit & (alpha >= lo) & (alpha < hi), alpha, -np.inf).max(axis=1, initial=-np.inf)
     span = hit[:, :-1] & hit[:, 1:] & (alpha[:, 1:] >= lo) & (alpha[:, :-1] < hi)
     sv = np.where(span, np.minimum(alpha[:, 1:], hi), -np.inf).max(axis=1, initial=-np.inf)
@@ -375,17 +379,13 @@ class CollisionDetector:
         # picks the side by sense): its never-count pairs change with it
         self._set(linkage)
         keys = (old[3] != self._edge) | (old[4] != self._joint)
-        moved = np.any(old[0] != self.hx, axis=1) | np.any(old[1] != self.ex, axis=1) \
-            | np.any(old[2] != self.ey, axis=1) | keys
-        m = np.flatnonzero(moved)
-        if len(m) == 0:
+        moved, step = np.empty(self.n_arms, bool), np.empty(self.n_arms)
+        if not kernels.arm_moves(*old[:3], self.hx, self.ex, self.ey, keys, moved, step):
             return self
-        # how far any point of the arm moved at any alpha (alpha^2 + s^2 = 1),
-        # plus the change of the tolerance the boxes are inflated by
-        step = np.maximum(np.linalg.norm(self.hx[m] - old[0][m], axis=1),
-                          np.sqrt(np.sum((self.ex[m] - old[1][m]) ** 2, axis=1)
-                                  + np.sum((self.ey[m] - old[2][m]) ** 2, axis=1)))
-        drift = self._drift[m] + step + DIST_TOL * abs(self.size - old[5])
+        m = np.flatnonzero(moved)
+        # how far any point of the arm moved at any alpha, plus the change of the
+        # tolerance the boxes are inflated by
+        drift = self._drift[m] + step[m] + DIST_TOL * abs(self.size - old[5])
         fresh = keys[m] | (drift > self._slack)
         big, small = m[fresh], m[~fresh]
         if 3 * len(big) > 2 * self.n_arms:  # nearly all arms moved far: the sweep is cheaper
@@ -442,19 +442,9 @@ class CollisionDetector:
     # -- queries -----------------------------------------------------------
     def _known(self, lo, hi):
         """Largest known collision alpha in [lo, hi) and its pair code (-inf, -1 if none)."""
-        best, code = -np.inf, -1
-        r = np.where((self._hit_alpha >= lo) & (self._hit_alpha < hi), self._hit_alpha, -np.inf)
-        if len(r) and r.max() > -np.inf:
-            best = r.max()
-            code = int(self._hit_code[r == best].min())
-        if len(self._pl_code):
-            pv = _planar_earliest(self._pl_alpha, self._pl_hit, lo, hi)
-            top = pv.max()
-            if top > best or (top == best and top > -np.inf):
-                c = int(self._pl_code[pv == top].min())
-                code = c if top > best else min(code, c)
-                best = top
-        return best, code
+        best, code = kernels.known(self._hit_alpha, self._hit_code, self._pl_alpha, self._pl_hit,
+                                   self._pl_code, float(lo), float(hi))
+        return best, int(code)
 
     def earliest(self, alpha_range=None):
         """Largest colliding alpha in [alpha_min, alpha_max) and its arm pair.

@@ -191,6 +191,65 @@ def arm_state_into(p, n, L, v, center, bar_ends, bar_hinge, bar_unit, hx, ex, ey
 
 
 @njit(cache=True)
+def arm_moves(hx0, ex0, ey0, hx, ex, ey, keys, moved, step):
+    """Which arms changed (geometry or never-count keys), into ``moved`` (A,), and
+    how far any point of each moved arm went at any alpha, into ``step`` (A,):
+    ``max(|dh|, sqrt(|dex|^2 + |dey|^2))`` (alpha^2 + s^2 = 1). Returns the count."""
+    n = 0
+    for a in range(hx.shape[0]):
+        dh = de = 0.0
+        same = not keys[a]
+        for d in range(3):
+            u, w, z = hx[a, d] - hx0[a, d], ex[a, d] - ex0[a, d], ey[a, d] - ey0[a, d]
+            same = same and hx[a, d] == hx0[a, d] and ex[a, d] == ex0[a, d] \
+                and ey[a, d] == ey0[a, d]
+            dh += u * u
+            de += w * w + z * z
+        moved[a] = not same
+        step[a] = max(np.sqrt(dh), np.sqrt(de))
+        n += not same
+    return n
+
+
+@njit(cache=True)
+def known(hit_alpha, hit_code, pl_alpha, pl_hit, pl_code, lo, hi):
+    """Largest known collision alpha in [lo, hi) and its lowest pair code
+    (-inf, -1 if none): compiled :meth:`linkcad.ccd.CollisionDetector._known`
+    (verified roots, and planar pairs' hit samples and hit spans)."""
+    best, code = -np.inf, -1
+    for k in range(hit_alpha.shape[0]):
+        a = hit_alpha[k]
+        if a >= lo and a < hi:
+            if a > best:
+                best, code = a, hit_code[k]
+            elif a == best and hit_code[k] < code:
+                code = hit_code[k]
+    top, c = -np.inf, -1
+    below = np.nextafter(hi, -np.inf)
+    for r in range(pl_alpha.shape[0]):
+        v = -np.inf
+        S = pl_alpha.shape[1]
+        for m in range(S):  # hit samples in range
+            a = pl_alpha[r, m]
+            if pl_hit[r, m] and a >= lo and a < hi:
+                v = max(v, a)
+        for m in range(S - 1):  # hit spans reaching into range: up to hi (excluded)
+            if pl_hit[r, m] and pl_hit[r, m + 1] and pl_alpha[r, m + 1] >= lo \
+                    and pl_alpha[r, m] < hi:
+                w = min(pl_alpha[r, m + 1], hi)
+                v = max(v, below if w >= hi else w)
+        if v > top:
+            top, c = v, pl_code[r]
+        elif v == top and v > -np.inf and pl_code[r] < c:
+            c = pl_code[r]
+    if top > best:
+        return top, c
+    if top == best and top > -np.inf:
+        return best, min(code, c)
+    return best, code
+
+
+@njit(cache=True)
 def box_union(lo, hi, out_lo, out_hi):
     """Boxes over all intervals: (n, K, 3) per-interval boxes -> (n, 3) each."""
     for i in range(lo.shape[0]):

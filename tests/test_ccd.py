@@ -350,6 +350,36 @@ def test_arm_state_kernel_and_done_helpers_match_numpy(seed):
     assert np.array_equal(done, ref)
 
 
+def _known_reference(ha, hc, pa, ph, pc, lo, hi):
+    """The detector's answer from its cache, in numpy (what kernels.known compiles)."""
+    best, code = -np.inf, -1
+    r = np.where((ha >= lo) & (ha < hi), ha, -np.inf)
+    if len(r) and r.max() > -np.inf:
+        best, code = r.max(), int(hc[r == r.max()].min())
+    if len(pc):
+        pv = ccd._planar_earliest(pa, ph, lo, hi)
+        top = pv.max()
+        if top > best or (top == best and top > -np.inf):
+            c = int(pc[pv == top].min())
+            code, best = (c if top > best else min(code, c)), top
+    return best, code
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_known_kernel_matches_numpy(seed):
+    from linkcad import ccd_kernels as K
+
+    rng = np.random.default_rng(seed)
+    n, m = rng.integers(0, 40), rng.integers(0, 12)
+    grid = np.round(rng.uniform(0, 1, 25), 2)  # coarse values: ties across both kinds
+    ha, hc = rng.choice(grid, n), rng.integers(0, 500, n)
+    pa = np.sort(rng.choice(np.r_[grid, 1 - 1e-12], (m, 19)), axis=1)
+    ph, pc = rng.uniform(size=(m, 19)) < 0.3, rng.integers(0, 500, m)
+    for lo, hi in ((0.0, 1.0), (0.2, 0.7), (0.35, 0.36), tuple(np.sort(rng.choice(grid, 2)))):
+        got = K.known(ha.astype(float), hc.astype(np.int64), pa, ph, pc.astype(np.int64), lo, hi)
+        assert (got[0], int(got[1])) == _known_reference(ha, hc, pa, ph, pc, lo, hi)
+
+
 def _sampled_extent(hx, ex, ey, a_lo, a_hi, samples=4001):
     """Per arm: the min and max of every coordinate over densely sampled alpha."""
     al = np.linspace(a_lo, a_hi, samples)
