@@ -4,7 +4,10 @@ The same mathematics as :func:`linkcad.ccd.pair_roots` and
 :func:`linkcad.ccd.segments_meet` (the numpy reference, which the tests hold
 these kernels to), written per pair so that a sort and sweep can solve each
 candidate as it finds it, with no temporaries. Pairs coplanar for every
-alpha are only reported; :func:`linkcad.ccd.planar_samples` solves them.
+alpha are reported and solved by :func:`planar_solve` (the compiled twin of
+:func:`linkcad.ccd.planar_samples`). The detector's bookkeeping per update
+(arm set-up, moved arms, done-matrix clearing, the cache's answer) is
+compiled too: after a node move it cost more than the pairs themselves.
 """
 
 import numpy as np
