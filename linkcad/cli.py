@@ -169,7 +169,8 @@ def cmd_bench(args):
 
     return bench.run(args.what, out=Path(args.output), repeat=args.repeat,
                      peer=not args.no_peer, time_budget=parse_duration(args.time_budget),
-                     shapes=args.shapes, repositioned=args.repositioned, workers=args.workers)
+                     shapes=args.shapes, repositioned=args.repositioned, workers=args.workers,
+                     seed=args.seed)
 
 
 def _add_design_options(p):
@@ -239,6 +240,8 @@ def build_parser():
     p.add_argument("--shapes", nargs="*", help="optimize: only these suite shapes")
     p.add_argument("--workers", type=int, default=1,
                    help="optimize: one chain per local worker process (default 1)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="optimize: the annealing chains' seed (default 0)")
     p.add_argument("--repositioned", metavar="DIR", default=None,
                    help="deform: bend the linkages 'bench optimize' saved in DIR "
                         "(e.g. out/bench/optimize) instead of fresh designs")

@@ -294,3 +294,21 @@ def test_time_budget_refit_keeps_the_temperature_and_fills_the_budget(problem, m
     fixed = chains.new_run(problem, sch, 0, 1)
     chains.run(problem, fixed, None, segment=100, time_budget=budget)
     assert fixed["schedule"]["samples"] == 5000
+
+
+
+def test_bench_optimize_takes_the_seed(monkeypatch, tmp_path):
+    """``linkcad bench optimize --seed S`` runs the suite's chains with seed S."""
+    from linkcad import bench, cli
+
+    seen = {}
+
+    def fake(time_budget, seed, shapes, **kw):
+        seen.update(seed=seed, shapes=shapes)
+        return []
+
+    monkeypatch.setattr(bench, "bench_optimize", fake)
+    assert cli.main(["bench", "optimize", "--seed", "7", "--shapes", "cube",
+                     "-o", str(tmp_path)]) == 0
+    assert seen == {"seed": 7, "shapes": ["cube"]}
+    assert json.loads((tmp_path / "optimize.json").read_text())["seed"] == 7
