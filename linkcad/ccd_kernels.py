@@ -14,6 +14,15 @@ import numpy as np
 from numba import njit
 
 
+# Nearly planar pairs: symmetric designs are solved to ~1e-9 x size, so two
+# mirror-image arms (coplanar for every alpha in theory) come out with
+# |b| ~ 1e-10 x size^3, above PLANE_TOL. Their polynomial is then noise and its
+# roots miss the in-plane crossing (torus 6x4 with M3 joints lost a collision
+# at alpha 0.7256 so). Pairs up to NEAR_PLANE get both the roots and the
+# in-plane solve: both verify every hit in 3D, so neither can invent one.
+NEAR_PLANE = 1e-8
+NEAR = 8  # _solve_pair returns NEAR + n for a nearly planar pair with n roots
+
 # 3-vectors are tuples here: numba keeps them on the stack (arrays would be
 # heap-allocated per pair, which costs more than the mathematics)
 @njit(cache=True, inline="always")
@@ -91,7 +100,12 @@ def segments_meet(e1, e2, e3, e4, dist_tol, param_tol):
 
 @njit(cache=True, inline="always")
 def _solve_pair(hx, ex, ey, i, j, size, dist_tol, param_tol, plane_tol, alpha_collapse, out):
-    """Verified collision alphas of arms i, j into out[0:2]; returns -1 if planar."""
+    """Verified collision alphas of arms i, j into out[0:2].
+
+    Returns the number of roots; -1 if planar (no roots); ``NEAR + n`` if
+    nearly planar (``|b| <= NEAR_PLANE x size^3``): n roots, and the pair is
+    to be solved in-plane as well (see :data:`NEAR_PLANE`).
+    """
     hi_, ei, yi = _row(hx, i), _row(ex, i), _row(ey, i)
     hj, ej, yj = _row(hx, j), _row(ex, j), _row(ey, j)
     X2, Y2 = _sub(ei, hi_), yi
@@ -103,8 +117,10 @@ def _solve_pair(hx, ex, ey, i, j, size, dist_tol, param_tol, plane_tol, alpha_co
     b2 = _dot(Y2, c34) + _dot(X2, c3y)
     b1 = _dot(Y2, c3y)
     s3 = plane_tol * size ** 3
-    if abs(b3) <= s3 and abs(b2) <= s3 and abs(b1) <= s3:
+    big = max(abs(b3), max(abs(b2), abs(b1)))
+    if big <= s3:
         return -1
+    near = NEAR if big <= NEAR_PLANE * size ** 3 else 0
     r1, r2 = quadratic_roots(b3, b2, b1)
     n = 0
     for t in (r1, r2):
@@ -119,7 +135,7 @@ def _solve_pair(hx, ex, ey, i, j, size, dist_tol, param_tol, plane_tol, alpha_co
                          _axpy(s, yj, _axpy(a, ej, z)), dist_tol * size, param_tol):
             out[n] = a
             n += 1
-    return n
+    return near + n
 
 
 @njit(cache=True, inline="always")
@@ -141,9 +157,10 @@ def _record(hx, ex, ey, i, j, size, tols, buf, hc, ha, nh, pc, npl):
     """Solve the pair (i < j) and append its hits or its planar code; the new (nh, npl)."""
     n = _solve_pair(hx, ex, ey, i, j, size, tols[0], tols[1], tols[2], tols[3], buf)
     code = i * hx.shape[0] + j
-    if n < 0:
+    if n < 0 or n >= NEAR:
         pc[npl] = code
         npl += 1
+        n = max(n - NEAR, 0)
     for k in range(n):
         hc[nh], ha[nh] = code, buf[k]
         nh += 1

@@ -167,6 +167,18 @@ def test_random_against_brute_force(seed):
     assert_agrees(link)
 
 
+def test_nearly_planar_mirror_pairs_against_brute_force():
+    """The CCD bench's torus 6x4 with M3 joints: mirror-image arms are coplanar only
+    to ~1e-10 x size^3 (the design's own precision), so their polynomial is
+    noise; the in-plane solve must still find where they cross (alpha 0.7256,
+    which the closed form alone missed)."""
+    from linkcad.bench import suite_linkage
+
+    link = suite_linkage((6, 4), "m3")[0]
+    assert_agrees(link)
+    assert ccd.CollisionDetector(link).earliest()[0] == pytest.approx(0.725568, abs=1e-6)
+
+
 @pytest.mark.parametrize("name", ["bunny", "whale"])
 def test_shared_mesh_against_brute_force(name):
     from linkcad.autograph import graph_with_nodes
@@ -312,6 +324,7 @@ def test_kernels_match_numpy_reference(seed):
     for (i, j), r, pl in zip(pairs, ref, planar):
         n = K._solve_pair(hx, ex, ey, i, j, link.size, *tols, buf)
         assert (n < 0) == pl
+        n = n - K.NEAR if n >= K.NEAR else n  # nearly planar: roots, and in-plane too
         if n >= 0:
             assert sorted(buf[:n]) == pytest.approx(sorted(r[np.isfinite(r)]), rel=1e-9, abs=1e-10)
     a, h = ccd.planar_samples(hx, ex, ey, pairs, link.size)
