@@ -15,6 +15,10 @@ Degenerate cases:
   graph edges in one symmetry plane) are solved in-plane: the four
   orientation tests are quadratics in t too; their roots split (0, 1) into
   pieces on which the segments either cross or not;
+- nearly planar pairs (all |b| <= ``ccd_kernels.NEAR_PLANE`` x size^3, e.g.
+  mirror-image arms of a symmetric design, coplanar only to the design's
+  precision) get both: their roots and the in-plane solve (each verifies
+  its hits in 3D, so the union invents none);
 - parallel or collinear arms at a root: collinear overlap test;
 - double roots (touching) and b3 = 0 (linear) come out of the stable
   quadratic formula.
