@@ -15,7 +15,7 @@ Degenerate cases:
   graph edges in one symmetry plane) are solved in-plane: the four
   orientation tests are quadratics in t too; their roots split (0, 1) into
   pieces on which the segments either cross or not;
-- nearly planar pairs (all |b| <= ``ccd_kernels.NEAR_PLANE`` x size^3, e.g.
+- nearly planar pairs (all |b| <= NEAR_PLANE_TOL x size^3, e.g.
   mirror-image arms of a symmetric design, coplanar only to the design's
   precision) get both: their roots and the in-plane solve (each verifies
   its hits in 3D, so the union invents none);
@@ -39,6 +39,11 @@ from .broadphase import alpha_grid
 PARAM_TOL = 1e-9
 DIST_TOL = 1e-7
 PLANE_TOL = 1e-11
+# symmetric designs are solved to ~1e-9 x size, so mirror-image arms (coplanar
+# for every alpha in theory) come out at |b| ~ 1e-10 x size^3: their polynomial
+# is noise and its roots missed the in-plane crossing (torus 6x4, M3 joints,
+# alpha 0.7256); pairs up to this get the roots and the in-plane solve
+NEAR_PLANE_TOL = 1e-8
 ALPHA_COLLAPSE = 1e-9
 INTERVALS = 16
 # boxes are inflated by DRIFT x size beyond the tolerance, so that arms moved
@@ -47,7 +52,8 @@ INTERVALS = 16
 # update solves the known pairs again instead of searching afresh
 DRIFT = 1e-3
 RESULT_CAP = 1024  # first size of the kernels' result buffers (they grow 4x)
-_TOLS = np.array([DIST_TOL, PARAM_TOL, PLANE_TOL, ALPHA_COLLAPSE])  # as the kernels take them
+_TOLS = np.array([DIST_TOL, PARAM_TOL, PLANE_TOL, ALPHA_COLLAPSE,  # as the kernels take them
+                  NEAR_PLANE_TOL])
 
 
 def _dot(a, b):

@@ -14,13 +14,6 @@ import numpy as np
 from numba import njit
 
 
-# Nearly planar pairs: symmetric designs are solved to ~1e-9 x size, so two
-# mirror-image arms (coplanar for every alpha in theory) come out with
-# |b| ~ 1e-10 x size^3, above PLANE_TOL. Their polynomial is then noise and its
-# roots miss the in-plane crossing (torus 6x4 with M3 joints lost a collision
-# at alpha 0.7256 so). Pairs up to NEAR_PLANE get both the roots and the
-# in-plane solve: both verify every hit in 3D, so neither can invent one.
-NEAR_PLANE = 1e-8
 NEAR = 8  # _solve_pair returns NEAR + n for a nearly planar pair with n roots
 
 # 3-vectors are tuples here: numba keeps them on the stack (arrays would be
@@ -99,12 +92,13 @@ def segments_meet(e1, e2, e3, e4, dist_tol, param_tol):
 
 
 @njit(cache=True, inline="always")
-def _solve_pair(hx, ex, ey, i, j, size, dist_tol, param_tol, plane_tol, alpha_collapse, out):
+def _solve_pair(hx, ex, ey, i, j, size, dist_tol, param_tol, plane_tol, alpha_collapse,
+                near_tol, out):
     """Verified collision alphas of arms i, j into out[0:2].
 
     Returns the number of roots; -1 if planar (no roots); ``NEAR + n`` if
-    nearly planar (``|b| <= NEAR_PLANE x size^3``): n roots, and the pair is
-    to be solved in-plane as well (see :data:`NEAR_PLANE`).
+    nearly planar (``|b| <= near_tol x size^3``): n roots, and the pair is to
+    be solved in-plane as well (see :data:`linkcad.ccd.NEAR_PLANE_TOL`).
     """
     hi_, ei, yi = _row(hx, i), _row(ex, i), _row(ey, i)
     hj, ej, yj = _row(hx, j), _row(ex, j), _row(ey, j)
@@ -116,11 +110,11 @@ def _solve_pair(hx, ex, ey, i, j, size, dist_tol, param_tol, plane_tol, alpha_co
     b3 = _dot(X2, c34)
     b2 = _dot(Y2, c34) + _dot(X2, c3y)
     b1 = _dot(Y2, c3y)
-    s3 = plane_tol * size ** 3
+    s3 = size ** 3
     big = max(abs(b3), max(abs(b2), abs(b1)))
-    if big <= s3:
+    if big <= plane_tol * s3:
         return -1
-    near = NEAR if big <= NEAR_PLANE * size ** 3 else 0
+    near = NEAR if big <= near_tol * s3 else 0
     r1, r2 = quadratic_roots(b3, b2, b1)
     n = 0
     for t in (r1, r2):
@@ -155,7 +149,7 @@ def _visit(hx, ex, ey, i, j, done, size, tols, buf, hc, ha, nh, pc, npl):
 @njit(cache=True, inline="always")
 def _record(hx, ex, ey, i, j, size, tols, buf, hc, ha, nh, pc, npl):
     """Solve the pair (i < j) and append its hits or its planar code; the new (nh, npl)."""
-    n = _solve_pair(hx, ex, ey, i, j, size, tols[0], tols[1], tols[2], tols[3], buf)
+    n = _solve_pair(hx, ex, ey, i, j, size, tols[0], tols[1], tols[2], tols[3], tols[4], buf)
     code = i * hx.shape[0] + j
     if n < 0 or n >= NEAR:
         pc[npl] = code
@@ -246,9 +240,9 @@ def known(hit_alpha, hit_code, pl_alpha, pl_hit, pl_code, lo, hi):
                 code = hit_code[k]
     top, c = -np.inf, -1
     below = np.nextafter(hi, -np.inf)
+    S = pl_alpha.shape[1]
     for r in range(pl_alpha.shape[0]):
         v = -np.inf
-        S = pl_alpha.shape[1]
         for m in range(S):  # hit samples in range
             a = pl_alpha[r, m]
             if pl_hit[r, m] and a >= lo and a < hi:

@@ -319,7 +319,7 @@ def test_kernels_match_numpy_reference(seed):
     pairs = np.unique(np.sort(rng.integers(A, size=(3000, 2)), axis=1), axis=0)
     pairs = pairs[pairs[:, 0] != pairs[:, 1]]
     ref, planar = ccd.pair_roots(hx, ex, ey, pairs, link.size)
-    tols = np.array([ccd.DIST_TOL, ccd.PARAM_TOL, ccd.PLANE_TOL, ccd.ALPHA_COLLAPSE])
+    tols = ccd._TOLS
     buf = np.empty(2)
     for (i, j), r, pl in zip(pairs, ref, planar):
         n = K._solve_pair(hx, ex, ey, i, j, link.size, *tols, buf)
