@@ -132,7 +132,8 @@ class Problem:
         self.V0 = float(linkage.bbox_volume(linkage.alpha_range[1]))
         # a check the given design already fails is relaxed to where it stands,
         # so that samples may not get worse on it (and the start is feasible)
-        a_hi = linkage.alpha_range[1]
+        a_hi = linkage.alpha_range[1] if hardware is None else sampled_alpha_range(
+            unit_frames(linkage), hardware)[2][1]  # the alpha_max the samples are checked at
         pts = np.vstack([linkage.hinges(a_hi), linkage.endpoints(a_hi)[N:].reshape(-1, 3)])
         self.surface_limit = max(self.surface_limit, float(self.surface_distance(pts).max()))
         self.min_dihedral = lim.min_dihedral_deg
@@ -226,16 +227,13 @@ def evaluate(problem, P, L, n, objective, base=None):
     frames = None if problem.hardware is None else unit_frames(link)  # only ranges use them
     if problem.hardware is None:
         lo_t, hi_t = np.zeros(link.n_units), np.full(link.n_units, np.pi)
-    elif base is not None:
-        lo_t, hi_t = base.theta[0].copy(), base.theta[1].copy()
-        ch = np.flatnonzero(np.any(frames != base.frames, axis=(1, 2)))
-        if len(ch):
-            lo_t[ch], hi_t[ch] = unit_theta_ranges(frames[ch], problem.hardware, *RANGE_SAMPLING)
+        link.alpha_range = np.array([np.cos(hi_t.min() / 2), np.cos(lo_t.max() / 2)])
     else:
-        lo_t, hi_t = unit_theta_ranges(frames, problem.hardware, *RANGE_SAMPLING)
-    if np.isnan(lo_t).any() or not lo_t.max() < hi_t.min():
-        return None, "mechanics"
-    link.alpha_range = np.array([np.cos(hi_t.min() / 2), np.cos(lo_t.max() / 2)])
+        base_t = None if base is None else (base.theta, base.frames)
+        lo_t, hi_t, rng = sampled_alpha_range(frames, problem.hardware, base_t)
+        if rng is None:
+            return None, "mechanics"
+        link.alpha_range = rng
     a_hi = link.alpha_range[1]
     mids = link.endpoints(a_hi)[len(P):].reshape(-1, 3)
     check = np.vstack([link.hinges(a_hi), mids])
@@ -262,6 +260,34 @@ def evaluate(problem, P, L, n, objective, base=None):
     energy = {"volume": vol / problem.V0, "ratio": ratio, "angle": float(a)}[objective]
     return Sample(P, L, n, energy, alpha, ratio, link, det, (lo_t, hi_t), frames,
                   (check, dist)), None
+
+
+def sampled_alpha_range(frames, hardware, base=None):
+    """Per-unit theta ranges at the optimiser's sampling and the linkage's alpha range.
+
+    Parameters
+    ----------
+    frames : (U, 2, 2) float, mm
+        :func:`linkcad.mechanics.unit_frames` of the linkage.
+    base : ((lo, hi), frames) or None
+        A previous sample's ranges and frames: only units whose frames
+        changed are recomputed.
+
+    Returns
+    -------
+    lo_t, hi_t : (U,) float, rad
+    alpha_range : (2,) float, or None when no common range exists
+    """
+    if base is None:
+        lo_t, hi_t = unit_theta_ranges(frames, hardware, *RANGE_SAMPLING)
+    else:
+        lo_t, hi_t, old = base[0][0].copy(), base[0][1].copy(), base[1]
+        ch = np.flatnonzero(np.any(frames != old, axis=(1, 2)))
+        if len(ch):
+            lo_t[ch], hi_t[ch] = unit_theta_ranges(frames[ch], hardware, *RANGE_SAMPLING)
+    if np.isnan(lo_t).any() or not lo_t.max() < hi_t.min():
+        return lo_t, hi_t, None
+    return lo_t, hi_t, np.array([np.cos(hi_t.min() / 2), np.cos(lo_t.max() / 2)])
 
 
 def dihedral_min(linkage, unit_pairs):

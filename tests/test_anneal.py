@@ -143,6 +143,15 @@ def test_rejects_hinges_off_the_surface(problem):
     assert s is None and why in ("surface_distance", "build")
 
 
+def test_relaxed_surface_limit_holds_at_the_sampled_range():
+    """A hardware design that already stands beyond the surface limit is relaxed to
+    where it stands, measured at the alpha_max the samples use (the optimiser's
+    range sampling, not the design's finer one): the start must pass."""
+    p = _problem("torus", "m3", surface_distance=0.0)
+    s = anneal.initial_sample(p, "volume")
+    assert s.surface[1].max() == pytest.approx(p.surface_limit, rel=1e-12)
+
+
 def test_rejects_small_dihedral(problem):
     p = _problem()
     p.min_dihedral = 89.99
