@@ -157,18 +157,41 @@ def never_count(ch, ci, cj):
         ((A[:, 0] == B[:, 0]) & (A[:, 1] == B[:, 1]))
 
 
-def unpack(ch, z):
-    X = ch.X0.copy()
-    X[:, 1:-1] = z.reshape(X.shape[0], -1, 3)
+def unpack(ch, z, active=None, base=None):
+    """Particles (C, P, 3) from the free variables ``z`` of the ``active`` chains
+    (default all); the other chains as in ``base`` (default straight)."""
+    X = (ch.X0 if base is None else base).copy()
+    rows = slice(None) if active is None else active
+    X[rows, 1:-1] = z.reshape(X[rows].shape[0], -1, 3)
     return X
 
 
-def _free_index(ch):
-    """Variable index of (chain, particle) or -1 for fixed ends, (C, m + 1)."""
+def _free_index(ch, active=None):
+    """Variable index of (chain, particle) or -1 for fixed ends and chains not in
+    ``active`` (default all), (C, m + 1)."""
     C, P = ch.X0.shape[:2]
+    active = np.arange(C) if active is None else np.asarray(active)
     idx = -np.ones((C, P), int)
-    idx[:, 1:-1] = np.arange(C * (P - 2)).reshape(C, P - 2)
+    idx[active, 1:-1] = np.arange(len(active) * (P - 2)).reshape(len(active), P - 2)
     return idx
+
+
+def _n_vars(ch, active):
+    C, P = ch.X0.shape[:2]
+    return 3 * (P - 2) * (C if active is None else len(active))
+
+
+def active_chains(ch, X, terms):
+    """Chains the solve must move: those in a collision term, and those bent.
+
+    Chains interact only through collision terms, so any other chain's
+    optimum is its rest shape, where it stays (the solve then costs what the
+    contacts cost, not what the linkage's size does).
+    """
+    P = ch.X0.shape[1]
+    ids = [np.asarray(p).ravel() // P for p, _ in terms]
+    bent = np.flatnonzero(np.any(X != ch.X0, axis=(1, 2)))
+    return np.unique(np.concatenate(ids + [bent]).astype(int))
 
 
 def layer_offsets(linkage, hw):
@@ -211,11 +234,15 @@ def layers_or_planes(linkage, hw):
 
 
 # -- elastic residuals ----------------------------------------------------------
-def elastic(ch, X):
-    """Stretching and bending residuals and their sparse Jacobian w.r.t. free particles."""
+def elastic(ch, X, active=None):
+    """Stretching and bending residuals of the ``active`` chains (default all) and
+    their sparse Jacobian w.r.t. those chains' free particles."""
+    X0 = ch.X0 if active is None else ch.X0[active]
+    X = X if active is None else X[active]
     C, P = X.shape[:2]
-    idx = _free_index(ch)
-    l0 = np.linalg.norm(np.diff(ch.X0, axis=1), axis=2)  # (C, P-1)
+    idx = -np.ones((C, P), int)
+    idx[:, 1:-1] = np.arange(C * (P - 2)).reshape(C, P - 2)
+    l0 = np.linalg.norm(np.diff(X0, axis=1), axis=2)  # (C, P-1)
     e = np.diff(X, axis=1)
     le = np.linalg.norm(e, axis=2)
     rs = np.sqrt(l0) * (le / l0 - 1.0)  # (C, P-1)
@@ -261,7 +288,7 @@ def elastic(ch, X):
                 vals.append(J[..., r, k][ok])
     res = np.concatenate([rs.ravel(), rb.ravel()])
     Jm = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                       shape=(len(res), ch.n_free * 3))
+                       shape=(len(res), 3 * C * (P - 2)))
     return res, Jm
 
 
@@ -293,10 +320,12 @@ def candidate_pairs(ch, Xa, reach=1.5):
     return pairs
 
 
-def collision(ch, X, terms):
-    """Collision residuals and Jacobian for terms [(pairs (n, 2), bar motions (B, 4, 4))]."""
+def collision(ch, X, terms, active=None):
+    """Collision residuals and Jacobian for terms [(pairs (n, 2), bar motions (B, 4, 4))],
+    w.r.t. the free particles of the ``active`` chains (default all)."""
     C, P = X.shape[:2]
-    idx = _free_index(ch).ravel()
+    idx = _free_index(ch, active).ravel()
+    nv = _n_vars(ch, active)
     res, rows, cols, vals = [], [], [], []
     start = 0
     for pairs, M in terms:
@@ -329,16 +358,17 @@ def collision(ch, X, terms):
     n = start
     res = np.concatenate(res) if res else np.zeros(0)
     if not rows:
-        return res, sp.csr_matrix((n, ch.n_free * 3))
+        return res, sp.csr_matrix((n, nv))
     return res, sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows),
                                                       np.concatenate(cols))),
-                              shape=(n, ch.n_free * 3))
+                              shape=(n, nv))
 
 
-def residuals(ch, z, terms):
-    X = unpack(ch, z)
-    r1, J1 = elastic(ch, X)
-    r2, J2 = collision(ch, X, terms)
+def residuals(ch, z, terms, active=None, base=None):
+    """All residuals and the Jacobian at the ``active`` chains' variables ``z``."""
+    X = unpack(ch, z, active, base)
+    r1, J1 = elastic(ch, X, active)
+    r2, J2 = collision(ch, X, terms, active)
     return np.concatenate([r1, r2]), sp.vstack([J1, J2]).tocsr()
 
 
@@ -428,19 +458,20 @@ def _solve(ch, X, terms, motion, max_nfev, rounds=3, deadline=None):
         if not new:
             break
         last = {}
+        active = active_chains(ch, X, terms)
 
-        def both(z, terms=terms):  # least_squares asks for r and J at the same z
+        def both(z, terms=terms, active=active, base=X):  # r and J at the same z
             if deadline is not None and time.monotonic() > deadline:
                 raise _OutOfTime
             key = z.tobytes()
             if last.get("z") != key:
-                last["z"], last["rJ"] = key, residuals(ch, z, terms)
+                last["z"], last["rJ"] = key, residuals(ch, z, terms, active, base)
             return last["rJ"]
 
-        sol = least_squares(lambda z: both(z)[0], X[:, 1:-1].ravel(),
+        sol = least_squares(lambda z: both(z)[0], X[active, 1:-1].ravel(),
                             jac=lambda z: both(z)[1], method="trf", tr_solver="lsmr",
                             max_nfev=max_nfev)
-        X = unpack(ch, sol.x)
+        X = unpack(ch, sol.x, active, X)
     return X, terms
 
 

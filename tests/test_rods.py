@@ -74,6 +74,42 @@ def test_collision_jacobian_matches_finite_differences(small):
     assert np.abs(J.toarray() - Jfd).max() < 1e-5 * max(1.0, np.abs(Jfd).max())
 
 
+def test_active_chain_residuals_are_the_full_ones_restricted(small):
+    """The solve moves only the chains in a collision term (and bent ones); its
+    residuals and Jacobian must be the full problem's rows and columns for them."""
+    lk, ch = small
+    rng = np.random.default_rng(3)
+    C, P = ch.X0.shape[:2]
+    X = ch.X0.copy()
+    X[5, 1:-1] += rng.normal(0, 0.4, X[5, 1:-1].shape)  # a bent chain in no term
+    pairs = np.array([[c * P + 2, d * P + 1] for c, d in ((0, 9), (12, 30))
+                      if not rods.never_count(ch, np.array([c]), np.array([d]))[0]])
+    assert len(pairs) == 2
+    M = bar_motion(lk, ch.alpha_max, float(rods.step_alphas(lk, 40)[-1]))
+    old = rods.INFLATE
+    rods.INFLATE = 50.0  # every planted pair active
+    try:
+        terms = [(pairs, M)]
+        act = rods.active_chains(ch, X, terms)
+        assert act.tolist() == [0, 5, 9, 12, 30]
+        r_full, J_full = rods.residuals(ch, X[:, 1:-1].ravel(), terms)
+        r_act, J_act = rods.residuals(ch, X[act, 1:-1].ravel(), terms, act, X)
+    finally:
+        rods.INFLATE = old
+    idx = rods._free_index(ch)[act, 1:-1].ravel()
+    cols = (3 * idx[:, None] + np.arange(3)).ravel()
+    # elastic rows of the active chains, then all collision rows
+    ne = (P - 1) + 3 * (P - 2)
+    rows_s = (np.arange(C * (P - 1)).reshape(C, P - 1)[act]).ravel()
+    rows_b = (C * (P - 1) + np.arange(3 * C * (P - 2)).reshape(C, -1)[act]).ravel()
+    rows = np.concatenate([rows_s, rows_b, C * ne + np.arange(len(pairs))])
+    assert np.array_equal(r_act, r_full[rows])
+    assert np.abs(J_act.toarray() - J_full.toarray()[rows][:, cols]).max() == 0.0
+    # what the active chains leave out is zero: straight chains in no term
+    rest = np.setdiff1d(np.arange(len(r_full)), rows)
+    assert np.abs(r_full[rest]).max() < 1e-12
+
+
 def test_chain_pushed_by_obstacle_bends_and_keeps_its_ends():
     """One straight chain, a fixed obstacle particle on its path: the solve bends it."""
     from scipy.optimize import least_squares
