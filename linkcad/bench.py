@@ -249,7 +249,7 @@ def _format_row(r):
 
 
 def run(what, out, repeat=20, peer=True, time_budget=300.0, seed=0, shapes=None,
-        repositioned=None, workers=1):
+        repositioned=None, workers=1, optimize=None):
     """Run a benchmark, print its table and write ``out/WHAT.json``."""
     from pathlib import Path
 
@@ -266,6 +266,15 @@ def run(what, out, repeat=20, peer=True, time_budget=300.0, seed=0, shapes=None,
         rows = bench_deform_repositioned(repositioned, shapes=shapes)
         extra = {"hardware": "m3", "steps": 90, "repositioned": str(repositioned)}
         what = "deform_repositioned"
+    elif what == "deform" and optimize:
+        from .bench_deform import OPTIMIZED_HEADER, bench_deform_optimized
+
+        print(OPTIMIZED_HEADER, flush=True)
+        rows = bench_deform_optimized(optimize, seed, workers, shapes,
+                                      save=Path(out) / "deform_optimized")
+        extra = {"hardware": "m3", "steps": 90, "optimize_s": optimize, "seed": seed,
+                 "workers": workers, "min_dihedral_deg": 30.0}
+        what = "deform_optimized"
     elif what == "deform":
         from .bench_deform import HEADER as DEFORM_HEADER, bench_deform
 
@@ -311,6 +320,26 @@ OPTIMIZE_SUITE = (("cube", None), ("sphere", None), ("ellipsoid", None), ("torus
                   ("beanbag", 59))
 
 
+def reposition(mesh, graph, link, hw, time_budget, seed, workers, limits=None):
+    """Anneal ``workers`` chains for ``time_budget`` s; (problem, run state, seconds)."""
+    from . import chains
+    from .anneal import Problem, Schedule
+
+    problem = Problem(mesh, graph, link, hw, limits)
+    schedule = Schedule(samples=chains.calibrate_samples(problem, Schedule(), time_budget,
+                                                         workers, workers))
+    state = chains.new_run(problem, schedule, seed, workers, calibrated=True)
+    t = time.perf_counter()
+    if workers > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(max_workers=workers) as ex:
+            chains.run(problem, state, ex, segment=500, time_budget=time_budget)
+    else:
+        chains.run(problem, state, None, segment=500, time_budget=time_budget)
+    return problem, state, time.perf_counter() - t
+
+
 def bench_optimize(time_budget=300.0, seed=0, shapes=None, meshes="../shared/meshes",
                    save=None, workers=1):
     """Reposition every suite shape for ``time_budget`` s (ideal joints); one row each.
@@ -323,7 +352,7 @@ def bench_optimize(time_budget=300.0, seed=0, shapes=None, meshes="../shared/mes
     """
 
     from . import chains
-    from .anneal import Problem, Schedule, final_linkage
+    from .anneal import final_linkage
     from .autograph import propose_graph
     from .design import design_linkage
     from .mesh import load_mesh, prepare_mesh
@@ -343,19 +372,7 @@ def bench_optimize(time_budget=300.0, seed=0, shapes=None, meshes="../shared/mes
             mesh = prepare_mesh(load_mesh(str(path)), 200.0, source=str(path))
             graph = propose_graph(mesh, nodes=nodes)
         link, graph = design_linkage(mesh, graph, None)
-        problem = Problem(mesh, graph, link, None)
-        schedule = Schedule(samples=chains.calibrate_samples(problem, Schedule(), time_budget,
-                                                             workers, workers))
-        state = chains.new_run(problem, schedule, seed, workers, calibrated=True)
-        t = time.perf_counter()
-        if workers > 1:
-            from concurrent.futures import ProcessPoolExecutor
-
-            with ProcessPoolExecutor(max_workers=workers) as ex:
-                chains.run(problem, state, ex, segment=500, time_budget=time_budget)
-        else:
-            chains.run(problem, state, None, segment=500, time_budget=time_budget)
-        elapsed = time.perf_counter() - t
+        problem, state, elapsed = reposition(mesh, graph, link, None, time_budget, seed, workers)
         best = chains.best_chain(state)
         l0, l1 = final_linkage(problem, best["original"]), final_linkage(problem, best["best"])
         r0, r1 = l0.extra["contraction_ratio"], l1.extra["contraction_ratio"]

@@ -17,27 +17,33 @@ HEADER = (f"{'shape':10} {'units':>5} {'straight a':>10} {'ratio':>7} {'bent a':
           f"{'ratio':>7} {'bent/str':>8} {'max dev':>7} {'s':>6}  stop")
 
 
-def bench_deform(shapes=None, meshes="../shared/meshes", steps=90):
+def _suite(shapes, meshes):
+    """(name, size mm, mesh, graph) of the suite's shapes that are present."""
     from .autograph import propose_graph
-    from .design import design_linkage
     from .mesh import load_mesh, prepare_mesh
-    from .presets import load_hardware
     from .shapes import SHAPES, builtin_shape
 
-    hw = load_hardware("m3")
-    rows = []
     for name, size in DEFORM_SUITE:
         if shapes and name not in shapes:
             continue
         if name in SHAPES:
-            mesh, graph = builtin_shape(name, size=size)
-        else:
-            path = Path(meshes) / f"{name}.obj"
-            if not path.is_file():
-                print(f"{name:10} skipped: {path} is absent", flush=True)
-                continue
-            mesh = prepare_mesh(load_mesh(path), size=size)
-            graph = propose_graph(mesh)
+            yield (name, size, *builtin_shape(name, size=size))
+            continue
+        path = Path(meshes) / f"{name}.obj"
+        if not path.is_file():
+            print(f"{name:10} skipped: {path} is absent", flush=True)
+            continue
+        mesh = prepare_mesh(load_mesh(path), size=size)
+        yield name, size, mesh, propose_graph(mesh)
+
+
+def bench_deform(shapes=None, meshes="../shared/meshes", steps=90):
+    from .design import design_linkage
+    from .presets import load_hardware
+
+    hw = load_hardware("m3")
+    rows = []
+    for name, size, mesh, graph in _suite(shapes, meshes):
         lk = design_linkage(mesh, graph, hw)[0]
         res, row = _bend(lk, hw, steps)
         r_s, r_b, secs = row["straight_ratio"], row["deformed_ratio"], row["seconds"]
@@ -114,4 +120,61 @@ def bench_deform_repositioned(folder, steps=90, shapes=None):
         q = np.array([r["deformed_over_ccd"] for r in rows])
         print(f"median bent/ccd {np.median(q):.3f}, bent/straight "
               f"{np.median([r['deformed_over_straight'] for r in rows]):.3f}")
+    return rows
+
+
+OPTIMIZED_HEADER = (f"{'shape':10} {'units':>5} {'orig':>6} {'repos':>6} {'ends':>14} "
+                    f"{'joint a':>7} {'straight':>8} {'bent':>6} {'bent/rep':>8} {'max dev':>7} "
+                    f"{'s':>6}  stop")
+
+
+def bench_deform_optimized(time_budget, seed=0, workers=2, shapes=None,
+                           meshes="../shared/meshes", steps=90, min_dihedral=30.0, save=None):
+    """The maker's pipeline: design with M3, reposition with that hardware, bend.
+
+    Each suite shape is designed at the suite size, repositioned for
+    ``time_budget`` s with the hardware's mechanical range (and units at a
+    node at least ``min_dihedral`` apart, so the kit can stack their hubs),
+    then bent. Reported per shape: the original and repositioned ratios
+    (zero thickness, within the range), what ends the repositioned motion
+    (a collision or the range's alpha_min), the alpha where two endpoint
+    joints of a unit meet (:func:`linkcad.mechanics.joint_limit`: how far a
+    bent bar could go), and the straight thick and bent ratios.
+    """
+    from . import chains
+    from .anneal import Limits, final_linkage
+    from .bench import reposition
+    from .ccd import earliest_collision
+    from .design import design_linkage
+    from .files import write_json
+    from .mechanics import joint_limit
+    from .presets import load_hardware
+
+    hw = load_hardware("m3")
+    rows = []
+    for name, size, mesh, graph in _suite(shapes, meshes):
+        lk, graph = design_linkage(mesh, graph, hw)
+        problem, state, t_opt = reposition(mesh, graph, lk, hw, time_budget, seed, workers,
+                                           Limits(min_dihedral_deg=min_dihedral))
+        best = chains.best_chain(state)
+        l0, l1 = final_linkage(problem, best["original"]), final_linkage(problem, best["best"])
+        if save is not None:
+            write_json(Path(save) / name / "linkage.json", l1.to_dict())
+        a_star = earliest_collision(l1)[0]
+        ends = f"collision {a_star:.4f}" if a_star is not None else \
+            f"range {l1.alpha_range[0]:.4f}"
+        r0, r1 = l0.extra["contraction_ratio"], l1.extra["contraction_ratio"]
+        res, row = _bend(l1, hw, steps)
+        r_b = row["deformed_ratio"]
+        row = {"shape": name, "size_mm": size, "original_ratio": r0, "repositioned_ratio": r1,
+               "repositioned_ends": ends, "joint_limit_alpha": joint_limit(l1, hw),
+               "optimize_s": round(t_opt, 1), "deformed_over_repositioned": r_b / r1, **row}
+        rows.append(row)
+        print(f"{name:10} {row['units']:5d} {r0:6.3f} {r1:6.3f} {ends:>14} "
+              f"{row['joint_limit_alpha']:7.4f} {row['straight_ratio']:8.3f} {r_b:6.3f} "
+              f"{r_b / r1:8.3f} {row['max_deviation_mm']:7.2f} {row['seconds']:6.1f}  "
+              f"{res.stop}{_planes(row)}", flush=True)
+    if rows:
+        print(f"median bent/repositioned "
+              f"{np.median([r['deformed_over_repositioned'] for r in rows]):.3f}")
     return rows

@@ -170,7 +170,8 @@ def cmd_bench(args):
     return bench.run(args.what, out=Path(args.output), repeat=args.repeat,
                      peer=not args.no_peer, time_budget=parse_duration(args.time_budget),
                      shapes=args.shapes, repositioned=args.repositioned, workers=args.workers,
-                     seed=args.seed)
+                     seed=args.seed,
+                     optimize=parse_duration(args.optimize) if args.optimize else None)
 
 
 def _add_design_options(p):
@@ -245,6 +246,9 @@ def build_parser():
     p.add_argument("--repositioned", metavar="DIR", default=None,
                    help="deform: bend the linkages 'bench optimize' saved in DIR "
                         "(e.g. out/bench/optimize) instead of fresh designs")
+    p.add_argument("--optimize", metavar="DURATION", default=None,
+                   help="deform: design with M3 at the bench sizes, reposition with that "
+                        "hardware for DURATION (e.g. 2m, --workers chains), then bend")
     p.add_argument("--no-peer", action="store_true",
                    help="skip the ipctk peer (needs pip install 'linkcad[bench]')")
     p.set_defaults(func=cmd_bench)

@@ -502,7 +502,23 @@ def deform(linkage, hw, steps=90, segments=None, limits=None, progress=None, sta
         Stop when this much time is used, also inside a solve (that step is
         then not accepted); the result is the last accepted step (resumable
         like an interrupted run).
+
+    Notes
+    -----
+    Runs with one BLAS thread: the solves' dense work is vector products of
+    tens of thousands of entries, which threads only slow down (1 ms a product with
+    two threads and another process on the machine; cube at 400 mm: 4x more
+    solver iterations in the same time with one).
     """
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1):
+        return _deform(linkage, hw, steps, segments, limits, progress, start, max_nfev, state,
+                       refine, time_budget, bar_offset, floor)
+
+
+def _deform(linkage, hw, steps, segments, limits, progress, start, max_nfev, state, refine,
+            time_budget, bar_offset, floor):
     deadline = None if time_budget is None else time.monotonic() + time_budget
     limits = limits or Limits()
     ch = make_chains(linkage, hw, segments, bar_offset)

@@ -338,3 +338,42 @@ def test_joint_pairs_are_fixed_particles_on_both_sides(small):
                       [1, 2 * P],              # a free particle - a joint
                       [2, 3 * P + 2]])         # two free particles
     assert rods._joint_pairs(ch, pairs).tolist() == [True, True, False, False]
+
+
+def test_bench_deform_optimized_reports_the_pipeline(monkeypatch, tmp_path):
+    """``bench deform --optimize``: M3 design, repositioned with that hardware, bent.
+    The bend is faked (its own tests are above); the repositioned ratio must
+    recompute from the saved linkage, and the row must say what ends its motion."""
+    import json
+
+    from linkcad import bench_deform, cli
+    from linkcad.ccd import earliest_collision, evaluate
+    from linkcad.files import read_linkage
+    from linkcad.mechanics import alpha_range
+
+    def fake_bend(lk, hw, steps):
+        assert lk.alpha_range[0] > 0  # the hardware's range, not ideal joints
+        return None, {"units": int(lk.n_units), "layers": True, "straight_ratio": 0.5,
+                      "deformed_ratio": 0.25, "max_deviation_mm": 1.0, "seconds": 0.0,
+                      "stop": "x", "deformed_over_straight": 0.5}
+
+    class R:
+        stop = "x"
+
+    monkeypatch.setattr(bench_deform, "_bend", lambda lk, hw, steps: (R, fake_bend(lk, hw, steps)[1]))
+    assert cli.main(["bench", "deform", "--optimize", "2s", "--shapes", "cube",
+                     "-o", str(tmp_path)]) == 0
+    out = json.loads((tmp_path / "deform_optimized.json").read_text())
+    (row,) = out["rows"]
+    assert out["hardware"] == "m3" and out["min_dihedral_deg"] == 30.0
+    lk = read_linkage(tmp_path / "deform_optimized" / "cube" / "linkage.json")
+    ratio = lk.extra["contraction_ratio"]
+    lk.alpha_range = np.array(alpha_range(lk, HW))
+    evaluate(lk)
+    assert lk.extra["contraction_ratio"] == pytest.approx(ratio, rel=1e-9)
+    assert row["repositioned_ratio"] == pytest.approx(ratio, rel=1e-12)
+    assert row["deformed_over_repositioned"] == pytest.approx(0.25 / ratio)
+    a_star = earliest_collision(lk)[0]
+    assert row["repositioned_ends"] == (f"collision {a_star:.4f}" if a_star is not None
+                                        else f"range {lk.alpha_range[0]:.4f}")
+    assert 0 <= row["joint_limit_alpha"] <= lk.alpha_range[0]
