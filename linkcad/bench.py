@@ -249,7 +249,7 @@ def _format_row(r):
 
 
 def run(what, out, repeat=20, peer=True, time_budget=300.0, seed=0, shapes=None,
-        repositioned=None, workers=1, optimize=None):
+        repositioned=None, workers=1, optimize=None, objective="volume"):
     """Run a benchmark, print its table and write ``out/WHAT.json``."""
     from pathlib import Path
 
@@ -296,8 +296,9 @@ def run(what, out, repeat=20, peer=True, time_budget=300.0, seed=0, shapes=None,
     else:
         print(OPTIMIZE_HEADER, flush=True)
         rows = bench_optimize(time_budget, seed, shapes, save=Path(out) / "optimize",
-                              workers=workers)
+                              workers=workers, objective=objective)
         extra = {"time_budget_s": time_budget, "seed": seed, "joints": "ideal",
+                 "objective": objective,
                  "workers": workers, "chains": workers}
     out = Path(out)
     write_json(out / f"{what}.json", {"benchmark": what, **extra, "machine": _machine(),
@@ -320,14 +321,15 @@ OPTIMIZE_SUITE = (("cube", None), ("sphere", None), ("ellipsoid", None), ("torus
                   ("beanbag", 59))
 
 
-def reposition(mesh, graph, link, hw, time_budget, seed, workers, limits=None):
+def reposition(mesh, graph, link, hw, time_budget, seed, workers, limits=None,
+               objective="volume"):
     """Anneal ``workers`` chains for ``time_budget`` s; (problem, run state, seconds)."""
     from . import chains
     from .anneal import Problem, Schedule
 
     problem = Problem(mesh, graph, link, hw, limits)
-    schedule = Schedule(samples=chains.calibrate_samples(problem, Schedule(), time_budget,
-                                                         workers, workers))
+    schedule = Schedule(objective=objective)
+    schedule.samples = chains.calibrate_samples(problem, schedule, time_budget, workers, workers)
     state = chains.new_run(problem, schedule, seed, workers, calibrated=True)
     t = time.perf_counter()
     if workers > 1:
@@ -341,7 +343,7 @@ def reposition(mesh, graph, link, hw, time_budget, seed, workers, limits=None):
 
 
 def bench_optimize(time_budget=300.0, seed=0, shapes=None, meshes="../shared/meshes",
-                   save=None, workers=1):
+                   save=None, workers=1, objective="volume"):
     """Reposition every suite shape for ``time_budget`` s (ideal joints); one row each.
 
     ``workers`` independent chains run in as many local processes; the best
@@ -372,7 +374,8 @@ def bench_optimize(time_budget=300.0, seed=0, shapes=None, meshes="../shared/mes
             mesh = prepare_mesh(load_mesh(str(path)), 200.0, source=str(path))
             graph = propose_graph(mesh, nodes=nodes)
         link, graph = design_linkage(mesh, graph, None)
-        problem, state, elapsed = reposition(mesh, graph, link, None, time_budget, seed, workers)
+        problem, state, elapsed = reposition(mesh, graph, link, None, time_budget, seed, workers,
+                                             objective=objective)
         best = chains.best_chain(state)
         l0, l1 = final_linkage(problem, best["original"]), final_linkage(problem, best["best"])
         r0, r1 = l0.extra["contraction_ratio"], l1.extra["contraction_ratio"]

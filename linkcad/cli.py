@@ -171,7 +171,8 @@ def cmd_bench(args):
                      peer=not args.no_peer, time_budget=parse_duration(args.time_budget),
                      shapes=args.shapes, repositioned=args.repositioned, workers=args.workers,
                      seed=args.seed,
-                     optimize=parse_duration(args.optimize) if args.optimize else None)
+                     optimize=parse_duration(args.optimize) if args.optimize else None,
+                     objective=args.objective)
 
 
 def _add_design_options(p):
@@ -246,6 +247,9 @@ def build_parser():
     p.add_argument("--repositioned", metavar="DIR", default=None,
                    help="deform: bend the linkages 'bench optimize' saved in DIR "
                         "(e.g. out/bench/optimize) instead of fresh designs")
+    p.add_argument("--objective", choices=["volume", "ratio", "angle"], default="volume",
+                   help="optimize: the annealing objective (default volume, the paper's; "
+                        "ratio is what the table reports)")
     p.add_argument("--optimize", metavar="DURATION", default=None,
                    help="deform: design with M3 at the bench sizes, reposition with that "
                         "hardware for DURATION (e.g. 2m, --workers chains), then bend")

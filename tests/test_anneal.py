@@ -313,11 +313,33 @@ def test_bench_optimize_takes_the_seed(monkeypatch, tmp_path):
     seen = {}
 
     def fake(time_budget, seed, shapes, **kw):
-        seen.update(seed=seed, shapes=shapes)
+        seen.update(seed=seed, shapes=shapes, objective=kw["objective"])
         return []
 
     monkeypatch.setattr(bench, "bench_optimize", fake)
     assert cli.main(["bench", "optimize", "--seed", "7", "--shapes", "cube",
                      "-o", str(tmp_path)]) == 0
-    assert seen == {"seed": 7, "shapes": ["cube"]}
+    assert seen == {"seed": 7, "shapes": ["cube"], "objective": "volume"}
     assert json.loads((tmp_path / "optimize.json").read_text())["seed"] == 7
+    assert cli.main(["bench", "optimize", "--objective", "ratio", "-o", str(tmp_path)]) == 0
+    assert seen["objective"] == "ratio"
+    assert json.loads((tmp_path / "optimize.json").read_text())["objective"] == "ratio"
+
+
+def test_bench_reposition_runs_the_objective_it_is_given():
+    """bench.reposition's chains score by the objective asked for (the table's ratio
+    or the paper's volume): the best energy is that objective of the best sample."""
+    from linkcad import bench
+    from linkcad.design import design_linkage
+
+    mesh, graph = builtin_shape("cube")
+    link, graph = design_linkage(mesh, graph, None)
+    for objective in ("ratio", "volume"):
+        problem, state, _ = bench.reposition(mesh, graph, link, None, 1.0, 0, 1,
+                                             objective=objective)
+        assert state["schedule"]["objective"] == objective
+        best = chains.best_chain(state)["best"]
+        s = anneal.evaluate(problem, *(np.array(best[k]) for k in "PLn"), objective)[0]
+        assert s.energy == pytest.approx(best["energy"], rel=1e-12)
+        if objective == "ratio":
+            assert best["energy"] == pytest.approx(best["ratio"], rel=1e-12)
