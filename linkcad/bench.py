@@ -267,13 +267,13 @@ def run(what, out, repeat=20, peer=True, time_budget=300.0, seed=0, shapes=None,
         extra = {"hardware": "m3", "steps": 90, "repositioned": str(repositioned)}
         what = "deform_repositioned"
     elif what == "deform" and optimize:
-        from .bench_deform import OPTIMIZED_HEADER, bench_deform_optimized
+        from .bench_deform import OPTIMIZED_HEADER, OPTIMIZED_MIN_DIHEDRAL, bench_deform_optimized
 
         print(OPTIMIZED_HEADER, flush=True)
         rows = bench_deform_optimized(optimize, seed, workers, shapes,
                                       save=Path(out) / "deform_optimized")
         extra = {"hardware": "m3", "steps": 90, "optimize_s": optimize, "seed": seed,
-                 "workers": workers, "min_dihedral_deg": 30.0}
+                 "workers": workers, "min_dihedral_deg": OPTIMIZED_MIN_DIHEDRAL}
         what = "deform_optimized"
     elif what == "deform":
         from .bench_deform import HEADER as DEFORM_HEADER, bench_deform

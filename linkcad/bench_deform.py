@@ -123,13 +123,16 @@ def bench_deform_repositioned(folder, steps=90, shapes=None):
     return rows
 
 
+OPTIMIZED_MIN_DIHEDRAL = 30.0  # deg: room for the kit's hubs at a node
+
 OPTIMIZED_HEADER = (f"{'shape':10} {'units':>5} {'orig':>6} {'repos':>6} {'ends':>14} "
                     f"{'joint a':>7} {'straight':>8} {'bent':>6} {'bent/rep':>8} {'max dev':>7} "
                     f"{'s':>6}  stop")
 
 
 def bench_deform_optimized(time_budget, seed=0, workers=2, shapes=None,
-                           meshes="../shared/meshes", steps=90, min_dihedral=30.0, save=None):
+                           meshes="../shared/meshes", steps=90,
+                           min_dihedral=OPTIMIZED_MIN_DIHEDRAL, save=None):
     """The maker's pipeline: design with M3, reposition with that hardware, bend.
 
     Each suite shape is designed at the suite size, repositioned for
@@ -144,7 +147,6 @@ def bench_deform_optimized(time_budget, seed=0, workers=2, shapes=None,
     from . import chains
     from .anneal import Limits, final_linkage
     from .bench import reposition
-    from .ccd import earliest_collision
     from .design import design_linkage
     from .files import write_json
     from .mechanics import joint_limit
@@ -160,7 +162,7 @@ def bench_deform_optimized(time_budget, seed=0, workers=2, shapes=None,
         l0, l1 = final_linkage(problem, best["original"]), final_linkage(problem, best["best"])
         if save is not None:
             write_json(Path(save) / name / "linkage.json", l1.to_dict())
-        a_star = earliest_collision(l1)[0]
+        a_star = l1.extra["collision"]["alpha"]  # final_linkage's CCD
         ends = f"collision {a_star:.4f}" if a_star is not None else \
             f"range {l1.alpha_range[0]:.4f}"
         r0, r1 = l0.extra["contraction_ratio"], l1.extra["contraction_ratio"]

@@ -162,7 +162,7 @@ def unpack(ch, z, active=None, base=None):
     (default all); the other chains as in ``base`` (default straight)."""
     X = (ch.X0 if base is None else base).copy()
     rows = slice(None) if active is None else active
-    X[rows, 1:-1] = z.reshape(X[rows].shape[0], -1, 3)
+    X[rows, 1:-1] = z.reshape(len(X) if active is None else len(active), -1, 3)
     return X
 
 
@@ -237,11 +237,12 @@ def layers_or_planes(linkage, hw):
 def elastic(ch, X, active=None):
     """Stretching and bending residuals of the ``active`` chains (default all) and
     their sparse Jacobian w.r.t. those chains' free particles."""
-    X0 = ch.X0 if active is None else ch.X0[active]
-    X = X if active is None else X[active]
+    idx = _free_index(ch, active)
+    if active is not None:
+        X0, X, idx = ch.X0[active], X[active], idx[active]
+    else:
+        X0 = ch.X0
     C, P = X.shape[:2]
-    idx = -np.ones((C, P), int)
-    idx[:, 1:-1] = np.arange(C * (P - 2)).reshape(C, P - 2)
     l0 = np.linalg.norm(np.diff(X0, axis=1), axis=2)  # (C, P-1)
     e = np.diff(X, axis=1)
     le = np.linalg.norm(e, axis=2)
@@ -288,7 +289,7 @@ def elastic(ch, X, active=None):
                 vals.append(J[..., r, k][ok])
     res = np.concatenate([rs.ravel(), rb.ravel()])
     Jm = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                       shape=(len(res), 3 * C * (P - 2)))
+                       shape=(len(res), _n_vars(ch, active)))
     return res, Jm
 
 
