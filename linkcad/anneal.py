@@ -19,15 +19,21 @@ bounding-box volume V_0 so that temperatures do not depend on units:
 ``volume`` (default, the paper's): V(alpha*) / V_0; ``ratio``:
 V(alpha*) / V(alpha_max) of the sample itself; ``angle``: alpha* (a larger
 deployment angle theta* = 2 acos alpha* at the first collision is better).
-alpha* is alpha_min when nothing collides.
+alpha* is alpha_min when nothing collides. With hardware, alpha* is also
+where two joints first overlap (:mod:`linkcad.joint_ccd`, the fixed
+particles of the bend, on layers whose offsets follow the hub gaps), unless
+``Limits.joint_contacts`` is off: bending cannot move joints, so a
+zero-thickness optimum they block is lost in the kit.
 
 Constraints (:class:`Limits`, each rejecting a sample): node within its move
 radius of the user-given position, the radius shrinking with the node's
 saliency (:mod:`linkcad.saliency`); hinges and mid-track endpoints (at
 alpha_max) within a distance of the surface; graph nodes apart by a
 minimum; L within bounds; dihedral angles between the units at a track
-above a minimum; a mechanical range that exists with the hardware; the
-symmetry plane kept (mirror moves).
+above a minimum; a mechanical range that exists with the hardware; with
+joint contacts, hubs the kit's layers can clear
+(:func:`linkcad.joints.hub_offset_table`); the symmetry plane kept (mirror
+moves).
 """
 
 from dataclasses import dataclass, field
@@ -36,6 +42,7 @@ import numpy as np
 
 from .ccd import CollisionDetector
 from .errors import LinkcadError
+from .joint_ccd import JointModel, earliest_joint_contact
 from .linkage import build_linkage, dihedral_angles, node_unit_pairs, rebuild_linkage
 from .mechanics import unit_frames, unit_theta_ranges
 from .tracks import resolve_near
@@ -44,7 +51,7 @@ from .tracks import resolve_near
 # (1 deg, then 2^-40 rad); the written result is rescored at design precision
 RANGE_SAMPLING = (180, 40)
 REJECTIONS = ("move_radius", "node_distance", "tracks", "length_bounds", "build",
-              "mechanics", "surface_distance", "dihedral")
+              "mechanics", "surface_distance", "dihedral", "hubs")
 
 
 @dataclass
@@ -56,6 +63,7 @@ class Limits:
     min_node_distance: float = 0.5  # x shortest original edge
     length_bounds: tuple = (0.12, 0.45)  # x shortest incident edge
     min_dihedral_deg: float = 15.0
+    joint_contacts: bool = True  # with hardware: joints that overlap end the motion
 
 
 @dataclass
@@ -139,6 +147,10 @@ class Problem:
         self.min_dihedral = lim.min_dihedral_deg
         if len(self.unit_pairs):
             self.min_dihedral = min(self.min_dihedral, dihedral_min(linkage, self.unit_pairs))
+        # the kit's stacking takes seconds, so samples get each node's offset from
+        # its hubs' gaps (final_linkage restacks from those)
+        self.joints = JointModel.following(linkage, hardware) if hardware is not None and \
+            lim.joint_contacts else None
 
     # the mesh travels as arrays: its caches (rtree) do not survive pickling
     # to worker processes or a Dask cluster
@@ -248,12 +260,19 @@ def evaluate(problem, P, L, n, objective, base=None):
         return None, "surface_distance"
     if len(problem.unit_pairs) and dihedral_min(link, problem.unit_pairs) < problem.min_dihedral:
         return None, "dihedral"
+    if problem.joints is not None and problem.joints.chirality is not None and \
+            problem.joints.offsets(link) is None:
+        return None, "hubs"  # no layer offset clears a hub's units
     if base is not None and base.detector is not None:
         det = base.detector.copy()
         det.update(link)
     else:
         det = CollisionDetector(link)
     alpha, _ = det.earliest()
+    if problem.joints is not None:
+        a_j, _ = earliest_joint_contact(link, problem.joints, floor=alpha)
+        if a_j is not None and (alpha is None or a_j > alpha):
+            alpha = a_j
     a = link.alpha_range[0] if alpha is None else alpha
     vol = float(link.bbox_volume(a))
     ratio = vol / float(link.bbox_volume(a_hi))
@@ -405,7 +424,7 @@ def _run_chain(problem, state, schedule, samples):
                 continue
             s, why = evaluate(problem, P, L, n, obj, base=base)
             if s is None:
-                stats[why] += 1
+                stats[why] = stats.get(why, 0) + 1  # (checkpoints before "hubs")
                 continue
             base = s
             stats["evaluations"] += 1
@@ -453,7 +472,12 @@ def final_linkage(problem, packed):
     link = build_linkage(P, problem.E, n, L, center=problem.center)
     link.alpha_range = np.array(alpha_range(link, problem.hardware,
                                             model_size=float(problem.mesh.extents.max())))
-    ccd_evaluate(link)
+    joints = None
+    if problem.joints is not None:
+        _set_layers(link, problem.joints.record(link))  # the offsets the samples were scored on
+        joints = JointModel.of(link, problem.hardware)  # the kit's stacking, from those
+        _set_layers(link, joints.record(link))
+    ccd_evaluate(link, joints=joints)
     link.extra["coplanarity_residual"] = float(np.abs(coplanarity_residuals(P, problem.E, n)).max())
     from .mesh import surface_normals
 
@@ -461,3 +485,9 @@ def final_linkage(problem, packed):
     cos = np.abs(np.einsum("ij,ij->i", n, n0)) / np.linalg.norm(n, axis=1)
     link.extra["max_normal_angle_deg"] = float(np.degrees(np.arccos(np.clip(cos, 0, 1))).max())
     return link
+
+
+def _set_layers(link, rec):
+    link.extra.pop("layers", None)
+    if rec:
+        link.extra["layers"] = rec

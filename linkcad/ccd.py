@@ -515,13 +515,25 @@ def contraction(linkage, alpha):
     return v, v / float(linkage.bbox_volume(hi))
 
 
-def evaluate(linkage, detector=None):
-    """Earliest collision and contraction ratio, written into ``linkage.extra``."""
+def evaluate(linkage, detector=None, joints=None):
+    """Earliest collision and contraction ratio, written into ``linkage.extra``.
+
+    ``joints`` (a :class:`linkcad.joint_ccd.JointModel`): two joints that
+    overlap end the motion too, where that comes first (``kind`` "joints";
+    ``bars`` are then the bars whose joints meet, ``arms`` None).
+    """
     det = detector or CollisionDetector(linkage)
     alpha, pair = det.earliest()
     bars = _bars_of(linkage, pair)
+    kind = None if alpha is None else "bars"
+    if joints is not None:
+        from .joint_ccd import earliest_joint_contact
+
+        a_j, jb = earliest_joint_contact(linkage, joints, floor=alpha)
+        if a_j is not None and (alpha is None or a_j > alpha):
+            alpha, bars, pair, kind = a_j, list(jb), None, "joints"
     vol, ratio = contraction(linkage, alpha)
-    linkage.extra["collision"] = {"alpha": alpha, "bars": bars,
+    linkage.extra["collision"] = {"alpha": alpha, "bars": bars, "kind": kind,
                                   "arms": None if pair is None else list(pair)}
     linkage.extra["contraction_ratio"] = ratio
     linkage.extra["bbox_volume"] = {"expanded": float(linkage.bbox_volume(linkage.alpha_range[1])),

@@ -69,7 +69,11 @@ def _summary_text(linkage):
              f"{linkage.extra['max_normal_angle_deg']:.2f} deg"]
     col = linkage.extra.get("collision")
     if col and "contraction_ratio" in linkage.extra:
-        if col.get("alpha") is not None:
+        if col.get("alpha") is not None and col.get("kind") == "joints":
+            lines.append(f"earliest collision at alpha {col['alpha']:.6f} (the joints of bars "
+                         f"{col['bars']} overlap), contraction ratio "
+                         f"{linkage.extra['contraction_ratio']:.4f}")
+        elif col.get("alpha") is not None:
             lines.append(f"earliest collision at alpha {col['alpha']:.6f} (bars {col['bars']}), "
                          f"contraction ratio {linkage.extra['contraction_ratio']:.4f}")
             if col["alpha"] >= a1 - 1e-9:

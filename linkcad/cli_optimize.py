@@ -38,6 +38,10 @@ def add_parser(sub):
     p.add_argument("--min-dihedral", type=float, default=15.0,
                    help="smallest angle between the planes of units at a node, deg (default "
                         "15; kits need room for their hubs: 30-45)")
+    p.add_argument("--ignore-joints", action="store_true",
+                   help="with hardware, score the zero-thickness bars only (the paper's "
+                        "optimiser); by default two joints that overlap end the motion too, "
+                        "since bent bars cannot move them")
     p.add_argument("--no-report", action="store_true", help="do not write report.html")
     p.add_argument("--segment", type=int, default=200,
                    help="samples per chain between checkpoints")
@@ -107,7 +111,8 @@ def cmd_optimize(args):
     else:
         if not 0 <= args.min_dihedral < 90:
             raise LinkcadError("must be in [0, 90) degrees", item="--min-dihedral")
-        problem = Problem(mesh, graph, linkage, hw, Limits(min_dihedral_deg=args.min_dihedral))
+        problem = Problem(mesh, graph, linkage, hw, Limits(min_dihedral_deg=args.min_dihedral,
+                                                          joint_contacts=not args.ignore_joints))
         schedule = Schedule(objective=args.objective)
         budget = None if args.time_budget is None and args.samples else \
             parse_duration(args.time_budget or "5m")

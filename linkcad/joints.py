@@ -31,6 +31,7 @@ bolt through the bars, printed spacers filling empty layers, washers and a
 nut. An endpoint reached by one bar only is *free* (no hardware).
 """
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -166,13 +167,18 @@ def bar_layers(linkage, D, pitch, chirality=None):
     # same side of the plane: the second unit's two layers must clear the first's
     clash = same & (np.abs(b - a) < 2 * pitch - 1e-9)
     Du[1::2] = np.where(clash, a + 2 * pitch, b)
-    z = np.zeros(linkage.n_bars)
-    for bar in range(linkage.n_bars):
-        u = linkage.bar_unit[bar]
-        ends = linkage.bar_ends[bar]
-        at = ends[0, 1] if ends[0, 0] == k[u] else ends[1, 1]
-        z[bar] = s[u] * (Du[u] + (pitch if at > 0 else 0.0))
-    return z
+    u = linkage.bar_unit
+    ends = linkage.bar_ends
+    at = np.where(ends[:, 0, 0] == k[u], ends[:, 0, 1], ends[:, 1, 1])  # side at the node
+    return s[u] * (Du[u] + np.where(at > 0, pitch, 0.0))
+
+
+def recorded_layers(linkage):
+    """The layers a linkage was optimised on (``extra["layers"]``): (chirality, D) or None."""
+    rec = linkage.extra.get("layers")
+    if not rec:
+        return None
+    return np.asarray(rec["chirality"], float), np.asarray(rec["D"], float)
 
 
 def _endpoint_bars(linkage):
@@ -211,6 +217,31 @@ def classify_joints(linkage, bar_z):
     for h in range(len(linkage.v)):
         joints.append(stack(("hinge", h), list(np.flatnonzero(linkage.bar_hinge == h))))
     return joints
+
+
+def first_stacking(linkage, hw):
+    """The first stacking that clears every hub: on the recorded layers
+    (:func:`recorded_layers`), then counter-clockwise everywhere, then the
+    max-cut chirality; (Stacking, chirality).
+
+    Raises
+    ------
+    LinkcadError
+        When none clears (the kit could not be built either).
+    """
+    rec = recorded_layers(linkage)
+    # (chirality, start offsets); max-cut (None) is computed only when reached
+    choices = ([rec] if rec is not None else []) + [(np.ones(linkage.n_tracks), None),
+                                                     (None, None)]
+    err = None
+    for chi, start in choices:
+        if chi is None:
+            chi = node_chirality(linkage)
+        try:
+            return stacking(linkage, hw, chirality=chi, start=start), chi
+        except LinkcadError as e:
+            err = e
+    raise err
 
 
 # -- hub cross-section check ---------------------------------------------------
@@ -308,13 +339,97 @@ def hub_azimuths(linkage, chirality):
     return out
 
 
+def node_units(linkage):
+    """Units at each graph node, (N, valence) int padded with -1 (topology only)."""
+    k = node_track_of_units(linkage)
+    node = linkage.track_node[k]
+    out = -np.ones((node.max() + 1, np.bincount(node).max()), np.int64)
+    fill = np.zeros(len(out), np.int64)
+    for u, i in enumerate(node):
+        out[i, fill[i]] = u
+        fill[i] += 1
+    return out
+
+
 def min_offset(hw, pitch):
     """Smallest D the pins and bosses need, mm."""
     boss = hw.pin_engagement + 0.5 + 2.0  # pilot hole depth plus 2 mm of core
     return max(boss + hw.bar_thickness / 2 + hw.axial_gap, pitch / 2 + 1e-9)
 
 
-def stacking(linkage, hw, max_offset=80.0, chirality=None):
+def smallest_offset(clears, lo, max_offset, steps=20):
+    """Smallest offset >= lo (on a 0.05 mm grid) for which ``clears(D)``, or inf.
+
+    The feasible offsets are an interval, not a half-line (at small angles a
+    neighbour's screw head comes back into a plate): scan in 0.5 mm, then
+    bisect ``steps`` times.
+    """
+    first = next((g for g in np.arange(lo, max_offset + 1e-9, 0.5) if clears(g)), None)
+    if first is None:
+        return np.inf
+    if first == lo:
+        return np.ceil(lo * 20) / 20
+    a, b = max(lo, first - 0.5), first
+    for _ in range(steps):
+        m = 0.5 * (a + b)
+        a, b = (a, m) if clears(m) else (m, b)
+    return np.ceil(b * 20) / 20  # 0.05 mm grid: reproducible, printable
+
+
+@functools.lru_cache(maxsize=8)
+def _offset_table(hw, step_deg, max_offset):
+    pitch = hw.bar_thickness + hw.axial_gap
+    lo = min_offset(hw, pitch)
+    gaps = np.radians(np.arange(0.0, 180.0 + 1e-9, step_deg))
+    out = np.full(len(gaps), np.inf)
+    prev = lo
+    for k in range(len(gaps) - 1, -1, -1):  # from wide to narrow, until none clears
+        g = gaps[k]
+        # a narrower gap needs at least the wider one's offset: scan on from there
+        prev = out[k] = smallest_offset(
+            lambda d: min(hub_clearance([0.0, g], [d, d], hw),
+                          hub_clearance([0.0, g], [d + pitch, d + pitch], hw)) >= hw.clearance - 1e-9,
+            max(lo, prev - 0.5), max_offset, steps=6)
+        if not np.isfinite(out[k]):
+            break
+    return out
+
+
+def hub_offset_table(hw, step_deg=1.0, max_offset=80.0):
+    """Smallest layer offset D for two units ``gap`` apart at a hub, per gap.
+
+    The stacking rule's pairwise core (both hubs of the node: the layers D and
+    D + pitch), on gaps 0, step, ..., 180 deg; inf where no offset up to
+    ``max_offset`` clears (and below: the table is filled from 180 deg down
+    and stops there). Looked up at the gap rounded down, it stands in for
+    :func:`stacking` while an optimiser reshapes a linkage (seconds a call).
+
+    Returns
+    -------
+    D : (G,) float, mm
+    """
+    return _offset_table(hw, float(step_deg), float(max_offset))
+
+
+def hub_gaps(linkage, units):
+    """Azimuth gaps between cyclically adjacent units around each node's track,
+    (N, valence) float, rad (inf where padded); ``units`` from :func:`node_units`."""
+    m, _ = unit_directions(linkage)
+    valid = units >= 0
+    u = np.where(valid, units, 0)
+    t = node_track_of_units(linkage)[u[:, 0]]
+    e1 = m[u[:, 0]]
+    e2 = np.cross(linkage.n[t], e1)
+    az = np.arctan2(np.einsum("nvk,nk->nv", m[u], e2), np.einsum("nvk,nk->nv", m[u], e1))
+    az = np.sort(np.where(valid, np.mod(az, 2 * np.pi), np.inf), axis=1)  # padding last
+    with np.errstate(invalid="ignore"):
+        gaps = np.diff(az, axis=1)  # inf or nan (inf - inf) where padding
+    last = np.max(np.where(valid, az, -np.inf), axis=1)
+    wrap = np.where(valid.sum(axis=1) > 1, az[:, 0] + 2 * np.pi - last, np.inf)
+    return np.column_stack([np.where(np.isfinite(gaps), gaps, np.inf), wrap])
+
+
+def stacking(linkage, hw, max_offset=80.0, chirality=None, start=None):
     """The kit's layers and joints (see the module docstring).
 
     Parameters
@@ -322,6 +437,10 @@ def stacking(linkage, hw, max_offset=80.0, chirality=None):
     chirality : (T,) +-1 or None
         Per node track, counter-clockwise (+1, default) or clockwise offsets;
         see :func:`node_chirality`.
+    start : (T,) float, mm, or None
+        Offsets to keep where they clear (raised only where a hub needs it):
+        the layers an optimiser scored (:func:`recorded_layers`). Default:
+        the smallest offsets.
 
     Raises
     ------
@@ -353,29 +472,23 @@ def stacking(linkage, hw, max_offset=80.0, chirality=None):
     # one offset per node, each the smallest its own hubs need (a few passes, since
     # an edge's second unit moves with its first)
     D = np.full(linkage.n_tracks, min_offset(hw, pitch))
+    if start is not None:
+        D = np.maximum(D, np.asarray(start, float))
     for _ in range(6):
         changed = False
         for h in hubs:
             t = h[0]
             if ok(D, h):
                 continue
-            # the feasible offsets are an interval, not a half-line (at small angles a
-            # neighbour's screw head comes back into a plate): scan, then bisect
             trial = D.copy()
-            grid = np.arange(D[t], max_offset + 1e-9, 0.5)
-            first = None
-            for g in grid:
-                trial[t] = g
-                if ok(trial, h):
-                    first = g
-                    break
-            if first is None:
+
+            def clears(d, trial=trial, t=t, h=h):
+                trial[t] = d
+                return ok(trial, h)
+
+            D[t] = smallest_offset(clears, D[t], max_offset)
+            if not np.isfinite(D[t]):
                 raise too_close(h)
-            lo, hi = max(D[t], first - 0.5), first
-            for _ in range(20):
-                trial[t] = 0.5 * (lo + hi)
-                lo, hi = (lo, trial[t]) if ok(trial, h) else (trial[t], hi)
-            D[t] = np.ceil(hi * 20) / 20  # 0.05 mm grid: reproducible, printable
             changed = True
         if not changed:
             break

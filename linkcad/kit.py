@@ -10,7 +10,7 @@ import numpy as np
 from .clearance import check
 from .envelope import envelope_range, theta_grid
 from .errors import LinkcadError
-from .joints import node_chirality, stacking
+from .joints import node_chirality, recorded_layers, stacking
 from .parts import build_model, instance_poses
 from .solids import check_mesh, part_solid
 
@@ -61,16 +61,29 @@ def model_floor(linkage):
 
 
 def best_stacking(linkage, hw, lo):
-    """Try uniform and max-cut node chirality; keep the one whose capsules clear most.
+    """Try the recorded layers, uniform and max-cut node chirality; keep the one
+    whose capsules clear most.
 
-    Bent bars keep the layers they were bent on (``deform.chirality``).
+    Bent bars keep the layers they were bent on (``deform.chirality``); an
+    optimised linkage first tries the layers it was scored on
+    (:func:`linkcad.joints.recorded_layers`).
     """
-    best = None
+    best, err = None, None
     bent = linkage.extra.get("deform", {}).get("chirality") if linkage.polylines else None
-    choices = [np.asarray(bent, float)] if bent is not None else \
-        (np.ones(linkage.n_tracks), node_chirality(linkage))
-    for chi in choices:
-        st = stacking(linkage, hw, chirality=chi)
+    rec = recorded_layers(linkage)
+    if bent is not None:
+        bent = np.asarray(bent, float)
+        same = rec is not None and np.array_equal(rec[0], bent)
+        choices = ([rec] if same else []) + [(bent, None)]
+    else:
+        choices = ([rec] if rec is not None else []) + [(np.ones(linkage.n_tracks), None),
+                                                         (node_chirality(linkage), None)]
+    for chi, start in choices:
+        try:
+            st = stacking(linkage, hw, chirality=chi, start=start)
+        except LinkcadError as e:  # (recorded offsets above a hub's feasible interval)
+            err = e
+            continue
         model = build_model(linkage, st, hw)
         claim, blocker = envelope_range(model, linkage, hw, lo)
         score = -np.inf if claim is None else -claim[0]
@@ -78,6 +91,8 @@ def best_stacking(linkage, hw, lo):
             best = (score, model, claim, blocker)
         if claim is not None and np.isclose(claim[0], lo):
             break
+    if best is None:
+        raise err
     return best[1:]
 
 

@@ -201,8 +201,8 @@ def layer_offsets(linkage, hw):
     -------
     offset : (B, 3) float, mm
     chirality : (T,) float
-        The node chirality used (counter-clockwise everywhere, else the
-        max-cut choice of :func:`linkcad.joints.node_chirality`).
+        The node chirality used (:func:`linkcad.joints.first_stacking`: the
+        recorded layers, counter-clockwise everywhere, else max-cut).
 
     Raises
     ------
@@ -210,18 +210,10 @@ def layer_offsets(linkage, hw):
         When the stacking rule cannot clear a node's hubs with either choice
         (the kit could not be built either).
     """
-    from .joints import node_chirality, stacking
+    from .joints import first_stacking
 
-    N = linkage.plane_normal[linkage.bar_unit]
-    err = None
-    for chi in (np.ones(linkage.n_tracks), node_chirality(linkage)):
-        try:
-            st = stacking(linkage, hw, chirality=chi)
-        except LinkcadError as e:
-            err = e
-            continue
-        return st.bar_z[:, None] * N, chi
-    raise err
+    st, chi = first_stacking(linkage, hw)
+    return st.bar_z[:, None] * linkage.plane_normal[linkage.bar_unit], chi
 
 
 def layers_or_planes(linkage, hw):
