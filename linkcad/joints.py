@@ -178,7 +178,17 @@ def recorded_layers(linkage):
     rec = linkage.extra.get("layers")
     if not rec:
         return None
-    return np.asarray(rec["chirality"], float), np.asarray(rec["D"], float)
+    try:
+        chi, D = np.asarray(rec["chirality"], float), np.asarray(rec["D"], float)
+    except (KeyError, TypeError, ValueError):
+        chi = D = None
+    T = linkage.n_tracks
+    if chi is None or chi.shape != (T,) or D.shape != (T,) or not np.all(np.abs(chi) == 1) \
+            or not np.all(np.isfinite(D)) or np.any(D < 0):
+        raise LinkcadError(f"'layers' must hold 'chirality' (+-1) and 'D' (mm, >= 0), one per "
+                           f"track ({T})", source="linkage.json", item="layers",
+                           fix="delete 'layers' (the kit then stacks afresh)")
+    return chi, D
 
 
 def _endpoint_bars(linkage):
