@@ -23,7 +23,9 @@ alpha* is alpha_min when nothing collides. With hardware, alpha* is also
 where two joints first overlap (:mod:`linkcad.joint_ccd`, the fixed
 particles of the bend, on layers whose offsets follow the hub gaps), unless
 ``Limits.joint_contacts`` is off: bending cannot move joints, so a
-zero-thickness optimum they block is lost in the kit.
+zero-thickness optimum they block is lost in the kit. Where joints already
+overlap at alpha_max, E is multiplied by 1 + their summed overlap depth over
+the joint diameter, which shows the chain the way out.
 
 Constraints (:class:`Limits`, each rejecting a sample): node within its move
 radius of the user-given position, the radius shrinking with the node's
@@ -42,7 +44,7 @@ import numpy as np
 
 from .ccd import CollisionDetector
 from .errors import LinkcadError
-from .joint_ccd import JointModel, earliest_joint_contact
+from .joint_ccd import JointModel, earliest_joint_contact, overlap_depth
 from .linkage import build_linkage, dihedral_angles, node_unit_pairs, rebuild_linkage
 from .mechanics import unit_frames, unit_theta_ranges
 from .tracks import resolve_near
@@ -269,14 +271,18 @@ def evaluate(problem, P, L, n, objective, base=None):
     else:
         det = CollisionDetector(link)
     alpha, _ = det.earliest()
+    stuck = 0.0  # joints overlapping at alpha_max: how deep, x their reach
     if problem.joints is not None:
         a_j, _ = earliest_joint_contact(link, problem.joints, floor=alpha)
         if a_j is not None and (alpha is None or a_j > alpha):
             alpha = a_j
+            if a_j >= a_hi:
+                stuck = overlap_depth(link, problem.joints, a_hi) / (2 * problem.joints.radius)
     a = link.alpha_range[0] if alpha is None else alpha
     vol = float(link.bbox_volume(a))
     ratio = vol / float(link.bbox_volume(a_hi))
     energy = {"volume": vol / problem.V0, "ratio": ratio, "angle": float(a)}[objective]
+    energy *= 1.0 + stuck  # so that the chain can work its way out
     return Sample(P, L, n, energy, alpha, ratio, link, det, (lo_t, hi_t), frames,
                   (check, dist)), None
 

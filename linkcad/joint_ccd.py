@@ -309,3 +309,23 @@ def earliest_joint_contact(linkage, model, floor=None, intervals=INTERVALS):
         if np.isfinite(phi):
             return float(np.cos(phi)) if phi > p0 else hi_a, (int(i) // 3, int(j) // 3)
     return None, None
+
+
+def overlap_depth(linkage, model, alpha):
+    """Summed overlap ``2 r - d`` of the joints that overlap at alpha, mm (0: none).
+
+    Where joints already overlap at alpha_max the earliest contact is flat in
+    the linkage's shape; this measure tells an optimiser which way is apart.
+    """
+    from scipy.spatial import cKDTree
+
+    z = model.bar_z(linkage)
+    O, A, B, edge, joint = particles(linkage, z)
+    s = np.sqrt(max(0.0, 1.0 - alpha * alpha))
+    X = O + alpha * A + s * B
+    reach = 2.0 * model.radius
+    pairs = cKDTree(X).query_pairs(reach, output_type="ndarray")
+    i, j = pairs[:, 0], pairs[:, 1]
+    keep = (edge[i] != edge[j]) & (joint[i] != joint[j])
+    d = np.linalg.norm(X[i[keep]] - X[j[keep]], axis=1)
+    return float(np.sum(np.clip(reach - d, 0.0, None)))

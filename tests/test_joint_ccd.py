@@ -1,0 +1,234 @@
+"""Joint CCD: where two joints (the bend's fixed particles) first overlap, checked
+against an independent dense search over the rods' own particles; the layers
+the optimiser scores and the kit reuses."""
+
+import numpy as np
+import pytest
+
+from conftest import builtin_linkage
+from linkcad import joint_ccd as jc
+from linkcad import joints, rods
+from linkcad.errors import LinkcadError
+from linkcad.parts import bar_motion
+from linkcad.presets import load_hardware
+
+HW = load_hardware("m3")
+
+
+def _g(c, phi):
+    return c[0] + c[1] * np.cos(phi) + c[2] * np.sin(phi) + c[3] * np.cos(2 * phi) + \
+        c[4] * np.sin(2 * phi)
+
+
+def test_first_negative_matches_dense_sampling():
+    rng = np.random.default_rng(0)
+    phi = np.linspace(0.1, 1.5, 200001)
+    found = 0
+    for _ in range(300):
+        c = rng.normal(size=5)
+        c[0] += rng.uniform(0.5, 3.0)  # mostly positive, some brief dips
+        got = jc.first_negative(c, 0.1, 1.5, 1e-11)
+        neg = np.flatnonzero(_g(c, phi) < 0)
+        if len(neg) == 0:  # a root the grid misses is narrower than its step
+            assert not np.isfinite(got) or _g(c, got) <= 1e-9
+            continue
+        found += 1
+        assert got <= phi[neg[0]] + 1e-12
+        assert got >= phi[neg[0]] - np.ptp(phi[:2]) - 1e-12
+        assert _g(c, got) <= 1e-9
+    assert found > 50
+
+
+def test_first_negative_finds_a_brief_dip():
+    # g = 1 + tiny - cos(phi - 1): negative only within ~1e-4 rad of phi = 1
+    eps = 1e-9
+    c = np.array([1 + eps, -np.cos(1.0), -np.sin(1.0), 0.0, 0.0])
+    c[0] -= 2 * eps
+    got = jc.first_negative(c, 0.0, 1.5, 1e-12)
+    assert abs(got - (1.0 - np.sqrt(2 * eps))) < 1e-6
+    assert not np.isfinite(jc.first_negative(np.array([1 + 1e-6, *c[1:]]), 0.0, 1.5, 1e-12))
+
+
+def _rod_fixed(lk, model):
+    """The rods' fixed particles: (ids into the flat chain array, their chains)."""
+    off = model.bar_z(lk)[:, None] * lk.plane_normal[lk.bar_unit]
+    ch = rods.make_chains(lk, HW, segments=4, bar_offset=off)
+    P = ch.X0.shape[1]
+    C = ch.X0.shape[0]
+    ids = np.concatenate([np.arange(C) * P, np.arange(C) * P + P - 1])
+    return ch, ids
+
+
+def _brute_first_overlap(lk, model, n=3000):
+    """Largest alpha on a dense theta grid where two counted fixed particles overlap."""
+    ch, ids = _rod_fixed(lk, model)
+    P = ch.X0.shape[1]
+    i, j = np.triu_indices(len(ids), 1)
+    ci, cj = ids[i] // P, ids[j] // P
+    keep = ~rods.never_count(ch, ci, cj)
+    i, j = ids[i[keep]], ids[j[keep]]
+    reach = ch.radius.ravel()[i] + ch.radius.ravel()[j]
+    lo, hi = lk.alpha_range
+    for a in np.cos(np.linspace(np.arccos(hi), np.arccos(lo), n)):
+        X = rods.posed(ch, ch.X0, bar_motion(lk, ch.alpha_max, a)).reshape(-1, 3)
+        if np.any(np.linalg.norm(X[i] - X[j], axis=1) < reach):
+            return a
+    return None
+
+
+@pytest.fixture(scope="module")
+def cube():
+    lk = builtin_linkage("cube")
+    return lk, jc.JointModel.of(lk, HW)
+
+
+def test_particles_are_the_rods_fixed_particles(cube):
+    lk, model = cube
+    ch, _ = _rod_fixed(lk, model)
+    for a in (lk.alpha_range[1], 0.7, lk.alpha_range[0]):
+        Xa = rods.posed(ch, ch.X0, bar_motion(lk, ch.alpha_max, a))
+        X = jc.positions(lk, model.bar_z(lk), a).reshape(-1, 3, 3)
+        assert np.abs(Xa[:, 0].reshape(-1, 2, 3) - X[:, :2]).max() < 1e-9 * lk.size
+        assert np.abs(Xa[0::2, -1] - X[:, 2]).max() < 1e-9 * lk.size
+
+
+def test_earliest_joint_contact_matches_brute_force(cube):
+    lk, model = cube
+    a, bars = jc.earliest_joint_contact(lk, model)
+    assert a is not None and lk.alpha_range[0] < a < lk.alpha_range[1]
+    # the grid's step in alpha near a bounds the difference
+    step = np.sin(np.arccos(a)) * (np.arccos(lk.alpha_range[0]) - np.arccos(lk.alpha_range[1])) / 2999
+    assert _brute_first_overlap(lk, model) == pytest.approx(a, abs=1.5 * step)
+    # just below it those bars' joints overlap; above it no two joints do
+    X = jc.positions(lk, model.bar_z(lk), a - 1e-7).reshape(-1, 3, 3)
+    d = np.linalg.norm(X[bars[0]][:, None] - X[bars[1]][None], axis=-1)
+    assert d.min() < 2 * HW.joint_radius
+    assert jc.earliest_joint_contact(lk, model, floor=a + 1e-6) == (None, None)
+
+
+def test_a_shifted_layer_moves_the_contact(cube):
+    """The offsets count: with every bar on its unit plane the contact changes."""
+    lk, model = cube
+    planes = jc.JointModel(model.radius)
+    a0 = jc.earliest_joint_contact(lk, model)[0]
+    a1 = jc.earliest_joint_contact(lk, planes)[0]
+    assert a0 != a1
+    b = _brute_first_overlap(lk, planes)
+    if a1 is None:
+        assert b is None
+    else:
+        assert b == pytest.approx(a1, abs=2e-3)
+
+
+def test_hub_gaps_match_the_kits_hub_azimuths():
+    lk = builtin_linkage("torus")
+    g = joints.hub_gaps(lk, joints.node_units(lk))
+    hubs = joints.hub_azimuths(lk, np.ones(lk.n_tracks))
+    assert hubs
+    for (t, _), (_, phis) in hubs.items():
+        ang = np.sort(np.mod(phis, 2 * np.pi))
+        ref = np.sort(np.diff(np.r_[ang, ang[0] + 2 * np.pi]))
+        row = np.sort(g[lk.track_node[t]])
+        assert np.allclose(row[:len(ref)], ref, atol=1e-9) and np.all(np.isinf(row[len(ref):]))
+
+
+def test_hub_offset_table_is_the_smallest_clearing_offset():
+    T = joints.hub_offset_table(HW)
+    pitch = HW.bar_thickness + HW.axial_gap
+    lo = joints.min_offset(HW, pitch)
+
+    def clears(g, d):
+        return min(joints.hub_clearance([0.0, g], [d, d], HW),
+                   joints.hub_clearance([0.0, g], [d + pitch, d + pitch], HW)) >= HW.clearance - 1e-9
+
+    finite = np.flatnonzero(np.isfinite(T))
+    assert finite[0] > 10 and T[-1] == pytest.approx(lo, abs=0.05)
+    for k in finite[:: max(1, len(finite) // 8)]:
+        g = np.radians(k)
+        assert clears(g, T[k])
+        if T[k] > lo + 0.05:
+            assert not clears(g, T[k] - 0.1)
+    assert not any(clears(np.radians(finite[0] - 1), d) for d in np.arange(lo, 80, 0.5))
+
+
+def test_recorded_layers_are_kept_where_they_clear(cube):
+    lk, model = cube
+    rec = model.record(lk)
+    raised = dict(rec, D=[d + 1.0 for d in rec["D"]])  # more than needed: still clears
+    lk2 = builtin_linkage("cube")
+    lk2.extra["layers"] = raised
+    st, chi = joints.first_stacking(lk2, HW)
+    node = lk2.track_node >= 0
+    assert np.allclose(st.D[node], np.asarray(raised["D"])[node])
+    off, _ = rods.layer_offsets(lk2, HW)
+    assert np.allclose(off, st.bar_z[:, None] * lk2.plane_normal[lk2.bar_unit])
+    lk2.extra["layers"] = {"chirality": [1] * 3, "D": [1.0] * 3}
+    with pytest.raises(LinkcadError, match="layers"):
+        joints.first_stacking(lk2, HW)
+
+
+def test_optimiser_with_hardware_scores_the_joints():
+    from linkcad import anneal, chains
+    from linkcad.design import design_linkage
+    from linkcad.shapes import builtin_shape
+
+    mesh, graph = builtin_shape("cube")
+    lk, graph = design_linkage(mesh, graph, HW)
+    p = anneal.Problem(mesh, graph, lk, HW)
+    assert p.joints is not None and p.joints.table is not None
+    off = anneal.Problem(mesh, graph, lk, HW, anneal.Limits(joint_contacts=False))
+    s0, s1 = anneal.initial_sample(p, "volume"), anneal.initial_sample(off, "volume")
+    a_bars = s1.alpha
+    a_j, _ = jc.earliest_joint_contact(s0.linkage, p.joints, floor=a_bars)
+    assert s0.alpha == (a_j if a_j is not None and (a_bars is None or a_j > a_bars) else a_bars)
+    st = chains.run(p, chains.new_run(p, anneal.Schedule(samples=300), 0, 1), None, segment=300)
+    best = chains.best_chain(st)["best"]
+    link = anneal.final_linkage(p, best)
+    col = link.extra["collision"]
+    # the kit's layers of the result are the ones it was scored on
+    st_kit, _ = joints.first_stacking(link, HW)
+    node = link.track_node >= 0
+    assert np.allclose(st_kit.D[node], p.joints.offsets(link)[node])
+    assert np.allclose(link.extra["layers"]["D"], st_kit.D)
+    # (the written range is sampled finer than the samples': the last digits differ)
+    assert (col["alpha"] is None) == (best["alpha"] is None)
+    assert col["alpha"] is None or col["alpha"] == pytest.approx(best["alpha"], abs=1e-6)
+    # an independent search finds no joints overlapping above that alpha
+    model = jc.JointModel.of(link, HW)
+    a_brute = _brute_first_overlap(link, model, n=1500)
+    assert a_brute is None or a_brute <= col["alpha"] + 1e-3
+
+
+def test_overlap_depth_sums_the_overlaps_at_a_pose():
+    """The sphere's design overlaps mid-track stacks at alpha_max (layers +-16 mm)."""
+    lk = builtin_linkage("sphere")
+    model = jc.JointModel.following(lk, HW)
+    a = float(lk.alpha_range[1])
+    assert jc.earliest_joint_contact(lk, model)[0] == a
+    ch, ids = _rod_fixed(lk, model)
+    P = ch.X0.shape[1]
+    X = rods.posed(ch, ch.X0, bar_motion(lk, ch.alpha_max, a)).reshape(-1, 3)
+    # each bar's hinge particle is in both its chains: count it once
+    ids = ids[~((ids % P == P - 1) & ((ids // P) % 2 == 1))]
+    i, j = np.triu_indices(len(ids), 1)
+    keep = ~rods.never_count(ch, ids[i] // P, ids[j] // P)
+    i, j = ids[i[keep]], ids[j[keep]]
+    d = np.linalg.norm(X[i] - X[j], axis=1)
+    want = np.sum(np.clip(2 * HW.joint_radius - d, 0, None))
+    assert want > 0
+    assert jc.overlap_depth(lk, model, a) == pytest.approx(want, rel=1e-9)
+
+
+def test_stuck_start_is_scored_by_its_overlap():
+    from linkcad import anneal
+    from linkcad.design import design_linkage
+    from linkcad.shapes import builtin_shape
+
+    mesh, graph = builtin_shape("sphere")
+    lk, graph = design_linkage(mesh, graph, HW)
+    p = anneal.Problem(mesh, graph, lk, HW, anneal.Limits(surface_distance=1.0))
+    s = anneal.initial_sample(p, "ratio")
+    a_hi = s.linkage.alpha_range[1]
+    assert s.alpha == a_hi and s.ratio == pytest.approx(1.0)
+    depth = jc.overlap_depth(s.linkage, p.joints, a_hi)
+    assert s.energy == pytest.approx(1.0 + depth / (2 * HW.joint_radius), rel=1e-12)
