@@ -73,6 +73,10 @@ def _summary_text(linkage):
             lines.append(f"earliest collision at alpha {col['alpha']:.6f} (the joints of bars "
                          f"{col['bars']} overlap), contraction ratio "
                          f"{linkage.extra['contraction_ratio']:.4f}")
+            if col["alpha"] >= a1 - 1e-9:
+                lines.append("these joints overlap already expanded (their layers, offset to "
+                             "clear the hubs, meet); 'linkcad optimize' moves them apart, or "
+                             "design at a larger --size")
         elif col.get("alpha") is not None:
             lines.append(f"earliest collision at alpha {col['alpha']:.6f} (bars {col['bars']}), "
                          f"contraction ratio {linkage.extra['contraction_ratio']:.4f}")
@@ -123,12 +127,15 @@ def run_design(args):
     t0 = time.perf_counter()
     mesh, builtin, meta = _surface(args.shape_or_mesh, args.size)
     graph, source = _graph_for(args, mesh, builtin)
-    linkage, graph = design_linkage(mesh, graph, _hardware(args.hardware),
-                                    max_valence=args.max_valence, surface_tol=args.surface_tol,
+    hw = _hardware(args.hardware)
+    linkage, graph = design_linkage(mesh, graph, hw, max_valence=args.max_valence,
+                                    surface_tol=args.surface_tol,
                                     allow_components=args.allow_components, source=source)
     from .ccd import evaluate
+    from .joint_ccd import JointModel
 
-    evaluate(linkage)
+    # with hardware, joints that overlap end the motion too (as 'optimize' scores it)
+    evaluate(linkage, joints=None if hw is None else JointModel.following(linkage, hw))
     linkage.extra["timings_s"] = {"design": round(time.perf_counter() - t0, 3)}
     out = Path(args.output or _default_out(args.shape_or_mesh))
     with atomic_dir(out) as tmp:
