@@ -271,9 +271,9 @@ def evaluate(problem, P, L, n, objective, base=None):
     else:
         det = CollisionDetector(link)
     alpha, _ = det.earliest()
-    stuck = 0.0  # joints overlapping at alpha_max: how deep, x their reach
+    stuck = 0.0  # joints overlapping (joints, bars) at alpha_max: how deep, x a joint's size
     if problem.joints is not None:
-        a_j, _ = earliest_joint_contact(link, problem.joints, floor=alpha)
+        a_j, _, _ = earliest_joint_contact(link, problem.joints, floor=alpha)
         if a_j is not None and (alpha is None or a_j > alpha):
             alpha = a_j
             if a_j >= a_hi:

@@ -519,8 +519,9 @@ def evaluate(linkage, detector=None, joints=None):
     """Earliest collision and contraction ratio, written into ``linkage.extra``.
 
     ``joints`` (a :class:`linkcad.joint_ccd.JointModel`): two joints that
-    overlap end the motion too, where that comes first (``kind`` "joints";
-    ``bars`` are then the bars whose joints meet, ``arms`` None).
+    overlap, or a joint on another bar, end the motion too, where that comes
+    first (``kind`` "joints" or "joint-bar"; ``bars`` are then the joint's bar
+    and the other, ``arms`` None).
     """
     det = detector or CollisionDetector(linkage)
     alpha, pair = det.earliest()
@@ -529,9 +530,9 @@ def evaluate(linkage, detector=None, joints=None):
     if joints is not None:
         from .joint_ccd import earliest_joint_contact
 
-        a_j, jb = earliest_joint_contact(linkage, joints, floor=alpha)
+        a_j, jb, what = earliest_joint_contact(linkage, joints, floor=alpha)
         if a_j is not None and (alpha is None or a_j > alpha):
-            alpha, bars, pair, kind = a_j, list(jb), None, "joints"
+            alpha, bars, pair, kind = a_j, list(jb), None, what
     vol, ratio = contraction(linkage, alpha)
     linkage.extra["collision"] = {"alpha": alpha, "bars": bars, "kind": kind,
                                   "arms": None if pair is None else list(pair)}

@@ -321,6 +321,19 @@ def swept_boxes_into(hx, ex, ey, arms, grid, tol, lo, hi):
 
 
 @njit(cache=True)
+def sweep_order(lo, hi):
+    """Sweep axis (where the boxes are most spread out relative to their size), the
+    other two, and the boxes' order along it (by lower end)."""
+    best, ax = -1.0, 0
+    for k in range(3):
+        c = 0.5 * (lo[:, k] + hi[:, k])
+        score = (c.max() - c.min()) / max((hi[:, k] - lo[:, k]).mean(), 1e-300)
+        if score > best:
+            best, ax = score, k
+    return ax, (ax + 1) % 3, (ax + 2) % 3, np.argsort(lo[:, ax], kind="mergesort")
+
+
+@njit(cache=True)
 def sweep_solve(hx, ex, ey, lo, hi, edge, joint, done, size, tols, hc, ha, pc):
     """Sort and sweep over boxes (lo, hi: (A, 3), already inflated); solve each new pair.
 
@@ -337,14 +350,7 @@ def sweep_solve(hx, ex, ey, lo, hi, edge, joint, done, size, tols, hc, ha, pc):
         written and marked done; call again with larger buffers to go on.
     """
     A = lo.shape[0]
-    best, ax = -1.0, 0
-    for k in range(3):
-        c = 0.5 * (lo[:, k] + hi[:, k])
-        score = (c.max() - c.min()) / max((hi[:, k] - lo[:, k]).mean(), 1e-300)
-        if score > best:
-            best, ax = score, k
-    order = np.argsort(lo[:, ax], kind="mergesort")
-    ay, az = (ax + 1) % 3, (ax + 2) % 3
+    ax, ay, az, order = sweep_order(lo, hi)
     s = np.empty((A, 6))  # per sorted box: x lo, x hi, y lo, y hi, z lo, z hi
     for a in range(A):
         o = order[a]

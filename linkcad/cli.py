@@ -69,14 +69,16 @@ def _summary_text(linkage):
              f"{linkage.extra['max_normal_angle_deg']:.2f} deg"]
     col = linkage.extra.get("collision")
     if col and "contraction_ratio" in linkage.extra:
-        if col.get("alpha") is not None and col.get("kind") == "joints":
-            lines.append(f"earliest collision at alpha {col['alpha']:.6f} (the joints of bars "
-                         f"{col['bars']} overlap), contraction ratio "
+        if col.get("alpha") is not None and col.get("kind") in ("joints", "joint-bar"):
+            what = "the joints of bars {} overlap" if col["kind"] == "joints" else \
+                "a joint of bar {} meets bar {}"
+            lines.append(f"earliest collision at alpha {col['alpha']:.6f} "
+                         f"({what.format(*col['bars'])}), contraction ratio "
                          f"{linkage.extra['contraction_ratio']:.4f}")
             if col["alpha"] >= a1 - 1e-9:
-                lines.append("these joints overlap already expanded (their layers, offset to "
-                             "clear the hubs, meet); 'linkcad optimize' moves them apart, or "
-                             "design at a larger --size")
+                lines.append("they overlap already expanded (layers offset to clear the hubs "
+                             "meet); 'linkcad optimize' moves them apart, or design at a larger "
+                             "--size")
         elif col.get("alpha") is not None:
             lines.append(f"earliest collision at alpha {col['alpha']:.6f} (bars {col['bars']}), "
                          f"contraction ratio {linkage.extra['contraction_ratio']:.4f}")

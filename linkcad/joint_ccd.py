@@ -1,37 +1,47 @@
 """Continuous collision detection of the joints (the fixed particles of paper 5.3).
 
 The bar CCD (:mod:`linkcad.ccd`) has zero thickness. Bending
-(:mod:`linkcad.rods`) can take a bar around another bar or around a joint,
-but two joints it cannot move: where they meet, the linkage stops, however
-its bars are bent. This module finds that alpha, so that the optimiser
-(:mod:`linkcad.anneal`) can move it away instead of leaving it to the bend.
+(:mod:`linkcad.rods`) can take a bar around another bar, a few mm at most,
+but not a joint: where two joints meet, or a joint sits on another bar's
+centreline (a bar bent the printable 3 mm cannot clear the 5 mm of an M3
+joint and bar), the linkage stops however its bars are bent. This module
+finds that alpha, so that the optimiser (:mod:`linkcad.anneal`) moves it
+away instead of leaving it to the bend.
 
 Model: exactly the fixed particles of :func:`linkcad.rods.make_chains`. Each
 bar has three, at its two endpoints and its hinge, each offset by the bar's
 layer ``z`` along its unit's plane normal (the kit's stacking rule,
-:mod:`linkcad.joints`), all of the joint radius ``r``. Relative to the centre
-a particle moves as ``O + cos(phi) A + sin(phi) B`` with ``phi = acos(alpha)``
-(``B = 0`` at hinges), so a pair's squared distance minus ``(2 r)^2`` is a
-trigonometric polynomial of degree 2,
-``g = a0 + a1 cos phi + b1 sin phi + a2 cos 2 phi + b2 sin 2 phi``. Its first
-negative phi is found by bisection with the Lipschitz bound
-``|g'| <= |(a1, b1)| + 2 |(a2, b2)|``, which proves every skipped interval
-clear (no root is missed, however brief the contact).
+:mod:`linkcad.joints`), all of the joint radius ``r``; its two arms are the
+segments from each endpoint particle to the hinge particle (the chains'
+centrelines, of radius ``r_b``, half the bar thickness). Relative to the
+centre a particle moves as ``O + cos(phi) A + sin(phi) B`` with
+``phi = acos(alpha)`` (``B = 0`` at hinges).
 
-Pairs that never count are those of the rods: the bars of one graph edge
-(its two coplanar units), and endpoint particles at one joint (same track
-and side: one bolt or hub).
+- Joint pairs: the squared distance minus ``(2 r)^2`` is a trigonometric
+  polynomial of degree 2, ``g = a0 + a1 cos phi + b1 sin phi + a2 cos 2 phi
+  + b2 sin 2 phi``, with ``|g'| <= |(a1, b1)| + 2 |(a2, b2)|``.
+- Joint against arm: the point-segment distance minus ``r + r_b``, whose
+  slope is at most the particle's larger relative speed to either end
+  (``|(dA, dB)|``; every point of the segment is a convex combination).
+
+Either's first negative phi is found by bisection with its Lipschitz bound,
+which proves every skipped interval clear (no contact is missed, however
+brief). Pairs that never count are those of the rods: bars of one graph edge
+(its two coplanar units), and a joint with an arm or joint at the same
+endpoint (same track and side: one bolt or hub). Arm pairs are the bar CCD's.
 
 Search: alpha intervals from alpha_max down, as the bar CCD's broad phase.
-Over each, a sort and sweep of the particles' swept boxes (inflated by
-``2 r``) gives the pairs to solve; the first interval with a contact holds
-the earliest.
+Over each, a sort and sweep of swept boxes (particles inflated by ``r``,
+arms by ``r_b``) gives the pairs to solve; the first interval with a contact
+holds the earliest.
 """
 
 from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
+
+from .ccd_kernels import sweep_order
 
 INTERVALS = 16  # over phi in [0, pi / 2], as the bar CCD's
 PHI_TOL = 1e-11  # rad: the contact phi is found to this
@@ -57,6 +67,9 @@ class JointModel:
         the linkage (the stacking itself takes seconds).
     units : (N, valence) int or None
         :func:`linkcad.joints.node_units`, with ``table``.
+    bar_radius : float, mm
+        Half the bar thickness: a joint closer than ``radius + bar_radius``
+        to another bar's centreline meets it (0: joints against joints only).
     """
 
     radius: float
@@ -65,6 +78,7 @@ class JointModel:
     D: np.ndarray = None
     table: np.ndarray = None
     units: np.ndarray = None
+    bar_radius: float = 0.0
 
     @classmethod
     def of(cls, linkage, hardware):
@@ -73,12 +87,13 @@ class JointModel:
         from .errors import LinkcadError
         from .joints import first_stacking
 
-        r = float(hardware.joint_radius)
+        r, rb = float(hardware.joint_radius), hardware.bar_thickness / 2
         try:
             st, chi = first_stacking(linkage, hardware)
         except LinkcadError:
-            return cls(r)
-        return cls(r, np.asarray(chi, float), float(st.pitch), D=np.asarray(st.D, float))
+            return cls(r, bar_radius=rb)
+        return cls(r, np.asarray(chi, float), float(st.pitch), D=np.asarray(st.D, float),
+                   bar_radius=rb)
 
     @classmethod
     def following(cls, linkage, hardware):
@@ -89,8 +104,9 @@ class JointModel:
         rec = recorded_layers(linkage)
         chi = np.ones(linkage.n_tracks) if rec is None else rec[0]
         m = cls(float(hardware.joint_radius), chi, hardware.bar_thickness + hardware.axial_gap,
-                table=hub_offset_table(hardware), units=node_units(linkage))
-        return m if m.offsets(linkage) is not None else cls(m.radius)
+                table=hub_offset_table(hardware), units=node_units(linkage),
+                bar_radius=hardware.bar_thickness / 2)
+        return m if m.offsets(linkage) is not None else cls(m.radius, bar_radius=m.bar_radius)
 
     def offsets(self, linkage):
         """Layer offset per track, (T,) float, mm; None when a hub cannot be stacked."""
@@ -182,77 +198,159 @@ def _coefficients(O, A, B, i, j, reach2, out):
     out[4] = a0 * b0 + a1 * b1 + a2 * b2
 
 
+@njit(cache=True, inline="always")
+def _at(O, A, B, i, c, s):
+    return (O[i, 0] + c * A[i, 0] + s * B[i, 0], O[i, 1] + c * A[i, 1] + s * B[i, 1],
+            O[i, 2] + c * A[i, 2] + s * B[i, 2])
+
+
 @njit(cache=True)
-def first_negative(c, p0, p1, tol):
-    """Smallest phi in [p0, p1] with g(phi) < 0 (to ``tol``), or inf.
+def _point_segment(O, A, B, p, e0, e1, phi):
+    """Distance from particle p to the segment e0-e1 at phi, mm."""
+    c, s = np.cos(phi), np.sin(phi)
+    P, E0, E1 = _at(O, A, B, p, c, s), _at(O, A, B, e0, c, s), _at(O, A, B, e1, c, s)
+    d = (E1[0] - E0[0], E1[1] - E0[1], E1[2] - E0[2])
+    r = (P[0] - E0[0], P[1] - E0[1], P[2] - E0[2])
+    dd = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
+    u = 0.0 if dd == 0 else min(1.0, max(0.0, (r[0] * d[0] + r[1] * d[1] + r[2] * d[2]) / dd))
+    x, y, z = r[0] - u * d[0], r[1] - u * d[1], r[2] - u * d[2]
+    return np.sqrt(x * x + y * y + z * z)
+
+
+@njit(cache=True, inline="always")
+def _h(mode, c, O, A, B, p, e0, e1, reach, phi):
+    """mode 0: g(phi) of the coefficients c; mode 1: point-segment distance - reach."""
+    if mode == 0:
+        return _g(c, phi)
+    return _point_segment(O, A, B, p, e0, e1, phi) - reach
+
+
+@njit(cache=True)
+def _first(mode, c, O, A, B, p, e0, e1, reach, lip, p0, p1, tol):
+    """Smallest phi in [p0, p1] with h(phi) < 0 (to ``tol``), or inf; ``lip`` bounds |h'|.
 
     Depth first, left half first; an interval is skipped only when the
-    Lipschitz bound proves g >= 0 on all of it.
+    Lipschitz bound proves h >= 0 on all of it.
     """
-    g0 = _g(c, p0)
-    if g0 < 0:
+    h0 = _h(mode, c, O, A, B, p, e0, e1, reach, p0)
+    if h0 < 0:
         return p0
-    r1 = np.sqrt(c[1] * c[1] + c[2] * c[2])
-    r2 = np.sqrt(c[3] * c[3] + c[4] * c[4])
-    if c[0] - r1 - r2 >= 0:  # g >= 0 for every phi
-        return np.inf
-    lip = r1 + 2 * r2
-    su, sw, sgu, sgw = np.empty(256), np.empty(256), np.empty(256), np.empty(256)
-    su[0], sw[0], sgu[0], sgw[0] = p0, p1, g0, _g(c, p1)
+    su, sw, shu, shw = np.empty(256), np.empty(256), np.empty(256), np.empty(256)
+    su[0], sw[0], shu[0], shw[0] = p0, p1, h0, _h(mode, c, O, A, B, p, e0, e1, reach, p1)
     n = 1
     while n:
         n -= 1
-        u, w, gu, gw = su[n], sw[n], sgu[n], sgw[n]
-        if gu + gw - lip * (w - u) >= 0:  # min over [u, w] >= (gu + gw - lip (w - u)) / 2
+        u, w, hu, hw = su[n], sw[n], shu[n], shw[n]
+        if hu + hw - lip * (w - u) >= 0:  # min over [u, w] >= (hu + hw - lip (w - u)) / 2
             continue
         if w - u <= tol:
-            if gw < 0:
+            if hw < 0:
                 return w
             continue
         m = 0.5 * (u + w)
-        gm = _g(c, m)
-        if gm < 0:  # the first root is in [u, m]; all later intervals lie beyond it
-            n = 0
-            su[n], sw[n], sgu[n], sgw[n] = u, m, gu, gm
+        hm = _h(mode, c, O, A, B, p, e0, e1, reach, m)
+        if hm < 0:  # the first root is in [u, m]; all later intervals lie beyond it
+            su[0], sw[0], shu[0], shw[0] = u, m, hu, hm
             n = 1
             continue
-        su[n], sw[n], sgu[n], sgw[n] = m, w, gm, gw
-        su[n + 1], sw[n + 1], sgu[n + 1], sgw[n + 1] = u, m, gu, gm
+        su[n], sw[n], shu[n], shw[n] = m, w, hm, hw
+        su[n + 1], sw[n + 1], shu[n + 1], shw[n + 1] = u, m, hu, hm
         n += 2
     return np.inf
 
 
+_NONE = np.zeros((1, 3))
+
+
 @njit(cache=True)
-def _sweep(O, A, B, lo, hi, edge, joint, reach2, p0, p1, tol):
-    """Earliest contact phi in [p0, p1] among pairs whose boxes meet; (phi, i, j)."""
-    K = lo.shape[0]
-    best_s, ax = -1.0, 0
+def first_negative(c, p0, p1, tol):
+    """Smallest phi in [p0, p1] where the pair polynomial g (coefficients c) < 0, or inf."""
+    r1 = np.sqrt(c[1] * c[1] + c[2] * c[2])
+    r2 = np.sqrt(c[3] * c[3] + c[4] * c[4])
+    if c[0] - r1 - r2 >= 0:  # g >= 0 for every phi
+        return np.inf if _g(c, p0) >= 0 else p0
+    return _first(0, c, _NONE, _NONE, _NONE, 0, 0, 0, 0.0, r1 + 2 * r2, p0, p1, tol)
+
+
+@njit(cache=True, inline="always")
+def _speed(A, B, i, j):
+    """Bound on the relative speed |d/dphi (x_i - x_j)| of two particles."""
+    s = 0.0
     for k in range(3):
-        c = 0.5 * (lo[:, k] + hi[:, k])
-        score = (c.max() - c.min()) / max((hi[:, k] - lo[:, k]).mean(), 1e-300)
-        if score > best_s:
-            best_s, ax = score, k
-    order = np.argsort(lo[:, ax], kind="mergesort")
-    ay, az = (ax + 1) % 3, (ax + 2) % 3
+        a, b = A[i, k] - A[j, k], B[i, k] - B[j, k]
+        s += a * a + b * b
+    return np.sqrt(s)
+
+
+@njit(cache=True)
+def first_touch(O, A, B, p, e0, e1, reach, p0, p1, tol):
+    """Smallest phi in [p0, p1] where particle p comes within ``reach`` of the
+    segment e0-e1, or inf. Its distance is Lipschitz with the larger relative
+    speed of p to either end (the segment's points are convex combinations)."""
+    lip = max(_speed(A, B, p, e0), _speed(A, B, p, e1))
+    return _first(1, _NONE[0], O, A, B, p, e0, e1, reach, lip, p0, p1, tol)
+
+
+@njit(cache=True)
+def _sweep(O, A, B, lo, hi, edge, joint, seg, reach, reach_bar, p0, p1, tol, depth):
+    """Earliest contact phi in [p0, p1] among pairs whose boxes meet; (phi, i, j).
+
+    Boxes 0..K-1 are the particles, K.. the arm segments ``seg`` (particle ids
+    of their two ends, the first an endpoint); particle pairs count as joints
+    (reach ``reach``), particle-segment pairs as a joint against a bar (reach
+    ``reach_bar``; ``j`` is then K + the segment). Segment pairs are the bar
+    CCD's. With ``depth``: the summed overlap at p0 instead, (sum, -1, -1).
+    """
+    K = edge.shape[0]
+    N = lo.shape[0]
+    ax, ay, az, order = sweep_order(lo, hi)
     coef = np.empty(5)
-    best, bi, bj = np.inf, -1, -1
-    for a in range(K):
-        i = order[a]
-        top = hi[i, ax]
-        for b in range(a + 1, K):
-            j = order[b]
-            if lo[j, ax] > top:
+    best, bi, bj, total = np.inf, -1, -1, 0.0
+    c0, s0 = np.cos(p0), np.sin(p0)
+    for a in range(N):
+        i0 = order[a]
+        top = hi[i0, ax]
+        for b in range(a + 1, N):
+            j0 = order[b]
+            if lo[j0, ax] > top:
                 break
-            if min(hi[j, ay], hi[i, ay]) < max(lo[j, ay], lo[i, ay]) or \
-                    min(hi[j, az], hi[i, az]) < max(lo[j, az], lo[i, az]):
+            if min(hi[j0, ay], hi[i0, ay]) < max(lo[j0, ay], lo[i0, ay]) or \
+                    min(hi[j0, az], hi[i0, az]) < max(lo[j0, az], lo[i0, az]):
                 continue
-            if edge[i] == edge[j] or joint[i] == joint[j]:
+            i, j = min(i0, j0), max(i0, j0)
+            if j < K:
+                if edge[i] == edge[j] or joint[i] == joint[j]:
+                    continue
+                if depth:
+                    x, y = _at(O, A, B, i, c0, s0), _at(O, A, B, j, c0, s0)
+                    d = np.sqrt((x[0] - y[0]) ** 2 + (x[1] - y[1]) ** 2 + (x[2] - y[2]) ** 2)
+                    total += max(0.0, reach - d)
+                    continue
+                _coefficients(O, A, B, i, j, reach * reach, coef)
+                phi = first_negative(coef, p0, min(p1, best), tol)
+            elif i < K:
+                e0, e1 = seg[j - K, 0], seg[j - K, 1]
+                if edge[i] == edge[e0] or joint[i] == joint[e0]:
+                    continue
+                if depth:
+                    total += max(0.0, reach_bar - _point_segment(O, A, B, i, e0, e1, p0))
+                    continue
+                phi = first_touch(O, A, B, i, e0, e1, reach_bar, p0, min(p1, best), tol)
+            else:
                 continue
-            _coefficients(O, A, B, i, j, reach2, coef)
-            phi = first_negative(coef, p0, min(p1, best), tol)
-            if phi < best or (phi == best and min(i, j) * K + max(i, j) < bi * K + bj):
-                best, bi, bj = phi, min(i, j), max(i, j)
-    return best, bi, bj
+            if phi < best or (phi == best and i * N + j < bi * N + bj):
+                best, bi, bj = phi, i, j
+    return (total, -1, -1) if depth else (best, bi, bj)
+
+
+def _boxes(O, A, B, seg, p0, p1, r_joint, r_bar):
+    """Inflated boxes of the particles, then of the segments (when r_bar > 0)."""
+    lo, hi = swept_boxes(O, A, B, p0, p1)
+    blo, bhi = [lo - r_joint], [hi + r_joint]
+    if r_bar > 0:
+        blo.append(np.minimum(lo[seg[:, 0]], lo[seg[:, 1]]) - r_bar)
+        bhi.append(np.maximum(hi[seg[:, 0]], hi[seg[:, 1]]) + r_bar)
+    return np.concatenate(blo), np.concatenate(bhi)
 
 
 def swept_boxes(O, A, B, p0, p1):
@@ -272,7 +370,8 @@ def swept_boxes(O, A, B, p0, p1):
 
 
 def earliest_joint_contact(linkage, model, floor=None, intervals=INTERVALS):
-    """Largest alpha in [max(alpha_min, floor), alpha_max] where two joints overlap.
+    """Largest alpha in [max(alpha_min, floor), alpha_max] where two joints overlap,
+    or a joint meets another bar.
 
     Parameters
     ----------
@@ -285,47 +384,54 @@ def earliest_joint_contact(linkage, model, floor=None, intervals=INTERVALS):
     Returns
     -------
     alpha : float or None
-        alpha_max itself when two joints already overlap there.
+        alpha_max itself when they already overlap there.
     bars : (int, int) or None
-        The bars whose particles meet.
+        The bar of the joint, and the other bar (of the other joint, or the bar
+        it meets).
+    kind : {"joints", "joint-bar"} or None
     """
     lo_a, hi_a = (float(a) for a in linkage.alpha_range)
     if floor is not None:
         lo_a = max(lo_a, float(floor))
     p0, p1 = np.arccos(min(hi_a, 1.0)), np.arccos(max(lo_a, 0.0))
     if not p1 >= p0:
-        return None, None
+        return None, None, None
+    O, A, B, edge, joint, seg = _state(linkage, model)
+    rj, rb = model.radius, model.bar_radius
+    n = max(1, int(np.ceil(intervals * (p1 - p0) / (np.pi / 2) - 1e-9)))
+    grid = np.linspace(p0, p1, n + 1)
+    K = len(edge)
+    for u, w in zip(grid[:-1], grid[1:]):
+        lo, hi = _boxes(O, A, B, seg, u, w, rj, rb)
+        phi, i, j = _sweep(O, A, B, lo, hi, edge, joint, seg, 2 * rj, rj + rb, u, w, PHI_TOL,
+                           False)
+        if np.isfinite(phi):
+            kind = "joints" if j < K else "joint-bar"
+            other = j // 3 if j < K else (j - K) // 2
+            return float(np.cos(phi)) if phi > p0 else hi_a, (int(i) // 3, int(other)), kind
+    return None, None, None
+
+
+def _state(linkage, model):
     z = model.bar_z(linkage)
     if z is None:
         raise ValueError("a hub cannot be stacked: check JointModel.bar_z first")
     O, A, B, edge, joint = particles(linkage, z)
-    reach = 2.0 * model.radius
-    n = max(1, int(np.ceil(intervals * (p1 - p0) / (np.pi / 2) - 1e-9)))
-    grid = np.linspace(p0, p1, n + 1)
-    for u, w in zip(grid[:-1], grid[1:]):
-        blo, bhi = swept_boxes(O, A, B, u, w)
-        phi, i, j = _sweep(O, A, B, blo - reach / 2, bhi + reach / 2, edge, joint, reach * reach,
-                           u, w, PHI_TOL)
-        if np.isfinite(phi):
-            return float(np.cos(phi)) if phi > p0 else hi_a, (int(i) // 3, int(j) // 3)
-    return None, None
+    b = np.repeat(np.arange(linkage.n_bars), 2)
+    seg = np.column_stack([3 * b + np.tile([0, 1], linkage.n_bars), 3 * b + 2])  # arm 2b + k
+    return O, A, B, edge, joint, seg
 
 
 def overlap_depth(linkage, model, alpha):
-    """Summed overlap ``2 r - d`` of the joints that overlap at alpha, mm (0: none).
+    """Summed overlap (reach - distance) of the joints, and joints against bars, that
+    overlap at alpha, mm (0: none).
 
-    Where joints already overlap at alpha_max the earliest contact is flat in
+    Where they already overlap at alpha_max the earliest contact is flat in
     the linkage's shape; this measure tells an optimiser which way is apart.
     """
-    from scipy.spatial import cKDTree
-
-    z = model.bar_z(linkage)
-    O, A, B, edge, joint = particles(linkage, z)
-    s = np.sqrt(max(0.0, 1.0 - alpha * alpha))
-    X = O + alpha * A + s * B
-    reach = 2.0 * model.radius
-    pairs = cKDTree(X).query_pairs(reach, output_type="ndarray")
-    i, j = pairs[:, 0], pairs[:, 1]
-    keep = (edge[i] != edge[j]) & (joint[i] != joint[j])
-    d = np.linalg.norm(X[i[keep]] - X[j[keep]], axis=1)
-    return float(np.sum(np.clip(reach - d, 0.0, None)))
+    O, A, B, edge, joint, seg = _state(linkage, model)
+    phi = float(np.arccos(np.clip(alpha, 0.0, 1.0)))
+    rj, rb = model.radius, model.bar_radius
+    lo, hi = _boxes(O, A, B, seg, phi, phi, rj, rb)
+    return float(_sweep(O, A, B, lo, hi, edge, joint, seg, 2 * rj, rj + rb, phi, phi, PHI_TOL,
+                        True)[0])

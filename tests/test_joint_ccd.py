@@ -49,6 +49,26 @@ def test_first_negative_finds_a_brief_dip():
     assert not np.isfinite(jc.first_negative(np.array([1 + 1e-6, *c[1:]]), 0.0, 1.5, 1e-12))
 
 
+def test_first_touch_matches_dense_sampling():
+    rng = np.random.default_rng(2)
+    phi = np.linspace(0.2, 1.4, 100001)
+    c, s_ = np.cos(phi)[:, None], np.sin(phi)[:, None]
+    found = 0
+    for _ in range(200):
+        O, A, B = rng.normal(0, 1, (3, 3, 3)) * [[1.0], [4.0], [4.0]]
+        X = O[:, None] + c * A[:, None] + s_ * B[:, None]  # (3 points, phi, 3)
+        d = _seg_dist(X[0], X[1], X[2])
+        reach = rng.uniform(0.5, 4.0)
+        got = jc.first_touch(O, A, B, 0, 1, 2, reach, 0.2, 1.4, 1e-11)
+        neg = np.flatnonzero(d < reach)
+        if len(neg) == 0:
+            assert not np.isfinite(got) or d.min() < reach + 1e-3
+            continue
+        found += 1
+        assert phi[neg[0]] - np.ptp(phi[:2]) - 1e-9 <= got <= phi[neg[0]] + 1e-9
+    assert found > 30
+
+
 def _rod_fixed(lk, model):
     """The rods' fixed particles: (ids into the flat chain array, their chains)."""
     off = model.bar_z(lk)[:, None] * lk.plane_normal[lk.bar_unit]
@@ -59,19 +79,34 @@ def _rod_fixed(lk, model):
     return ch, ids
 
 
+def _seg_dist(p, a, b):
+    d = b - a
+    u = np.clip(np.sum((p - a) * d, axis=-1) / np.sum(d * d, axis=-1), 0, 1)
+    return np.linalg.norm(p - a - u[..., None] * d, axis=-1)
+
+
 def _brute_first_overlap(lk, model, n=3000):
-    """Largest alpha on a dense theta grid where two counted fixed particles overlap."""
+    """Largest alpha on a dense theta grid where two counted fixed particles overlap
+    or (with ``model.bar_radius``) a fixed particle comes within reach of a counted
+    chain's centreline; from the rods' own chains and exclusions."""
     ch, ids = _rod_fixed(lk, model)
-    P = ch.X0.shape[1]
+    P, C = ch.X0.shape[1], ch.X0.shape[0]
     i, j = np.triu_indices(len(ids), 1)
-    ci, cj = ids[i] // P, ids[j] // P
-    keep = ~rods.never_count(ch, ci, cj)
+    keep = ~rods.never_count(ch, ids[i] // P, ids[j] // P)
     i, j = ids[i[keep]], ids[j[keep]]
-    reach = ch.radius.ravel()[i] + ch.radius.ravel()[j]
+    reach = 2 * model.radius
+    pi, pc = np.meshgrid(np.arange(len(ids)), np.arange(C), indexing="ij")
+    pi, pc = pi.ravel(), pc.ravel()
+    keep = ~rods.never_count(ch, ids[pi] // P, pc)
+    pi, pc = ids[pi[keep]], pc[keep]
     lo, hi = lk.alpha_range
     for a in np.cos(np.linspace(np.arccos(hi), np.arccos(lo), n)):
-        X = rods.posed(ch, ch.X0, bar_motion(lk, ch.alpha_max, a)).reshape(-1, 3)
+        Xa = rods.posed(ch, ch.X0, bar_motion(lk, ch.alpha_max, a))
+        X = Xa.reshape(-1, 3)
         if np.any(np.linalg.norm(X[i] - X[j], axis=1) < reach):
+            return a
+        if model.bar_radius and np.any(_seg_dist(X[pi], Xa[pc, 0], Xa[pc, -1])
+                                       < model.radius + model.bar_radius):
             return a
     return None
 
@@ -80,6 +115,18 @@ def _brute_first_overlap(lk, model, n=3000):
 def cube():
     lk = builtin_linkage("cube")
     return lk, jc.JointModel.of(lk, HW)
+
+
+@pytest.fixture(scope="module", params=["joints", "joints and bars", "thick bars"])
+def cube_models(request, cube):
+    """M3 joints without and with the bars; tiny joints on thick bars (a joint meets
+    a bar first)."""
+    from dataclasses import replace
+
+    lk, model = cube
+    return lk, request.param, {"joints": replace(model, bar_radius=0.0), "joints and bars": model,
+                               "thick bars": replace(model, radius=0.01, bar_radius=6.0)}[
+        request.param]
 
 
 def test_particles_are_the_rods_fixed_particles(cube):
@@ -92,18 +139,24 @@ def test_particles_are_the_rods_fixed_particles(cube):
         assert np.abs(Xa[0::2, -1] - X[:, 2]).max() < 1e-9 * lk.size
 
 
-def test_earliest_joint_contact_matches_brute_force(cube):
-    lk, model = cube
-    a, bars = jc.earliest_joint_contact(lk, model)
+def test_earliest_joint_contact_matches_brute_force(cube_models):
+    lk, case, model = cube_models
+    a, bars, kind = jc.earliest_joint_contact(lk, model)
     assert a is not None and lk.alpha_range[0] < a < lk.alpha_range[1]
+    assert kind == {"joints": "joints", "thick bars": "joint-bar"}.get(case, kind)
     # the grid's step in alpha near a bounds the difference
     step = np.sin(np.arccos(a)) * (np.arccos(lk.alpha_range[0]) - np.arccos(lk.alpha_range[1])) / 2999
     assert _brute_first_overlap(lk, model) == pytest.approx(a, abs=1.5 * step)
-    # just below it those bars' joints overlap; above it no two joints do
+    # just below it the named parts overlap; above it nothing does
     X = jc.positions(lk, model.bar_z(lk), a - 1e-7).reshape(-1, 3, 3)
-    d = np.linalg.norm(X[bars[0]][:, None] - X[bars[1]][None], axis=-1)
-    assert d.min() < 2 * HW.joint_radius
-    assert jc.earliest_joint_contact(lk, model, floor=a + 1e-6) == (None, None)
+    if kind == "joints":
+        d = np.linalg.norm(X[bars[0]][:, None] - X[bars[1]][None], axis=-1)
+        assert d.min() < 2 * model.radius
+    else:
+        arms = X[bars[1]]
+        d = [_seg_dist(X[bars[0]], arms[k], arms[2]) for k in (0, 1)]
+        assert np.min(d) < model.radius + model.bar_radius
+    assert jc.earliest_joint_contact(lk, model, floor=a + 1e-6) == (None, None, None)
 
 
 def test_a_shifted_layer_moves_the_contact(cube):
@@ -179,7 +232,7 @@ def test_optimiser_with_hardware_scores_the_joints():
     off = anneal.Problem(mesh, graph, lk, HW, anneal.Limits(joint_contacts=False))
     s0, s1 = anneal.initial_sample(p, "volume"), anneal.initial_sample(off, "volume")
     a_bars = s1.alpha
-    a_j, _ = jc.earliest_joint_contact(s0.linkage, p.joints, floor=a_bars)
+    a_j, _, _ = jc.earliest_joint_contact(s0.linkage, p.joints, floor=a_bars)
     assert s0.alpha == (a_j if a_j is not None and (a_bars is None or a_j > a_bars) else a_bars)
     st = chains.run(p, chains.new_run(p, anneal.Schedule(samples=300), 0, 1), None, segment=300)
     best = chains.best_chain(st)["best"]
@@ -205,16 +258,27 @@ def test_overlap_depth_sums_the_overlaps_at_a_pose():
     model = jc.JointModel.following(lk, HW)
     a = float(lk.alpha_range[1])
     assert jc.earliest_joint_contact(lk, model)[0] == a
-    ch, ids = _rod_fixed(lk, model)
-    P = ch.X0.shape[1]
-    X = rods.posed(ch, ch.X0, bar_motion(lk, ch.alpha_max, a)).reshape(-1, 3)
-    # each bar's hinge particle is in both its chains: count it once
-    ids = ids[~((ids % P == P - 1) & ((ids // P) % 2 == 1))]
-    i, j = np.triu_indices(len(ids), 1)
-    keep = ~rods.never_count(ch, ids[i] // P, ids[j] // P)
-    i, j = ids[i[keep]], ids[j[keep]]
-    d = np.linalg.norm(X[i] - X[j], axis=1)
-    want = np.sum(np.clip(2 * HW.joint_radius - d, 0, None))
+    ch, _ = _rod_fixed(lk, model)
+    P, C = ch.X0.shape[1], ch.X0.shape[0]
+    Xa = rods.posed(ch, ch.X0, bar_motion(lk, ch.alpha_max, a))
+    # each fixed particle once, with the chains it ends (a hinge ends two)
+    pos = np.concatenate([Xa[:, 0], Xa[0::2, -1]])
+    chains = [[c] for c in range(C)] + [[c, c + 1] for c in range(0, C, 2)]
+
+    def counts(ca, cb):
+        return any(not rods.never_count(ch, np.array([x]), np.array([y]))[0]
+                   for x in ca for y in cb)
+
+    want = 0.0
+    for k in range(len(pos)):
+        for m in range(k + 1, len(pos)):
+            d = np.linalg.norm(pos[k] - pos[m])
+            if d < 2 * model.radius and counts(chains[k], chains[m]):
+                want += 2 * model.radius - d
+        d = _seg_dist(pos[k][None], Xa[:, 0], Xa[:, -1])
+        for c in np.flatnonzero(d < model.radius + model.bar_radius):
+            if counts(chains[k], [c]):
+                want += model.radius + model.bar_radius - d[c]
     assert want > 0
     assert jc.overlap_depth(lk, model, a) == pytest.approx(want, rel=1e-9)
 
