@@ -125,7 +125,7 @@ def bench_deform_repositioned(folder, steps=90, shapes=None):
 
 OPTIMIZED_MIN_DIHEDRAL = 30.0  # deg: room for the kit's hubs at a node
 
-OPTIMIZED_HEADER = (f"{'shape':10} {'units':>5} {'orig':>6} {'repos':>6} {'ends':>14} "
+OPTIMIZED_HEADER = (f"{'shape':10} {'units':>5} {'orig':>6} {'repos':>6} {'ends':>16} "
                     f"{'joint a':>7} {'straight':>8} {'bent':>6} {'bent/rep':>8} {'max dev':>7} "
                     f"{'s':>6}  stop")
 
@@ -139,8 +139,9 @@ def bench_deform_optimized(time_budget, seed=0, workers=2, shapes=None,
     ``time_budget`` s with the hardware's mechanical range (and units at a
     node at least ``min_dihedral`` apart, so the kit can stack their hubs),
     then bent. Reported per shape: the original and repositioned ratios
-    (zero thickness, within the range), what ends the repositioned motion
-    (a collision or the range's alpha_min), the alpha where two endpoint
+    (as the optimiser scores them: zero-thickness bars, and joints that
+    overlap or meet a bar, within the range), what ends the repositioned
+    motion (the collision's kind, or the range's alpha_min), the alpha where two endpoint
     joints of a unit meet (:func:`linkcad.mechanics.joint_limit`: how far a
     bent bar could go), and the straight thick and bent ratios.
     """
@@ -162,8 +163,8 @@ def bench_deform_optimized(time_budget, seed=0, workers=2, shapes=None,
         l0, l1 = final_linkage(problem, best["original"]), final_linkage(problem, best["best"])
         if save is not None:
             write_json(Path(save) / name / "linkage.json", l1.to_dict())
-        a_star = l1.extra["collision"]["alpha"]  # final_linkage's CCD
-        ends = f"collision {a_star:.4f}" if a_star is not None else \
+        col = l1.extra["collision"]  # final_linkage's CCD (bars, joints, a joint on a bar)
+        ends = f"{col['kind']} {col['alpha']:.4f}" if col["alpha"] is not None else \
             f"range {l1.alpha_range[0]:.4f}"
         r0, r1 = l0.extra["contraction_ratio"], l1.extra["contraction_ratio"]
         res, row = _bend(l1, hw, steps)
@@ -172,7 +173,7 @@ def bench_deform_optimized(time_budget, seed=0, workers=2, shapes=None,
                "repositioned_ends": ends, "joint_limit_alpha": joint_limit(l1, hw),
                "optimize_s": round(t_opt, 1), "deformed_over_repositioned": r_b / r1, **row}
         rows.append(row)
-        print(f"{name:10} {row['units']:5d} {r0:6.3f} {r1:6.3f} {ends:>14} "
+        print(f"{name:10} {row['units']:5d} {r0:6.3f} {r1:6.3f} {ends:>16} "
               f"{row['joint_limit_alpha']:7.4f} {row['straight_ratio']:8.3f} {r_b:6.3f} "
               f"{r_b / r1:8.3f} {row['max_deviation_mm']:7.2f} {row['seconds']:6.1f}  "
               f"{res.stop}{_planes(row)}", flush=True)

@@ -1,12 +1,14 @@
-"""Continuous collision detection of the joints (the fixed particles of paper 5.3).
+"""Continuous collision detection of the thick parts: joints (the fixed particles
+of paper 5.3) and bars on their layers.
 
-The bar CCD (:mod:`linkcad.ccd`) has zero thickness. Bending
-(:mod:`linkcad.rods`) can take a bar around another bar, a few mm at most,
-but not a joint: where two joints meet, or a joint sits on another bar's
-centreline (a bar bent the printable 3 mm cannot clear the 5 mm of an M3
-joint and bar), the linkage stops however its bars are bent. This module
-finds that alpha, so that the optimiser (:mod:`linkcad.anneal`) moves it
-away instead of leaving it to the bend.
+The bar CCD (:mod:`linkcad.ccd`) has zero thickness and puts every bar on its
+unit plane. The kit stacks bars on layers 10-50 mm off those planes, where
+joints meet joints, joints sit on other bars and plates cross, often
+already at the expanded state. Bending (:mod:`linkcad.rods`) moves a bar a
+printable 3 mm at most: it cannot move a joint, cannot clear the 5 mm of an
+M3 joint and bar, and cannot undo dozens of crossings at once. This module
+finds where the first of these contacts happens, so that the optimiser
+(:mod:`linkcad.anneal`) moves it away and scores what the parts can do.
 
 Model: exactly the fixed particles of :func:`linkcad.rods.make_chains`. Each
 bar has three, at its two endpoints and its hinge, each offset by the bar's
@@ -23,12 +25,14 @@ centre a particle moves as ``O + cos(phi) A + sin(phi) B`` with
 - Joint against arm: the point-segment distance minus ``r + r_b``, whose
   slope is at most the particle's larger relative speed to either end
   (``|(dA, dB)|``; every point of the segment is a convex combination).
+- Arm against arm: the segment-segment distance minus ``2 r_b``, with the
+  largest relative speed of two of their ends.
 
-Either's first negative phi is found by bisection with its Lipschitz bound,
+Each one's first negative phi is found by bisection with its Lipschitz bound,
 which proves every skipped interval clear (no contact is missed, however
 brief). Pairs that never count are those of the rods: bars of one graph edge
-(its two coplanar units), and a joint with an arm or joint at the same
-endpoint (same track and side: one bolt or hub). Arm pairs are the bar CCD's.
+(its two coplanar units), and parts at the same endpoint (same track and
+side: one bolt or hub).
 
 Search: alpha intervals from alpha_max down, as the bar CCD's broad phase.
 Over each, a sort and sweep of swept boxes (particles inflated by ``r``,
@@ -70,6 +74,8 @@ class JointModel:
     bar_radius : float, mm
         Half the bar thickness: a joint closer than ``radius + bar_radius``
         to another bar's centreline meets it (0: joints against joints only).
+    bar_pairs : bool
+        Whether two bars closer than ``2 bar_radius`` meet too.
     """
 
     radius: float
@@ -79,6 +85,7 @@ class JointModel:
     table: np.ndarray = None
     units: np.ndarray = None
     bar_radius: float = 0.0
+    bar_pairs: bool = True
 
     @classmethod
     def of(cls, linkage, hardware):
@@ -217,26 +224,59 @@ def _point_segment(O, A, B, p, e0, e1, phi):
     return np.sqrt(x * x + y * y + z * z)
 
 
+@njit(cache=True)
+def _segment_segment(O, A, B, a0, a1, b0, b1, phi):
+    """Distance between the segments a0-a1 and b0-b1 at phi, mm (closest points
+    clamped to both segments, as in Ericson, Real-Time Collision Detection 5.1.9)."""
+    c, s = np.cos(phi), np.sin(phi)
+    P1, Q1 = _at(O, A, B, a0, c, s), _at(O, A, B, a1, c, s)
+    P2, Q2 = _at(O, A, B, b0, c, s), _at(O, A, B, b1, c, s)
+    d1 = (Q1[0] - P1[0], Q1[1] - P1[1], Q1[2] - P1[2])
+    d2 = (Q2[0] - P2[0], Q2[1] - P2[1], Q2[2] - P2[2])
+    r = (P1[0] - P2[0], P1[1] - P2[1], P1[2] - P2[2])
+    a = d1[0] * d1[0] + d1[1] * d1[1] + d1[2] * d1[2]
+    e = d2[0] * d2[0] + d2[1] * d2[1] + d2[2] * d2[2]
+    f = d2[0] * r[0] + d2[1] * r[1] + d2[2] * r[2]
+    cc = d1[0] * r[0] + d1[1] * r[1] + d1[2] * r[2]
+    b = d1[0] * d2[0] + d1[1] * d2[1] + d1[2] * d2[2]
+    den = a * e - b * b
+    u = min(1.0, max(0.0, (b * f - cc * e) / den)) if den > 1e-300 * (a * e + 1e-300) else 0.0
+    t = (b * u + f) / e if e > 0 else 0.0
+    if e <= 0:  # (arms have a length; kept for a degenerate one)
+        t, u = 0.0, min(1.0, max(0.0, -cc / a)) if a > 0 else 0.0
+    elif t < 0:
+        t, u = 0.0, min(1.0, max(0.0, -cc / a)) if a > 0 else 0.0
+    elif t > 1:
+        t, u = 1.0, min(1.0, max(0.0, (b - cc) / a)) if a > 0 else 0.0
+    x = r[0] + u * d1[0] - t * d2[0]
+    y = r[1] + u * d1[1] - t * d2[1]
+    z = r[2] + u * d1[2] - t * d2[2]
+    return np.sqrt(x * x + y * y + z * z)
+
+
 @njit(cache=True, inline="always")
-def _h(mode, c, O, A, B, p, e0, e1, reach, phi):
-    """mode 0: g(phi) of the coefficients c; mode 1: point-segment distance - reach."""
+def _h(mode, c, O, A, B, i0, i1, j0, j1, reach, phi):
+    """mode 0: g(phi) of the coefficients c; 1: distance of particle i0 to segment
+    j0-j1; 2: of segments i0-i1 and j0-j1; (1, 2: minus reach)."""
     if mode == 0:
         return _g(c, phi)
-    return _point_segment(O, A, B, p, e0, e1, phi) - reach
+    if mode == 1:
+        return _point_segment(O, A, B, i0, j0, j1, phi) - reach
+    return _segment_segment(O, A, B, i0, i1, j0, j1, phi) - reach
 
 
 @njit(cache=True)
-def _first(mode, c, O, A, B, p, e0, e1, reach, lip, p0, p1, tol):
+def _first(mode, c, O, A, B, i0, i1, j0, j1, reach, lip, p0, p1, tol):
     """Smallest phi in [p0, p1] with h(phi) < 0 (to ``tol``), or inf; ``lip`` bounds |h'|.
 
     Depth first, left half first; an interval is skipped only when the
     Lipschitz bound proves h >= 0 on all of it.
     """
-    h0 = _h(mode, c, O, A, B, p, e0, e1, reach, p0)
+    h0 = _h(mode, c, O, A, B, i0, i1, j0, j1, reach, p0)
     if h0 < 0:
         return p0
     su, sw, shu, shw = np.empty(256), np.empty(256), np.empty(256), np.empty(256)
-    su[0], sw[0], shu[0], shw[0] = p0, p1, h0, _h(mode, c, O, A, B, p, e0, e1, reach, p1)
+    su[0], sw[0], shu[0], shw[0] = p0, p1, h0, _h(mode, c, O, A, B, i0, i1, j0, j1, reach, p1)
     n = 1
     while n:
         n -= 1
@@ -248,7 +288,7 @@ def _first(mode, c, O, A, B, p, e0, e1, reach, lip, p0, p1, tol):
                 return w
             continue
         m = 0.5 * (u + w)
-        hm = _h(mode, c, O, A, B, p, e0, e1, reach, m)
+        hm = _h(mode, c, O, A, B, i0, i1, j0, j1, reach, m)
         if hm < 0:  # the first root is in [u, m]; all later intervals lie beyond it
             su[0], sw[0], shu[0], shw[0] = u, m, hu, hm
             n = 1
@@ -269,7 +309,7 @@ def first_negative(c, p0, p1, tol):
     r2 = np.sqrt(c[3] * c[3] + c[4] * c[4])
     if c[0] - r1 - r2 >= 0:  # g >= 0 for every phi
         return np.inf if _g(c, p0) >= 0 else p0
-    return _first(0, c, _NONE, _NONE, _NONE, 0, 0, 0, 0.0, r1 + 2 * r2, p0, p1, tol)
+    return _first(0, c, _NONE, _NONE, _NONE, 0, 0, 0, 0, 0.0, r1 + 2 * r2, p0, p1, tol)
 
 
 @njit(cache=True, inline="always")
@@ -288,18 +328,29 @@ def first_touch(O, A, B, p, e0, e1, reach, p0, p1, tol):
     segment e0-e1, or inf. Its distance is Lipschitz with the larger relative
     speed of p to either end (the segment's points are convex combinations)."""
     lip = max(_speed(A, B, p, e0), _speed(A, B, p, e1))
-    return _first(1, _NONE[0], O, A, B, p, e0, e1, reach, lip, p0, p1, tol)
+    return _first(1, _NONE[0], O, A, B, p, p, e0, e1, reach, lip, p0, p1, tol)
 
 
 @njit(cache=True)
-def _sweep(O, A, B, lo, hi, edge, joint, seg, reach, reach_bar, p0, p1, tol, depth):
+def first_cross(O, A, B, a0, a1, b0, b1, reach, p0, p1, tol):
+    """Smallest phi in [p0, p1] where the segments a0-a1 and b0-b1 come within
+    ``reach``, or inf; Lipschitz with the largest relative speed of two ends."""
+    lip = max(max(_speed(A, B, a0, b0), _speed(A, B, a0, b1)),
+              max(_speed(A, B, a1, b0), _speed(A, B, a1, b1)))
+    return _first(2, _NONE[0], O, A, B, a0, a1, b0, b1, reach, lip, p0, p1, tol)
+
+
+@njit(cache=True)
+def _sweep(O, A, B, lo, hi, edge, joint, seg, reach, reach_bar, reach_bars, p0, p1, tol,
+           depth):
     """Earliest contact phi in [p0, p1] among pairs whose boxes meet; (phi, i, j).
 
     Boxes 0..K-1 are the particles, K.. the arm segments ``seg`` (particle ids
     of their two ends, the first an endpoint); particle pairs count as joints
     (reach ``reach``), particle-segment pairs as a joint against a bar (reach
-    ``reach_bar``; ``j`` is then K + the segment). Segment pairs are the bar
-    CCD's. With ``depth``: the summed overlap at p0 instead, (sum, -1, -1).
+    ``reach_bar``; ``j`` is then K + the segment), segment pairs as two thick
+    bars on their layers (``reach_bars``). With ``depth``: the summed overlap
+    at p0 instead, (sum, -1, -1).
     """
     K = edge.shape[0]
     N = lo.shape[0]
@@ -336,6 +387,15 @@ def _sweep(O, A, B, lo, hi, edge, joint, seg, reach, reach_bar, p0, p1, tol, dep
                     total += max(0.0, reach_bar - _point_segment(O, A, B, i, e0, e1, p0))
                     continue
                 phi = first_touch(O, A, B, i, e0, e1, reach_bar, p0, min(p1, best), tol)
+            elif reach_bars > 0:
+                a0, a1 = seg[i - K, 0], seg[i - K, 1]
+                e0, e1 = seg[j - K, 0], seg[j - K, 1]
+                if edge[a0] == edge[e0] or joint[a0] == joint[e0]:
+                    continue
+                if depth:
+                    total += max(0.0, reach_bars - _segment_segment(O, A, B, a0, a1, e0, e1, p0))
+                    continue
+                phi = first_cross(O, A, B, a0, a1, e0, e1, reach_bars, p0, min(p1, best), tol)
             else:
                 continue
             if phi < best or (phi == best and i * N + j < bi * N + bj):
@@ -371,7 +431,7 @@ def swept_boxes(O, A, B, p0, p1):
 
 def earliest_joint_contact(linkage, model, floor=None, intervals=INTERVALS):
     """Largest alpha in [max(alpha_min, floor), alpha_max] where two joints overlap,
-    or a joint meets another bar.
+    a joint meets another bar, or two thick bars meet on their layers.
 
     Parameters
     ----------
@@ -386,9 +446,9 @@ def earliest_joint_contact(linkage, model, floor=None, intervals=INTERVALS):
     alpha : float or None
         alpha_max itself when they already overlap there.
     bars : (int, int) or None
-        The bar of the joint, and the other bar (of the other joint, or the bar
-        it meets).
-    kind : {"joints", "joint-bar"} or None
+        The two bars (of the joints, the joint's and the one it meets, or the
+        two that meet).
+    kind : {"joints", "joint-bar", "bar-bar"} or None
     """
     lo_a, hi_a = (float(a) for a in linkage.alpha_range)
     if floor is not None:
@@ -398,17 +458,18 @@ def earliest_joint_contact(linkage, model, floor=None, intervals=INTERVALS):
         return None, None, None
     O, A, B, edge, joint, seg = _state(linkage, model)
     rj, rb = model.radius, model.bar_radius
+    rbb = 2 * rb if model.bar_pairs else -1.0
     n = max(1, int(np.ceil(intervals * (p1 - p0) / (np.pi / 2) - 1e-9)))
     grid = np.linspace(p0, p1, n + 1)
     K = len(edge)
     for u, w in zip(grid[:-1], grid[1:]):
         lo, hi = _boxes(O, A, B, seg, u, w, rj, rb)
-        phi, i, j = _sweep(O, A, B, lo, hi, edge, joint, seg, 2 * rj, rj + rb, u, w, PHI_TOL,
-                           False)
+        phi, i, j = _sweep(O, A, B, lo, hi, edge, joint, seg, 2 * rj, rj + rb, rbb, u, w,
+                           PHI_TOL, False)
         if np.isfinite(phi):
-            kind = "joints" if j < K else "joint-bar"
-            other = j // 3 if j < K else (j - K) // 2
-            return float(np.cos(phi)) if phi > p0 else hi_a, (int(i) // 3, int(other)), kind
+            kind = "joints" if j < K else "joint-bar" if i < K else "bar-bar"
+            bars = tuple(int(k // 3 if k < K else (k - K) // 2) for k in (i, j))
+            return float(np.cos(phi)) if phi > p0 else hi_a, bars, kind
     return None, None, None
 
 
@@ -423,8 +484,8 @@ def _state(linkage, model):
 
 
 def overlap_depth(linkage, model, alpha):
-    """Summed overlap (reach - distance) of the joints, and joints against bars, that
-    overlap at alpha, mm (0: none).
+    """Summed overlap (reach - distance) of the joints, joints on bars and thick bars
+    that overlap at alpha, mm (0: none).
 
     Where they already overlap at alpha_max the earliest contact is flat in
     the linkage's shape; this measure tells an optimiser which way is apart.
@@ -432,6 +493,7 @@ def overlap_depth(linkage, model, alpha):
     O, A, B, edge, joint, seg = _state(linkage, model)
     phi = float(np.arccos(np.clip(alpha, 0.0, 1.0)))
     rj, rb = model.radius, model.bar_radius
+    rbb = 2 * rb if model.bar_pairs else -1.0
     lo, hi = _boxes(O, A, B, seg, phi, phi, rj, rb)
-    return float(_sweep(O, A, B, lo, hi, edge, joint, seg, 2 * rj, rj + rb, phi, phi, PHI_TOL,
-                        True)[0])
+    return float(_sweep(O, A, B, lo, hi, edge, joint, seg, 2 * rj, rj + rb, rbb, phi, phi,
+                        PHI_TOL, True)[0])

@@ -55,11 +55,31 @@ def test_first_touch_matches_dense_sampling():
     c, s_ = np.cos(phi)[:, None], np.sin(phi)[:, None]
     found = 0
     for _ in range(200):
-        O, A, B = rng.normal(0, 1, (3, 3, 3)) * [[1.0], [4.0], [4.0]]
+        O, A, B = rng.normal(0, 1, (3, 3, 3)) * np.array([1.0, 4.0, 4.0])[:, None, None]
         X = O[:, None] + c * A[:, None] + s_ * B[:, None]  # (3 points, phi, 3)
         d = _seg_dist(X[0], X[1], X[2])
         reach = rng.uniform(0.5, 4.0)
         got = jc.first_touch(O, A, B, 0, 1, 2, reach, 0.2, 1.4, 1e-11)
+        neg = np.flatnonzero(d < reach)
+        if len(neg) == 0:
+            assert not np.isfinite(got) or d.min() < reach + 1e-3
+            continue
+        found += 1
+        assert phi[neg[0]] - np.ptp(phi[:2]) - 1e-9 <= got <= phi[neg[0]] + 1e-9
+    assert found > 30
+
+
+def test_first_cross_matches_dense_sampling():
+    rng = np.random.default_rng(3)
+    phi = np.linspace(0.2, 1.4, 50001)
+    c, s_ = np.cos(phi)[:, None], np.sin(phi)[:, None]
+    found = 0
+    for _ in range(150):
+        O, A, B = rng.normal(0, 1, (3, 4, 3)) * np.array([1.0, 4.0, 4.0])[:, None, None]
+        X = O[:, None] + c * A[:, None] + s_ * B[:, None]
+        d = _seg_seg_dist(X[0], X[1], X[2], X[3])
+        reach = rng.uniform(0.2, 2.0)
+        got = jc.first_cross(O, A, B, 0, 1, 2, 3, reach, 0.2, 1.4, 1e-11)
         neg = np.flatnonzero(d < reach)
         if len(neg) == 0:
             assert not np.isfinite(got) or d.min() < reach + 1e-3
@@ -85,10 +105,30 @@ def _seg_dist(p, a, b):
     return np.linalg.norm(p - a - u[..., None] * d, axis=-1)
 
 
+def _seg_seg_dist(p1, q1, p2, q2):
+    """Exact segment-segment distance, vectorised: the closest pair is at an end of
+    one segment, or interior to both (then the lines' closest points)."""
+    cands = [_seg_dist(p1, p2, q2), _seg_dist(q1, p2, q2), _seg_dist(p2, p1, q1),
+             _seg_dist(q2, p1, q1)]
+    d1, d2, r = q1 - p1, q2 - p2, p1 - p2
+    a, e, b = (np.sum(x * y, axis=-1) for x, y in ((d1, d1), (d2, d2), (d1, d2)))
+    c, f = np.sum(d1 * r, axis=-1), np.sum(d2 * r, axis=-1)
+    den = a * e - b * b
+    ok = den > 1e-12 * a * e  # not parallel
+    safe = np.where(ok, den, 1.0)
+    u, t = np.where(ok, (b * f - c * e) / safe, -1.0), np.where(ok, (a * f - b * c) / safe, -1.0)
+    inside = ok & (u > 0) & (u < 1) & (t > 0) & (t < 1)
+    u, t = np.clip(u, 0, 1), np.clip(t, 0, 1)
+    x = p1 + u[..., None] * d1 - p2 - t[..., None] * d2
+    cands.append(np.where(inside, np.linalg.norm(x, axis=-1), np.inf))
+    return np.min(cands, axis=0)
+
+
 def _brute_first_overlap(lk, model, n=3000):
     """Largest alpha on a dense theta grid where two counted fixed particles overlap
     or (with ``model.bar_radius``) a fixed particle comes within reach of a counted
-    chain's centreline; from the rods' own chains and exclusions."""
+    chain's centreline, or two counted centrelines within two bar radii; from the
+    rods' own chains and exclusions."""
     ch, ids = _rod_fixed(lk, model)
     P, C = ch.X0.shape[1], ch.X0.shape[0]
     i, j = np.triu_indices(len(ids), 1)
@@ -99,6 +139,9 @@ def _brute_first_overlap(lk, model, n=3000):
     pi, pc = pi.ravel(), pc.ravel()
     keep = ~rods.never_count(ch, ids[pi] // P, pc)
     pi, pc = ids[pi[keep]], pc[keep]
+    ca, cb = np.triu_indices(C, 1)
+    keep = ~rods.never_count(ch, ca, cb)
+    ca, cb = ca[keep], cb[keep]
     lo, hi = lk.alpha_range
     for a in np.cos(np.linspace(np.arccos(hi), np.arccos(lo), n)):
         Xa = rods.posed(ch, ch.X0, bar_motion(lk, ch.alpha_max, a))
@@ -107,6 +150,9 @@ def _brute_first_overlap(lk, model, n=3000):
             return a
         if model.bar_radius and np.any(_seg_dist(X[pi], Xa[pc, 0], Xa[pc, -1])
                                        < model.radius + model.bar_radius):
+            return a
+        if model.bar_radius and model.bar_pairs and np.any(_seg_seg_dist(Xa[ca, 0], Xa[ca, -1], Xa[cb, 0],
+                                                     Xa[cb, -1]) < 2 * model.bar_radius):
             return a
     return None
 
@@ -119,14 +165,31 @@ def cube():
 
 @pytest.fixture(scope="module", params=["joints", "joints and bars", "thick bars"])
 def cube_models(request, cube):
-    """M3 joints without and with the bars; tiny joints on thick bars (a joint meets
-    a bar first)."""
+    """M3 joints without and with the bars; tiny joints on thick bars, bar pairs off
+    (a joint meets a bar first)."""
     from dataclasses import replace
 
     lk, model = cube
     return lk, request.param, {"joints": replace(model, bar_radius=0.0), "joints and bars": model,
-                               "thick bars": replace(model, radius=0.01, bar_radius=6.0)}[
+                               "thick bars": replace(model, radius=0.01, bar_radius=6.0,
+                                                     bar_pairs=False)}[
         request.param]
+
+
+def test_thick_bars_meet_on_their_layers():
+    """The repositioned-like case: bars layered far off their planes cross."""
+    from dataclasses import replace
+
+    lk = builtin_linkage("cube")
+    model = replace(jc.JointModel.of(lk, HW), radius=1e-3, bar_radius=4.0)
+    a, bars, kind = jc.earliest_joint_contact(lk, model)
+    assert kind == "bar-bar" and a is not None
+    step = np.sin(np.arccos(a)) * (np.arccos(lk.alpha_range[0]) - np.arccos(lk.alpha_range[1])) / 2999
+    assert _brute_first_overlap(lk, model) == pytest.approx(a, abs=1.5 * step)
+    X = jc.positions(lk, model.bar_z(lk), a - 1e-7).reshape(-1, 3, 3)
+    d = min(_seg_seg_dist(X[bars[0], k], X[bars[0], 2], X[bars[1], m], X[bars[1], 2])
+            for k in (0, 1) for m in (0, 1))
+    assert d < 2 * model.bar_radius
 
 
 def test_particles_are_the_rods_fixed_particles(cube):
@@ -279,6 +342,10 @@ def test_overlap_depth_sums_the_overlaps_at_a_pose():
         for c in np.flatnonzero(d < model.radius + model.bar_radius):
             if counts(chains[k], [c]):
                 want += model.radius + model.bar_radius - d[c]
+    ca, cb = np.triu_indices(C, 1)
+    keep = ~rods.never_count(ch, ca, cb)
+    d = _seg_seg_dist(Xa[ca[keep], 0], Xa[ca[keep], -1], Xa[cb[keep], 0], Xa[cb[keep], -1])
+    want += np.sum(np.clip(2 * model.bar_radius - d, 0, None))
     assert want > 0
     assert jc.overlap_depth(lk, model, a) == pytest.approx(want, rel=1e-9)
 

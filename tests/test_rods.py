@@ -349,6 +349,7 @@ def test_bench_deform_optimized_reports_the_pipeline(monkeypatch, tmp_path):
     from linkcad import bench_deform, cli
     from linkcad.ccd import earliest_collision, evaluate
     from linkcad.files import read_linkage
+    from linkcad.joint_ccd import JointModel
     from linkcad.mechanics import alpha_range
 
     def fake_bend(lk, hw, steps):
@@ -369,11 +370,14 @@ def test_bench_deform_optimized_reports_the_pipeline(monkeypatch, tmp_path):
     lk = read_linkage(tmp_path / "deform_optimized" / "cube" / "linkage.json")
     ratio = lk.extra["contraction_ratio"]
     lk.alpha_range = np.array(alpha_range(lk, HW))
-    evaluate(lk)
+    evaluate(lk, joints=JointModel.of(lk, HW))  # (on the layers it records)
     assert lk.extra["contraction_ratio"] == pytest.approx(ratio, rel=1e-9)
     assert row["repositioned_ratio"] == pytest.approx(ratio, rel=1e-12)
     assert row["deformed_over_repositioned"] == pytest.approx(0.25 / ratio)
-    a_star = earliest_collision(lk)[0]
-    assert row["repositioned_ends"] == (f"collision {a_star:.4f}" if a_star is not None
+    a_star = lk.extra["collision"]["alpha"]
+    if lk.extra["collision"]["kind"] == "bars":
+        assert a_star == earliest_collision(lk)[0]
+    kind = lk.extra["collision"]["kind"]
+    assert row["repositioned_ends"] == (f"{kind} {a_star:.4f}" if a_star is not None
                                         else f"range {lk.alpha_range[0]:.4f}")
     assert 0 <= row["joint_limit_alpha"] <= lk.alpha_range[0]
