@@ -20,12 +20,12 @@ bounding-box volume V_0 so that temperatures do not depend on units:
 V(alpha*) / V(alpha_max) of the sample itself; ``angle``: alpha* (a larger
 deployment angle theta* = 2 acos alpha* at the first collision is better).
 alpha* is alpha_min when nothing collides. With hardware, alpha* is also
-where two joints first overlap (:mod:`linkcad.joint_ccd`, the fixed
-particles of the bend, on layers whose offsets follow the hub gaps), unless
-``Limits.joint_contacts`` is off: bending cannot move joints, so a
-zero-thickness optimum they block is lost in the kit. Where joints already
-overlap at alpha_max, E is multiplied by 1 + their summed overlap depth over
-the joint diameter, which shows the chain the way out.
+where thick parts first meet (:mod:`linkcad.joint_ccd`: joints, joints on
+bars and bars, as the bend models them, on layers whose offsets follow the
+hub gaps), unless ``Limits.joint_contacts`` is off: bending cannot undo
+those, so a zero-thickness optimum they block is lost in the kit. Where they
+already overlap at alpha_max, E is multiplied by 1 + their summed overlap
+depth over the joint diameter, which shows the chain the way out.
 
 Constraints (:class:`Limits`, each rejecting a sample): node within its move
 radius of the user-given position, the radius shrinking with the node's
@@ -65,7 +65,7 @@ class Limits:
     min_node_distance: float = 0.5  # x shortest original edge
     length_bounds: tuple = (0.12, 0.45)  # x shortest incident edge
     min_dihedral_deg: float = 15.0
-    joint_contacts: bool = True  # with hardware: joints that overlap end the motion
+    joint_contacts: bool = True  # with hardware: thick parts that meet end the motion
 
 
 @dataclass

@@ -518,10 +518,10 @@ def contraction(linkage, alpha):
 def evaluate(linkage, detector=None, joints=None):
     """Earliest collision and contraction ratio, written into ``linkage.extra``.
 
-    ``joints`` (a :class:`linkcad.joint_ccd.JointModel`): two joints that
-    overlap, or a joint on another bar, end the motion too, where that comes
-    first (``kind`` "joints" or "joint-bar"; ``bars`` are then the joint's bar
-    and the other, ``arms`` None).
+    ``joints`` (a :class:`linkcad.joint_ccd.JointModel`): thick parts that
+    meet on their layers end the motion too, where that comes first
+    (``kind`` "joints", "joint-bar" or "bar-bar"; ``bars`` are then the two
+    bars, ``arms`` None).
     """
     det = detector or CollisionDetector(linkage)
     alpha, pair = det.earliest()

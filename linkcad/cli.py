@@ -69,9 +69,11 @@ def _summary_text(linkage):
              f"{linkage.extra['max_normal_angle_deg']:.2f} deg"]
     col = linkage.extra.get("collision")
     if col and "contraction_ratio" in linkage.extra:
-        if col.get("alpha") is not None and col.get("kind") in ("joints", "joint-bar"):
-            what = "the joints of bars {} overlap" if col["kind"] == "joints" else \
-                "a joint of bar {} meets bar {}"
+        thick = {"joints": "the joints of bars {} and {} overlap",
+                 "joint-bar": "a joint of bar {} meets bar {}",
+                 "bar-bar": "bars {} and {} meet on their layers"}
+        if col.get("alpha") is not None and col.get("kind") in thick:
+            what = thick[col["kind"]]
             lines.append(f"earliest collision at alpha {col['alpha']:.6f} "
                          f"({what.format(*col['bars'])}), contraction ratio "
                          f"{linkage.extra['contraction_ratio']:.4f}")

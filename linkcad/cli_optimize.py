@@ -40,8 +40,9 @@ def add_parser(sub):
                         "15; kits need room for their hubs: 30-45)")
     p.add_argument("--ignore-joints", action="store_true",
                    help="with hardware, score the zero-thickness bars only (the paper's "
-                        "optimiser); by default two joints that overlap end the motion too, "
-                        "since bent bars cannot move them")
+                        "optimiser); by default thick parts on their layers (joints, joints "
+                        "on bars, bars) that meet end the motion too, since bending cannot "
+                        "undo them")
     p.add_argument("--no-report", action="store_true", help="do not write report.html")
     p.add_argument("--segment", type=int, default=200,
                    help="samples per chain between checkpoints")

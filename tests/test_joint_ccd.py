@@ -363,3 +363,21 @@ def test_stuck_start_is_scored_by_its_overlap():
     assert s.alpha == a_hi and s.ratio == pytest.approx(1.0)
     depth = jc.overlap_depth(s.linkage, p.joints, a_hi)
     assert s.energy == pytest.approx(1.0 + depth / (2 * HW.joint_radius), rel=1e-12)
+
+
+def test_design_with_hardware_reports_thick_contacts(tmp_path, capsys):
+    """``linkcad design sphere`` (M3): its layered mid-track stacks meet expanded,
+    and the summary says so, with what to do."""
+    import json
+
+    from linkcad import cli
+
+    assert cli.main(["design", "sphere", "-o", str(tmp_path / "s"), "--no-report"]) == 0
+    out = capsys.readouterr().out
+    col = json.loads((tmp_path / "s" / "linkage.json").read_text())["collision"]
+    assert col["kind"] in ("joints", "joint-bar", "bar-bar")
+    assert "overlap already expanded" in out and "linkcad optimize" in out
+    assert cli.main(["design", "sphere", "--hardware", "none", "-o", str(tmp_path / "n"),
+                     "--no-report"]) == 0
+    col = json.loads((tmp_path / "n" / "linkage.json").read_text())["collision"]
+    assert col["kind"] in ("bars", None)
