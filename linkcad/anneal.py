@@ -25,7 +25,8 @@ bars and bars, as the bend models them, on layers whose offsets follow the
 hub gaps), unless ``Limits.joint_contacts`` is off: bending cannot undo
 those, so a zero-thickness optimum they block is lost in the kit. Where they
 already overlap at alpha_max, E is multiplied by 1 + their summed overlap
-depth over the joint diameter, which shows the chain the way out.
+depth over the joint diameter, which shows the chain the way out; a sample
+overlapping deeper than the start is rejected (from a free start, any).
 
 Constraints (:class:`Limits`, each rejecting a sample): node within its move
 radius of the user-given position, the radius shrinking with the node's
@@ -53,7 +54,7 @@ from .tracks import resolve_near
 # (1 deg, then 2^-40 rad); the written result is rescored at design precision
 RANGE_SAMPLING = (180, 40)
 REJECTIONS = ("move_radius", "node_distance", "tracks", "length_bounds", "build",
-              "mechanics", "surface_distance", "dihedral", "hubs")
+              "mechanics", "surface_distance", "dihedral", "hubs", "joints")
 
 
 @dataclass
@@ -153,6 +154,10 @@ class Problem:
         # its hubs' gaps (final_linkage restacks from those)
         self.joints = JointModel.following(linkage, hardware) if hardware is not None and \
             lim.joint_contacts else None
+        # parts overlapping expanded: no sample may overlap deeper than the start
+        # (so none at all from a start that is free)
+        self.stuck_limit = 0.0 if self.joints is None else \
+            overlap_depth(linkage, self.joints, a_hi) / (2 * self.joints.radius) * (1 + 1e-9)
 
     # the mesh travels as arrays: its caches (rtree) do not survive pickling
     # to worker processes or a Dask cluster
@@ -278,6 +283,8 @@ def evaluate(problem, P, L, n, objective, base=None):
             alpha = a_j
             if a_j >= a_hi:
                 stuck = overlap_depth(link, problem.joints, a_hi) / (2 * problem.joints.radius)
+                if stuck > problem.stuck_limit:
+                    return None, "joints"
     a = link.alpha_range[0] if alpha is None else alpha
     vol = float(link.bbox_volume(a))
     ratio = vol / float(link.bbox_volume(a_hi))

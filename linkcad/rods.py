@@ -580,6 +580,10 @@ def _deform(linkage, hw, steps, segments, limits, progress, start, max_nfev, sta
             progress(s + 1, len(alphas), target)
     else:
         best.stop = "reached the end of the mechanical range"
+    if s_alpha < best.alpha:  # the bend stopped (a limit) before straight bars would
+        at = np.flatnonzero(alphas == s_alpha)
+        best = Result(ch.X0.copy(), s_alpha, int(at[0]) if len(at) else -1, s_alpha,
+                      f"{best.stop}; straight bars reach further: kept straight", best.history)
     best.straight_alpha = s_alpha
     return ch, best
 

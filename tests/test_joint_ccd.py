@@ -381,3 +381,23 @@ def test_design_with_hardware_reports_thick_contacts(tmp_path, capsys):
                      "--no-report"]) == 0
     col = json.loads((tmp_path / "n" / "linkage.json").read_text())["collision"]
     assert col["kind"] in ("bars", None)
+
+
+def test_no_sample_overlaps_deeper_than_the_start():
+    """From a free start, a sample whose parts overlap expanded is rejected (the
+    volume objective would otherwise take a shrunken, unfoldable linkage)."""
+    from dataclasses import replace
+
+    from linkcad import anneal
+    from linkcad.design import design_linkage
+    from linkcad.shapes import builtin_shape
+
+    mesh, graph = builtin_shape("cube")
+    lk, graph = design_linkage(mesh, graph, HW)
+    p = anneal.Problem(mesh, graph, lk, HW)
+    assert p.stuck_limit == 0.0
+    s = anneal.initial_sample(p, "volume")
+    p.joints = replace(p.joints, radius=40.0)  # every joint now overlaps its neighbours
+    assert anneal.evaluate(p, s.P, s.L, s.n, "volume") == (None, "joints")
+    p.stuck_limit = np.inf
+    assert anneal.evaluate(p, s.P, s.L, s.n, "volume")[0] is not None

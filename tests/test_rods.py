@@ -186,6 +186,22 @@ def test_deform_run_is_collision_free_at_every_step(layers):
     assert np.all(np.abs(now / rest - 1) < 0.02)
 
 
+def test_a_bend_stopped_early_keeps_the_straight_bars():
+    """Contacts bend bars before straight ones would overlap (the radii are inflated
+    1.1x); when a limit stops that bend first, the straight bars are the result."""
+    lk = builtin_linkage("cube")
+    off = rods.layer_offsets(lk, HW)[0]
+    ch, res = rods.deform(lk, HW, steps=400, segments=6, max_nfev=30, bar_offset=off,
+                          limits=rods.Limits(1e-6, 1e-6))
+    assert "kept straight" in res.stop and "bend limit" in res.stop
+    assert res.alpha == res.straight_alpha < lk.alpha_range[1]
+    assert np.array_equal(res.X, ch.X0)
+    from linkcad.mechanics import joint_limit
+
+    alphas = rods.step_alphas(lk, 400, min(joint_limit(lk, HW), lk.alpha_range[0]))
+    assert alphas[res.step] == res.alpha
+
+
 def test_deform_cli_writes_polylines_and_resumes(tmp_path):
     import json
 
