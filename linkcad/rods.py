@@ -580,7 +580,8 @@ def _deform(linkage, hw, steps, segments, limits, progress, start, max_nfev, sta
             progress(s + 1, len(alphas), target)
     else:
         best.stop = "reached the end of the mechanical range"
-    if s_alpha < best.alpha:  # the bend stopped (a limit) before straight bars would
+    if s_alpha < best.alpha and not best.stop.startswith("time budget"):
+        # the bend stopped (a limit) before straight bars would; (out of time, it resumes)
         at = np.flatnonzero(alphas == s_alpha)
         best = Result(ch.X0.copy(), s_alpha, int(at[0]) if len(at) else -1, s_alpha,
                       f"{best.stop}; straight bars reach further: kept straight", best.history)

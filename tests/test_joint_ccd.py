@@ -2,6 +2,8 @@
 against an independent dense search over the rods' own particles; the layers
 the optimiser scores and the kit reuses."""
 
+import copy
+
 import numpy as np
 import pytest
 
@@ -271,7 +273,7 @@ def test_recorded_layers_are_kept_where_they_clear(cube):
     lk, model = cube
     rec = model.record(lk)
     raised = dict(rec, D=[d + 1.0 for d in rec["D"]])  # more than needed: still clears
-    lk2 = builtin_linkage("cube")
+    lk2 = copy.deepcopy(builtin_linkage("cube"))  # (the designs are cached: do not touch)
     lk2.extra["layers"] = raised
     st, chi = joints.first_stacking(lk2, HW)
     node = lk2.track_node >= 0
