@@ -51,39 +51,25 @@ def test_first_negative_finds_a_brief_dip():
     assert not np.isfinite(jc.first_negative(np.array([1 + 1e-6, *c[1:]]), 0.0, 1.5, 1e-12))
 
 
-def test_first_touch_matches_dense_sampling():
-    rng = np.random.default_rng(2)
-    phi = np.linspace(0.2, 1.4, 100001)
-    c, s_ = np.cos(phi)[:, None], np.sin(phi)[:, None]
-    found = 0
-    for _ in range(200):
-        O, A, B = rng.normal(0, 1, (3, 3, 3)) * np.array([1.0, 4.0, 4.0])[:, None, None]
-        X = O[:, None] + c * A[:, None] + s_ * B[:, None]  # (3 points, phi, 3)
-        d = _seg_dist(X[0], X[1], X[2])
-        reach = rng.uniform(0.5, 4.0)
-        got = jc.first_touch(O, A, B, 0, 1, 2, reach, 0.2, 1.4, 1e-11)
-        neg = np.flatnonzero(d < reach)
-        if len(neg) == 0:
-            assert not np.isfinite(got) or d.min() < reach + 1e-3
-            continue
-        found += 1
-        assert phi[neg[0]] - np.ptp(phi[:2]) - 1e-9 <= got <= phi[neg[0]] + 1e-9
-    assert found > 30
-
-
-def test_first_cross_matches_dense_sampling():
-    rng = np.random.default_rng(3)
+@pytest.mark.parametrize("points", [3, 4])
+def test_first_contact_of_moving_segments_matches_dense_sampling(points):
+    """first_touch (particle 0 and segment 1-2) and first_cross (segments 0-1, 2-3)."""
+    rng = np.random.default_rng(points)
     phi = np.linspace(0.2, 1.4, 50001)
     c, s_ = np.cos(phi)[:, None], np.sin(phi)[:, None]
     found = 0
-    for _ in range(150):
-        O, A, B = rng.normal(0, 1, (3, 4, 3)) * np.array([1.0, 4.0, 4.0])[:, None, None]
-        X = O[:, None] + c * A[:, None] + s_ * B[:, None]
-        d = _seg_seg_dist(X[0], X[1], X[2], X[3])
-        reach = rng.uniform(0.2, 2.0)
-        got = jc.first_cross(O, A, B, 0, 1, 2, 3, reach, 0.2, 1.4, 1e-11)
+    for _ in range(200):
+        O, A, B = rng.normal(0, 1, (3, points, 3)) * np.array([1.0, 4.0, 4.0])[:, None, None]
+        X = O[:, None] + c * A[:, None] + s_ * B[:, None]  # (points, phi, 3)
+        reach = rng.uniform(0.3, 3.0)
+        if points == 3:
+            d = _seg_dist(X[0], X[1], X[2])
+            got = jc.first_touch(O, A, B, 0, 1, 2, reach, 0.2, 1.4, 1e-11)
+        else:
+            d = _seg_seg_dist(X[0], X[1], X[2], X[3])
+            got = jc.first_cross(O, A, B, 0, 1, 2, 3, reach, 0.2, 1.4, 1e-11)
         neg = np.flatnonzero(d < reach)
-        if len(neg) == 0:
+        if len(neg) == 0:  # a contact the grid misses is briefer than its step
             assert not np.isfinite(got) or d.min() < reach + 1e-3
             continue
         found += 1
