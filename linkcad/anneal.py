@@ -267,8 +267,8 @@ def evaluate(problem, P, L, n, objective, base=None):
         return None, "surface_distance"
     if len(problem.unit_pairs) and dihedral_min(link, problem.unit_pairs) < problem.min_dihedral:
         return None, "dihedral"
-    if problem.joints is not None and problem.joints.chirality is not None and \
-            problem.joints.offsets(link) is None:
+    z = None if problem.joints is None else problem.joints.bar_z(link)
+    if problem.joints is not None and z is None:
         return None, "hubs"  # no layer offset clears a hub's units
     if base is not None and base.detector is not None:
         det = base.detector.copy()
@@ -278,11 +278,11 @@ def evaluate(problem, P, L, n, objective, base=None):
     alpha, _ = det.earliest()
     stuck = 0.0  # joints overlapping (joints, bars) at alpha_max: how deep, x a joint's size
     if problem.joints is not None:
-        a_j, _, _ = earliest_joint_contact(link, problem.joints, floor=alpha)
+        a_j, _, _ = earliest_joint_contact(link, problem.joints, floor=alpha, bar_z=z)
         if a_j is not None and (alpha is None or a_j > alpha):
             alpha = a_j
             if a_j >= a_hi:
-                stuck = overlap_depth(link, problem.joints, a_hi) / (2 * problem.joints.radius)
+                stuck = overlap_depth(link, problem.joints, a_hi, z) / (2 * problem.joints.radius)
                 if stuck > problem.stuck_limit:
                     return None, "joints"
     a = link.alpha_range[0] if alpha is None else alpha

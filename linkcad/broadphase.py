@@ -20,26 +20,34 @@ def alpha_grid(lo, hi, count):
     return a
 
 
+def point_boxes(x, y, p0, p1):
+    """AABB of points ``x cos(phi) + y sin(phi)`` over phi in [p0, p1], (lo, hi).
+
+    Per coordinate that is ``R cos(phi - phi0)``, phi0 = atan2(y, x), extreme
+    at the interval ends, at its maximum phi0 or at its minimum phi0 + pi
+    (atan2(-y, -x)), whichever lie inside the interval. ``p0, p1`` broadcast
+    against ``x, y``.
+    """
+    ends = np.stack([x * np.cos(p0) + y * np.sin(p0), x * np.cos(p1) + y * np.sin(p1)])
+    lo, hi = ends.min(axis=0), ends.max(axis=0)
+    R = np.hypot(x, y)
+    top, bottom = np.arctan2(y, x), np.arctan2(-y, -x)
+    hi = np.where((top > p0) & (top < p1), np.maximum(hi, R), hi)
+    lo = np.where((bottom > p0) & (bottom < p1), np.minimum(lo, -R), lo)
+    return lo, hi
+
+
 def swept_boxes(hx, ex, ey, a_lo, a_hi):
     """AABB of each arm over alpha in [a_lo, a_hi], (A, 2, 3) float, mm.
 
     ``a_lo, a_hi`` may be (K, 1, 1) arrays of intervals: then (K, A, 2, 3).
 
     Relative to the centre a hinge moves as ``alpha x`` and an endpoint as
-    ``x cos(phi) + y sin(phi)`` with phi = acos(alpha): per coordinate that is
-    ``R cos(phi - phi0)``, phi0 = atan2(y, x), extreme at the interval ends, at
-    its maximum phi0 or at its minimum phi0 + pi (atan2(-y, -x)), whichever
-    lie inside the interval.
+    ``x cos(phi) + y sin(phi)`` with phi = acos(alpha) (:func:`point_boxes`).
     """
-    p0, p1 = np.arccos(a_hi), np.arccos(a_lo)
-    c0, s0, c1, s1 = np.cos(p0), np.sin(p0), np.cos(p1), np.sin(p1)
-    ends = np.stack([hx * a_hi, hx * a_lo, ex * c0 + ey * s0, ex * c1 + ey * s1])
-    lo = ends.min(axis=0)
-    hi = ends.max(axis=0)
-    R = np.hypot(ex, ey)
-    top, bottom = np.arctan2(ey, ex), np.arctan2(-ey, -ex)
-    hi = np.where((top > p0) & (top < p1), np.maximum(hi, R), hi)
-    lo = np.where((bottom > p0) & (bottom < p1), np.minimum(lo, -R), lo)
+    lo, hi = point_boxes(ex, ey, np.arccos(a_hi), np.arccos(a_lo))
+    lo = np.minimum(lo, np.minimum(hx * a_hi, hx * a_lo))
+    hi = np.maximum(hi, np.maximum(hx * a_hi, hx * a_lo))
     return np.stack([lo, hi], axis=-2)
 
 

@@ -72,20 +72,16 @@ def _summary_text(linkage):
         thick = {"joints": "the joints of bars {} and {} overlap",
                  "joint-bar": "a joint of bar {} meets bar {}",
                  "bar-bar": "bars {} and {} meet on their layers"}
-        if col.get("alpha") is not None and col.get("kind") in thick:
-            what = thick[col["kind"]]
-            lines.append(f"earliest collision at alpha {col['alpha']:.6f} "
-                         f"({what.format(*col['bars'])}), contraction ratio "
-                         f"{linkage.extra['contraction_ratio']:.4f}")
+        if col.get("alpha") is not None:
+            is_thick = col.get("kind") in thick
+            what = thick[col["kind"]].format(*col["bars"]) if is_thick else f"bars {col['bars']}"
+            lines.append(f"earliest collision at alpha {col['alpha']:.6f} ({what}), "
+                         f"contraction ratio {linkage.extra['contraction_ratio']:.4f}")
             if col["alpha"] >= a1 - 1e-9:
                 lines.append("they overlap already expanded (layers offset to clear the hubs "
                              "meet); 'linkcad optimize' moves them apart, or design at a larger "
-                             "--size")
-        elif col.get("alpha") is not None:
-            lines.append(f"earliest collision at alpha {col['alpha']:.6f} (bars {col['bars']}), "
-                         f"contraction ratio {linkage.extra['contraction_ratio']:.4f}")
-            if col["alpha"] >= a1 - 1e-9:
-                lines.append("these bars meet as soon as it folds (their units lie in one plane "
+                             "--size" if is_thick else
+                             "these bars meet as soon as it folds (their units lie in one plane "
                              "at a node); 'linkcad optimize' or moving a neighbour of the node "
                              "separates them")
         elif linkage.extra.get("contraction_ratio") is not None:

@@ -45,6 +45,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from .broadphase import point_boxes
 from .ccd_kernels import sweep_order
 
 INTERVALS = 16  # over phi in [0, pi / 2], as the bar CCD's
@@ -405,7 +406,8 @@ def _sweep(O, A, B, lo, hi, edge, joint, seg, reach, reach_bar, reach_bars, p0, 
 
 def _boxes(O, A, B, seg, p0, p1, r_joint, r_bar):
     """Inflated boxes of the particles, then of the segments (when r_bar > 0)."""
-    lo, hi = swept_boxes(O, A, B, p0, p1)
+    lo, hi = point_boxes(A, B, p0, p1)
+    lo, hi = O + lo, O + hi
     blo, bhi = [lo - r_joint], [hi + r_joint]
     if r_bar > 0:
         blo.append(np.minimum(lo[seg[:, 0]], lo[seg[:, 1]]) - r_bar)
@@ -413,23 +415,7 @@ def _boxes(O, A, B, seg, p0, p1, r_joint, r_bar):
     return np.concatenate(blo), np.concatenate(bhi)
 
 
-def swept_boxes(O, A, B, p0, p1):
-    """AABB of each particle over phi in [p0, p1], (K, 3) x 2 float, mm.
-
-    Per coordinate ``O + R cos(phi - phi_top)``: extreme at the ends, or at
-    ``phi_top`` (max) or ``phi_top + pi`` (min) when inside (as
-    :func:`linkcad.broadphase.swept_boxes`).
-    """
-    ends = np.stack([A * np.cos(p0) + B * np.sin(p0), A * np.cos(p1) + B * np.sin(p1)])
-    lo, hi = ends.min(axis=0), ends.max(axis=0)
-    R = np.hypot(A, B)
-    top, bottom = np.arctan2(B, A), np.arctan2(-B, -A)
-    hi = np.where((top > p0) & (top < p1), np.maximum(hi, R), hi)
-    lo = np.where((bottom > p0) & (bottom < p1), np.minimum(lo, -R), lo)
-    return O + lo, O + hi
-
-
-def earliest_joint_contact(linkage, model, floor=None, intervals=INTERVALS):
+def earliest_joint_contact(linkage, model, floor=None, intervals=INTERVALS, bar_z=None):
     """Largest alpha in [max(alpha_min, floor), alpha_max] where two joints overlap,
     a joint meets another bar, or two thick bars meet on their layers.
 
@@ -440,6 +426,8 @@ def earliest_joint_contact(linkage, model, floor=None, intervals=INTERVALS):
     floor : float or None
         Contacts below it are not wanted (e.g. below the bars' earliest
         collision): the search stops there.
+    bar_z : (B,) float, mm, or None
+        ``model.bar_z(linkage)``, when the caller has it already.
 
     Returns
     -------
@@ -456,16 +444,15 @@ def earliest_joint_contact(linkage, model, floor=None, intervals=INTERVALS):
     p0, p1 = np.arccos(min(hi_a, 1.0)), np.arccos(max(lo_a, 0.0))
     if not p1 >= p0:
         return None, None, None
-    O, A, B, edge, joint, seg = _state(linkage, model)
+    O, A, B, edge, joint, seg = _state(linkage, model, bar_z)
     rj, rb = model.radius, model.bar_radius
-    rbb = 2 * rb if model.bar_pairs else -1.0
     n = max(1, int(np.ceil(intervals * (p1 - p0) / (np.pi / 2) - 1e-9)))
     grid = np.linspace(p0, p1, n + 1)
     K = len(edge)
     for u, w in zip(grid[:-1], grid[1:]):
         lo, hi = _boxes(O, A, B, seg, u, w, rj, rb)
-        phi, i, j = _sweep(O, A, B, lo, hi, edge, joint, seg, 2 * rj, rj + rb, rbb, u, w,
-                           PHI_TOL, False)
+        phi, i, j = _sweep(O, A, B, lo, hi, edge, joint, seg, *_reaches(model), u, w, PHI_TOL,
+                           False)
         if np.isfinite(phi):
             kind = "joints" if j < K else "joint-bar" if i < K else "bar-bar"
             bars = tuple(int(k // 3 if k < K else (k - K) // 2) for k in (i, j))
@@ -473,8 +460,14 @@ def earliest_joint_contact(linkage, model, floor=None, intervals=INTERVALS):
     return None, None, None
 
 
-def _state(linkage, model):
-    z = model.bar_z(linkage)
+def _reaches(model):
+    """Contact distances: joint-joint, joint-arm, arm-arm (negative: not counted)."""
+    rj, rb = model.radius, model.bar_radius
+    return 2 * rj, rj + rb, 2 * rb if model.bar_pairs else -1.0
+
+
+def _state(linkage, model, z=None):
+    z = model.bar_z(linkage) if z is None else z
     if z is None:
         raise ValueError("a hub cannot be stacked: check JointModel.bar_z first")
     O, A, B, edge, joint = particles(linkage, z)
@@ -483,17 +476,15 @@ def _state(linkage, model):
     return O, A, B, edge, joint, seg
 
 
-def overlap_depth(linkage, model, alpha):
+def overlap_depth(linkage, model, alpha, bar_z=None):
     """Summed overlap (reach - distance) of the joints, joints on bars and thick bars
     that overlap at alpha, mm (0: none).
 
     Where they already overlap at alpha_max the earliest contact is flat in
     the linkage's shape; this measure tells an optimiser which way is apart.
     """
-    O, A, B, edge, joint, seg = _state(linkage, model)
+    O, A, B, edge, joint, seg = _state(linkage, model, bar_z)
     phi = float(np.arccos(np.clip(alpha, 0.0, 1.0)))
-    rj, rb = model.radius, model.bar_radius
-    rbb = 2 * rb if model.bar_pairs else -1.0
-    lo, hi = _boxes(O, A, B, seg, phi, phi, rj, rb)
-    return float(_sweep(O, A, B, lo, hi, edge, joint, seg, 2 * rj, rj + rb, rbb, phi, phi,
-                        PHI_TOL, True)[0])
+    lo, hi = _boxes(O, A, B, seg, phi, phi, model.radius, model.bar_radius)
+    return float(_sweep(O, A, B, lo, hi, edge, joint, seg, *_reaches(model), phi, phi, PHI_TOL,
+                        True)[0])
