@@ -12,9 +12,7 @@ import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 
-from .errors import LinkcadError
-from .graph import LinkageGraph
-from .linkage import Linkage
+from linkcad.errors import LinkcadError
 
 
 def read_json(path):
@@ -44,16 +42,6 @@ def write_json(path, data):
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
-
-
-def read_graph(path):
-    """Load ``graph.json``."""
-    return LinkageGraph.from_dict(read_json(path), source=str(path))
-
-
-def read_linkage(path):
-    """Load ``linkage.json``."""
-    return Linkage.from_dict(read_json(path), source=str(path))
 
 
 @contextmanager

@@ -5,7 +5,7 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
-from .errors import LinkcadError
+from linkcad.errors import LinkcadError
 
 
 def templates_dir():

@@ -14,8 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import LinkcadError
-from .files import read_graph, read_json, read_linkage, write_json
+from linkcad.errors import LinkcadError
+from linkcad.files import read_json, write_json
+from linkcad.graph.model import read_graph
+from linkcad.linkage.model import read_linkage
 
 CHECKPOINT = "anneal.checkpoint.json"
 
@@ -48,8 +50,8 @@ def load_surface(gpath, base=None):
     A relative mesh path is resolved against ``base`` (default: the folder of
     graph.json), then as given.
     """
-    from .mesh import load_mesh, prepare_mesh
-    from .shapes import SHAPES, builtin_shape
+    from linkcad.graph.shapes import SHAPES, builtin_shape
+    from linkcad.surface.mesh import load_mesh, prepare_mesh
 
     gpath = Path(gpath)
     raw = read_json(gpath)
@@ -69,7 +71,7 @@ def load_surface(gpath, base=None):
 
 def load_design(run):
     """(mesh, graph, linkage, hardware) of a run's design, the mesh re-prepared."""
-    from .presets import load_hardware
+    from linkcad.presets import load_hardware
 
     gpath, lpath = design_files(run)
     raw = read_json(gpath)

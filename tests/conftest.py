@@ -1,15 +1,16 @@
 """Shared fixtures: built-in linkages, seeded random graphs, the shared meshes."""
 
+import time
 from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from linkcad.autograph import graph_with_nodes
-from linkcad.design import design_linkage
+from linkcad.graph.autograph import graph_with_nodes
+from linkcad.graph.shapes import builtin_shape, shape_names
+from linkcad.linkage.design import design_linkage
 from linkcad.presets import load_hardware
-from linkcad.shapes import builtin_shape, shape_names
 
 SHARED_MESHES = Path(__file__).resolve().parents[2] / "shared" / "meshes"
 
@@ -20,6 +21,18 @@ def shared_mesh(name):
     if not path.is_file():
         pytest.skip(f"{path} is absent (../shared/meshes is not beside the checkout)")
     return path
+
+
+@pytest.fixture(scope="session")
+def cube_build(tmp_path_factory):
+    """`linkcad build cube` end to end (the paper's fabricated CUBE), timed; shared
+    read-only by the kit and report tests: (run folder, exit code, seconds)."""
+    from linkcad.cli.main import main
+
+    out = tmp_path_factory.mktemp("cube") / "run"
+    t0 = time.perf_counter()
+    code = main(["build", "cube", "-o", str(out)])
+    return out, code, time.perf_counter() - t0
 
 
 @lru_cache(maxsize=None)
@@ -50,7 +63,7 @@ def random_linkage(seed, hardware=None):
     mesh = _surface(shape)
     k = int(rng.integers(8, 15))
     graph = graph_with_nodes(mesh, k, start=int(rng.integers(len(mesh.vertices))))
-    from linkcad.tracks import default_lengths
+    from linkcad.graph.tracks import default_lengths
 
     graph.L = default_lengths(graph.nodes, graph.edges) * rng.uniform(0.6, 1.1, len(graph.nodes))
     hw = None if hardware is None else load_hardware(hardware)

@@ -10,20 +10,22 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-
-from linkcad import anneal, chains
-from linkcad.presets import load_hardware
-from linkcad.shapes import builtin_shape
 from test_linkage import check_coplanar, check_kinematics
+
+from linkcad.graph.shapes import builtin_shape
+from linkcad.optimize import anneal, problem
+from linkcad.optimize import problem as samples
+from linkcad.optimize import runner as chains
+from linkcad.presets import load_hardware
 
 
 def _problem(name="ellipsoid", hardware=None, **limits):
-    from linkcad.design import design_linkage
+    from linkcad.linkage.design import design_linkage
 
     mesh, graph = builtin_shape(name)
     hw = None if hardware is None else load_hardware(hardware)
     link, graph = design_linkage(mesh, graph, hw)
-    return anneal.Problem(mesh, graph, link, hw, anneal.Limits(**limits))
+    return samples.Problem(mesh, graph, link, hw, samples.Limits(**limits))
 
 
 @pytest.fixture(scope="module")
@@ -50,7 +52,8 @@ def test_improves_and_is_reproducible(problem):
 
 
 def test_optimised_linkage_is_rigid_and_scores_from_file(problem, tmp_path):
-    from linkcad.files import read_linkage, write_json
+    from linkcad.files import write_json
+    from linkcad.linkage.model import read_linkage
 
     st = _run(problem, 200, seed=1)
     link = anneal.final_linkage(problem, chains.best_chain(st)["best"])
@@ -170,14 +173,14 @@ def test_rejects_blocked_mechanism(problem):
 
 
 def test_symmetry_plane_kept_exactly():
-    from linkcad.design import design_linkage
-    from linkcad.graph import LinkageGraph
+    from linkcad.graph.model import LinkageGraph
+    from linkcad.linkage.design import design_linkage
 
     mesh, graph = builtin_shape("ellipsoid")
     sym = {"point": [0.0, 0.0, 0.0], "normal": [1.0, 0.0, 0.0]}
     g = LinkageGraph(graph.nodes, graph.edges, symmetry=sym)
     link, g = design_linkage(mesh, g, None)
-    p = anneal.Problem(mesh, g, link, None)
+    p = samples.Problem(mesh, g, link, None)
     assert p.mirror is not None
     st = _run(p, 200, seed=5)
     P = np.array(chains.best_chain(st)["best"]["P"])
@@ -189,7 +192,7 @@ def test_symmetry_plane_kept_exactly():
 # --- the command: Ctrl-C writes the best so far, --resume continues ------------
 
 def test_sigint_writes_best_and_resumes(tmp_path):
-    from linkcad.files import read_linkage
+    from linkcad.linkage.model import read_linkage
 
     run = tmp_path / "ell"
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(
@@ -226,7 +229,7 @@ def test_linear_precheck_skips_only_rings_that_fail():
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import shortest_path
 
-    from linkcad.tracks import _linearly_feasible, expanding_directions
+    from linkcad.graph.tracks import _linearly_feasible, expanding_directions
 
     link, graph = builtin_linkage_and_graph("torus", None)
     N, E = len(graph.nodes), graph.edges
@@ -308,7 +311,8 @@ def test_time_budget_refit_keeps_the_temperature_and_fills_the_budget(problem, m
 
 def test_bench_optimize_takes_the_seed(monkeypatch, tmp_path):
     """``linkcad bench optimize --seed S`` runs the suite's chains with seed S."""
-    from linkcad import bench, cli
+    from linkcad.bench import run as bench
+    from linkcad.cli import main as cli
 
     seen = {}
 
@@ -329,8 +333,8 @@ def test_bench_optimize_takes_the_seed(monkeypatch, tmp_path):
 def test_bench_reposition_runs_the_objective_it_is_given():
     """bench.reposition's chains score by the objective asked for (the table's ratio
     or the paper's volume): the best energy is that objective of the best sample."""
-    from linkcad import bench
-    from linkcad.design import design_linkage
+    from linkcad.bench import suite as bench
+    from linkcad.linkage.design import design_linkage
 
     mesh, graph = builtin_shape("cube")
     link, graph = design_linkage(mesh, graph, None)

@@ -2,11 +2,11 @@
 
 import numpy as np
 import pytest
-
 from conftest import BUILTINS, builtin_linkage, random_linkage, shared_mesh
-from linkcad import ccd
-from linkcad.linkage import Linkage
 
+from linkcad.collision import ccd, detector, sweep_kernels
+from linkcad.linkage.model import Linkage
+from linkcad.optimize import objective
 
 # --- the brute force: written from the kinematics only -------------------------
 
@@ -23,7 +23,7 @@ def counting_pairs(link):
     return np.column_stack([i[keep], j[keep]])
 
 
-def seg_dist(p1, q1, p2, q2):
+def segment_distance(p1, q1, p2, q2):
     """Distance between segments (vectorised, clamped; Ericson's method)."""
     d1, d2, r = q1 - p1, q2 - p2, p1 - p2
     a, e, f = (d1 * d1).sum(-1), (d2 * d2).sum(-1), (d2 * r).sum(-1)
@@ -57,6 +57,14 @@ def segs(tab, c, arms, alpha):
     return h, e
 
 
+def triple(u, v, w):
+    """u . (v x w) over the last axis, written out (np.cross is several times slower)."""
+    u0, u1, u2 = u[..., 0], u[..., 1], u[..., 2]
+    v0, v1, v2 = v[..., 0], v[..., 1], v[..., 2]
+    w0, w1, w2 = w[..., 0], w[..., 1], w[..., 2]
+    return u0 * (v1 * w2 - v2 * w1) + u1 * (v2 * w0 - v0 * w2) + u2 * (v0 * w1 - v1 * w0)
+
+
 def brute_force(link, samples=None, chunk=4000):
     """Largest colliding alpha in [lo, hi): dense sampling, then bisection on the
     signed tetrahedron volume (crossing pairs) and on the segment distance
@@ -77,13 +85,13 @@ def brute_force(link, samples=None, chunk=4000):
     for k0 in range(0, len(pairs), chunk):
         pr = pairs[k0:k0 + chunk]
         a1, b1, a2, b2 = H[:, pr[:, 0]], E[:, pr[:, 0]], H[:, pr[:, 1]], E[:, pr[:, 1]]
-        vol = np.einsum("spk,spk->sp", np.cross(b1 - a1, a2 - a1), b2 - a1)
+        vol = triple(b2 - a1, b1 - a1, a2 - a1)
         planar = np.abs(vol).max(axis=0) <= 1e-9 * size ** 3
         sg = np.sign(vol)
         fs, fk = np.nonzero((sg[:-1] * sg[1:] <= 0) & ~planar[None])
         flips.append(np.column_stack([fk + k0, fs]))
         if planar.any():
-            d = seg_dist(a1[:, planar], b1[:, planar], a2[:, planar], b2[:, planar])
+            d = segment_distance(a1[:, planar], b1[:, planar], a2[:, planar], b2[:, planar])
             idx = np.flatnonzero(planar)
             hit = d <= tol
             for col in np.flatnonzero(hit.any(axis=0)):
@@ -97,7 +105,7 @@ def brute_force(link, samples=None, chunk=4000):
         def vol_at(a):
             h1, e1 = segs(tab, c, i, a)
             h2, e2 = segs(tab, c, j, a)
-            return np.einsum("pk,pk->p", np.cross(e1 - h1, h2 - h1), e2 - h1), (h1, e1, h2, e2)
+            return triple(e2 - h1, e1 - h1, h2 - h1), (h1, e1, h2, e2)
 
         a_hi, a_lo = alphas[s0], alphas[s0 + 1]
         f_hi = vol_at(a_hi)[0]
@@ -107,7 +115,7 @@ def brute_force(link, samples=None, chunk=4000):
             same = np.sign(fm) == np.sign(f_hi)
             a_hi, f_hi, a_lo = np.where(same, m, a_hi), np.where(same, fm, f_hi), np.where(same, a_lo, m)
         root = 0.5 * (a_hi + a_lo)
-        d = seg_dist(*vol_at(root)[1])
+        d = segment_distance(*vol_at(root)[1])
         for kk, r in zip(k[d <= tol], root[d <= tol]):
             best[kk] = max(best.get(kk, -1), r)
     for kk, s0 in touches:
@@ -119,7 +127,7 @@ def brute_force(link, samples=None, chunk=4000):
             m = 0.5 * (a_hi + a_lo)
             h1, e1 = segs(tab, c, pairs[kk, :1], m)
             h2, e2 = segs(tab, c, pairs[kk, 1:], m)
-            a_hi, a_lo = (a_hi, m) if seg_dist(h1, e1, h2, e2)[0] <= tol else (m, a_lo)
+            a_hi, a_lo = (a_hi, m) if segment_distance(h1, e1, h2, e2)[0] <= tol else (m, a_lo)
         best[kk] = max(best.get(kk, -1), a_lo)
     if not best:
         return None
@@ -128,14 +136,14 @@ def brute_force(link, samples=None, chunk=4000):
 
 
 def assert_agrees(link):
-    alpha, pair = ccd.CollisionDetector(link).earliest()
+    alpha, pair = detector.CollisionDetector(link).earliest()
     bf = brute_force(link)
     size = link.size
     if alpha is not None:  # the closed form's answer is a real collision
         tab = arm_table(link)
         h1, e1 = segs(tab, link.center, np.array([pair[0]]), alpha)
         h2, e2 = segs(tab, link.center, np.array([pair[1]]), alpha)
-        d = seg_dist(h1, e1, h2, e2)[0]
+        d = segment_distance(h1, e1, h2, e2)[0]
         assert d <= 1e-6 * size, f"invented collision at {alpha}: distance {d}"
     if bf is None:
         assert alpha is None, f"closed form {alpha} {pair}, brute force none"
@@ -149,18 +157,19 @@ def test_builtin_against_brute_force(name):
     assert_agrees(builtin_linkage(name))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", range(200))
 def test_random_against_brute_force(seed):
     # half with ideal joints (range [0, 1)), half with M3 joints where they fit
     link = random_linkage(seed, hardware=None)
     if seed % 2:
-        from linkcad.mechanics import fits
+        from linkcad.linkage.mechanics import fits
         from linkcad.presets import load_hardware
 
         hw = load_hardware("m3")
         big = link.scaled(3.0)
         if fits(big, hw):
-            from linkcad.mechanics import alpha_range
+            from linkcad.linkage.mechanics import alpha_range
 
             big.alpha_range = np.array(alpha_range(big, hw))
             link = big
@@ -172,18 +181,18 @@ def test_nearly_planar_mirror_pairs_against_brute_force():
     to ~1e-10 x size^3 (the design's own precision), so their polynomial is
     noise; the in-plane solve must still find where they cross (alpha 0.7256,
     which the closed form alone missed)."""
-    from linkcad.bench import suite_linkage
+    from linkcad.bench.suite import suite_linkage
 
     link = suite_linkage((6, 4), "m3")[0]
     assert_agrees(link)
-    assert ccd.CollisionDetector(link).earliest()[0] == pytest.approx(0.725568, abs=1e-6)
+    assert detector.CollisionDetector(link).earliest()[0] == pytest.approx(0.725568, abs=1e-6)
 
 
 @pytest.mark.parametrize("name", ["bunny", "whale"])
 def test_shared_mesh_against_brute_force(name):
-    from linkcad.autograph import graph_with_nodes
-    from linkcad.design import design_linkage
-    from linkcad.mesh import load_mesh, prepare_mesh
+    from linkcad.graph.autograph import graph_with_nodes
+    from linkcad.linkage.design import design_linkage
+    from linkcad.surface.mesh import load_mesh, prepare_mesh
 
     mesh = prepare_mesh(load_mesh(shared_mesh(name)), 200)
     graph = graph_with_nodes(mesh, 12)
@@ -206,7 +215,7 @@ def two_unit_linkage(p, n, L, v, ends, edges):
 
 def test_quadratic_roots_cases():
     # two roots, double root, linear (b3 = 0), none, negative
-    r = ccd._quadratic_roots(np.array([1.0, 1.0, 0.0, 1.0, 1.0]), np.array([-3.0, -2.0, 2.0, 0.0, 3.0]),
+    r = ccd.quadratic_roots(np.array([1.0, 1.0, 0.0, 1.0, 1.0]), np.array([-3.0, -2.0, 2.0, 0.0, 3.0]),
                              np.array([2.0, 1.0, -4.0, 1.0, 2.0]))
     assert sorted(r[0]) == pytest.approx([1.0, 2.0])
     assert np.nanmax(r[1]) == pytest.approx(1.0)
@@ -241,10 +250,10 @@ def test_coplanar_for_every_alpha_in_plane():
     # b is the segment x = 5a, y in [-a, 20a]; a crosses x = 5a at y = 5s, so
     # they meet while 5s <= 20a, i.e. t = a/s >= 1/4: alpha in [0.2425.., 1)
     expect = 0.25 / np.sqrt(1 + 0.0625)
-    assert ccd._planar_earliest(a, h, 0.0, 1.0)[0] == pytest.approx(1.0, abs=1e-9)
-    assert ccd._planar_earliest(a, h, 0.0, expect * (1 - 1e-6))[0] == -np.inf
+    assert ccd.planar_earliest(a, h, 0.0, 1.0)[0] == pytest.approx(1.0, abs=1e-9)
+    assert ccd.planar_earliest(a, h, 0.0, expect * (1 - 1e-6))[0] == -np.inf
     hi = expect * (1 + 1e-6)
-    assert ccd._planar_earliest(a, h, 0.0, hi)[0] == pytest.approx(hi, rel=1e-9)
+    assert ccd.planar_earliest(a, h, 0.0, hi)[0] == pytest.approx(hi, rel=1e-9)
 
 
 def test_parallel_collinear_overlap():
@@ -270,7 +279,7 @@ def test_touching_endpoint_tolerance():
 def test_range_end_excluded_and_included():
     """Collisions at alpha_max are excluded, at alpha_min included."""
     link = builtin_linkage("torus")
-    det = ccd.CollisionDetector(link)
+    det = detector.CollisionDetector(link)
     alpha, pair = det.earliest()
     assert alpha is not None
     assert det.earliest((link.alpha_range[0], alpha))[0] < alpha
@@ -279,7 +288,7 @@ def test_range_end_excluded_and_included():
 
 def test_incremental_equals_full():
     link = random_linkage(5)
-    det = ccd.CollisionDetector(link)
+    det = detector.CollisionDetector(link)
     rng = np.random.default_rng(0)
     for _ in range(10):
         k = int(rng.integers(link.n_tracks))
@@ -287,15 +296,16 @@ def test_incremental_equals_full():
         new.L = link.L.copy()
         new.L[k] *= rng.uniform(0.8, 1.1)
         det.update(new)
-        assert det.earliest() == ccd.CollisionDetector(new).earliest()
+        assert det.earliest() == detector.CollisionDetector(new).earliest()
         link = new
 
 
 def test_contraction_ratio_recomputes_from_file(tmp_path):
-    from linkcad.files import read_linkage, write_json
+    from linkcad.files import write_json
+    from linkcad.linkage.model import read_linkage
 
     link = builtin_linkage("torus")
-    ccd.evaluate(link)
+    objective.evaluate(link)
     write_json(tmp_path / "linkage.json", link.to_dict())
     back = read_linkage(tmp_path / "linkage.json")
     alpha = back.extra["collision"]["alpha"]
@@ -303,14 +313,14 @@ def test_contraction_ratio_recomputes_from_file(tmp_path):
     j0 = back.joints(back.alpha_range[1])
     ratio = np.prod(np.ptp(j, axis=0)) / np.prod(np.ptp(j0, axis=0))
     assert ratio == pytest.approx(back.extra["contraction_ratio"], rel=1e-12)
-    assert ccd.earliest_collision(back)[0] == alpha
+    assert detector.earliest_collision(back)[0] == alpha
 
 
 # --- the compiled kernels against the numpy reference ---------------------------
 
 @pytest.mark.parametrize("seed", range(4))
 def test_kernels_match_numpy_reference(seed):
-    from linkcad import ccd_kernels as K
+    from linkcad.collision import ccd_kernels as K
 
     link = random_linkage(seed)
     hx, ex, ey = ccd.arm_coordinates(link)
@@ -319,7 +329,7 @@ def test_kernels_match_numpy_reference(seed):
     pairs = np.unique(np.sort(rng.integers(A, size=(3000, 2)), axis=1), axis=0)
     pairs = pairs[pairs[:, 0] != pairs[:, 1]]
     ref, planar = ccd.pair_roots(hx, ex, ey, pairs, link.size)
-    tols = ccd._TOLS
+    tols = ccd.TOLS
     buf = np.empty(2)
     for (i, j), r, pl in zip(pairs, ref, planar):
         n = K._solve_pair(hx, ex, ey, i, j, link.size, *tols, buf)
@@ -336,10 +346,9 @@ def test_kernels_match_numpy_reference(seed):
 def test_arm_state_kernel_and_done_helpers_match_numpy(seed):
     """The detector's compiled arm set-up, box union and done-matrix clearing
     against plain numpy."""
-    from linkcad import ccd_kernels as K
 
     link = random_linkage(seed)
-    det = ccd.CollisionDetector(link)
+    det = detector.CollisionDetector(link)
     hx, ex, ey = ccd.arm_coordinates(link)
     edge, joint = ccd.arm_keys(link)
     for a, b in ((det.hx, hx), (det.ex, ex), (det.ey, ey), (det._edge, edge), (det._joint, joint)):
@@ -349,7 +358,7 @@ def test_arm_state_kernel_and_done_helpers_match_numpy(seed):
     lo = rng.normal(size=(50, 7, 3))
     hi = lo + rng.uniform(0, 1, size=lo.shape)
     ulo, uhi = np.empty((50, 3)), np.empty((50, 3))
-    K.box_union(lo, hi, ulo, uhi)
+    sweep_kernels.box_union(lo, hi, ulo, uhi)
     assert np.array_equal(ulo, lo.min(axis=1)) and np.array_equal(uhi, hi.max(axis=1))
     # symmetric done matrix with rows padded to whole words (A = 37 -> 40)
     A = 37
@@ -359,7 +368,7 @@ def test_arm_state_kernel_and_done_helpers_match_numpy(seed):
     arms = np.array([3, 17, 36, 5])
     ref = done.copy()
     ref[arms], ref[:, arms] = False, False
-    K.clear_arms(done, done.view(np.uint64), arms)
+    sweep_kernels.clear_arms(done, done.view(np.uint64), arms)
     assert np.array_equal(done, ref)
 
 
@@ -370,7 +379,7 @@ def _known_reference(ha, hc, pa, ph, pc, lo, hi):
     if len(r) and r.max() > -np.inf:
         best, code = r.max(), int(hc[r == r.max()].min())
     if len(pc):
-        pv = ccd._planar_earliest(pa, ph, lo, hi)
+        pv = ccd.planar_earliest(pa, ph, lo, hi)
         top = pv.max()
         if top > best or (top == best and top > -np.inf):
             c = int(pc[pv == top].min())
@@ -380,7 +389,6 @@ def _known_reference(ha, hc, pa, ph, pc, lo, hi):
 
 @pytest.mark.parametrize("seed", range(6))
 def test_known_kernel_matches_numpy(seed):
-    from linkcad import ccd_kernels as K
 
     rng = np.random.default_rng(seed)
     n, m = rng.integers(0, 40), rng.integers(0, 12)
@@ -389,7 +397,7 @@ def test_known_kernel_matches_numpy(seed):
     pa = np.sort(rng.choice(np.r_[grid, 1 - 1e-12], (m, 19)), axis=1)
     ph, pc = rng.uniform(size=(m, 19)) < 0.3, rng.integers(0, 500, m)
     for lo, hi in ((0.0, 1.0), (0.2, 0.7), (0.35, 0.36), tuple(np.sort(rng.choice(grid, 2)))):
-        got = K.known(ha.astype(float), hc.astype(np.int64), pa, ph, pc.astype(np.int64), lo, hi)
+        got = sweep_kernels.known(ha.astype(float), hc.astype(np.int64), pa, ph, pc.astype(np.int64), lo, hi)
         assert (got[0], int(got[1])) == _known_reference(ha, hc, pa, ph, pc, lo, hi)
 
 
@@ -406,8 +414,7 @@ def _sampled_extent(hx, ex, ey, a_lo, a_hi, samples=4001):
 def test_swept_boxes_contain_the_motion(interval):
     # endpoints with x, y both negative reach their minimum inside the interval
     # (phi = atan2(-y, -x)): a box from the ends alone misses it
-    from linkcad import ccd_kernels as K
-    from linkcad.broadphase import swept_boxes
+    from linkcad.collision.broadphase import swept_boxes
 
     rng = np.random.default_rng(1)
     hx, ex, ey = (rng.normal(size=(3000, 3)) for _ in range(3))
@@ -419,7 +426,7 @@ def test_swept_boxes_contain_the_motion(interval):
     # the compiled twin, over a grid of intervals, inflated by tol
     grid = np.array([interval[1], 0.5 * (interval[0] + interval[1]), interval[0]])
     lo, hi = np.empty((3000, 2, 3)), np.empty((3000, 2, 3))
-    K.swept_boxes_into(hx, ex, ey, np.arange(3000), grid, 0.25, lo, hi)
+    sweep_kernels.swept_boxes_into(hx, ex, ey, np.arange(3000), grid, 0.25, lo, hi)
     for k in range(2):
         ref = swept_boxes(hx, ex, ey, grid[k + 1], grid[k])
         assert np.allclose(lo[:, k], ref[:, 0] - 0.25, atol=1e-12)
@@ -429,10 +436,11 @@ def test_swept_boxes_contain_the_motion(interval):
 def test_node_move_incremental_equals_full():
     """A node move re-solves nearby tracks only; the cache then equals a fresh run."""
     from conftest import builtin_linkage_and_graph
-    from linkcad.bench import node_move
+
+    from linkcad.bench.ccd import node_move
 
     link, graph = builtin_linkage_and_graph("torus")
-    det = ccd.CollisionDetector(link)
+    det = detector.CollisionDetector(link)
     det.earliest()
     rng = np.random.default_rng(3)
     for _ in range(6):
@@ -442,19 +450,19 @@ def test_node_move_incremental_equals_full():
         far = np.all(new.n[:N] == link.n[:N], axis=1)
         assert far.any() or ring is None  # untouched tracks stay bit for bit
         det.update(new)
-        assert det.earliest() == ccd.CollisionDetector(new).earliest()
+        assert det.earliest() == detector.CollisionDetector(new).earliest()
 
 
 def test_incremental_follows_arms_that_change_side():
     """A node move can turn a track so that build_linkage gives an arm the other
     endpoint (side): its never-count pairs change, and the cache must follow."""
-    from linkcad.bench import node_move
-    from linkcad.graph import LinkageGraph
+    from linkcad.bench.ccd import node_move
+    from linkcad.graph.model import LinkageGraph
 
     link = random_linkage(5)
     N = int((link.track_node >= 0).sum())
     graph = LinkageGraph(link.p[:N], link.unit_edge[::2], link.L[:N])
-    det = ccd.CollisionDetector(link)
+    det = detector.CollisionDetector(link)
     det.earliest()
     rng = np.random.default_rng(0)
     flipped = 0
@@ -463,7 +471,7 @@ def test_incremental_follows_arms_that_change_side():
         new, _ = node_move(graph, link, k, rng.normal(size=3) * 0.02 * link.size)
         flipped += int((ccd.arm_keys(new)[1] != det._joint).sum())
         det.update(new)
-        assert det.earliest() == ccd.CollisionDetector(new).earliest()
+        assert det.earliest() == detector.CollisionDetector(new).earliest()
     assert flipped > 0  # the case this test is for did occur
 
 
@@ -474,7 +482,7 @@ def test_trial_copies_from_a_deep_search(seed):
     (the same) and nearly all (fresh sweep down to the old floor); each equals a
     fresh run on every query range, and the base is left as it was."""
     link = random_linkage(seed)
-    base = ccd.CollisionDetector(link)
+    base = detector.CollisionDetector(link)
     first = base.earliest()
     rng = np.random.default_rng(seed)
     lo, hi = link.alpha_range
@@ -485,11 +493,11 @@ def test_trial_copies_from_a_deep_search(seed):
         new.L[k] *= rng.uniform(0.7, 1.2, len(k))
         new.v = link.v + rng.normal(size=link.v.shape) * 1e-3 * link.size * (frac > 0.9)
         det = base.copy().update(new)
-        fresh = ccd.CollisionDetector(new)
+        fresh = detector.CollisionDetector(new)
         for rng_q in (None, (lo, 0.5 * (lo + hi)), (0.5 * (lo + hi), hi)):
-            assert det.earliest(rng_q) == ccd.CollisionDetector(new).earliest(rng_q)
+            assert det.earliest(rng_q) == detector.CollisionDetector(new).earliest(rng_q)
         assert det.earliest() == fresh.earliest()
-    assert base.earliest() == first == ccd.CollisionDetector(link).earliest()
+    assert base.earliest() == first == detector.CollisionDetector(link).earliest()
 
 
 def test_kernels_resume_when_their_result_buffers_fill(monkeypatch):
@@ -499,14 +507,14 @@ def test_kernels_resume_when_their_result_buffers_fill(monkeypatch):
     link = random_linkage(0)
     new = link.scaled(1.0)
     new.L = link.L * np.where(np.arange(link.n_tracks) % 5 == 0, 1.1, 1.0)
-    ref = ccd.CollisionDetector(link)
+    ref = detector.CollisionDetector(link)
     ref_a = ref.earliest()
     ref_b = ref.copy().update(new).earliest()
-    monkeypatch.setattr(ccd, "RESULT_CAP", 4)
-    det = ccd.CollisionDetector(link)
+    monkeypatch.setattr(detector, "RESULT_CAP", 4)
+    det = detector.CollisionDetector(link)
     assert det.earliest() == ref_a
     assert np.array_equal(np.sort(det._hit_code), np.sort(ref._hit_code))
-    assert det.copy().update(new).earliest() == ref_b == ccd.CollisionDetector(new).earliest()
+    assert det.copy().update(new).earliest() == ref_b == detector.CollisionDetector(new).earliest()
 
 
 @pytest.mark.parametrize("cap", [None, 4])
@@ -517,9 +525,9 @@ def test_updates_that_move_every_arm_a_little(seed, cap, monkeypatch):
     the nudges add up past the slack the arms get new boxes. Every answer
     equals a fresh run, the small-move path is taken, and the slack is crossed."""
     if cap is not None:
-        monkeypatch.setattr(ccd, "RESULT_CAP", cap)
+        monkeypatch.setattr(detector, "RESULT_CAP", cap)
     link = random_linkage(seed)
-    det = ccd.CollisionDetector(link)
+    det = detector.CollisionDetector(link)
     det.earliest()
     rng = np.random.default_rng(seed)
     size, kept, renewed = link.size, 0, 0
@@ -536,6 +544,6 @@ def test_updates_that_move_every_arm_a_little(seed, cap, monkeypatch):
         kept += int(det._drift.max() > 0)
         if step % 3 != 2:  # arms whose nudges added up past the slack
             renewed += int((det._drift == 0).sum())
-        assert det.earliest() == ccd.CollisionDetector(new).earliest()
+        assert det.earliest() == detector.CollisionDetector(new).earliest()
         link = new
     assert kept >= 10 and renewed > 0

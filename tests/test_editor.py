@@ -5,14 +5,16 @@ import itertools
 import numpy as np
 import pytest
 
-from linkcad.ccd import evaluate
-from linkcad.design import design_linkage
-from linkcad.editor_model import EditRefused, GraphEditor, detect_symmetry, mirror_map
-from linkcad.graph import LinkageGraph, validate_graph
-from linkcad.mesh import project
+from linkcad.editor.model import GraphEditor
+from linkcad.editor.rules import EditRefused
+from linkcad.graph.model import LinkageGraph, validate_graph
+from linkcad.graph.shapes import builtin_shape
+from linkcad.graph.symmetry import detect_symmetry, mirror_map
+from linkcad.graph.tracks import TracksError, expanding_directions
+from linkcad.linkage.design import design_linkage
+from linkcad.optimize.objective import evaluate
 from linkcad.presets import load_hardware
-from linkcad.shapes import builtin_shape
-from linkcad.tracks import TracksError, expanding_directions
+from linkcad.surface.mesh import project
 
 HW = load_hardware("m3")
 
@@ -66,7 +68,7 @@ def test_tracks_rule_refuses_what_cannot_be_coplanar():
         except EditRefused as exc:
             if "coplanar" in exc.message:
                 assert np.array_equal(ed.edges, before)
-                from linkcad.mesh import surface_normals
+                from linkcad.surface.mesh import surface_normals
 
                 with pytest.raises(TracksError):  # independently: the solve fails
                     expanding_directions(ed.nodes, np.vstack([before, [[i, j]]]),
@@ -200,7 +202,8 @@ def test_symmetry_refused_on_an_asymmetric_graph():
 
 
 def test_saved_graph_round_trips(tmp_path):
-    from linkcad.files import read_graph, write_json
+    from linkcad.files import write_json
+    from linkcad.graph.model import read_graph
 
     ed = cube()
     ed.add_edge(0, 3)
@@ -213,8 +216,8 @@ def test_saved_graph_round_trips(tmp_path):
 
 
 def test_cli_edit_opens_a_run(tmp_path):
-    from linkcad.cli import main
-    from linkcad.cli_edit import open_editor
+    from linkcad.cli.edit import open_editor
+    from linkcad.cli.main import main
 
     run = tmp_path / "run"
     assert main(["design", "cube", "-o", str(run), "--no-report"]) == 0
@@ -230,7 +233,7 @@ def test_cli_edit_opens_a_run(tmp_path):
 def test_missing_viser_says_what_to_install(monkeypatch):
     import sys
 
-    from linkcad.editor import _viser
+    from linkcad.editor.app import _viser
     from linkcad.errors import LinkcadError
 
     monkeypatch.setitem(sys.modules, "viser", None)  # import viser -> ImportError

@@ -53,10 +53,10 @@ def screen_point(cam, x, width, height):
 
 @pytest.fixture
 def app(tmp_path):
-    from linkcad.editor import EditorApp
-    from linkcad.editor_model import GraphEditor
+    from linkcad.editor.app import EditorApp
+    from linkcad.editor.model import GraphEditor
+    from linkcad.graph.shapes import builtin_shape
     from linkcad.presets import load_hardware
-    from linkcad.shapes import builtin_shape
 
     mesh, graph = builtin_shape("cube")
     editor = GraphEditor(mesh, graph, load_hardware("m3"), meta={"shape": "cube", "size": 200.0})
@@ -164,7 +164,7 @@ def test_optimise_hand_off(app):
     before, mark = app.model.nodes.copy(), app.model.mark()
     app._guarded(app._load_optimised)
     assert app.model.mark() == mark + 1  # one undo step
-    from linkcad.files import read_graph
+    from linkcad.graph.model import read_graph
 
     g = read_graph(app.run_dir / "run" / "graph.json")
     assert np.allclose(app.model.nodes, g.nodes, atol=1e-6)
@@ -193,11 +193,11 @@ def test_load_detect_symmetry_and_collision_marker(app, tmp_path):
     assert prev.alpha is not None and app.hit_label.visible
     assert f"{prev.alpha:.4f}" in app.status.content
     # the marker sits where the two arms meet
-    from linkcad.envelope import seg_dist
+    from linkcad.collision.distance import segment_distance
 
     link = prev.linkage
     x = np.asarray(app.hit_label.position) / app.S
     pts = link.bar_points(prev.alpha)
     for a in link.extra["collision"]["arms"]:
         s = pts[a // 2][[0, 1]] if a % 2 == 0 else pts[a // 2][[2, 1]]
-        assert seg_dist(x, x, s[0], s[1]) < 0.5
+        assert segment_distance(x, x, s[0], s[1]) < 0.5

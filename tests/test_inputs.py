@@ -4,13 +4,14 @@ import json
 
 import numpy as np
 import pytest
-
 from conftest import BUILTINS
-from linkcad.cli import main
+
+from linkcad.cli.main import main
 from linkcad.errors import LinkcadError
-from linkcad.files import read_graph, read_linkage, write_json
-from linkcad.graph import LinkageGraph, validate_graph
-from linkcad.shapes import builtin_shape
+from linkcad.files import write_json
+from linkcad.graph.model import LinkageGraph, read_graph, validate_graph
+from linkcad.graph.shapes import builtin_shape
+from linkcad.linkage.model import read_linkage
 
 
 def graph(edges, nodes=None):
@@ -60,7 +61,7 @@ def test_wrong_format_and_missing_key(tmp_path):
     with pytest.raises(LinkcadError, match="'format' must be 'linkcad.linkage/1'"):
         read_linkage(p)
     mesh, g = builtin_shape("cube")
-    from linkcad.design import design_linkage
+    from linkcad.linkage.design import design_linkage
 
     data = design_linkage(mesh, g, None)[0].to_dict()
     del data["hinges"]
@@ -134,7 +135,7 @@ def test_auto_graph_on_shared_mesh(tmp_path):
 def test_every_mesh_format_loads_and_scales(tmp_path, suffix):
     import trimesh
 
-    from linkcad.mesh import load_mesh, prepare_mesh
+    from linkcad.surface.mesh import load_mesh, prepare_mesh
 
     src = trimesh.creation.icosphere(subdivisions=2, radius=3.0)
     path = tmp_path / f"ball{suffix}"
@@ -151,7 +152,7 @@ def test_degenerate_faces_repaired_with_warning(tmp_path):
     import trimesh
 
     from linkcad.errors import LinkcadWarning
-    from linkcad.mesh import load_mesh, prepare_mesh
+    from linkcad.surface.mesh import load_mesh, prepare_mesh
 
     src = trimesh.creation.icosphere(subdivisions=2)
     v, f = src.vertices, src.faces
@@ -172,16 +173,16 @@ def test_auto_graph_units_never_start_in_one_plane(name):
     as the linkage folds (measured before: whale, bunny, bird, bob, octopus did)."""
     from conftest import shared_mesh
 
-    from linkcad.autograph import crowded_pairs, propose_graph
-    from linkcad.ccd import earliest_collision
-    from linkcad.design import design_linkage
-    from linkcad.mesh import load_mesh, prepare_mesh
+    from linkcad.collision.detector import earliest_collision
+    from linkcad.graph.autograph import crowded_pairs, propose_graph
+    from linkcad.linkage.design import design_linkage
+    from linkcad.surface.mesh import load_mesh, prepare_mesh
 
     mesh = prepare_mesh(load_mesh(shared_mesh(name)), size=200.0)
     graph = propose_graph(mesh)
     link, graph = design_linkage(mesh, graph, None)
     node_n = link.n[:len(graph.nodes)]
-    from linkcad.graph import LinkageGraph
+    from linkcad.graph.model import LinkageGraph
 
     for pair in crowded_pairs(graph.nodes, graph.edges, node_n):  # only bridges may stay
         for e in pair:

@@ -6,12 +6,15 @@ import copy
 
 import numpy as np
 import pytest
-
 from conftest import builtin_linkage
-from linkcad import joint_ccd as jc
-from linkcad import joints, rods
+
+from linkcad.collision import joint_ccd as jc
+from linkcad.deform import model as rods
 from linkcad.errors import LinkcadError
-from linkcad.parts import bar_motion
+from linkcad.linkage import hubs
+from linkcad.linkage import layers as joints
+from linkcad.linkage.motion import bar_motion
+from linkcad.optimize import problem as samples
 from linkcad.presets import load_hardware
 
 HW = load_hardware("m3")
@@ -237,7 +240,7 @@ def test_hub_gaps_match_the_kits_hub_azimuths():
 
 
 def test_hub_offset_table_is_the_smallest_clearing_offset():
-    T = joints.hub_offset_table(HW)
+    T = hubs.hub_offset_table(HW)
     pitch = HW.bar_thickness + HW.axial_gap
     lo = joints.min_offset(HW, pitch)
 
@@ -272,15 +275,16 @@ def test_recorded_layers_are_kept_where_they_clear(cube):
 
 
 def test_optimiser_with_hardware_scores_the_joints():
-    from linkcad import anneal, chains
-    from linkcad.design import design_linkage
-    from linkcad.shapes import builtin_shape
+    from linkcad.graph.shapes import builtin_shape
+    from linkcad.linkage.design import design_linkage
+    from linkcad.optimize import anneal
+    from linkcad.optimize import runner as chains
 
     mesh, graph = builtin_shape("cube")
     lk, graph = design_linkage(mesh, graph, HW)
-    p = anneal.Problem(mesh, graph, lk, HW)
+    p = samples.Problem(mesh, graph, lk, HW)
     assert p.joints is not None and p.joints.table is not None
-    off = anneal.Problem(mesh, graph, lk, HW, anneal.Limits(joint_contacts=False))
+    off = samples.Problem(mesh, graph, lk, HW, samples.Limits(joint_contacts=False))
     s0, s1 = anneal.initial_sample(p, "volume"), anneal.initial_sample(off, "volume")
     a_bars = s1.alpha
     a_j, _, _ = jc.earliest_joint_contact(s0.linkage, p.joints, floor=a_bars)
@@ -339,13 +343,13 @@ def test_overlap_depth_sums_the_overlaps_at_a_pose():
 
 
 def test_stuck_start_is_scored_by_its_overlap():
-    from linkcad import anneal
-    from linkcad.design import design_linkage
-    from linkcad.shapes import builtin_shape
+    from linkcad.graph.shapes import builtin_shape
+    from linkcad.linkage.design import design_linkage
+    from linkcad.optimize import anneal
 
     mesh, graph = builtin_shape("sphere")
     lk, graph = design_linkage(mesh, graph, HW)
-    p = anneal.Problem(mesh, graph, lk, HW, anneal.Limits(surface_distance=1.0))
+    p = samples.Problem(mesh, graph, lk, HW, samples.Limits(surface_distance=1.0))
     s = anneal.initial_sample(p, "ratio")
     a_hi = s.linkage.alpha_range[1]
     assert s.alpha == a_hi and s.ratio == pytest.approx(1.0)
@@ -358,7 +362,7 @@ def test_design_with_hardware_reports_thick_contacts(tmp_path, capsys):
     and the summary says so, with what to do."""
     import json
 
-    from linkcad import cli
+    from linkcad.cli import main as cli
 
     assert cli.main(["design", "sphere", "-o", str(tmp_path / "s"), "--no-report"]) == 0
     out = capsys.readouterr().out
@@ -376,13 +380,13 @@ def test_no_sample_overlaps_deeper_than_the_start():
     volume objective would otherwise take a shrunken, unfoldable linkage)."""
     from dataclasses import replace
 
-    from linkcad import anneal
-    from linkcad.design import design_linkage
-    from linkcad.shapes import builtin_shape
+    from linkcad.graph.shapes import builtin_shape
+    from linkcad.linkage.design import design_linkage
+    from linkcad.optimize import anneal
 
     mesh, graph = builtin_shape("cube")
     lk, graph = design_linkage(mesh, graph, HW)
-    p = anneal.Problem(mesh, graph, lk, HW)
+    p = samples.Problem(mesh, graph, lk, HW)
     assert p.stuck_limit == 0.0
     s = anneal.initial_sample(p, "volume")
     p.joints = replace(p.joints, radius=40.0)  # every joint now overlaps its neighbours

@@ -2,34 +2,22 @@
 
 import csv
 import json
-import time
 from collections import Counter
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
-
-from linkcad.clearance import check
-from linkcad.envelope import theta_grid
-from linkcad.errors import LinkcadError
-from linkcad.joints import TOUCH, hub_azimuths, hub_clearance, stacking
-from linkcad.parts import build_model, instance_poses
-from linkcad.presets import load_hardware
-
 from conftest import builtin_linkage
 
+from linkcad.errors import LinkcadError
+from linkcad.kit.clearance import check
+from linkcad.kit.envelope import theta_grid
+from linkcad.kit.parts import build_model, instance_poses
+from linkcad.linkage.hubs import TOUCH, hub_clearance
+from linkcad.linkage.layers import hub_azimuths, stacking
+from linkcad.presets import load_hardware
+
 HW = load_hardware("m3")
-
-
-@pytest.fixture(scope="module")
-def cube_build(tmp_path_factory):
-    """`linkcad build cube` end to end (the paper's fabricated CUBE), timed."""
-    from linkcad.cli import main
-
-    out = tmp_path_factory.mktemp("cube") / "run"
-    t0 = time.perf_counter()
-    code = main(["build", "cube", "-o", str(out)])
-    return out, code, time.perf_counter() - t0
 
 
 @pytest.fixture(scope="module")
@@ -160,8 +148,8 @@ def test_hub_check_sees_units_too_close():
 
 
 def test_clearance_check_finds_planted_interference():
-    from linkcad.kit import model_floor
-    from linkcad.solids import check_mesh
+    from linkcad.kit.build import model_floor
+    from linkcad.kit.solids import check_mesh
 
     lk = builtin_linkage("cube")
     model = build_model(lk, stacking(lk, HW), HW)
@@ -197,8 +185,8 @@ def test_clearance_check_finds_planted_interference():
 
 
 def test_failed_kit_leaves_no_directory(tmp_path, monkeypatch):
-    from linkcad import export
-    from linkcad.cli_kit import write_kit
+    from linkcad.cli.kit import write_kit
+    from linkcad.kit import export
 
     lk = builtin_linkage("cube")
 
@@ -231,16 +219,17 @@ def test_touching_parts_are_modelled_apart():
 
 
 def _builtin_at(name, size):
-    from linkcad.design import design_linkage
-    from linkcad.shapes import builtin_shape
+    from linkcad.graph.shapes import builtin_shape
+    from linkcad.linkage.design import design_linkage
 
     mesh, graph = builtin_shape(name, size=size)
     return design_linkage(mesh, graph, HW)[0]
 
 
+@pytest.mark.slow
 def test_sphere_kit_passes_over_its_claim():
     """The Hoberman-like sphere at 400 mm: capsules claim a range, the solids honour it."""
-    from linkcad.kit import build_kit
+    from linkcad.kit.build import build_kit
 
     kit = build_kit(_builtin_at("sphere", 400.0), HW, samples=32, workers=2, extend=0)
     assert kit.claim is not None and kit.claim[1] - kit.claim[0] > 0.1
@@ -248,9 +237,10 @@ def test_sphere_kit_passes_over_its_claim():
     assert kit.ratio_solids < 0.85  # measured 0.785 (model joints 0.781)
 
 
+@pytest.mark.slow
 def test_sphere_kit_at_200mm_is_flagged_with_parts_named():
     """With M3 hardware the 200 mm sphere's offset bars meet already expanded: said, not hidden."""
-    from linkcad.kit import build_kit
+    from linkcad.kit.build import build_kit
 
     kit = build_kit(_builtin_at("sphere", 200.0), HW, samples=32, workers=2, extend=0)
     assert kit.flagged and kit.claim is None
@@ -277,8 +267,8 @@ def test_bent_bars_become_valid_solids(out_of_plane):
     """Bent bars (polyline in linkage.json) keep their joints, holes and thickness."""
     from copy import deepcopy
 
-    from linkcad.linkage import Linkage
-    from linkcad.solids import part_solid
+    from linkcad.kit.solids import part_solid
+    from linkcad.linkage.model import Linkage
 
     lk = deepcopy(builtin_linkage("cube"))
     lk.polylines = {}
@@ -311,7 +301,7 @@ def test_bent_bars_become_valid_solids(out_of_plane):
 def test_polyline_off_its_joints_is_refused():
     from copy import deepcopy
 
-    from linkcad.linkage import Linkage
+    from linkcad.linkage.model import Linkage
 
     lk = deepcopy(builtin_linkage("cube"))
     data = lk.to_dict()
@@ -321,12 +311,13 @@ def test_polyline_off_its_joints_is_refused():
         Linkage.from_dict(data)
 
 
+@pytest.mark.slow
 def test_bent_bar_tilting_into_its_washer_is_flagged():
     """Bars bent out of plane right from their joints tilt into their own washers: the
     envelope exempts own pins, the exact check of the solids catches and names it."""
     from copy import deepcopy
 
-    from linkcad.kit import build_kit
+    from linkcad.kit.build import build_kit
 
     flat = deepcopy(builtin_linkage("cube"))
     flat.polylines = {}
@@ -341,7 +332,8 @@ def test_bent_bar_tilting_into_its_washer_is_flagged():
 
 
 def test_fit_size_grows_until_the_kit_claims_a_range(monkeypatch, tmp_path):
-    from linkcad import cli_kit, kit
+    from linkcad.cli import kit as cli_kit
+    from linkcad.kit import build as kit
 
     calls = []
 
@@ -354,7 +346,7 @@ def test_fit_size_grows_until_the_kit_claims_a_range(monkeypatch, tmp_path):
     args = SimpleNamespace(size=200.0, shape_or_mesh="cube", graph=None, output=str(tmp_path / "r"),
                            nodes=None, max_valence=4, hardware="m3", surface_tol=None,
                            allow_components=False)
-    from linkcad.cli import run_design
+    from linkcad.cli.common import run_design
 
     out, lk = run_design(args)
     out, lk = cli_kit._fit_size(args, out, lk, HW)
@@ -367,9 +359,9 @@ def test_too_narrow_hub_is_refused_naming_the_node():
     hub clears them, and the error says which node and what to do."""
     from conftest import shared_mesh
 
-    from linkcad.autograph import propose_graph
-    from linkcad.design import design_linkage
-    from linkcad.mesh import load_mesh, prepare_mesh
+    from linkcad.graph.autograph import propose_graph
+    from linkcad.linkage.design import design_linkage
+    from linkcad.surface.mesh import load_mesh, prepare_mesh
 
     mesh = prepare_mesh(load_mesh(shared_mesh("bird")), size=450.0)
     lk = design_linkage(mesh, propose_graph(mesh), HW)[0]
@@ -379,19 +371,20 @@ def test_too_narrow_hub_is_refused_naming_the_node():
 
 def test_bent_bar_capsules_contain_every_particle():
     """A bent bar of many particles gets few capsules, grown so they still contain it."""
-    from linkcad.envelope import BEND_TOL, seg_dist, simplify_polyline
+    from linkcad.collision.distance import segment_distance
+    from linkcad.kit.envelope import BEND_TOL, simplify_polyline
 
     t = np.linspace(0, 1, 91)
     q = np.column_stack([100 * t, 3.0 * np.sin(np.pi * t), 0.4 * np.sin(3 * np.pi * t)])
     keep = simplify_polyline(q, BEND_TOL)
     assert keep[0] == 0 and keep[-1] == 90 and len(keep) < 20
     a, b = q[keep[:-1]], q[keep[1:]]
-    d = seg_dist(q[:, None], q[:, None], a[None], b[None]).min(axis=1)
+    d = segment_distance(q[:, None], q[:, None], a[None], b[None]).min(axis=1)
     assert d.max() <= BEND_TOL + 1e-12
 
 
 def test_envelope_margin_in_chunks_equals_whole():
-    from linkcad.envelope import _margin, candidate_pairs, kit_capsules, theta_grid
+    from linkcad.kit.envelope import _margin, candidate_pairs, kit_capsules, theta_grid
 
     lk = builtin_linkage("cube")
     model = build_model(lk, stacking(lk, HW), HW)

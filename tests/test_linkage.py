@@ -2,10 +2,10 @@
 
 import numpy as np
 import pytest
-
 from conftest import BUILTINS, builtin_linkage, random_linkage
-from linkcad.linkage import Linkage
-from linkcad.tracks import coplanarity_residuals
+
+from linkcad.graph.tracks import coplanarity_residuals
+from linkcad.linkage.model import Linkage
 
 TOL = 1e-9
 
@@ -111,8 +111,8 @@ _PARTS = ("p", "n", "L", "v", "bar_ends", "unit_tracks", "plane_normal", "bar_hi
 @pytest.mark.parametrize("seed", range(6))
 def test_rebuild_equals_build(seed):
     """Rebuilding only the changed edges gives exactly the full build."""
-    from linkcad.linkage import build_linkage, rebuild_linkage
-    from linkcad.tracks import expanding_directions
+    from linkcad.graph.tracks import expanding_directions
+    from linkcad.linkage.model import build_linkage, rebuild_linkage
 
     link = random_linkage(seed)
     nn = int((link.track_node >= 0).sum())
@@ -134,7 +134,7 @@ def test_rebuild_equals_build(seed):
 
 def test_rebuild_names_the_bad_edge():
     from linkcad.errors import LinkcadError
-    from linkcad.linkage import build_linkage, rebuild_linkage
+    from linkcad.linkage.model import build_linkage, rebuild_linkage
 
     link = builtin_linkage("cube", None)
     nn = 8

@@ -2,10 +2,14 @@
 
 import numpy as np
 import pytest
-
 from conftest import BUILTINS, builtin_linkage
-from linkcad.mechanics import (clearance_margin, clearance_margin_reference, unit_frames,
-                               unit_theta_ranges)
+
+from linkcad.linkage.mechanics import (
+    clearance_margin,
+    clearance_margin_reference,
+    unit_frames,
+    unit_theta_ranges,
+)
 from linkcad.presets import load_hardware
 
 HW = load_hardware("m3")

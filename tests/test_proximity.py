@@ -1,11 +1,11 @@
-"""Exact closest points (linkcad.proximity) against trimesh's own query."""
+"""Exact closest points (linkcad.surface.proximity) against trimesh's own query."""
 
 import numpy as np
 import pytest
 import trimesh
 
-from linkcad.proximity import SurfaceIndex
-from linkcad.shapes import builtin_shape
+from linkcad.graph.shapes import builtin_shape
+from linkcad.surface.proximity import SurfaceIndex
 
 
 @pytest.mark.parametrize("name", ["cube", "torus"])

@@ -9,7 +9,7 @@ import pytest
 
 @pytest.fixture(scope="module")
 def cube_run(tmp_path_factory):
-    from linkcad.cli import main
+    from linkcad.cli.main import main
 
     run = tmp_path_factory.mktemp("rep") / "cube"
     assert main(["design", "cube", "-o", str(run)]) == 0
@@ -19,7 +19,7 @@ def cube_run(tmp_path_factory):
 def test_report_images_exist_and_are_not_blank(cube_run):
     from PIL import Image
 
-    from linkcad.report import GIF_SIZE, VIEW_SIZE
+    from linkcad.report.page import GIF_SIZE, VIEW_SIZE
 
     html = (cube_run / "report.html").read_text()
     refs = re.findall(r'(?:src|href)="([^"#:]+)"', html)
@@ -49,12 +49,10 @@ def test_report_table_equals_linkage_json(cube_run):
     assert float(cell["original"]) == pytest.approx(lk["contraction_ratio"], abs=5e-5)
 
 
-def test_report_after_kit_shows_the_kit(tmp_path):
+def test_report_after_kit_shows_the_kit(cube_build):
     """linkcad build updates the report with the kit's BOM and label sheet."""
-    from linkcad.cli import main
-
-    run = tmp_path / "cube"
-    assert main(["build", "cube", "-o", str(run), "--samples", "4"]) == 0
+    run, code, _ = cube_build
+    assert code == 0
     html = (run / "report.html").read_text()
     assert "Fabrication kit" in html and "kit/labels.svg" in html and "B001" in html
     from PIL import Image

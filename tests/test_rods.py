@@ -2,10 +2,11 @@
 
 import numpy as np
 import pytest
-
 from conftest import builtin_linkage
-from linkcad import rods
-from linkcad.parts import bar_motion
+
+from linkcad.deform import energies, solve
+from linkcad.deform import model as rods
+from linkcad.linkage.motion import bar_motion
 from linkcad.presets import load_hardware
 
 HW = load_hardware("m3")
@@ -30,7 +31,7 @@ def small():
 
 def test_straight_chains_have_zero_elastic_energy(small):
     lk, ch = small
-    r, _ = rods.elastic(ch, ch.X0)
+    r, _ = energies.elastic(ch, ch.X0)
     assert np.abs(r).max() < 1e-12
 
 
@@ -38,15 +39,15 @@ def test_elastic_jacobian_matches_finite_differences(small):
     lk, ch = small
     rng = np.random.default_rng(0)
     z = ch.X0[:, 1:-1].ravel() + rng.normal(0, 0.5, ch.n_free * 3)
-    r, J = rods.elastic(ch, rods.unpack(ch, z))
-    Jfd = _fd(lambda q: rods.elastic(ch, rods.unpack(ch, q))[0], z)
+    r, J = energies.elastic(ch, rods.unpack(ch, z))
+    Jfd = _fd(lambda q: energies.elastic(ch, rods.unpack(ch, q))[0], z)
     assert np.abs(J.toarray() - Jfd).max() < 1e-6 * max(1.0, np.abs(Jfd).max())
 
 
 def test_collision_jacobian_matches_finite_differences(small):
     lk, ch = small
     rng = np.random.default_rng(1)
-    alphas = rods.step_alphas(lk, 40)
+    alphas = solve.step_alphas(lk, 40)
     motions = [bar_motion(lk, ch.alpha_max, a) for a in alphas]
     z = ch.X0[:, 1:-1].ravel() + rng.normal(0, 0.3, ch.n_free * 3)
     X = rods.unpack(ch, z)
@@ -63,14 +64,14 @@ def test_collision_jacobian_matches_finite_differences(small):
     d = np.linalg.norm(flat[pairs[:, 0]] - flat[pairs[:, 1]], axis=1)
     # residuals are active (d < 1) for some terms only when close; use a big inflate to test
     terms = [(pairs, motions[-1])]
-    old = rods.INFLATE
-    rods.INFLATE = 2.0 * d.max() / (2 * HW.bar_thickness / 2)
+    old = energies.INFLATE
+    energies.INFLATE = 2.0 * d.max() / (2 * HW.bar_thickness / 2)
     try:
-        r, J = rods.collision(ch, X, terms)
+        r, J = energies.collision(ch, X, terms)
         assert np.count_nonzero(r) >= len(pairs) // 2
-        Jfd = _fd(lambda q: rods.collision(ch, rods.unpack(ch, q), terms)[0], z)
+        Jfd = _fd(lambda q: energies.collision(ch, rods.unpack(ch, q), terms)[0], z)
     finally:
-        rods.INFLATE = old
+        energies.INFLATE = old
     assert np.abs(J.toarray() - Jfd).max() < 1e-5 * max(1.0, np.abs(Jfd).max())
 
 
@@ -85,18 +86,18 @@ def test_active_chain_residuals_are_the_full_ones_restricted(small):
     pairs = np.array([[c * P + 2, d * P + 1] for c, d in ((0, 9), (12, 30))
                       if not rods.never_count(ch, np.array([c]), np.array([d]))[0]])
     assert len(pairs) == 2
-    M = bar_motion(lk, ch.alpha_max, float(rods.step_alphas(lk, 40)[-1]))
-    old = rods.INFLATE
-    rods.INFLATE = 50.0  # every planted pair active
+    M = bar_motion(lk, ch.alpha_max, float(solve.step_alphas(lk, 40)[-1]))
+    old = energies.INFLATE
+    energies.INFLATE = 50.0  # every planted pair active
     try:
         terms = [(pairs, M)]
         act = rods.active_chains(ch, X, terms)
         assert act.tolist() == [0, 5, 9, 12, 30]
-        r_full, J_full = rods.residuals(ch, X[:, 1:-1].ravel(), terms)
-        r_act, J_act = rods.residuals(ch, X[act, 1:-1].ravel(), terms, act, X)
+        r_full, J_full = energies.residuals(ch, X[:, 1:-1].ravel(), terms)
+        r_act, J_act = energies.residuals(ch, X[act, 1:-1].ravel(), terms, act, X)
     finally:
-        rods.INFLATE = old
-    idx = rods._free_index(ch)[act, 1:-1].ravel()
+        energies.INFLATE = old
+    idx = rods.free_index(ch)[act, 1:-1].ravel()
     cols = (3 * idx[:, None] + np.arange(3)).ravel()
     # elastic rows of the active chains, then all collision rows
     ne = (P - 1) + 3 * (P - 2)
@@ -123,10 +124,10 @@ def test_chain_pushed_by_obstacle_bends_and_keeps_its_ends():
 
     def fun(z):
         X = rods.unpack(ch, z)
-        r, J = rods.elastic(ch, X)
-        d = np.linalg.norm(X[0] - obstacle, axis=1) / (rods.INFLATE * (1.5 + r_ob))
+        r, J = energies.elastic(ch, X)
+        d = np.linalg.norm(X[0] - obstacle, axis=1) / (energies.INFLATE * (1.5 + r_ob))
         d = np.maximum(d, 1e-9)
-        rc = np.where(d < 1, np.sqrt(rods.BETA) * (1 - d) / np.sqrt(d), 0.0)
+        rc = np.where(d < 1, np.sqrt(energies.BETA) * (1 - d) / np.sqrt(d), 0.0)
         return np.concatenate([r, 10 * rc[1:-1]])
 
     sol = least_squares(fun, X0[0, 1:-1].ravel())
@@ -163,12 +164,12 @@ def test_deform_run_is_collision_free_at_every_step(layers):
     in the unit plane) and chains within 2% of their rest length; ends never move."""
     lk = builtin_linkage("cube")
     off = rods.layer_offsets(lk, HW)[0] if layers else None
-    ch, res = rods.deform(lk, HW, steps=40, segments=6, max_nfev=30, bar_offset=off)
+    ch, res = solve.deform(lk, HW, steps=40, segments=6, max_nfev=30, bar_offset=off)
     assert res.alpha <= res.straight_alpha + 1e-12
     assert np.allclose(res.X[:, [0, -1]], ch.X0[:, [0, -1]])
-    from linkcad.mechanics import joint_limit
+    from linkcad.linkage.mechanics import joint_limit
 
-    alphas = rods.step_alphas(lk, 40, min(joint_limit(lk, HW), lk.alpha_range[0]))
+    alphas = solve.step_alphas(lk, 40, min(joint_limit(lk, HW), lk.alpha_range[0]))
     for a in alphas[:res.step + 1]:
         Xa = rods.posed(ch, res.X, bar_motion(lk, ch.alpha_max, a))
         flat, rad = Xa.reshape(-1, 3), ch.radius.ravel()
@@ -191,22 +192,22 @@ def test_a_bend_stopped_early_keeps_the_straight_bars():
     1.1x); when a limit stops that bend first, the straight bars are the result."""
     lk = builtin_linkage("cube")
     off = rods.layer_offsets(lk, HW)[0]
-    ch, res = rods.deform(lk, HW, steps=400, segments=6, max_nfev=30, bar_offset=off,
+    ch, res = solve.deform(lk, HW, steps=400, segments=6, max_nfev=30, bar_offset=off,
                           limits=rods.Limits(1e-6, 1e-6))
     assert "kept straight" in res.stop and "bend limit" in res.stop
     assert res.alpha == res.straight_alpha < lk.alpha_range[1]
     assert np.array_equal(res.X, ch.X0)
-    from linkcad.mechanics import joint_limit
+    from linkcad.linkage.mechanics import joint_limit
 
-    alphas = rods.step_alphas(lk, 400, min(joint_limit(lk, HW), lk.alpha_range[0]))
+    alphas = solve.step_alphas(lk, 400, min(joint_limit(lk, HW), lk.alpha_range[0]))
     assert alphas[res.step] == res.alpha
 
 
 def test_deform_cli_writes_polylines_and_resumes(tmp_path):
     import json
 
-    from linkcad.cli import main
-    from linkcad.files import read_linkage
+    from linkcad.cli.main import main
+    from linkcad.linkage.model import read_linkage
 
     run = tmp_path / "cube"
     assert main(["design", "cube", "-o", str(run)]) == 0
@@ -230,10 +231,10 @@ def test_deform_cli_writes_polylines_and_resumes(tmp_path):
 
 def test_time_budget_stops_early_and_resume_finishes_the_same():
     lk = builtin_linkage("cube")
-    _, full = rods.deform(lk, HW, steps=30, segments=6, max_nfev=30)
-    ch, part = rods.deform(lk, HW, steps=30, segments=6, max_nfev=30, time_budget=0.0)
+    _, full = solve.deform(lk, HW, steps=30, segments=6, max_nfev=30)
+    ch, part = solve.deform(lk, HW, steps=30, segments=6, max_nfev=30, time_budget=0.0)
     assert part.stop.startswith("time budget") and part.step < full.step
-    _, rest = rods.deform(lk, HW, steps=30, segments=6, max_nfev=30,
+    _, rest = solve.deform(lk, HW, steps=30, segments=6, max_nfev=30,
                           start={"X": part.X, "step": part.step})
     assert rest.alpha == full.alpha and np.allclose(rest.X, full.X)
 
@@ -243,15 +244,15 @@ def test_time_budget_holds_inside_a_solve(monkeypatch):
     mid-way. A fake clock ticks 1 s a reading; the torus run reads it 45 times
     (its solves bend bars), the budget allows 20."""
     lk = builtin_linkage("torus")
-    _, full = rods.deform(lk, HW, steps=30, segments=6, max_nfev=30)
+    _, full = solve.deform(lk, HW, steps=30, segments=6, max_nfev=30)
     clock = iter(range(10 ** 6))
-    monkeypatch.setattr(rods.time, "monotonic", lambda: float(next(clock)))
-    _, part = rods.deform(lk, HW, steps=30, segments=6, max_nfev=30, time_budget=20.0)
+    monkeypatch.setattr(solve.time, "monotonic", lambda: float(next(clock)))
+    _, part = solve.deform(lk, HW, steps=30, segments=6, max_nfev=30, time_budget=20.0)
     used = next(clock)
     monkeypatch.undo()
     assert part.stop.startswith("time budget") and part.step <= full.step
     assert used == 22  # the start, 20 readings within budget, the one past it
-    _, rest = rods.deform(lk, HW, steps=30, segments=6, max_nfev=30,
+    _, rest = solve.deform(lk, HW, steps=30, segments=6, max_nfev=30,
                           start={"X": part.X, "step": part.step})
     assert rest.alpha == full.alpha and np.allclose(rest.X, full.X)
 
@@ -259,7 +260,7 @@ def test_time_budget_holds_inside_a_solve(monkeypatch):
 def test_unit_joint_pairs_follow_the_mechanical_rule():
     """Straight bars: a unit's endpoint joint meets its other bar where the mechanical
     range ends (segment distance, world coordinates, computed here), not earlier."""
-    from linkcad.mechanics import joint_limit
+    from linkcad.linkage.mechanics import joint_limit
 
     lk = builtin_linkage("torus")  # its range ends where a joint meets a bar
     lo, hi = lk.alpha_range
@@ -280,7 +281,7 @@ def test_unit_joint_pairs_follow_the_mechanical_rule():
                         s0, s1 = pts[o, 1], pts[o, k]
                         t = np.clip((pts[j, e] - s0) @ (s1 - s0) / ((s1 - s0) @ (s1 - s0)), 0, 1)
                         margin = min(margin, np.linalg.norm(pts[j, e] - s0 - t * (s1 - s0)) - reach)
-        ov = rods.overlaps(ch, rods.posed(ch, ch.X0, bar_motion(lk, ch.alpha_max, a)))
+        ov = energies.overlaps(ch, rods.posed(ch, ch.X0, bar_motion(lk, ch.alpha_max, a)))
         unit_ov = ov[ch.arm[ov[:, 0] // P, 3] == ch.arm[ov[:, 1] // P, 3]] if len(ov) else ov
         if margin >= 0:
             assert len(unit_ov) == 0, a  # the particles never block where the rule does not
@@ -317,9 +318,9 @@ def test_in_plane_collision_jacobian_matches_finite_differences(small):
     old = ch.unit_reach
     ch.unit_reach = 2 * lk.size  # every planted pair active
     try:
-        r, J = rods.collision(ch, X, [(pairs, M)])
+        r, J = energies.collision(ch, X, [(pairs, M)])
         assert np.count_nonzero(r) == len(pairs)
-        Jfd = _fd(lambda q: rods.collision(ch, rods.unpack(ch, q), [(pairs, M)])[0], z)
+        Jfd = _fd(lambda q: energies.collision(ch, rods.unpack(ch, q), [(pairs, M)])[0], z)
     finally:
         ch.unit_reach = old
     assert np.abs(J.toarray() - Jfd).max() < 1e-5 * max(1.0, np.abs(Jfd).max())
@@ -328,9 +329,9 @@ def test_in_plane_collision_jacobian_matches_finite_differences(small):
 def test_deform_cli_bends_on_the_planes_when_the_kit_cannot_stack(tmp_path, monkeypatch, capsys):
     import json
 
-    from linkcad import joints
-    from linkcad.cli import main
+    from linkcad.cli.main import main
     from linkcad.errors import LinkcadError
+    from linkcad.linkage import layers as joints
 
     run = tmp_path / "cube"
     assert main(["design", "cube", "-o", str(run), "--no-report"]) == 0
@@ -353,7 +354,7 @@ def test_joint_pairs_are_fixed_particles_on_both_sides(small):
                       [P - 1, 3 * P],          # hinge - endpoint joint: fixed
                       [1, 2 * P],              # a free particle - a joint
                       [2, 3 * P + 2]])         # two free particles
-    assert rods._joint_pairs(ch, pairs).tolist() == [True, True, False, False]
+    assert rods.joint_pairs(ch, pairs).tolist() == [True, True, False, False]
 
 
 def test_bench_deform_optimized_reports_the_pipeline(monkeypatch, tmp_path):
@@ -362,11 +363,13 @@ def test_bench_deform_optimized_reports_the_pipeline(monkeypatch, tmp_path):
     recompute from the saved linkage, and the row must say what ends its motion."""
     import json
 
-    from linkcad import bench_deform, cli
-    from linkcad.ccd import earliest_collision, evaluate
-    from linkcad.files import read_linkage
-    from linkcad.joint_ccd import JointModel
-    from linkcad.mechanics import alpha_range
+    from linkcad.bench import deform as bench_deform
+    from linkcad.cli import main as cli
+    from linkcad.collision.detector import earliest_collision
+    from linkcad.collision.joint_ccd import JointModel
+    from linkcad.linkage.mechanics import alpha_range
+    from linkcad.linkage.model import read_linkage
+    from linkcad.optimize.objective import evaluate
 
     def fake_bend(lk, hw, steps):
         assert lk.alpha_range[0] > 0  # the hardware's range, not ideal joints

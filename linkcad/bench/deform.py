@@ -19,9 +19,9 @@ HEADER = (f"{'shape':10} {'units':>5} {'straight a':>10} {'ratio':>7} {'bent a':
 
 def _suite(shapes, meshes):
     """(name, size mm, mesh, graph) of the suite's shapes that are present."""
-    from .autograph import propose_graph
-    from .mesh import load_mesh, prepare_mesh
-    from .shapes import SHAPES, builtin_shape
+    from linkcad.graph.autograph import propose_graph
+    from linkcad.graph.shapes import SHAPES, builtin_shape
+    from linkcad.surface.mesh import load_mesh, prepare_mesh
 
     for name, size in DEFORM_SUITE:
         if shapes and name not in shapes:
@@ -38,8 +38,8 @@ def _suite(shapes, meshes):
 
 
 def bench_deform(shapes=None, meshes="../shared/meshes", steps=90):
-    from .design import design_linkage
-    from .presets import load_hardware
+    from linkcad.linkage.design import design_linkage
+    from linkcad.presets import load_hardware
 
     hw = load_hardware("m3")
     rows = []
@@ -61,17 +61,18 @@ def _planes(row):
 
 def _bend(lk, hw, steps, time_budget=300.0):
     """Deform one linkage within the issue's 5 minutes; (result, the row's measurements)."""
-    from . import rods
+    from linkcad.deform import energies, solve
+    from linkcad.deform import model as rods
 
     t0 = time.perf_counter()
     offset, _, why = rods.layers_or_planes(lk, hw)
-    ch, res = rods.deform(lk, hw, steps=steps, time_budget=time_budget, bar_offset=offset)
+    ch, res = solve.deform(lk, hw, steps=steps, time_budget=time_budget, bar_offset=offset)
     secs = time.perf_counter() - t0
-    r_s, r_b = rods.contraction_ratios(ch, lk, res)
+    r_s, r_b = solve.contraction_ratios(ch, lk, res)
     return res, {"units": int(lk.n_units), "layers": why is None, "straight_alpha": res.straight_alpha,
                  "straight_ratio": r_s, "deformed_alpha": res.alpha, "deformed_ratio": r_b,
                  "deformed_over_straight": r_b / r_s,
-                 "max_deviation_mm": float(rods.deviation(ch, res.X).max()), "seconds": secs,
+                 "max_deviation_mm": float(energies.deviation(ch, res.X).max()), "seconds": secs,
                  "stop": res.stop}
 
 
@@ -88,10 +89,10 @@ def bench_deform_repositioned(folder, steps=90, shapes=None):
     zero-thickness CCD ratio of the repositioned linkage in that range, the
     straight thick-bar ratio and the bent one.
     """
-    from .ccd import evaluate
-    from .files import read_linkage
-    from .mechanics import alpha_range, min_scale
-    from .presets import load_hardware
+    from linkcad.linkage.mechanics import alpha_range, min_scale
+    from linkcad.linkage.model import read_linkage
+    from linkcad.optimize.objective import evaluate
+    from linkcad.presets import load_hardware
 
     hw = load_hardware("m3")
     rows = []
@@ -142,16 +143,17 @@ def bench_deform_optimized(time_budget, seed=0, workers=2, shapes=None,
     (as the optimiser scores them: zero-thickness bars, and joints that
     overlap or meet a bar, within the range), what ends the repositioned
     motion (the collision's kind, or the range's alpha_min), the alpha where two endpoint
-    joints of a unit meet (:func:`linkcad.mechanics.joint_limit`: how far a
+    joints of a unit meet (:func:`linkcad.linkage.mechanics.joint_limit`: how far a
     bent bar could go), and the straight thick and bent ratios.
     """
-    from . import chains
-    from .anneal import Limits, final_linkage
-    from .bench import reposition
-    from .design import design_linkage
-    from .files import write_json
-    from .mechanics import joint_limit
-    from .presets import load_hardware
+    from linkcad.bench.suite import reposition
+    from linkcad.files import write_json
+    from linkcad.linkage.design import design_linkage
+    from linkcad.linkage.mechanics import joint_limit
+    from linkcad.optimize import runner as chains
+    from linkcad.optimize.anneal import final_linkage
+    from linkcad.optimize.problem import Limits
+    from linkcad.presets import load_hardware
 
     hw = load_hardware("m3")
     rows = []

@@ -3,7 +3,7 @@
 Rows: the built-in sphere and the shared meshes with automatic graphs of the
 paper's sizes (bob 58, octopus 71, beanbag 59 nodes), M3 hardware at the
 smallest size it fits x1.5 (room to move nodes). Each row times, through
-:class:`linkcad.editor_model.GraphEditor`, node moves (a random node moved by
+:class:`linkcad.editor.model.GraphEditor`, node moves (a random node moved by
 1% of the size over the surface), edge deletions and edge additions, each
 from the call to the evaluated linkage (tracks, range, CCD, ratio).
 """
@@ -19,10 +19,10 @@ HEADER = (f"{'shape':10} {'nodes':>5} {'units':>5} {'move med':>9} {'move max':>
 
 
 def _editor(name, nodes, meshes):
-    from .bench import fitted_surface
-    from .editor_model import GraphEditor
-    from .presets import load_hardware
-    from .shapes import SHAPES
+    from linkcad.bench.suite import fitted_surface
+    from linkcad.editor.model import GraphEditor
+    from linkcad.graph.shapes import SHAPES
+    from linkcad.presets import load_hardware
 
     hw = load_hardware("m3")
     spec = name if name in SHAPES else (name, nodes)
@@ -38,8 +38,8 @@ def _timed(fn, ed):
 
 
 def bench_edit(shapes=None, meshes="../shared/meshes", moves=60, seed=0):
-    from .editor_model import EditRefused
-    from .shapes import SHAPES
+    from linkcad.editor.rules import EditRefused
+    from linkcad.graph.shapes import SHAPES
 
     rows = []
     rng = np.random.default_rng(seed)

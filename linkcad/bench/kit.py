@@ -9,7 +9,6 @@ range (or of the model's range when the capsules claim nothing) on
 
 import time
 
-
 KIT_SUITE = (("cube", 200.0), ("sphere", 400.0), ("torus 10x5", 500.0))
 HEADER = (f"{'linkage':12} {'units':>5} {'parts':>6} {'model s':>8} {'solids s':>8} "
           f"{'claim s':>8} {'check s':>8} {'pairs':>7} {'ms/pair':>8} {'ok':>3} "
@@ -17,27 +16,27 @@ HEADER = (f"{'linkage':12} {'units':>5} {'parts':>6} {'model s':>8} {'solids s':
 
 
 def _linkage(name, size):
-    from .bench import CCD_SUITE
-    from .design import design_linkage
-    from .presets import load_hardware
-    from .shapes import _torus, builtin_shape, prepared
+    from linkcad.bench.suite import CCD_SUITE
+    from linkcad.graph.shapes import builtin_shape, prepared, torus_grid
+    from linkcad.linkage.design import design_linkage
+    from linkcad.presets import load_hardware
 
     grids = dict(CCD_SUITE)
     if grids.get(name) is not None:
-        mesh, graph = prepared(*_torus(1.0, 0.4, *grids[name]), size=size, source="torus")
+        mesh, graph = prepared(*torus_grid(1.0, 0.4, *grids[name]), size=size, source="torus")
     else:
         mesh, graph = builtin_shape(name, size=size)
     return design_linkage(mesh, graph, load_hardware("m3"))[0]
 
 
 def bench_kit(shapes=None, samples=32, workers=2):
-    from .clearance import check
-    from .envelope import envelope_range, theta_grid
-    from .joints import stacking
-    from .kit import model_floor
-    from .parts import build_model
-    from .presets import load_hardware
-    from .solids import check_mesh
+    from linkcad.kit.build import model_floor
+    from linkcad.kit.clearance import check
+    from linkcad.kit.envelope import envelope_range, theta_grid
+    from linkcad.kit.parts import build_model
+    from linkcad.kit.solids import check_mesh
+    from linkcad.linkage.layers import stacking
+    from linkcad.presets import load_hardware
 
     hw = load_hardware("m3")
     rows = []

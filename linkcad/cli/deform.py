@@ -5,12 +5,12 @@ import time
 
 import numpy as np
 
-from .errors import LinkcadError, warn
+from linkcad.errors import LinkcadError, warn
 
 CHECKPOINT = "deform.checkpoint.json"
 
 
-def add_parser(sub):
+def add_parsers(sub):
     p = sub.add_parser("deform", help="bend bars to contract further with thick bars and "
                        "joints (paper 5.3); writes polylines into linkage.json")
     p.add_argument("run", help="run directory (or its linkage.json)")
@@ -30,10 +30,12 @@ def add_parser(sub):
 
 
 def cmd_deform(args):
-    from . import rods
-    from .files import read_json, read_linkage, write_json
-    from .presets import load_hardware
-    from .runs import resolve
+    from linkcad.deform import model as rods
+    from linkcad.deform.solve import bent_linkage, deform
+    from linkcad.files import read_json, write_json
+    from linkcad.linkage.model import read_linkage
+    from linkcad.presets import load_hardware
+    from linkcad.runs import resolve
 
     run = resolve(args.run)
     src = run / "linkage.json"
@@ -54,7 +56,7 @@ def cmd_deform(args):
         data = read_json(ck)
         start = {"X": np.array(data["X"], float), "step": int(data["step"])}
     limits = rods.Limits(args.max_deviation, args.max_curvature)
-    from .cli_optimize import parse_duration
+    from linkcad.cli.common import parse_duration
 
     budget = None if args.time_budget is None else parse_duration(args.time_budget)
     state = {}
@@ -72,7 +74,7 @@ def cmd_deform(args):
              "kit cannot build as they are", source=str(base))
     interrupted = False
     try:
-        ch, res = rods.deform(linkage, hw, steps=args.steps, segments=args.segments,
+        ch, res = deform(linkage, hw, steps=args.steps, segments=args.segments,
                               limits=limits, progress=progress, start=start, state=state,
                               time_budget=budget, bar_offset=offset)
     except KeyboardInterrupt:
@@ -86,32 +88,14 @@ def cmd_deform(args):
                     "steps": args.steps})
     if not straight.is_file():
         write_json(straight, raw)
-    out = linkage
-    out.polylines = rods.polylines(ch, res.X)
-    r_straight, r_bent = rods.contraction_ratios(ch, linkage, res)
-    dev = rods.deviation(ch, res.X)  # per chain; a bar's two arms are chains 2b, 2b + 1
-    out.extra.update({
-        "profile": {"width": hw.bar_width, "thickness": hw.bar_thickness},
-        "joint_radius": hw.joint_radius,
-        "thick_collision_alpha": res.straight_alpha,
-        "straight_contraction_ratio": r_straight,
-        "deformed_alpha": res.alpha,
-        "deformed_contraction_ratio": r_bent,
-        "deform": {"steps": args.steps, "segments": ch.X0.shape[1] - 1, "stop": res.stop,
-                   "layers": offset is not None,
-                   "chirality": None if chirality is None else [int(c) for c in chirality],
-                   "time_budget_s": budget,
-                   "max_deviation_mm": float(dev.max()),
-                   "per_bar_max_deviation_mm": dev.reshape(-1, 2).max(axis=1).round(4).tolist(),
-                   "elapsed_s": round(time.perf_counter() - t0, 2),
-                   "interrupted": interrupted},
-    })
+    out = bent_linkage(linkage, hw, ch, res, args.steps, offset, chirality, budget,
+                       time.perf_counter() - t0, interrupted)
     write_json(src, out.to_dict())
     print(f"wrote {src}: straight thick bars to alpha {res.straight_alpha:.4f} "
           f"(ratio {out.extra['straight_contraction_ratio']:.3f}); bent to alpha "
           f"{res.alpha:.4f} (ratio {out.extra['deformed_contraction_ratio']:.3f}); "
           f"stopped: {res.stop}")
-    from .cli import update_report
+    from linkcad.cli.common import update_report
 
     update_report(run)
     if interrupted:

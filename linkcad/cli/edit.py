@@ -2,10 +2,11 @@
 
 from pathlib import Path
 
-from .errors import LinkcadError
+from linkcad.cli.common import add_size_options
+from linkcad.errors import LinkcadError
 
 
-def add_parser(sub, common):
+def add_parsers(sub):
     p = sub.add_parser("edit", help="edit a linkage graph in the browser (paper 4.3)")
     p.add_argument("target", metavar="MESH_OR_RUN_DIR",
                    help="run directory, built-in shape or mesh file")
@@ -17,19 +18,20 @@ def add_parser(sub, common):
     p.add_argument("--host", default="127.0.0.1", help="bind address (default loopback only)")
     p.add_argument("--port", type=int, default=8080, help="port (default 8080; 0 = any free)")
     p.add_argument("--hardware", default="m3", help="hardware preset, or 'none' (default m3)")
-    common(p)
+    add_size_options(p)
     p.set_defaults(func=cmd_edit)
 
 
 def open_editor(args):
     """(GraphEditor, save path) for the command's target."""
-    from .cli import _default_out, _graph_for, _hardware, _surface
-    from .editor_model import GraphEditor
-    from .files import read_graph, read_json
-    from .runs import load_surface
+    from linkcad.cli.common import default_out, graph_for, hardware_preset, surface_for
+    from linkcad.editor.model import GraphEditor
+    from linkcad.files import read_json
+    from linkcad.graph.model import read_graph
+    from linkcad.runs import load_surface
 
     target = Path(args.target)
-    hw = _hardware(args.hardware)
+    hw = hardware_preset(args.hardware)
     if target.is_dir():
         gpath = Path(args.graph or target / "graph.json")
         if not gpath.is_file():
@@ -45,14 +47,14 @@ def open_editor(args):
         graph.meta.pop("mesh", None)
         save = Path(args.output or target / "graph.json")
     else:
-        mesh, builtin, meta = _surface(args.target, args.size)
-        graph, _ = _graph_for(args, mesh, builtin)
-        save = Path(args.output or _default_out(args.target) / "graph.json")
+        mesh, builtin, meta = surface_for(args.target, args.size)
+        graph, _ = graph_for(args, mesh, builtin)
+        save = Path(args.output or default_out(args.target) / "graph.json")
     return GraphEditor(mesh, graph, hw, max_valence=args.max_valence, meta=meta), save
 
 
 def cmd_edit(args):
-    from .editor import EditorApp
+    from linkcad.editor.app import EditorApp
 
     editor, save = open_editor(args)
     app = EditorApp(editor, save, host=args.host, port=args.port,

@@ -5,10 +5,11 @@ import sys
 import time
 from pathlib import Path
 
-from .errors import LinkcadError
+from linkcad.cli.common import add_design_options
+from linkcad.errors import LinkcadError
 
 
-def add_parsers(sub, add_design_options):
+def add_parsers(sub):
     p = sub.add_parser("kit", help="run directory -> fabrication kit (STEP/STL, assembly, BOM, "
                        "labels, clearance proof) in RUN/kit")
     p.add_argument("run", help="run directory (or its linkage.json)")
@@ -51,9 +52,8 @@ def _progress():
 
 def write_kit(run, linkage, hw, args):
     """Build, verify and write the kit of a run directory; returns (kit dir, kit)."""
-    from . import bom, export
-    from .files import atomic_dir, write_json
-    from .kit import build_kit, require_printable
+    from linkcad.kit import export
+    from linkcad.kit.build import build_kit, require_printable
 
     if args.samples < 2:
         raise LinkcadError("need at least 2 alphas", item="--samples")
@@ -62,23 +62,8 @@ def write_kit(run, linkage, hw, args):
                     progress=_progress())
     require_printable(kit, hw)
     out = Path(args.kit_dir) if args.kit_dir else run / "kit"
-    a_lo = kit.claim[0] if kit.claim is not None else linkage.alpha_range[1]
-    with atomic_dir(out) as tmp:
-        paths = export.write_parts(kit, tmp)
-        n1 = export.write_assembly(kit, linkage, kit.model.alpha_max, tmp / "assembly.step")
-        export.write_assembly(kit, linkage, a_lo, tmp / "assembly_contracted.step")
-        plates = export.write_plates(kit, hw, tmp)
-        (tmp / "bom.csv").write_text(bom.bom_csv(kit, hw))
-        (tmp / "bom.md").write_text(bom.bom_md(kit, hw))
-        (tmp / "labels.svg").write_text(bom.labels_svg(kit))
-        (tmp / "assembly.md").write_text(bom.assembly_md(kit, linkage))
-        rel = os.path.relpath(run / "linkage.json", out.resolve().parent / out.name) \
-            if run is not None else None
-        doc = export.parts_json(kit, linkage, paths, rel, plates)
-        doc["seconds"] = round(time.perf_counter() - t0, 1)
-        doc["hardware"] = hw.name
-        write_json(tmp / "parts.json", doc)
-    assert n1 == len(kit.model.instances)
+    export.write_kit(kit, linkage, hw, out, run / "linkage.json" if run is not None else None,
+                     started=t0)
     return out, kit
 
 
@@ -104,9 +89,10 @@ def _summary(out, kit):
 
 
 def cmd_kit(args):
-    from .files import read_json, read_linkage
-    from .presets import load_hardware
-    from .runs import resolve
+    from linkcad.files import read_json
+    from linkcad.linkage.model import read_linkage
+    from linkcad.presets import load_hardware
+    from linkcad.runs import resolve
 
     run = resolve(args.run)
     linkage = read_linkage(run / "linkage.json")
@@ -114,7 +100,7 @@ def cmd_kit(args):
     hw = load_hardware(name)
     out, kit = write_kit(run, linkage, hw, args)
     print(_summary(out, kit))
-    from .cli import update_report
+    from linkcad.cli.common import update_report
 
     update_report(run)
     return 3 if kit.flagged else 0
@@ -125,8 +111,8 @@ FIT_GROWTH, FIT_TRIES, FIT_SPAN = 1.25, 8, 0.05
 
 def _fit_size(args, out, linkage, hw):
     """Grow --size by 25% until the kit's capsules claim an alpha range of >= FIT_SPAN."""
-    from .cli import run_design
-    from .kit import best_stacking, model_floor
+    from linkcad.cli.common import run_design
+    from linkcad.kit.build import best_stacking, model_floor
 
     for _ in range(FIT_TRIES):
         try:
@@ -145,9 +131,9 @@ def _fit_size(args, out, linkage, hw):
 
 
 def cmd_build(args):
-    from .cli import run_design
-    from .files import read_linkage
-    from .presets import load_hardware
+    from linkcad.cli.common import run_design
+    from linkcad.linkage.model import read_linkage
+    from linkcad.presets import load_hardware
 
     if args.hardware == "none":
         raise LinkcadError("a kit needs real hardware", item="--hardware", fix="use m3 or a .toml")
@@ -156,13 +142,16 @@ def cmd_build(args):
         out, linkage = _fit_size(args, out, linkage, load_hardware(args.hardware))
     print(f"design: {out}/linkage.json")
     if args.optimize not in ("0", "0s", ""):
-        from . import cli_optimize
-        from .cli import build_parser
+        import argparse
+
+        from linkcad.cli import optimize as cli_optimize
 
         # through the optimize parser, so its defaults are not copied here
-        ns = build_parser().parse_args(["optimize", str(out), "--time-budget", args.optimize,
-                                        "--seed", str(args.seed), "--min-dihedral", "30"]
-                                       + (["--no-report"] if args.no_report else []))
+        parser = argparse.ArgumentParser(prog="linkcad")
+        cli_optimize.add_parsers(parser.add_subparsers())
+        ns = parser.parse_args(["optimize", str(out), "--time-budget", args.optimize,
+                                "--seed", str(args.seed), "--min-dihedral", "30"]
+                               + (["--no-report"] if args.no_report else []))
         code = cli_optimize.cmd_optimize(ns)
         if code:
             return code
@@ -171,7 +160,7 @@ def cmd_build(args):
     kdir, kit = write_kit(out, linkage, hw, args)
     print(_summary(kdir, kit))
     if not args.no_report:
-        from .cli import update_report
+        from linkcad.cli.common import update_report
 
         update_report(out)
     return 3 if kit.flagged else 0

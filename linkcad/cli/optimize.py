@@ -1,24 +1,15 @@
 """``linkcad optimize``: compose the annealer with run files, checkpoints and progress."""
 
-import re
 import signal
 import sys
 import time
 from dataclasses import asdict
 
-from .errors import LinkcadError
+from linkcad.cli.common import parse_duration
+from linkcad.errors import LinkcadError
 
 
-def parse_duration(text):
-    """'90', '90s', '5m', '1h' -> seconds."""
-    m = re.fullmatch(r"\s*(\d+(?:\.\d+)?)\s*([smh]?)\s*", str(text))
-    if not m:
-        raise LinkcadError(f"not a duration: {text!r}", item="--time-budget",
-                           fix="write it like 90s, 5m or 1h")
-    return float(m.group(1)) * {"": 1, "s": 1, "m": 60, "h": 3600}[m.group(2)]
-
-
-def add_parser(sub):
+def add_parsers(sub):
     p = sub.add_parser("optimize", help="reposition nodes and track lengths by simulated "
                        "annealing (paper 5.2)")
     p.add_argument("run", help="run directory (or its linkage.json) from 'linkcad design'")
@@ -78,7 +69,7 @@ class Progress:
         self.tty = sys.stderr.isatty()
 
     def __call__(self, state):
-        from . import chains
+        from linkcad.optimize import runner as chains
 
         tot = chains.totals(state)
         best = chains.best_chain(state)["best"]
@@ -95,11 +86,19 @@ class Progress:
 
 
 def cmd_optimize(args):
-    from . import chains
-    from .anneal import Limits, Problem, Schedule, final_linkage
-    from .files import write_json
-    from .runs import (load_design, plot_history, read_checkpoint, resolve, write_checkpoint,
-                       write_history)
+    from linkcad.files import write_json
+    from linkcad.optimize import runner as chains
+    from linkcad.optimize.anneal import Schedule
+    from linkcad.optimize.problem import Limits, Problem
+    from linkcad.optimize.result import repositioned
+    from linkcad.runs import (
+        load_design,
+        plot_history,
+        read_checkpoint,
+        resolve,
+        write_checkpoint,
+        write_history,
+    )
 
     run = resolve(args.run)
     mesh, graph, linkage, hw, graph_raw = load_design(run)
@@ -147,27 +146,9 @@ def cmd_optimize(args):
         close()
     print(file=sys.stderr)
     write_checkpoint(run, state)
-    best = chains.best_chain(state)
-    link = final_linkage(problem, best["best"])
-    design_link = final_linkage(problem, best["original"])
+    link, design_link, gdict = repositioned(problem, state, linkage, graph, graph_raw,
+                                            interrupted)
     tot = chains.totals(state)
-    link.extra.update({k: v for k, v in linkage.extra.items()
-                       if k in ("hardware", "summary")})
-    link.extra["summary"] = dict(linkage.extra.get("summary", {}),
-                                 alpha_range=[float(a) for a in link.alpha_range])
-    link.extra.update({
-        "original_contraction_ratio": design_link.extra["contraction_ratio"],
-        "original_collision": design_link.extra["collision"],
-        "optimize": {"seed": state["seed"], "chains": len(state["chains"]),
-                     "samples_per_chain": state["schedule"]["samples"],
-                     "objective": state["schedule"]["objective"], "stats": tot,
-                     "elapsed_s": round(state["elapsed_s"], 2), "interrupted": interrupted,
-                     "complete": chains.finished(state)},
-    })
-    gdict = dict(graph_raw)
-    gdict.update({"nodes": best["best"]["P"], "L": best["best"]["L"],
-                  "original_nodes": graph.nodes.tolist(),
-                  "original_L": [float(x) for x in linkage.L[:len(graph.nodes)]]})
     write_json(run / "graph.json", gdict)
     write_json(run / "linkage.json", link.to_dict())
     rows = chains.history_rows(state)
@@ -180,7 +161,7 @@ def cmd_optimize(args):
           f"{state['elapsed_s']:.1f} s; wrote {run}/graph.json, linkage.json, history.csv"
           + (", history.png" if rows else ""))
     if not interrupted and not args.no_report:
-        from .cli import update_report
+        from linkcad.cli.common import update_report
 
         update_report(run)
     if interrupted or not chains.finished(state):

@@ -2,11 +2,11 @@
 
 The search for the earliest collision walks alpha intervals from the expanded
 end down. Over a short interval every arm's swept box is small, so a sort
-and sweep along the most spread axis (:func:`linkcad.ccd_kernels.sweep_solve`)
+and sweep along the most spread axis (:func:`linkcad.collision.sweep_kernels.sweep_solve`)
 finds the few arm pairs that can meet there without enumerating all pairs
 (their count grows with the square of the arms). :func:`swept_boxes` is the
 reference; the CCD uses its compiled twin,
-:func:`linkcad.ccd_kernels.swept_boxes_into`, which the tests hold to it.
+:func:`linkcad.collision.sweep_kernels.swept_boxes_into`, which the tests hold to it.
 """
 
 import numpy as np

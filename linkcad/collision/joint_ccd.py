@@ -1,19 +1,19 @@
 """Continuous collision detection of the thick parts: joints (the fixed particles
 of paper 5.3) and bars on their layers.
 
-The bar CCD (:mod:`linkcad.ccd`) has zero thickness and puts every bar on its
+The bar CCD (:mod:`linkcad.collision.ccd`) has zero thickness and puts every bar on its
 unit plane. The kit stacks bars on layers 10-50 mm off those planes, where
 joints meet joints, joints sit on other bars and plates cross, often
-already at the expanded state. Bending (:mod:`linkcad.rods`) moves a bar a
+already at the expanded state. Bending (:mod:`linkcad.deform.model`) moves a bar a
 printable 3 mm at most: it cannot move a joint, cannot clear the 5 mm of an
 M3 joint and bar, and cannot undo dozens of crossings at once. This module
 finds where the first of these contacts happens, so that the optimiser
-(:mod:`linkcad.anneal`) moves it away and scores what the parts can do.
+(:mod:`linkcad.optimize.anneal`) moves it away and scores what the parts can do.
 
-Model: exactly the fixed particles of :func:`linkcad.rods.make_chains`. Each
+Model: exactly the fixed particles of :func:`linkcad.deform.model.make_chains`. Each
 bar has three, at its two endpoints and its hinge, each offset by the bar's
 layer ``z`` along its unit's plane normal (the kit's stacking rule,
-:mod:`linkcad.joints`), all of the joint radius ``r``; its two arms are the
+:mod:`linkcad.linkage.layers`), all of the joint radius ``r``; its two arms are the
 segments from each endpoint particle to the hinge particle (the chains'
 centrelines, of radius ``r_b``, half the bar thickness). Relative to the
 centre a particle moves as ``O + cos(phi) A + sin(phi) B`` with
@@ -45,8 +45,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .broadphase import point_boxes
-from .ccd_kernels import sweep_order
+from linkcad.collision.broadphase import point_boxes
+from linkcad.collision.sweep_kernels import sweep_order
 
 INTERVALS = 16  # over phi in [0, pi / 2], as the bar CCD's
 PHI_TOL = 1e-11  # rad: the contact phi is found to this
@@ -67,11 +67,11 @@ class JointModel:
     D : (T,) float, mm, or None
         Fixed layer offset per node track (the kit's stacking).
     table : (G,) float, mm, or None
-        Else: :func:`linkcad.joints.hub_offset_table` (1 deg steps), so that
+        Else: :func:`linkcad.linkage.hubs.hub_offset_table` (1 deg steps), so that
         each node's offset follows its hubs' gaps as the optimiser reshapes
         the linkage (the stacking itself takes seconds).
     units : (N, valence) int or None
-        :func:`linkcad.joints.node_units`, with ``table``.
+        :func:`linkcad.linkage.layers.node_units`, with ``table``.
     bar_radius : float, mm
         Half the bar thickness: a joint closer than ``radius + bar_radius``
         to another bar's centreline meets it (0: joints against joints only).
@@ -90,10 +90,10 @@ class JointModel:
 
     @classmethod
     def of(cls, linkage, hardware):
-        """The kit's layers for ``linkage`` (:func:`linkcad.joints.first_stacking`;
+        """The kit's layers for ``linkage`` (:func:`linkcad.linkage.layers.first_stacking`;
         on the unit planes if it cannot stack them)."""
-        from .errors import LinkcadError
-        from .joints import first_stacking
+        from linkcad.errors import LinkcadError
+        from linkcad.linkage.layers import first_stacking
 
         r, rb = float(hardware.joint_radius), hardware.bar_thickness / 2
         try:
@@ -107,7 +107,8 @@ class JointModel:
     def following(cls, linkage, hardware):
         """Layers whose offsets follow the hub gaps (for an optimiser), counter-clockwise
         or as recorded; on the unit planes if the start's hubs cannot be stacked."""
-        from .joints import hub_offset_table, node_units, recorded_layers
+        from linkcad.linkage.hubs import hub_offset_table
+        from linkcad.linkage.layers import node_units, recorded_layers
 
         rec = recorded_layers(linkage)
         chi = np.ones(linkage.n_tracks) if rec is None else rec[0]
@@ -120,7 +121,7 @@ class JointModel:
         """Layer offset per track, (T,) float, mm; None when a hub cannot be stacked."""
         if self.table is None:
             return self.D
-        from .joints import hub_gaps
+        from linkcad.linkage.layers import hub_gaps
 
         g = np.degrees(hub_gaps(linkage, self.units))
         need = self.table[np.clip(np.floor(g), 0, len(self.table) - 1).astype(int)].max(axis=1)
@@ -134,7 +135,7 @@ class JointModel:
     def bar_z(self, linkage):
         """Each bar's layer along its unit's plane normal, (B,) float, mm (None: a hub
         cannot be stacked)."""
-        from .joints import bar_layers
+        from linkcad.linkage.layers import bar_layers
 
         if self.chirality is None:
             return np.zeros(linkage.n_bars)
@@ -142,7 +143,7 @@ class JointModel:
         return None if D is None else bar_layers(linkage, D, self.pitch, self.chirality)
 
     def record(self, linkage):
-        """``linkage.extra["layers"]`` (:func:`linkcad.joints.recorded_layers`), or None."""
+        """``linkage.extra["layers"]`` (:func:`linkcad.linkage.layers.recorded_layers`), or None."""
         D = None if self.chirality is None else self.offsets(linkage)
         if D is None:
             return None

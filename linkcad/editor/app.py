@@ -5,7 +5,7 @@ the linkage built from the graph, rebuilt on every edit. Nodes are picked by
 clicking them (or typing their numbers) and dragged over the surface; the
 panel adds and deletes edges and nodes, samples topology suggestions, folds
 the linkage, marks its earliest collision, undoes, saves and hands the graph
-to the optimiser. All rules live in :class:`linkcad.editor_model.GraphEditor`;
+to the optimiser. All rules live in :class:`linkcad.editor.model.GraphEditor`;
 this module only draws it and forwards the user's actions.
 
 The scene is drawn in model units / ``size`` x 2 (about 2 units across), the
@@ -21,8 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .editor_model import EditRefused
-from .errors import LinkcadError
+from linkcad.editor.rules import EditRefused
+from linkcad.errors import LinkcadError
 
 NODE = (40, 40, 40)
 PICKED = (255, 150, 0)
@@ -46,7 +46,7 @@ class EditorApp:
 
     Parameters
     ----------
-    editor : linkcad.editor_model.GraphEditor
+    editor : linkcad.editor.model.GraphEditor
     save_path : path
         Where "Save" writes graph.json (atomically).
     host, port : str, int
@@ -190,7 +190,7 @@ class EditorApp:
             self.model.set_symmetry(None)
             return
         if label == "detect":
-            from .editor_model import detect_symmetry
+            from linkcad.graph.symmetry import detect_symmetry
 
             plane = detect_symmetry(self.model.mesh, self.model.nodes)
             if plane is None:
@@ -232,7 +232,7 @@ class EditorApp:
         self.suggest_pick.options = ["(none)"]
 
     def _save(self):
-        from .files import write_json
+        from linkcad.files import write_json
 
         path = Path(self.file.value or self.save_path)
         data = self.model.to_dict()
@@ -245,7 +245,7 @@ class EditorApp:
 
     def _load(self):
         """Replace the graph by a graph.json's (one undo step; the mesh stays)."""
-        from .files import read_graph
+        from linkcad.graph.model import read_graph
 
         path = Path(self.file.value or self.save_path)
         self.model.replace_graph(read_graph(path))
@@ -290,7 +290,7 @@ class EditorApp:
     def _optimise(self):
         if self.job is not None and self.job.poll() is None:
             raise EditRefused("the optimiser is already running", item="optimise")
-        from .files import write_json
+        from linkcad.files import write_json
 
         run = self.run_dir
         run.mkdir(parents=True, exist_ok=True)
@@ -338,7 +338,7 @@ class EditorApp:
         self.load_opt.visible = ok
 
     def _load_optimised(self):
-        from .files import read_graph
+        from linkcad.graph.model import read_graph
 
         g = read_graph(self.run_dir / "run" / "graph.json")
         self.model.replace_graph(g)

@@ -20,172 +20,22 @@ each component folding on its own, and says so.
 
 import time
 import warnings
-from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import LinkcadError
-from .graph import LinkageGraph
-
-MERGE = 0.01  # x model size: a new node nearer an existing one is refused
-MAX_GAP = 0.25  # x edge length: an edge farther from the surface cuts through it (as autograph)
-PLANE_TOL = 0.005  # x model size: a node this near the symmetry plane lies on it
-
-
-class EditRefused(LinkcadError):
-    """An edit that would break a rule; ``message`` is the reason shown to the user."""
-
-
-@dataclass
-class Preview:
-    """The linkage built from the editor's current graph.
-
-    Attributes
-    ----------
-    linkage : linkcad.linkage.Linkage or None
-        None when the graph cannot make one yet (``error`` says why).
-    nodes : (k,) int
-        Editor node index of each of the linkage's graph nodes.
-    error : str or None
-    notes : list of str
-    alpha : float or None
-        Earliest collision (None: none down to alpha_min).
-    bars : (int, int) or None
-        The colliding bars.
-    ratio : float or None
-        Contraction ratio V(alpha*) / V(alpha_max).
-    seconds : float
-        Time from graph to evaluated linkage.
-    """
-
-    linkage: object = None
-    nodes: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
-    error: str | None = None
-    notes: list = field(default_factory=list)
-    alpha: float | None = None
-    bars: tuple | None = None
-    ratio: float | None = None
-    seconds: float = 0.0
-
-
-@dataclass
-class Suggestion:
-    """A set of edges that would connect a node, with the linkage it gives."""
-
-    edges: list
-    preview: Preview
-
-
-def _joins(edges, i, j):
-    """(m,) bool: which rows of ``edges`` join nodes i and j (either order)."""
-    return ((edges[:, 0] == i) & (edges[:, 1] == j)) | ((edges[:, 0] == j) & (edges[:, 1] == i))
-
-
-def _used_nodes(n, edges):
-    """Nodes that carry an edge and the edges renumbered over them: ((k,) int, (m, 2) int)."""
-    used = np.flatnonzero(np.bincount(edges.ravel(), minlength=n) > 0)
-    remap = np.full(n, -1)
-    remap[used] = np.arange(len(used))
-    return used, remap[edges]
-
-
-def mirror_points(points, plane):
-    """Mirror images of points, (n, 3) float, mm, under plane (point, unit normal)."""
-    o, nrm = plane
-    points = np.asarray(points, float)
-    return points - 2 * ((points - o) @ nrm)[..., None] * nrm
-
-
-def crossing_pairs(points, edges, normals, new):
-    """Indices into ``edges`` of the edges that cross the candidate ``new`` on the surface.
-
-    Two edges without a shared node cross when their segments, seen along the
-    mean surface normal of their four nodes, intersect, and they are near in
-    space (closer than a quarter of the shorter): edges on the far side of a
-    thin part never cross.
-
-    Parameters
-    ----------
-    points : (n, 3) float, mm
-    edges : (m, 2) int
-    normals : (n, 3) float, unit
-    new : (2,) int
-
-    Returns
-    -------
-    (k,) int
-    """
-    edges = np.asarray(edges, np.int64).reshape(-1, 2)
-    a, b = int(new[0]), int(new[1])
-    keep = ~((edges == a) | (edges == b)).any(axis=1)
-    idx = np.flatnonzero(keep)
-    if not len(idx):
-        return idx
-    c, d = points[edges[idx, 0]], points[edges[idx, 1]]
-    pa, pb = points[a], points[b]
-    nrm = normals[a] + normals[b] + normals[edges[idx, 0]] + normals[edges[idx, 1]]
-    nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)
-
-    def side(p, q, r):  # orientation of r against p->q, seen along nrm
-        return np.einsum("ij,ij->i", np.cross(q - p, r - p), nrm)
-
-    s1, s2 = side(pa, pb, c), side(pa, pb, d)
-    s3, s4 = side(c, d, pa), side(c, d, pb)
-    hit = np.flatnonzero((s1 * s2 < 0) & (s3 * s4 < 0))
-    near = _segment_distance(pa, pb, c[hit], d[hit]) < 0.25 * np.minimum(
-        np.linalg.norm(pb - pa), np.linalg.norm(d[hit] - c[hit], axis=1))
-    return idx[hit[near]]
-
-
-def _segment_distance(p0, p1, q0, q1):
-    """Distance between segment p0p1 (3,) and segments q0q1 (k, 3), sampled finely."""
-    t = np.linspace(0.0, 1.0, 33)
-    P = p0 + t[:, None] * (p1 - p0)  # (33, 3)
-    Q = q0[:, None] + t[None, :, None] * (q1 - q0)[:, None]  # (k, 33, 3)
-    d = np.linalg.norm(Q[:, :, None] - P[None, None], axis=-1)
-    return d.min(axis=(1, 2))
-
-
-def detect_symmetry(mesh, nodes, tol=0.005):
-    """A mirror plane through the mesh's centre that fits the mesh and the nodes, or None.
-
-    The prepared mesh is centred at its bounding box, so its symmetry planes
-    (if any) pass through the origin; the three coordinate planes are tried.
-
-    Returns
-    -------
-    dict or None
-        ``{"point": (3,), "normal": (3,)}`` as in ``graph.json``.
-    """
-    from .mesh import project
-
-    size = float(mesh.extents.max())
-    rng = np.random.default_rng(0)
-    verts = mesh.vertices[rng.choice(len(mesh.vertices), min(400, len(mesh.vertices)),
-                                     replace=False)]
-    for axis in range(3):
-        nrm = np.eye(3)[axis]
-        plane = (np.zeros(3), nrm)
-        if project(mesh, mirror_points(verts, plane))[1].max() > tol * size:
-            continue
-        if mirror_map(nodes, plane, size) is None:
-            continue
-        return {"point": [0.0, 0.0, 0.0], "normal": nrm.tolist()}
-    return None
-
-
-def mirror_map(nodes, plane, size, tol=1e-3):
-    """Index of each node's mirror image (itself on the plane), or None if some has none."""
-    nodes = np.asarray(nodes, float)
-    if not len(nodes):
-        return np.zeros(0, int)
-    m = mirror_points(nodes, plane)
-    d = np.linalg.norm(m[:, None] - nodes[None], axis=-1)
-    idx = d.argmin(axis=1)
-    if d[np.arange(len(nodes)), idx].max() > tol * size or \
-            not (idx[idx] == np.arange(len(nodes))).all():
-        return None
-    return idx
+from linkcad.editor.preview import Preview, Suggestion
+from linkcad.editor.rules import (
+    MAX_GAP,
+    MERGE,
+    PLANE_TOL,
+    EditRefused,
+    crossing_pairs,
+    joins,
+    used_nodes,
+)
+from linkcad.errors import LinkcadError
+from linkcad.graph.model import LinkageGraph
+from linkcad.graph.symmetry import mirror_map, mirror_points
 
 
 class GraphEditor:
@@ -277,7 +127,7 @@ class GraphEditor:
     # -- rules ---------------------------------------------------------
     def _normals(self, nodes):
         """Surface normals at nodes, (n, 3); remembered per position (edits move few)."""
-        from .mesh import surface_normals
+        from linkcad.surface.mesh import surface_normals
 
         cache = self._normal_cache
         keys = [p.tobytes() for p in np.asarray(nodes, float)]
@@ -292,9 +142,9 @@ class GraphEditor:
 
     def _check_tracks(self, nodes, edges):
         """Refuse a graph whose tracks cannot be made coplanar."""
-        from .tracks import TracksError, expanding_directions
+        from linkcad.graph.tracks import TracksError, expanding_directions
 
-        used, sub = _used_nodes(len(nodes), edges)
+        used, sub = used_nodes(len(nodes), edges)
         if not len(used):
             return
         try:
@@ -305,7 +155,7 @@ class GraphEditor:
                               fix="remove an edge near the edit, or move a node") from None
 
     def _project(self, points):
-        from .mesh import project
+        from linkcad.surface.mesh import project
 
         return project(self.mesh, np.atleast_2d(points))[0]
 
@@ -315,7 +165,7 @@ class GraphEditor:
                               item=f"nodes[{i}]")
 
     def _edge_index(self, i, j):
-        hit = np.flatnonzero(_joins(self.edges, i, j))
+        hit = np.flatnonzero(joins(self.edges, i, j))
         return int(hit[0]) if len(hit) else None
 
     def _mirror_edge(self, i, j):
@@ -332,7 +182,7 @@ class GraphEditor:
             return f"node {i if not 0 <= i < n else j} does not exist"
         if i == j:
             return f"an edge needs two different nodes (both are {i})"
-        if _joins(edges, i, j).any():
+        if joins(edges, i, j).any():
             return f"nodes {i} and {j} are already joined"
         val = np.bincount(edges.ravel(), minlength=n)
         for v in (i, j):
@@ -342,10 +192,10 @@ class GraphEditor:
 
     def _placement_refusal(self, nodes, edges, normals, pairs):
         """Why some edge of ``pairs`` at these node positions breaks a surface rule, or None."""
-        from .mesh import project
+        from linkcad.surface.mesh import project
 
         for i, j in pairs:
-            rest = edges[~_joins(edges, i, j)]
+            rest = edges[~joins(edges, i, j)]
             cross = crossing_pairs(nodes, rest, normals, (i, j))
             if len(cross):
                 k = int(cross[0])
@@ -508,12 +358,12 @@ class GraphEditor:
 
     # -- the linkage ---------------------------------------------------
     def _filled_L(self, nodes, edges, L):
-        from .tracks import default_lengths
+        from linkcad.graph.tracks import default_lengths
 
         out = L.copy()
         free = np.isnan(out)
         if free.any():
-            used, sub = _used_nodes(len(nodes), edges)
+            used, sub = used_nodes(len(nodes), edges)
             d = np.full(len(nodes), np.nan)
             if len(used):
                 d[used] = default_lengths(nodes[used], sub)
@@ -528,12 +378,12 @@ class GraphEditor:
 
     def build(self, nodes, edges, L):
         """Design and evaluate the linkage of a graph (no state change)."""
-        from .ccd import evaluate
-        from .design import design_linkage
+        from linkcad.linkage.design import design_linkage
+        from linkcad.optimize.objective import evaluate
 
         t0 = time.perf_counter()
         out = Preview()
-        used, sub_edges = _used_nodes(len(nodes), edges)
+        used, sub_edges = used_nodes(len(nodes), edges)
         if len(used) < 2:
             out.error = "add at least one edge to see a linkage"
             return out

@@ -22,8 +22,8 @@
 
 import numpy as np
 
-from .errors import LinkcadError
-from .graph import LinkageGraph
+from linkcad.errors import LinkcadError
+from linkcad.graph.model import LinkageGraph
 
 DEFAULT_NODES = 30  # the paper's graphs have 27-71 nodes
 
@@ -134,8 +134,8 @@ def graph_with_nodes(mesh, nodes, max_valence=4, max_edge_ratio=1.8, max_gap=0.2
     """
     from scipy.sparse.csgraph import dijkstra
 
-    from .mesh import project, surface_normals
-    from .tracks import expanding_directions
+    from linkcad.graph.tracks import expanding_directions
+    from linkcad.surface.mesh import project, surface_normals
 
     k = int(nodes)
     if k < 3:
@@ -211,7 +211,7 @@ def graph_with_nodes(mesh, nodes, max_valence=4, max_edge_ratio=1.8, max_gap=0.2
         if rest is None:
             break
         edges = rest
-    return LinkageGraph(nodes_xyz, edges, meta={"generator": "linkcad.autograph",
+    return LinkageGraph(nodes_xyz, edges, meta={"generator": "linkcad.graph.autograph",
                                                 "nodes_requested": k})
 
 
@@ -229,7 +229,7 @@ def _drop_crowded(points, edges, crowded):
 
 def _drop_worst(points, edges, normals):
     """Remove the non-bridge edge with the largest coplanarity residual."""
-    from .tracks import coplanarity_residuals
+    from linkcad.graph.tracks import coplanarity_residuals
 
     r = np.abs(coplanarity_residuals(points, edges, normals / np.linalg.norm(
         normals, axis=1, keepdims=True)))

@@ -12,14 +12,15 @@
      "size": 200.0}                      # optional, longest bbox side of the mesh, mm
 
 Coordinates refer to the prepared mesh (bounding-box centre at the origin,
-longest side ``size``), see :func:`linkcad.mesh.prepare_mesh`.
+longest side ``size``), see :func:`linkcad.surface.mesh.prepare_mesh`.
 """
 
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .errors import LinkcadError, warn
+from linkcad.errors import LinkcadError, warn
+from linkcad.files import read_json
 
 GRAPH_FORMAT = "linkcad.graph/1"
 ON_SURFACE = 1e-3  # x model size: closer nodes count as on the surface
@@ -111,8 +112,9 @@ class LinkageGraph:
             try:
                 sym = {"point": [float(x) for x in sym["point"]],
                        "normal": [float(x) for x in sym["normal"]]}
-                assert len(sym["point"]) == 3 and len(sym["normal"]) == 3
-            except (KeyError, TypeError, ValueError, AssertionError):
+                if len(sym["point"]) != 3 or len(sym["normal"]) != 3:
+                    raise ValueError("not 3-vectors")
+            except (KeyError, TypeError, ValueError):
                 raise LinkcadError("must be {'point': [x, y, z], 'normal': [x, y, z]}",
                                    source=source, item="symmetry") from None
         meta = {k: v for k, v in data.items()
@@ -229,7 +231,7 @@ def validate_graph(graph, mesh=None, max_valence=4, surface_tol=None,
         raise LinkcadError("normal must be non-zero", source=source, item="symmetry")
     out = replace(graph, nodes=nodes.copy())
     if mesh is not None:
-        from .mesh import project
+        from linkcad.surface.mesh import project
 
         tol = 0.02 * scale if surface_tol is None else surface_tol
         closest, dist, _ = project(mesh, nodes)
@@ -257,3 +259,8 @@ def _closest_between(nodes, labels):
     d = np.linalg.norm(nodes[a_idx, None] - nodes[None, b_idx], axis=2)
     ia, ib = np.unravel_index(d.argmin(), d.shape)
     return int(a_idx[ia]), int(b_idx[ib])
+
+
+def read_graph(path):
+    """Load ``graph.json``."""
+    return LinkageGraph.from_dict(read_json(path), source=str(path))

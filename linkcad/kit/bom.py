@@ -11,6 +11,8 @@ from xml.sax.saxutils import escape
 
 import numpy as np
 
+from linkcad.errors import LinkcadError
+
 HARDWARE_NAMES = {
     "screw": "socket head cap screw ISO 4762 (thread-forming into hub boss)",
     "bolt": "socket head cap screw ISO 4762",
@@ -25,7 +27,9 @@ def bom_rows(kit, hw):
     counts = Counter(i.label for i in kit.model.instances)
     printed, hardware = [], []
     for label, part in kit.model.parts.items():
-        assert counts[label] == part.quantity
+        if counts[label] != part.quantity:
+            raise LinkcadError(f"{counts[label]} instances of a part counted {part.quantity} times",
+                               item=label, fix="report this with the linkage.json")
         if part.printed:
             vol = float(kit.solids[label].volume) / 1000.0  # cm^3
             size = np.sort(kit.meshes[label].extents)[::-1]

@@ -1,18 +1,18 @@
 """The fabrication stage: linkage -> layers and joints -> parts -> solids -> verified kit.
 
-Pure: no files, no printing (:mod:`linkcad.cli_kit` writes the kit).
+Pure: no files, no printing (:mod:`linkcad.cli.kit` writes the kit).
 """
 
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from .clearance import check
-from .envelope import envelope_range, theta_grid
-from .errors import LinkcadError
-from .joints import node_chirality, recorded_layers, stacking
-from .parts import build_model, instance_poses
-from .solids import check_mesh, part_solid
+from linkcad.errors import LinkcadError
+from linkcad.kit.clearance import check
+from linkcad.kit.envelope import envelope_range, theta_grid
+from linkcad.kit.parts import build_model, instance_poses
+from linkcad.kit.solids import check_mesh, part_solid
+from linkcad.linkage.layers import node_chirality, recorded_layers, stacking
 
 
 @dataclass
@@ -21,14 +21,14 @@ class Kit:
 
     Attributes
     ----------
-    model : linkcad.parts.KitModel
+    model : linkcad.kit.parts.KitModel
     solids : dict label -> build123d.Solid
         Engraved parts, each in its own frame.
     meshes : dict label -> trimesh.Trimesh
         Unengraved check meshes (conservative), own frames.
     claim : (2,) float or None
         The interference-free alpha range the kit claims.
-    report : linkcad.clearance.Report or None
+    report : linkcad.kit.clearance.Report or None
     true_range : (2,) float or None
         Where the exact check of the solids stays clean (down from alpha_max).
     flagged : bool
@@ -54,7 +54,7 @@ class Kit:
 
 def model_floor(linkage):
     """Lowest alpha the zero-thickness model allows: the earliest collision or alpha_min."""
-    from .ccd import earliest_collision
+    from linkcad.collision.detector import earliest_collision
 
     a_star, _ = earliest_collision(linkage)
     return max(float(linkage.alpha_range[0]), a_star or 0.0)
@@ -66,7 +66,7 @@ def best_stacking(linkage, hw, lo):
 
     Bent bars keep the layers they were bent on (``deform.chirality``); an
     optimised linkage first tries the layers it was scored on
-    (:func:`linkcad.joints.recorded_layers`).
+    (:func:`linkcad.linkage.layers.recorded_layers`).
     """
     best, err = None, None
     bent = linkage.extra.get("deform", {}).get("chirality") if linkage.polylines else None
@@ -161,7 +161,7 @@ def build_kit(linkage, hw, samples=32, workers=2, progress=None, extend=8):
     kit = Kit(model, solids, meshes, claim, report, true_range, flagged, blocker,
               messages=messages, notes=notes)
     if claim is not None:
-        from .ccd import contraction
+        from linkcad.optimize.objective import contraction
 
         kit.ratio_model = contraction(linkage, claim[0])[1]
         kit.ratio_solids = solids_bbox_volume(model, hulls, linkage, claim[0]) / v_max
@@ -194,7 +194,7 @@ def _exact_claim(model, linkage, meshes, lo, a_max, samples, hw, workers, say, c
     here, so the note says so; the claim ends at the last clean sample, refined
     towards the first failure by bisection.
     """
-    from .clearance import Report
+    from linkcad.kit.clearance import Report
 
     alphas = theta_grid(lo, a_max, samples)
     first = check(model, linkage, meshes, alphas[:1], hw.clearance)

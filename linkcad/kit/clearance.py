@@ -24,9 +24,9 @@ from itertools import product
 
 import numpy as np
 
-from .broadphase import box_pairs
-from .envelope import seg_dist
-from .parts import poses
+from linkcad.collision.broadphase import box_pairs
+from linkcad.collision.distance import point_segment_distance, segment_distance
+from linkcad.kit.parts import poses
 
 #: An interference below this volume is numerical noise, mm^3.
 VOLUME_TOL = 1e-3
@@ -112,14 +112,8 @@ def part_capsules(part, mesh):
                          for p, L in zip(part.params["pins"], part.params["boss_lengths"])])
     else:
         segs = np.array([[[0, 0, v[:, 2].min()], [0, 0, v[:, 2].max()]]])
-    d = np.min([_point_seg(v, s[0], s[1]) for s in segs], axis=0)
+    d = np.min([point_segment_distance(v, s[0], s[1]) for s in segs], axis=0)
     return segs, np.full(len(segs), float(d.max()) * (1 + 1e-9) + 1e-9)
-
-
-def _point_seg(pts, a, b):
-    ab = b - a
-    t = np.clip((pts - a) @ ab / max(ab @ ab, 1e-300), 0, 1)
-    return np.linalg.norm(pts - a - t[:, None] * ab, axis=1)
 
 
 def _boxes(lo_hi, T):
@@ -171,7 +165,7 @@ class _Geometry:
             ib.append(b.ravel())
             own.append(np.repeat(sel, ni * nj))
         ia, ib, own = np.concatenate(ia), np.concatenate(ib), np.concatenate(own)
-        d = seg_dist(W[ia, 0], W[ia, 1], W[ib, 0], W[ib, 1]) - self.rad[ia] - self.rad[ib]
+        d = segment_distance(W[ia, 0], W[ia, 1], W[ib, 0], W[ib, 1]) - self.rad[ia] - self.rad[ib]
         best = np.full(len(pairs), np.inf)
         np.minimum.at(best, own, d)
         return pairs[best < pad + 1e-6]
@@ -258,7 +252,7 @@ def check(model, linkage, meshes, alphas, clearance, workers=1, progress=None):
     ----------
     meshes : dict label -> trimesh.Trimesh
         Part meshes in their own frames (watertight), e.g. from
-        :func:`linkcad.solids.check_mesh`.
+        :func:`linkcad.kit.solids.check_mesh`.
     alphas : (A,) float
     clearance : float, mm
         Required gap between bodies that do not mate.

@@ -1,6 +1,6 @@
 """The range the kit claims: conservative capsules round every part.
 
-(The exact check of the solids is :mod:`linkcad.clearance`.)
+(The exact check of the solids is :mod:`linkcad.kit.clearance`.)
 
 - :func:`envelope_range` - conservative capsules (bars: a capsule round each
   arm's layer centreline whose radius is the bar section's half diagonal;
@@ -16,22 +16,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .broadphase import box_pairs
-from .joints import TOUCH
-
-
-def seg_dist(p0, p1, q0, q1):
-    """Distances between segments [p0, p1] and [q0, q1], (..., 3) -> (...)."""
-    d1, d2, r = p1 - p0, q1 - q0, p0 - q0
-    a, e = np.sum(d1 * d1, -1), np.sum(d2 * d2, -1)
-    b, c, f = np.sum(d1 * d2, -1), np.sum(d1 * r, -1), np.sum(d2 * r, -1)
-    den = np.maximum(a * e - b * b, 1e-300)
-    s = np.clip((b * f - c * e) / den, 0, 1)
-    s = np.where(a * e - b * b <= 1e-12 * np.maximum(a * e, 1e-300), 0.0, s)
-    t = (b * s + f) / np.maximum(e, 1e-300)
-    t_c = np.clip(t, 0, 1)
-    s = np.where(t != t_c, np.clip((b * t_c - c) / np.maximum(a, 1e-300), 0, 1), s)
-    return np.linalg.norm(r + s[..., None] * d1 - t_c[..., None] * d2, axis=-1)
+from linkcad.collision.broadphase import box_pairs
+from linkcad.collision.distance import segment_distance
+from linkcad.linkage.hubs import TOUCH
 
 
 @dataclass
@@ -124,7 +111,7 @@ def simplify_polyline(q, tol):
         a, b = todo.pop()
         if b - a < 2:
             continue
-        d = seg_dist(q[a + 1:b], q[a + 1:b], np.broadcast_to(q[a], (b - a - 1, 3)),
+        d = segment_distance(q[a + 1:b], q[a + 1:b], np.broadcast_to(q[a], (b - a - 1, 3)),
                      np.broadcast_to(q[b], (b - a - 1, 3)))
         k = int(d.argmax())
         if d[k] > tol:
@@ -135,7 +122,7 @@ def simplify_polyline(q, tol):
 
 def _bar_motions(linkage, alpha):
     """(B, 4, 4) rigid motions of the bars from alpha_max to alpha."""
-    from .parts import bar_motion
+    from linkcad.linkage.motion import bar_motion
 
     return bar_motion(linkage, linkage.alpha_range[1], alpha)
 
@@ -174,7 +161,7 @@ def _margin(caps, P, pairs, chunk=4_000_000):
     step = max(1, chunk // max(len(P), 1))
     for s in range(0, len(pairs), step):
         i, j = pairs[s:s + step, 0], pairs[s:s + step, 1]
-        d = seg_dist(P[:, i, 0], P[:, i, 1], P[:, j, 0], P[:, j, 1]) - caps.radius[i] - \
+        d = segment_distance(P[:, i, 0], P[:, i, 1], P[:, j, 0], P[:, j, 1]) - caps.radius[i] - \
             caps.radius[j]
         k = d.argmin(axis=1)
         m = d[np.arange(len(P)), k]

@@ -1,12 +1,26 @@
-"""Write a kit: per-part STEP/STL, assemblies, build plates and ``parts.json``.
+"""Write a kit (per-part STEP/STL, assemblies, build plates, ``parts.json``) and read it back.
 
 All writers take a directory that the caller later renames into place
 (:func:`linkcad.files.atomic_dir`), so a failed run leaves no kit behind.
+
+``parts.json`` (format ``linkcad.parts/1``, units mm): ``parts`` (one entry
+per unique part: label, kind, quantity, printed, params, volume, bounding
+size, its STEP and STL), ``instances`` (label, ``placement``: the row-major
+4 x 4 part -> assembly transform at ``alpha_max``, ``moves_with``: ``{"bar":
+b}``, ``{"endpoint": [track, side]}`` or ``{"hinge": j}``, and the joint),
+``joints``, ``stacking`` (layer offsets, :mod:`linkcad.linkage.layers`),
+``alpha_range`` (the range the kit claims), ``true_alpha_range``,
+``contraction_ratio`` (model and solids), ``clearance`` (the alphas checked
+and any findings) and ``plates``. :func:`read_parts` is its one reader.
 """
+
+import os
 
 import numpy as np
 
-from .parts import instance_poses
+from linkcad.errors import LinkcadError
+from linkcad.files import read_json
+from linkcad.kit.parts import instance_poses
 
 PARTS_FORMAT = "linkcad.parts/1"
 COLOURS = {"bar": "orange", "hub": "steelblue", "spacer": "gray", "screw": "black",
@@ -26,7 +40,7 @@ def write_parts(kit, out):
     """``parts/LABEL.step`` and ``parts/LABEL.stl`` per unique part; returns paths."""
     import build123d as bd
 
-    from .solids import to_trimesh
+    from linkcad.kit.solids import to_trimesh
 
     d = out / "parts"
     d.mkdir(parents=True, exist_ok=True)
@@ -159,7 +173,7 @@ def parts_json(kit, linkage, paths, linkage_path, plates):
             "stacking": {"D_per_track": [float(x) for x in np.asarray(st.D).ravel()],
                          "pitch": st.pitch,
                          "bar_layers": [float(z) for z in st.bar_z],
-                         "rule": "see linkcad/joints.py"},
+                         "rule": "see linkcad/linkage/layers.py"},
             "clearance": clear, "parts": parts, "instances": instances, "joints": joints,
             "plates": plates}
 
@@ -167,3 +181,107 @@ def parts_json(kit, linkage, paths, linkage_path, plates):
 def _finding(model, f):
     return {"alpha": f.alpha, "parts": [model.instances[f.a].label, model.instances[f.b].label],
             "instances": [f.a, f.b], "volume_mm3": f.volume, "gap_mm": f.gap}
+
+
+def read_parts(path):
+    """Read and validate a ``parts.json`` (``linkcad.parts/1``), as :func:`parts_json` writes it.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    dict
+        The document; ``parts`` (label, kind, quantity, printed, ...) and
+        ``instances`` (label, placement: 16 floats, a row-major 4 x 4 part ->
+        assembly transform at ``alpha_max``, and ``moves_with``) checked.
+
+    Raises
+    ------
+    LinkcadError
+        Naming the file and the item that is missing, malformed or inconsistent.
+    """
+    doc = read_json(path)
+    src = str(path)
+
+    def bad(item, what, fix="rebuild the kit with 'linkcad kit RUN'"):
+        return LinkcadError(what, source=src, item=item, fix=fix)
+
+    if not isinstance(doc, dict) or doc.get("format") != PARTS_FORMAT:
+        got = doc.get("format") if isinstance(doc, dict) else type(doc).__name__
+        raise bad("format", f"is {got!r}, expected {PARTS_FORMAT!r}")
+    if not isinstance(doc.get("alpha_max"), (int, float)) or not 0 < doc["alpha_max"] <= 1:
+        raise bad("alpha_max", "must be a number in (0, 1]")
+    parts = doc.get("parts")
+    if not isinstance(parts, list) or not parts:
+        raise bad("parts", "must be a non-empty list")
+    labels = set()
+    for k, p in enumerate(parts):
+        if not isinstance(p, dict) or not isinstance(p.get("label"), str) or \
+                not isinstance(p.get("kind"), str) or not isinstance(p.get("quantity"), int):
+            raise bad(f"parts[{k}]", "needs a string 'label' and 'kind' and an integer 'quantity'")
+        labels.add(p["label"])
+    instances = doc.get("instances")
+    if not isinstance(instances, list):
+        raise bad("instances", "must be a list")
+    for k, i in enumerate(instances):
+        if not isinstance(i, dict) or i.get("label") not in labels:
+            raise bad(f"instances[{k}]", "names no part of 'parts'")
+        T = i.get("placement")
+        if not isinstance(T, list) or len(T) != 16 or \
+                not np.all(np.isfinite(np.asarray(T, dtype=float))):
+            raise bad(f"instances[{k}].placement", "must be 16 finite numbers (a 4 x 4 matrix)")
+        mw = i.get("moves_with")
+        if not isinstance(mw, dict) or len(mw) != 1 or \
+                next(iter(mw)) not in ("bar", "endpoint", "hinge"):
+            raise bad(f"instances[{k}].moves_with", "must be {'bar': b}, {'endpoint': [t, s]} "
+                      "or {'hinge': j}")
+    return doc
+
+
+def write_kit(kit, linkage, hw, out, linkage_path=None, started=None):
+    """Write a kit's folder whole or not at all; returns its path.
+
+    Parameters
+    ----------
+    kit : linkcad.kit.build.Kit
+    linkage : linkcad.linkage.model.Linkage
+        The linkage the kit was built from.
+    hw : linkcad.presets.Hardware
+    out : str or Path
+        The kit folder (replaced atomically).
+    linkage_path : Path or None
+        The linkage.json the kit came from, recorded relative to the folder.
+    started : float or None
+        ``time.perf_counter()`` when the kit stage began (``seconds`` in parts.json).
+    """
+    import time
+    from pathlib import Path
+
+    from linkcad.files import atomic_dir, write_json
+    from linkcad.kit import bom
+
+    out = Path(out)
+    a_lo = kit.claim[0] if kit.claim is not None else linkage.alpha_range[1]
+    with atomic_dir(out) as tmp:
+        paths = write_parts(kit, tmp)
+        n1 = write_assembly(kit, linkage, kit.model.alpha_max, tmp / "assembly.step")
+        if n1 != len(kit.model.instances):
+            raise LinkcadError(f"the assembly holds {n1} of {len(kit.model.instances)} "
+                               "instances", item="assembly.step",
+                               fix="report this with the linkage.json")
+        write_assembly(kit, linkage, a_lo, tmp / "assembly_contracted.step")
+        plates = write_plates(kit, hw, tmp)
+        (tmp / "bom.csv").write_text(bom.bom_csv(kit, hw))
+        (tmp / "bom.md").write_text(bom.bom_md(kit, hw))
+        (tmp / "labels.svg").write_text(bom.labels_svg(kit))
+        (tmp / "assembly.md").write_text(bom.assembly_md(kit, linkage))
+        rel = None if linkage_path is None else \
+            os.path.relpath(linkage_path, out.resolve().parent / out.name)
+        doc = parts_json(kit, linkage, paths, rel, plates)
+        if started is not None:
+            doc["seconds"] = round(time.perf_counter() - started, 1)
+        doc["hardware"] = hw.name
+        write_json(tmp / "parts.json", doc)
+    return out

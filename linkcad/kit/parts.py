@@ -19,8 +19,9 @@ from itertools import permutations
 
 import numpy as np
 
-from .errors import LinkcadError
-from .joints import TOUCH
+from linkcad.errors import LinkcadError
+from linkcad.linkage.hubs import TOUCH
+from linkcad.linkage.motion import bar_motion
 
 PRINTED = ("bar", "hub", "spacer")
 
@@ -63,8 +64,8 @@ class Instance:
 class KitModel:
     parts: dict  # label -> Part
     instances: list
-    joints: list  # linkcad.joints.Joint
-    stacking: object  # linkcad.joints.Stacking
+    joints: list  # linkcad.linkage.layers.Joint
+    stacking: object  # linkcad.linkage.layers.Stacking
     alpha_max: float
     notes: list = field(default_factory=list)
 
@@ -305,27 +306,6 @@ def _stack(cat, insts, j, ji, c, hw, moves):
         insts.append(Instance(cat.get("rod", ("L", L), params, label=label),
                               _zframe(c + a * (nut_at + L - 0.5 * hw.bolt_diameter), a), moves, ji))
         _nut(cat, insts, c + a * head, a, hw, moves, ji)
-
-
-# -- motion -------------------------------------------------------------------
-def bar_motion(linkage, a0, a1):
-    """(B, 4, 4) rigid motions taking each bar from its pose at a0 to a1.
-
-    Rotation about the unit's plane normal (the angle between the arm to
-    end 0 at a0 and at a1) plus the hinge's translation.
-    """
-    bp0, bp1 = linkage.bar_points(a0), linkage.bar_points(a1)
-    n = linkage.plane_normal[linkage.bar_unit]
-    u0, u1 = bp0[:, 0] - bp0[:, 1], bp1[:, 0] - bp1[:, 1]
-    ang = np.arctan2(np.einsum("ij,ij->i", np.cross(u0, u1), n), np.einsum("ij,ij->i", u0, u1))
-    K = np.zeros((len(n), 3, 3))
-    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -n[:, 2], n[:, 1], -n[:, 0]
-    K = K - K.transpose(0, 2, 1)
-    R = np.eye(3) + np.sin(ang)[:, None, None] * K + (1 - np.cos(ang))[:, None, None] * K @ K
-    M = np.tile(np.eye(4), (len(n), 1, 1))
-    M[:, :3, :3] = R
-    M[:, :3, 3] = bp1[:, 1] - np.einsum("nij,nj->ni", R, bp0[:, 1])
-    return M
 
 
 def poses(placements, moves_with, linkage, a0, alpha):

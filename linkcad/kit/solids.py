@@ -1,6 +1,6 @@
 """B-rep solids of the kit's parts (build123d on OpenCascade), and their meshes.
 
-Each part is built in its own frame (see :mod:`linkcad.parts`) from small
+Each part is built in its own frame (see :mod:`linkcad.kit.parts`) from small
 operations: a flat bar is the 2D offset of its centreline (slots round the
 arms, discs at the joints) extruded by the bar thickness, minus clearance
 holes along the joint axis; a hub is a core sphere plus one boss per pin
@@ -15,7 +15,7 @@ import os
 
 import numpy as np
 
-from .errors import LinkcadError
+from linkcad.errors import LinkcadError
 
 #: Tessellation: linear deflection, mm, and angular deflection, rad.
 TESSELLATION = (0.05, 0.2)
@@ -229,7 +229,7 @@ def _one_solid(shape, name):
 
 
 def part_solid(part, hw, engraved=True):
-    """The build123d Solid of a :class:`linkcad.parts.Part` in its own frame."""
+    """The build123d Solid of a :class:`linkcad.kit.parts.Part` in its own frame."""
     label = part.label if (engraved and part.printed and _labelable(part)) else None
     solid = BUILDERS[part.kind](part.params, label=label, hw=hw)
     solid.label = part.label
@@ -285,7 +285,9 @@ def hardware_check_mesh(part, segments=24):
     mesh = m.to_mesh()
     out = trimesh.Trimesh(np.asarray(mesh.vert_properties)[:, :3], np.asarray(mesh.tri_verts),
                           process=True)
-    assert out.is_watertight and out.volume > 0
+    if not (out.is_watertight and out.volume > 0):
+        raise LinkcadError(f"the clearance mesh of a {k} is not a closed solid",
+                           item=part.label, fix="report this with the hardware preset")
     return out
 
 

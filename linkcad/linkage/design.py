@@ -5,11 +5,11 @@ Pure: no files, no printing. :mod:`linkcad.cli` reads and writes around it.
 
 import numpy as np
 
-from .graph import validate_graph
-from .linkage import build_linkage
-from .mechanics import alpha_range
-from .mesh import surface_normals
-from .tracks import default_lengths, expanding_directions
+from linkcad.graph.model import validate_graph
+from linkcad.graph.tracks import default_lengths, expanding_directions
+from linkcad.linkage.mechanics import alpha_range
+from linkcad.linkage.model import build_linkage
+from linkcad.surface.mesh import surface_normals
 
 
 def design_linkage(mesh, graph, hardware, max_valence=4, surface_tol=None,

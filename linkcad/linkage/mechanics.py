@@ -18,7 +18,7 @@ intersection of its units' first feasible theta intervals.
 
 import numpy as np
 
-from .errors import LinkcadError
+from linkcad.errors import LinkcadError
 
 
 def _rot(vec, ang):
@@ -67,7 +67,7 @@ def clearance_margin(frames, theta, hardware):
     -------
     margin : (U, K) float, mm
     """
-    from .mechanics_kernels import margin
+    from linkcad.linkage.mechanics_kernels import margin
 
     frames = np.ascontiguousarray(frames, dtype=float)
     theta = np.ascontiguousarray(np.broadcast_to(theta, (len(frames), np.shape(theta)[-1])),
@@ -126,7 +126,7 @@ def unit_theta_ranges(frames, hardware, samples=720, refine=50, extremes_only=Fa
     hi_idx = np.where(blocked.any(axis=1), blocked.argmax(axis=1), len(grid))
 
     def bisect(sel, lo, hi, want_ok_at_hi):
-        from .mechanics_kernels import bisect as kernel
+        from linkcad.linkage.mechanics_kernels import bisect as kernel
 
         return kernel(np.ascontiguousarray(frames[sel], dtype=float), lo[sel], hi[sel],
                       want_ok_at_hi, refine, *_sizes(hardware))
@@ -155,7 +155,7 @@ def joint_limit(linkage, hardware):
     """Lowest alpha before a unit's two endpoint joints meet (``2 r + clearance``).
 
     The mechanical range also stops where a joint blocks the other bar of its
-    unit; bent bars (:mod:`linkcad.rods`) can pass around such a joint, so
+    unit; bent bars (:mod:`linkcad.deform.model`) can pass around such a joint, so
     they may contract down to this limit instead.
     """
     from dataclasses import replace

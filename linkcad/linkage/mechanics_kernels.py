@@ -1,6 +1,6 @@
 """Compiled clearance margin (numba): the range of motion's inner loop.
 
-The same rule as :func:`linkcad.mechanics.clearance_margin_reference`, per
+The same rule as :func:`linkcad.linkage.mechanics.clearance_margin_reference`, per
 unit and angle with no temporaries; the design stage, the editor and the
 annealer evaluate it for every unit at hundreds of angles.
 """

@@ -17,7 +17,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import LinkcadError
+from linkcad.errors import LinkcadError
+from linkcad.files import read_json
 
 LINKAGE_FORMAT = "linkcad.linkage/1"
 
@@ -288,7 +289,7 @@ def build_linkage(points, edges, normals, L, center=None):
     Returns
     -------
     Linkage
-        With ``alpha_range`` [0, 1]; see :func:`linkcad.mechanics.alpha_range`.
+        With ``alpha_range`` [0, 1]; see :func:`linkcad.linkage.mechanics.alpha_range`.
 
     Raises
     ------
@@ -359,7 +360,7 @@ def rebuild_linkage(base, points, normals, L):
 
 def _edge_rows(points, edges, normals, L, rows):
     """The parts of graph edges ``rows``: mid tracks, hinges, units and bars, in id order."""
-    from .linkage_kernels import FLAT, edge_rows
+    from linkcad.linkage.kernels import FLAT, edge_rows
 
     size = float(np.ptp(points, axis=0).max())
     pk, nk, Lk, hinge, plane, bar_ends, unit_tracks, status = edge_rows(
@@ -413,3 +414,8 @@ def _units(v):
 
 def _rowdot(a, b):
     return np.einsum("ij,ij->i", a, b)
+
+
+def read_linkage(path):
+    """Load ``linkage.json``."""
+    return Linkage.from_dict(read_json(path), source=str(path))

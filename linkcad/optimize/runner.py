@@ -14,7 +14,7 @@ from dataclasses import asdict
 
 import numpy as np
 
-from .anneal import Schedule, new_chain, run_chain, schedule_fraction
+from linkcad.optimize.anneal import Schedule, new_chain, run_chain, schedule_fraction
 
 STATE_FORMAT = "linkcad.anneal/1"
 
@@ -100,7 +100,7 @@ def refit(state, time_budget, margin=0.95):
     ``samples`` so that the chains end at ``margin`` x the budget: the probe
     cannot see how the rate changes as the linkage contracts (later samples
     are rejected more often and cost less; deeper collisions cost more). The
-    schedule's fraction carries on from where it is (:func:`linkcad.anneal.temperature`),
+    schedule's fraction carries on from where it is (:func:`linkcad.optimize.anneal.temperature`),
     so the temperature does not jump. Runs given a sample budget never re-fit.
     """
     marks = state.get("refit") or []

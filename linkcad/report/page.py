@@ -12,15 +12,17 @@ from pathlib import Path
 
 import numpy as np
 
-from .files import read_json, read_linkage
-from .presets import templates_dir
+from linkcad.files import read_json
+from linkcad.kit.export import read_parts
+from linkcad.linkage.model import read_linkage
+from linkcad.presets import templates_dir
 
 VIEW_SIZE = (800, 600)
 GIF_SIZE = (480, 360)
 
 
 def _mesh(run):
-    from .runs import load_surface
+    from linkcad.runs import load_surface
 
     try:
         return load_surface(run / "graph.json")
@@ -33,7 +35,7 @@ def table(run):
     lk = read_json(run / "linkage.json")
     s = lk.get("summary", {})
     optimised = "original_contraction_ratio" in lk
-    kit = read_json(run / "kit" / "parts.json") if (run / "kit" / "parts.json").is_file() else None
+    kit = read_parts(run / "kit" / "parts.json") if (run / "kit" / "parts.json").is_file() else None
     timings = {"design": lk.get("timings_s", {}).get("design")}
     if optimised:
         timings["optimize"] = lk.get("optimize", {}).get("elapsed_s")
@@ -56,7 +58,7 @@ def write_report(run, progress=None):
     """Render the pictures and write ``run/report.html``; returns its path and seconds."""
     from jinja2 import Environment, FileSystemLoader, select_autoescape
 
-    from . import render
+    from linkcad.report import render
 
     t0 = time.perf_counter()
     run = Path(run)
@@ -100,7 +102,7 @@ def write_report(run, progress=None):
         extra.append({"file": "history.png", "caption": "annealing history"})
     kit = None
     if (run / "kit" / "parts.json").is_file():
-        kit = read_json(run / "kit" / "parts.json")
+        kit = read_parts(run / "kit" / "parts.json")
         kit["bom_md"] = (run / "kit" / "bom.md").read_text() if (run / "kit" / "bom.md").is_file() \
             else ""
         kit["labels"] = "kit/labels.svg"

@@ -26,7 +26,7 @@ def bar_segments(linkage, alpha):
     if not linkage.polylines:
         p = linkage.bar_points(alpha)
         return np.concatenate([p[:, :2], p[:, 1:]], axis=0)
-    from .parts import bar_motion
+    from linkcad.linkage.motion import bar_motion
 
     M = bar_motion(linkage, linkage.alpha_range[1], alpha)
     p = linkage.bar_points(alpha)
@@ -152,12 +152,12 @@ def export_glb(path, linkage, alpha, radius=1.5):
 
 def render_kit(path, kit_dir, linkage, alpha, size=(800, 600), faces=120, title=None):
     """The printed parts of a kit (from its STLs, decimated) posed at alpha."""
-    import json
-
     import trimesh
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-    doc = json.loads((kit_dir / "parts.json").read_text())
+    from linkcad.kit.export import read_parts
+
+    doc = read_parts(kit_dir / "parts.json")
     kinds = {p["label"]: p for p in doc["parts"]}
     light = {}
     for label, p in kinds.items():
@@ -169,7 +169,7 @@ def render_kit(path, kit_dir, linkage, alpha, size=(800, 600), faces=120, title=
                 except Exception:  # cosmetic
                     pass
             light[label] = m
-    from .parts import poses as part_poses
+    from linkcad.kit.parts import poses as part_poses
 
     inst = [i for i in doc["instances"] if i["label"] in light]
     poses = part_poses([np.reshape(i["placement"], (4, 4)) for i in inst],

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import LinkcadError, warn
+from linkcad.errors import LinkcadError, warn
 
 MESH_SUFFIXES = (".obj", ".stl", ".ply", ".off", ".glb", ".gltf")
 

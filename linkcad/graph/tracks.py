@@ -6,7 +6,7 @@ edge must be coplanar, ``(n_i x n_j) . (p_i - p_j) = 0``.
 
 import numpy as np
 
-from .errors import LinkcadError
+from linkcad.errors import LinkcadError
 
 
 class TracksError(LinkcadError):

@@ -17,8 +17,8 @@ test suite runs end to end.
 
 import numpy as np
 
-from .errors import LinkcadError
-from .graph import LinkageGraph
+from linkcad.errors import LinkcadError
+from linkcad.graph.model import LinkageGraph
 
 
 def _icosidodecahedron():
@@ -58,7 +58,17 @@ def _ellipsoid_like(radii):
     return mesh, nodes * radii, edges
 
 
-def _torus(major=1.0, minor=0.4, nu=6, nv=4):
+def torus_grid(major=1.0, minor=0.4, nu=6, nv=4):
+    """A torus and a grid graph on it: ``nu`` nodes around, ``nv`` around the tube.
+
+    Returns
+    -------
+    mesh : trimesh.Trimesh
+        Unit-scale torus (``major``, ``minor`` radii).
+    nodes : (nu nv, 3) float
+    edges : (m, 2) int
+        The grid, less every other edge of the innermost ring.
+    """
     import trimesh
 
     mesh = trimesh.creation.torus(major_radius=major, minor_radius=minor,
@@ -82,11 +92,24 @@ SHAPES = {
     "cube": _cube,
     "sphere": lambda: _ellipsoid_like(np.array([1.0, 1.0, 1.0])),
     "ellipsoid": lambda: _ellipsoid_like(np.array([1.0, 0.85, 0.7])),
-    "torus": _torus,
+    "torus": torus_grid,
+}
+
+
+#: One line per shape, as ``linkcad shapes`` prints it.
+DESCRIPTIONS = {
+    "cube": "the paper's fabricated CUBE: a node per corner, an edge per side "
+            "(8 nodes, 12 edges, 24 scissor units)",
+    "sphere": "Hoberman-like: the icosidodecahedron on a sphere (30 nodes, 60 edges, "
+              "120 units; about 400 mm with M3)",
+    "ellipsoid": "the sphere's graph on an ellipsoid 1 : 0.85 : 0.7, so tracks leave the "
+                 "surface normals to stay coplanar",
+    "torus": "genus 1, like the paper's BOB: a 6 x 4 grid (24 nodes, 45 edges, 90 units)",
 }
 
 
 def shape_names():
+    """The built-in shapes' names, sorted."""
     return sorted(SHAPES)
 
 
@@ -116,7 +139,7 @@ def builtin_shape(name, size=200.0):
 
 def prepared(raw, nodes, edges, size=200.0, source="shape"):
     """Prepare a procedural mesh and carry its graph nodes into the same frame."""
-    from .mesh import prepare_mesh
+    from linkcad.surface.mesh import prepare_mesh
 
     mesh = prepare_mesh(raw, size=size, source=source)
     tf = mesh.metadata["linkcad_transform"]

@@ -1,0 +1,298 @@
+"""The Python API: the pipeline in a few calls, for notebooks and scripts.
+
+>>> import linkcad
+>>> d = linkcad.design("cube", hardware="m3")          # mesh + graph -> tracks -> linkage
+>>> round(d.contraction_ratio, 4) < 1
+True
+
+``reposition`` (paper 5.2), ``bend`` (paper 5.3) and ``build_kit`` take a
+:class:`Design` and return a new one (or a kit); ``save`` and ``load_design``
+read and write the stage files (``graph.json``, ``linkage.json``) that the
+command line uses, so a notebook and ``linkcad`` can hand runs to each other.
+The command line is a thin layer over these functions.
+"""
+
+import os
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+from linkcad.errors import LinkcadError
+
+
+@dataclass
+class Design:
+    """A linkage on its surface, with what it was made from.
+
+    Attributes
+    ----------
+    mesh : trimesh.Trimesh
+        The prepared surface, mm (centred, longest side ``size``).
+    graph : linkcad.graph.model.LinkageGraph
+    linkage : linkcad.linkage.model.Linkage
+        Scored: ``linkage.extra`` holds ``collision`` and ``contraction_ratio``.
+    hardware : linkcad.presets.Hardware or None
+        None: ideal joints (geometry only).
+    meta : dict
+        ``shape`` or ``mesh`` (path) and ``size``, as ``graph.json`` records them.
+    """
+    mesh: object
+    graph: object
+    linkage: object
+    hardware: object = None
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def collision(self):
+        """The earliest collision: ``{"alpha", "bars", "kind", "arms"}`` (alpha None: none)."""
+        return self.linkage.extra.get("collision")
+
+    @property
+    def contraction_ratio(self):
+        """V(alpha*) / V(alpha_max), bounding boxes of all joints."""
+        return self.linkage.extra.get("contraction_ratio")
+
+    def save(self, folder):
+        """Write ``graph.json`` and ``linkage.json`` into ``folder`` (atomically); its path."""
+        from linkcad.files import atomic_dir
+
+        folder = Path(folder)
+        with atomic_dir(folder) as tmp:
+            write_stage_files(tmp, self.graph, self.linkage, self.meta)
+        return folder
+
+
+def hardware_preset(name):
+    """A hardware preset by name or .toml path; None for ``"none"`` or None (ideal joints)."""
+    from linkcad.presets import Hardware, load_hardware
+
+    if name is None or isinstance(name, Hardware):
+        return name
+    return None if name == "none" else load_hardware(name)
+
+
+def surface(shape_or_mesh, size=200.0):
+    """(mesh, built-in graph or None, meta) for a built-in shape name or a mesh path.
+
+    The mesh is centred and scaled so its longest bounding-box side is ``size`` mm.
+    """
+    from linkcad.graph.shapes import SHAPES, builtin_shape
+    from linkcad.surface.mesh import load_mesh, prepare_mesh
+
+    spec = str(shape_or_mesh)
+    if spec in SHAPES:
+        mesh, graph = builtin_shape(spec, size=size)
+        return mesh, graph, {"shape": spec, "size": float(size)}
+    if not Path(spec).exists() and os.sep not in spec and "." not in spec:
+        raise LinkcadError(f"{spec!r} is neither a built-in shape nor a file", item="SHAPE_OR_MESH",
+                           fix=f"use one of {sorted(SHAPES)} or a mesh path")
+    mesh = prepare_mesh(load_mesh(spec), size=size, source=spec)
+    return mesh, None, {"mesh": str(Path(spec).resolve()), "size": float(size)}
+
+
+def design(shape_or_mesh, graph=None, size=200.0, hardware="m3", nodes=None, max_valence=4,
+           surface_tol=None, allow_components=False):
+    """Paper 3-4: a graph on the surface -> tracks -> a scored 3D linkage.
+
+    Parameters
+    ----------
+    shape_or_mesh : str or Path
+        A built-in shape (``linkcad.shapes()``) or a mesh file (OBJ/STL/PLY/OFF/GLB).
+    graph : LinkageGraph, str, Path or None
+        A graph or its ``graph.json``; default the shape's own or an automatic one.
+    size : float, mm
+        Longest bounding-box side of the model.
+    hardware : str, Hardware or None
+        Preset name or path; ``"none"`` or None for ideal joints.
+    nodes : int or None
+        Node count of an automatic graph.
+
+    Returns
+    -------
+    Design
+        With hardware, the thick parts on their layers end the motion too
+        (as ``reposition`` scores it).
+    """
+    t0 = time.perf_counter()
+    mesh, builtin, meta = surface(shape_or_mesh, size)
+    graph, source = graph_for(mesh, builtin, graph, nodes, max_valence)
+    return design_on(mesh, graph, hardware_preset(hardware), meta, source=source,
+                     max_valence=max_valence, surface_tol=surface_tol,
+                     allow_components=allow_components, started=t0)
+
+
+def graph_for(mesh, builtin, graph=None, nodes=None, max_valence=4):
+    """(graph, where it came from): ``graph`` (a LinkageGraph or a graph.json path), else
+    the built-in shape's, else an automatic graph of ``nodes`` nodes."""
+    from linkcad.graph.autograph import propose_graph
+    from linkcad.graph.model import LinkageGraph, read_graph
+
+    if isinstance(graph, LinkageGraph):
+        return graph, "graph"
+    if graph is not None:
+        return read_graph(graph), str(graph)
+    if builtin is not None:
+        return builtin, "built-in graph"
+    return propose_graph(mesh, nodes=nodes, max_valence=max_valence), "automatic graph"
+
+
+def design_on(mesh, graph, hw, meta, source="graph", max_valence=4, surface_tol=None,
+              allow_components=False, started=None):
+    """:func:`design` on a prepared mesh and a graph (hardware already loaded).
+
+    ``started`` (``time.perf_counter()``) is when the design stage began, for
+    ``timings_s.design``; default now.
+    """
+    from linkcad.collision.joint_ccd import JointModel
+    from linkcad.linkage.design import design_linkage
+    from linkcad.optimize.objective import evaluate
+
+    t0 = time.perf_counter() if started is None else started
+    linkage, graph = design_linkage(mesh, graph, hw, max_valence=max_valence,
+                                    surface_tol=surface_tol, allow_components=allow_components,
+                                    source=source)
+    evaluate(linkage, joints=None if hw is None else JointModel.following(linkage, hw))
+    linkage.extra["timings_s"] = {"design": round(time.perf_counter() - t0, 3)}
+    return Design(mesh, graph, linkage, hw, dict(meta))
+
+
+def write_stage_files(out, graph, linkage, meta):
+    """``graph.json`` (with ``meta``; a mesh path relative to it) and ``linkage.json``."""
+    from linkcad.files import write_json
+
+    gdict = graph.to_dict()
+    gdict.update({k: v for k, v in meta.items() if k not in gdict})
+    if "mesh" in gdict and Path(gdict["mesh"]).is_absolute():
+        # relative to graph.json (out is a temporary twin beside the run directory)
+        gdict["mesh"] = os.path.relpath(gdict["mesh"], Path(out).resolve())
+    write_json(Path(out) / "graph.json", gdict)
+    write_json(Path(out) / "linkage.json", linkage.to_dict())
+
+
+def load_design(folder):
+    """The :class:`Design` of a run folder (its current ``graph.json`` and ``linkage.json``)."""
+    from linkcad.files import read_json
+    from linkcad.graph.model import read_graph
+    from linkcad.linkage.model import read_linkage
+    from linkcad.runs import load_surface, resolve
+
+    run = resolve(folder)
+    raw = read_json(run / "graph.json")
+    graph, linkage = read_graph(run / "graph.json"), read_linkage(run / "linkage.json")
+    meta = {k: raw[k] for k in ("shape", "mesh", "size") if k in raw}
+    if "mesh" in meta and not Path(meta["mesh"]).is_absolute():
+        meta["mesh"] = str((run / meta["mesh"]).resolve())
+    return Design(load_surface(run / "graph.json"), graph, linkage,
+                  hardware_preset(linkage.extra.get("hardware")), meta)
+
+
+def reposition(d, samples=None, time_budget=None, seed=0, chains=1, objective="volume",
+               min_dihedral=15.0, joint_contacts=True, progress=None):
+    """Paper 5.2: move nodes and track lengths by simulated annealing; a new :class:`Design`.
+
+    Parameters
+    ----------
+    d : Design
+    samples : int or None
+        Length samples per chain (reproducible bit for bit with ``seed``);
+        None: as many as fit ``time_budget`` (default 60 s).
+    time_budget : float or None, s
+    chains : int
+        Independent chains, run one after the other here (the CLI runs them
+        in parallel); the best counts.
+    objective : {"volume", "ratio", "angle"}
+    min_dihedral : float, deg
+        Smallest angle between the units at a node.
+    joint_contacts : bool
+        With hardware, score the thick parts on their layers (default).
+    progress : callable(state) or None
+        Called after every segment with the run state.
+    """
+    from linkcad.graph.model import LinkageGraph
+    from linkcad.optimize import runner
+    from linkcad.optimize.anneal import Schedule
+    from linkcad.optimize.problem import Limits, Problem
+    from linkcad.optimize.result import repositioned
+
+    if samples is not None and (int(samples) != samples or samples < 1):
+        raise LinkcadError("must be a whole number >= 1", item="samples")
+    problem = Problem(d.mesh, d.graph, d.linkage, d.hardware,
+                      Limits(min_dihedral_deg=min_dihedral, joint_contacts=joint_contacts))
+    schedule = Schedule(objective=objective)
+    budget = None if samples else float(time_budget or 60.0)
+    schedule.samples = int(samples) if samples else \
+        runner.calibrate_samples(problem, schedule, budget, chains, 1)
+    state = runner.new_run(problem, schedule, seed, chains, calibrated=not samples)
+    runner.run(problem, state, None, time_budget=budget, on_segment=progress)
+    raw = dict(d.graph.to_dict(), **d.meta)
+    link, _, gdict = repositioned(problem, state, d.linkage, d.graph, raw)
+    return Design(d.mesh, LinkageGraph.from_dict(gdict, source="reposition"), link,
+                  d.hardware, dict(d.meta))
+
+
+def bend(d, steps=90, time_budget=None, progress=None):
+    """Paper 5.3: bend the bars (on the kit's layers) so the linkage contracts further.
+
+    Returns a new :class:`Design` whose linkage holds the polylines and
+    ``deformed_contraction_ratio``; ``progress(step, steps, alpha)``.
+    """
+    from linkcad.deform.model import layers_or_planes
+    from linkcad.deform.solve import bent_linkage, deform
+    from linkcad.errors import warn
+
+    if d.hardware is None:
+        raise LinkcadError("bending needs the bars' section and joints", item="hardware",
+                           fix="design with a hardware preset, e.g. hardware='m3'")
+    if int(steps) != steps or steps < 2:
+        raise LinkcadError("must be a whole number >= 2", item="steps")
+    linkage = replace(d.linkage, polylines={}, extra=dict(d.linkage.extra))
+    offset, chirality, why = layers_or_planes(linkage, d.hardware)
+    if why:
+        warn(f"no kit layers ({why}); bending the bars on their unit planes")
+    t0 = time.perf_counter()
+    ch, res = deform(linkage, d.hardware, steps=int(steps), progress=progress,
+                     time_budget=time_budget, bar_offset=offset)
+    out = bent_linkage(linkage, d.hardware, ch, res, int(steps), offset, chirality,
+                       time_budget, time.perf_counter() - t0)
+    return Design(d.mesh, d.graph, out, d.hardware, dict(d.meta))
+
+
+def build_kit(d, samples=32, workers=1, progress=None):
+    """The kit of a design: parts, B-rep solids and the clearance proof (not yet written).
+
+    Returns
+    -------
+    linkcad.kit.build.Kit
+        ``claim`` (the alpha range it claims), ``ratio_solids``, ``report``
+        (the manifold3d check at ``samples`` alphas), ``flagged``.
+
+    Raises
+    ------
+    LinkcadError
+        Without hardware, or when a part cannot be printed.
+    """
+    from linkcad.kit.build import build_kit as build
+    from linkcad.kit.build import require_printable
+
+    if d.hardware is None:
+        raise LinkcadError("a kit needs real hardware", item="hardware",
+                           fix="design with a hardware preset, e.g. hardware='m3'")
+    if int(samples) != samples or samples < 2:
+        raise LinkcadError("need at least 2 alphas", item="samples")
+    kit = build(d.linkage, d.hardware, samples=int(samples), workers=workers, progress=progress)
+    require_printable(kit, d.hardware)
+    return kit
+
+
+def write_kit(kit, d, folder, linkage_path=None):
+    """Write the kit's folder (STEP/STL, assemblies, plates, BOM, labels, parts.json); its path."""
+    from linkcad.kit.export import write_kit as write
+
+    return write(kit, d.linkage, d.hardware, folder, linkage_path)
+
+
+def shapes():
+    """The built-in shapes: {name: one-line description}."""
+    from linkcad.graph.shapes import DESCRIPTIONS, shape_names
+
+    return {n: DESCRIPTIONS[n] for n in shape_names()}

@@ -1,0 +1,71 @@
+"""``linkcad bench WHAT``: run one benchmark, print its table, write its JSON."""
+
+from linkcad.bench.ccd import HEADER, MOVE_REPEATS, bench_ccd
+from linkcad.bench.optimize import OPTIMIZE_HEADER, bench_optimize
+from linkcad.bench.suite import machine
+
+
+def run(what, out, repeat=20, peer=True, time_budget=300.0, seed=0, shapes=None,
+        repositioned=None, workers=1, optimize=None, objective="volume"):
+    """Run a benchmark, print its table and write ``out/WHAT.json``."""
+    from pathlib import Path
+
+    from linkcad.files import write_json
+
+    if what == "ccd":
+        print(HEADER, flush=True)
+        rows = bench_ccd(repeat, peer=peer)
+        extra = {"repeat": repeat, "move_repeats": MOVE_REPEATS}
+    elif what == "deform" and repositioned:
+        from linkcad.bench.deform import REPOSITIONED_HEADER, bench_deform_repositioned
+
+        print(REPOSITIONED_HEADER, flush=True)
+        rows = bench_deform_repositioned(repositioned, shapes=shapes)
+        extra = {"hardware": "m3", "steps": 90, "repositioned": str(repositioned)}
+        what = "deform_repositioned"
+    elif what == "deform" and optimize:
+        from linkcad.bench.deform import (
+            OPTIMIZED_HEADER,
+            OPTIMIZED_MIN_DIHEDRAL,
+            bench_deform_optimized,
+        )
+
+        print(OPTIMIZED_HEADER, flush=True)
+        rows = bench_deform_optimized(optimize, seed, workers, shapes,
+                                      save=Path(out) / "deform_optimized")
+        extra = {"hardware": "m3", "steps": 90, "optimize_s": optimize, "seed": seed,
+                 "workers": workers, "min_dihedral_deg": OPTIMIZED_MIN_DIHEDRAL}
+        what = "deform_optimized"
+    elif what == "deform":
+        from linkcad.bench.deform import HEADER as DEFORM_HEADER
+        from linkcad.bench.deform import bench_deform
+
+        print(DEFORM_HEADER, flush=True)
+        rows = bench_deform(shapes)
+        extra = {"hardware": "m3", "steps": 90}
+    elif what == "edit":
+        from linkcad.bench.edit import HEADER as EDIT_HEADER
+        from linkcad.bench.edit import bench_edit
+
+        print(EDIT_HEADER, flush=True)
+        rows = bench_edit(shapes)
+        extra = {"hardware": "m3", "target_ms": 100}
+    elif what == "kit":
+        from linkcad.bench.kit import HEADER as KIT_HEADER
+        from linkcad.bench.kit import bench_kit
+
+        print(KIT_HEADER, flush=True)
+        rows = bench_kit(shapes)
+        extra = {"samples": 32, "workers": 2, "hardware": "m3"}
+    else:
+        print(OPTIMIZE_HEADER, flush=True)
+        rows = bench_optimize(time_budget, seed, shapes, save=Path(out) / "optimize",
+                              workers=workers, objective=objective)
+        extra = {"time_budget_s": time_budget, "seed": seed, "joints": "ideal",
+                 "objective": objective,
+                 "workers": workers, "chains": workers}
+    out = Path(out)
+    write_json(out / f"{what}.json", {"benchmark": what, **extra, "machine": machine(),
+                                       "rows": rows})
+    print(f"wrote {out / (what + '.json')}")
+    return 0

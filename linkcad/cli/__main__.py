@@ -1,0 +1,5 @@
+import sys
+
+from linkcad.cli.main import main
+
+sys.exit(main())

@@ -1,0 +1,81 @@
+"""What the commands share: surfaces and hardware by name, the design stage, reports, options."""
+
+import re
+import sys
+import time
+from pathlib import Path
+
+from linkcad import api
+from linkcad.api import hardware_preset
+from linkcad.api import surface as surface_for
+from linkcad.errors import LinkcadError
+
+
+def graph_for(args, mesh, builtin):
+    """(graph, source) from ``--graph``, the built-in shape's, or an automatic one."""
+    return api.graph_for(mesh, builtin, args.graph, getattr(args, "nodes", None),
+                         args.max_valence)
+
+
+def default_out(spec):
+    return Path("out") / Path(spec).stem
+
+
+def run_design(args):
+    """Design stage shared by ``design``, ``demo`` and ``build``: returns (out_dir, linkage)."""
+    t0 = time.perf_counter()
+    mesh, builtin, meta = surface_for(args.shape_or_mesh, args.size)
+    graph, source = graph_for(args, mesh, builtin)
+    d = api.design_on(mesh, graph, hardware_preset(args.hardware), meta, source=source,
+                      max_valence=args.max_valence, surface_tol=args.surface_tol,
+                      allow_components=args.allow_components, started=t0)
+    out = Path(args.output or default_out(args.shape_or_mesh))
+    d.save(out)
+    return out, d.linkage
+
+
+def update_report(run, quiet=False):
+    """Regenerate RUN/report.html after a stage; a failure warns, never loses the stage."""
+    from linkcad.report.page import write_report
+
+    try:
+        path, secs = write_report(run)
+    except Exception as exc:  # the stage's files are written already
+        print(f"linkcad: warning: report not updated ({type(exc).__name__}: {exc}); "
+              f"retry with 'linkcad report {run}'", file=sys.stderr)
+        return None
+    if not quiet:
+        print(f"report: {path} ({secs:.1f} s)")
+    return path
+
+
+def add_design_options(p):
+    p.add_argument("shape_or_mesh", metavar="SHAPE_OR_MESH",
+                   help="built-in shape (see 'linkcad shapes') or mesh file (OBJ/STL/PLY/OFF/GLB)")
+    p.add_argument("--graph", help="graph.json (linkcad.graph/1); default: built-in or automatic")
+    p.add_argument("-o", "--output", help="run directory (default out/NAME)")
+    p.add_argument("--nodes", type=int, help="node count of the automatic graph")
+    add_size_options(p)
+    p.add_argument("--hardware", default="m3",
+                   help="hardware preset name or .toml path; 'none' for ideal joints (default m3)")
+    p.add_argument("--surface-tol", type=float, default=None,
+                   help="largest node distance from the surface that is projected, mm "
+                        "(default 2%% of --size)")
+    p.add_argument("--allow-components", action="store_true",
+                   help="accept a disconnected graph (each component folds on its own)")
+    p.add_argument("--no-report", action="store_true", help="do not write report.html")
+
+
+def add_size_options(p):
+    p.add_argument("--size", type=float, default=200.0,
+                   help="longest bounding-box side of the model, mm (default 200)")
+    p.add_argument("--max-valence", type=int, default=4, help="largest node valence (default 4)")
+
+
+def parse_duration(text):
+    """'90', '90s', '5m', '1h' -> seconds."""
+    m = re.fullmatch(r"\s*(\d+(?:\.\d+)?)\s*([smh]?)\s*", str(text))
+    if not m:
+        raise LinkcadError(f"not a duration: {text!r}", item="--time-budget",
+                           fix="write it like 90s, 5m or 1h")
+    return float(m.group(1)) * {"": 1, "s": 1, "m": 60, "h": 3600}[m.group(2)]

@@ -1,0 +1,154 @@
+"""The 2D clearance of a hub and the table of offsets that clear it (paper Fig. 11).
+
+At a graph node the hubs only translate and the bars only turn in their
+unit planes, so whether the parts of two units at a hub clear each other is
+a 2D question in the plane across the node's track, exact for every alpha:
+each unit's plate, washer, screw head and boss is a rectangle at the unit's
+azimuth. :func:`hub_offset_table` tabulates the smallest layer offset that
+clears two units a given gap apart, which the optimiser reads per sample
+instead of restacking (:mod:`linkcad.linkage.layers`).
+"""
+
+import functools
+
+import numpy as np
+
+#: Modelled gap between parts that touch when assembled (head/washer/nut); avoids
+#: coplanar faces in the boolean checks.
+TOUCH = 0.02
+
+
+# -- hub cross-section check ---------------------------------------------------
+def _rect(b0, b1, c0, c1):
+    return np.array([[b0, c0], [b1, c0], [b1, c1], [b0, c1]], float)
+
+
+def _unit_elements(D, hw, pilot_depth):
+    """Rectangles (b along m, c along the pin) of one unit at a hub: the bar plate,
+    washer and screw head (bar side) and the boss (hub side)."""
+    t, g = hw.bar_thickness, hw.axial_gap
+    top = D + t / 2
+    parts = {
+        "plate": _rect(-hw.bar_width / 2, 1e4, D - t / 2, top),
+        "washer": _rect(-hw.washer_od / 2, hw.washer_od / 2, top + g, top + g + hw.washer_thickness),
+        "head": _rect(-hw.head_diameter / 2, hw.head_diameter / 2,
+                      top + g + hw.washer_thickness + TOUCH,
+                      top + g + hw.washer_thickness + TOUCH + hw.head_height),
+        "boss": _rect(-hw.joint_radius, hw.joint_radius, 0.0, D - t / 2 - g),
+    }
+    return parts
+
+
+def _place(rect, phi):
+    m = np.array([np.cos(phi), np.sin(phi)])
+    tau = np.array([-np.sin(phi), np.cos(phi)])
+    return rect[:, :1] * m + rect[:, 1:] * tau
+
+
+def _separated(P, Q):
+    for poly in (P, Q):
+        e = np.roll(poly, -1, axis=0) - poly
+        nrm = np.column_stack([-e[:, 1], e[:, 0]])
+        a, b = P @ nrm.T, Q @ nrm.T
+        if np.any((a.max(0) < b.min(0)) | (b.max(0) < a.min(0))):
+            return True
+    return False
+
+
+def _poly_distance(P, Q):
+    """Distance between convex polygons (k, 2); 0 when they overlap."""
+    if not _separated(P, Q):
+        return 0.0
+    best = np.inf
+    for A, B in ((P, Q), (Q, P)):
+        s0, s1 = B, np.roll(B, -1, axis=0)
+        d = s1 - s0
+        for pt in A:
+            u = np.clip(np.sum((pt - s0) * d, 1) / np.sum(d * d, 1), 0, 1)
+            best = min(best, float(np.min(np.linalg.norm(pt - s0 - u[:, None] * d, axis=1))))
+    return best
+
+
+def hub_clearance(phis, offsets, hw, pilot_depth=0.0):
+    """Smallest clearance between different units' parts at one hub, mm.
+
+    Parameters
+    ----------
+    phis : (d,) float, rad
+        Azimuth of each unit's direction m around the track (side -1 view).
+    offsets : (d,) float, mm
+        Each unit's layer offset D_u.
+    """
+    elems = [{k: _place(r, phi) for k, r in _unit_elements(D, hw, pilot_depth).items()}
+             for phi, D in zip(phis, offsets)]
+    best = np.inf
+    for i in range(len(elems)):
+        for j in range(len(elems)):
+            if i == j:
+                continue
+            for ki in ("plate", "washer", "head"):
+                for kj in ("plate", "washer", "head", "boss"):
+                    if kj != "boss" and j < i:
+                        continue  # symmetric pair done already
+                    best = min(best, _poly_distance(elems[i][ki], elems[j][kj]))
+    return best
+
+
+def min_offset(hw, pitch):
+    """Smallest D the pins and bosses need, mm."""
+    boss = hw.pin_engagement + 0.5 + 2.0  # pilot hole depth plus 2 mm of core
+    return max(boss + hw.bar_thickness / 2 + hw.axial_gap, pitch / 2 + 1e-9)
+
+
+def smallest_offset(clears, lo, max_offset, steps=20):
+    """Smallest offset >= lo (on a 0.05 mm grid) for which ``clears(D)``, or inf.
+
+    The feasible offsets are an interval, not a half-line (at small angles a
+    neighbour's screw head comes back into a plate): scan in 0.5 mm, then
+    bisect ``steps`` times.
+    """
+    first = next((g for g in np.arange(lo, max_offset + 1e-9, 0.5) if clears(g)), None)
+    if first is None:
+        return np.inf
+    if first == lo:
+        return np.ceil(lo * 20) / 20
+    a, b = max(lo, first - 0.5), first
+    for _ in range(steps):
+        m = 0.5 * (a + b)
+        a, b = (a, m) if clears(m) else (m, b)
+    return np.ceil(b * 20) / 20  # 0.05 mm grid: reproducible, printable
+
+
+@functools.lru_cache(maxsize=8)
+def _offset_table(hw, step_deg, max_offset):
+    pitch = hw.bar_thickness + hw.axial_gap
+    lo = min_offset(hw, pitch)
+    gaps = np.radians(np.arange(0.0, 180.0 + 1e-9, step_deg))
+    out = np.full(len(gaps), np.inf)
+    prev = lo
+    for k in range(len(gaps) - 1, -1, -1):  # from wide to narrow, until none clears
+        g = gaps[k]
+        # a narrower gap needs at least the wider one's offset: scan on from there
+        prev = out[k] = smallest_offset(
+            lambda d: min(hub_clearance([0.0, g], [d, d], hw),
+                          hub_clearance([0.0, g], [d + pitch, d + pitch], hw)) >= hw.clearance - 1e-9,
+            max(lo, prev - 0.5), max_offset, steps=6)
+        if not np.isfinite(out[k]):
+            break
+    return out
+
+
+def hub_offset_table(hw, step_deg=1.0, max_offset=80.0):
+    """Smallest layer offset D for two units ``gap`` apart at a hub, per gap.
+
+    The stacking rule's pairwise core (both hubs of the node: the layers D and
+    D + pitch), on gaps 0, step, ..., 180 deg; inf where no offset up to
+    ``max_offset`` clears (and below: the table is filled from 180 deg down
+    and stops there). Looked up at the gap rounded down, it stands in for
+    :func:`stacking` while an optimiser reshapes a linkage (seconds a call).
+
+    Returns
+    -------
+    D : (G,) float, mm
+    """
+    return _offset_table(hw, float(step_deg), float(max_offset))

@@ -1,0 +1,51 @@
+"""The objective (paper 5.2): the contraction ratio at the earliest collision.
+
+``contraction_ratio`` = V(alpha*) / V(alpha_max), the bounding-box volumes of
+all joints; alpha* is the earliest collision of the bars
+(:mod:`linkcad.collision.detector`) or, with hardware, of the thick parts on
+their layers (:mod:`linkcad.collision.joint_ccd`), whichever comes first.
+"""
+
+from linkcad.collision.detector import CollisionDetector, bars_of
+
+
+def contraction(linkage, alpha):
+    """Objective: bounding-box volume of all joints at alpha (alpha_min if None), ratio.
+
+    Returns
+    -------
+    volume : float, mm^3
+    ratio : float
+        V(alpha) / V(alpha_max).
+    """
+    lo, hi = linkage.alpha_range
+    a = lo if alpha is None else alpha
+    v = float(linkage.bbox_volume(a))
+    return v, v / float(linkage.bbox_volume(hi))
+
+
+def evaluate(linkage, detector=None, joints=None):
+    """Earliest collision and contraction ratio, written into ``linkage.extra``.
+
+    ``joints`` (a :class:`linkcad.collision.joint_ccd.JointModel`): thick parts that
+    meet on their layers end the motion too, where that comes first
+    (``kind`` "joints", "joint-bar" or "bar-bar"; ``bars`` are then the two
+    bars, ``arms`` None).
+    """
+    det = detector or CollisionDetector(linkage)
+    alpha, pair = det.earliest()
+    bars = bars_of(linkage, pair)
+    kind = None if alpha is None else "bars"
+    if joints is not None:
+        from linkcad.collision.joint_ccd import earliest_joint_contact
+
+        a_j, jb, what = earliest_joint_contact(linkage, joints, floor=alpha)
+        if a_j is not None and (alpha is None or a_j > alpha):
+            alpha, bars, pair, kind = a_j, list(jb), None, what
+    vol, ratio = contraction(linkage, alpha)
+    linkage.extra["collision"] = {"alpha": alpha, "bars": bars, "kind": kind,
+                                  "arms": None if pair is None else list(pair)}
+    linkage.extra["contraction_ratio"] = ratio
+    linkage.extra["bbox_volume"] = {"expanded": float(linkage.bbox_volume(linkage.alpha_range[1])),
+                                    "contracted": vol}
+    return alpha, bars, ratio

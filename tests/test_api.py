@@ -1,0 +1,82 @@
+"""The Python API (linkcad.design, reposition, bend, build_kit, write_kit, load_design)
+gives what the command line writes for the same inputs."""
+
+import json
+
+import numpy as np
+import pytest
+
+import linkcad
+from linkcad.cli.main import main
+from linkcad.kit.export import read_parts
+
+
+@pytest.fixture(scope="module")
+def cube():
+    return linkcad.design("cube", hardware="m3")
+
+
+def test_design_equals_the_command(cube, tmp_path):
+    assert main(["design", "cube", "-o", str(tmp_path / "cli"), "--no-report"]) == 0
+    lk = json.loads((tmp_path / "cli" / "linkage.json").read_text())
+    assert cube.contraction_ratio == lk["contraction_ratio"]
+    assert cube.collision == lk["collision"]
+    assert 0 < cube.contraction_ratio < 1
+
+
+def test_save_and_load_round_trip(cube, tmp_path):
+    cube.save(tmp_path / "run")
+    back = linkcad.load_design(tmp_path / "run")
+    assert back.contraction_ratio == cube.contraction_ratio
+    assert np.array_equal(back.linkage.p, cube.linkage.p)
+    assert back.hardware.name == cube.hardware.name and back.meta["shape"] == "cube"
+    np.testing.assert_allclose(back.mesh.vertices, cube.mesh.vertices)
+
+
+def test_reposition_is_reproducible_and_keeps_the_start(cube):
+    a = linkcad.reposition(cube, samples=60, seed=3)
+    b = linkcad.reposition(cube, samples=60, seed=3)
+    assert a.contraction_ratio == b.contraction_ratio
+    assert np.array_equal(a.graph.nodes, b.graph.nodes)
+    assert a.linkage.extra["original_contraction_ratio"] == pytest.approx(cube.contraction_ratio,
+                                                                          rel=1e-9)
+    assert cube.linkage.extra.get("optimize") is None  # the input is not changed
+
+
+def test_bad_arguments_are_named(cube):
+    with pytest.raises(linkcad.LinkcadError, match="samples"):
+        linkcad.reposition(cube, samples=0)
+    ideal = linkcad.design("cube", hardware="none")
+    with pytest.raises(linkcad.LinkcadError, match="hardware"):
+        linkcad.build_kit(ideal)
+    with pytest.raises(linkcad.LinkcadError, match="hardware"):
+        linkcad.bend(ideal)
+    with pytest.raises(linkcad.LinkcadError, match="SHAPE_OR_MESH"):
+        linkcad.design("no-such-shape")
+
+
+def test_shapes_are_described():
+    s = linkcad.shapes()
+    assert set(s) == {"cube", "sphere", "ellipsoid", "torus"}
+    assert all(len(v) > 10 for v in s.values())
+
+
+def test_kit_written_from_the_api_reads_back(cube, tmp_path):
+    kit = linkcad.build_kit(cube, samples=2, workers=1)
+    out = linkcad.write_kit(kit, cube, tmp_path / "kit")
+    doc = read_parts(out / "parts.json")
+    assert sum(p["quantity"] for p in doc["parts"]) == len(doc["instances"])
+    assert doc["alpha_range"] == [float(a) for a in kit.claim]
+
+
+def test_shape_descriptions_count_right():
+    """The node and edge counts ``linkcad shapes`` prints are the graphs'."""
+    import re
+
+    from linkcad.graph.shapes import builtin_shape
+
+    for name, text in linkcad.shapes().items():
+        m = re.search(r"(\d+) nodes, (\d+) edges", text)
+        if m:
+            g = builtin_shape(name)[1]
+            assert (len(g.nodes), len(g.edges)) == (int(m[1]), int(m[2])), name
