@@ -17,6 +17,8 @@ import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+import numpy as np
+
 from linkcad.errors import LinkcadError
 
 
@@ -52,14 +54,26 @@ class Design:
         """V(alpha*) / V(alpha_max), bounding boxes of all joints."""
         return self.linkage.extra.get("contraction_ratio")
 
-    def save(self, folder):
-        """Write ``graph.json`` and ``linkage.json`` into ``folder`` (atomically); its path."""
-        from linkcad.files import atomic_dir
+    def save(self, folder, force=False):
+        """Write ``graph.json`` and ``linkage.json`` into a run folder, together.
 
-        folder = Path(folder)
-        with atomic_dir(folder) as tmp:
-            write_stage_files(tmp, self.graph, self.linkage, self.meta)
-        return folder
+        The folder must be new, empty or a run (``run.json``; ``force``: any
+        folder, adding only the run's files). What later stages wrote there
+        (optimised design, bend, kit) is moved to ``previous/``; the names moved
+        are returned with the folder.
+
+        Returns
+        -------
+        folder : Path
+        retired : list of str
+        """
+        from linkcad import rundir
+
+        folder = rundir.claim(folder, force)
+        retired = rundir.commit(folder, "design", stage_files(self.graph, self.linkage,
+                                                               self.meta, folder),
+                                retire=rundir.later_outputs(folder, "design"))
+        return folder, retired
 
 
 def hardware_preset(name):
@@ -153,20 +167,45 @@ def design_on(mesh, graph, hw, meta, source="graph", max_valence=4, surface_tol=
                                     source=source)
     evaluate(linkage, joints=None if hw is None else JointModel.following(linkage, hw))
     linkage.extra["timings_s"] = {"design": round(time.perf_counter() - t0, 3)}
+    check_folds(linkage, hw, meta.get("size"))
     return Design(mesh, graph, linkage, hw, dict(meta))
 
 
-def write_stage_files(out, graph, linkage, meta):
-    """``graph.json`` (with ``meta``; a mesh path relative to it) and ``linkage.json``."""
-    from linkcad.files import write_json
+def check_folds(linkage, hw, size=None):
+    """Refuse a linkage whose box grows as it folds; warn, with the size that folds,
+    about one that barely contracts."""
+    from linkcad.errors import warn
+    from linkcad.optimize.objective import FOLDS_BELOW, folding_scale
+
+    ratio = linkage.extra["contraction_ratio"]
+    if not ratio <= 1 + 1e-9:
+        raise LinkcadError(f"the linkage's bounding box grows as it folds (contraction ratio "
+                           f"{ratio:.4f})", item="graph",
+                           fix="give the model more volume or shorter tracks (L)")
+    if ratio < FOLDS_BELOW or hw is None:
+        return
+    col = linkage.extra["collision"]
+    what = ("its parts already meet expanded" if col.get("alpha") is not None and
+            col["alpha"] >= linkage.alpha_range[1] - 1e-9 else "it barely folds")
+    k = folding_scale(linkage, hw)
+    fix = (f"design at --size {np.ceil(size * k):.0f} or larger" if k and size else
+           f"scale the model up {k:.2f}x" if k else
+           "use smaller hardware, another graph, or 'linkcad optimize'")
+    warn(f"contraction ratio {ratio:.3f} with {hw.name} hardware: {what} ({fix})")
+
+
+def stage_files(graph, linkage, meta, folder):
+    """The design stage's files: {"graph.json": text, "linkage.json": text}.
+
+    ``graph.json`` carries ``meta``, a mesh path relative to ``folder``.
+    """
+    from linkcad.files import json_text
 
     gdict = graph.to_dict()
     gdict.update({k: v for k, v in meta.items() if k not in gdict})
     if "mesh" in gdict and Path(gdict["mesh"]).is_absolute():
-        # relative to graph.json (out is a temporary twin beside the run directory)
-        gdict["mesh"] = os.path.relpath(gdict["mesh"], Path(out).resolve())
-    write_json(Path(out) / "graph.json", gdict)
-    write_json(Path(out) / "linkage.json", linkage.to_dict())
+        gdict["mesh"] = os.path.relpath(gdict["mesh"], Path(folder).resolve())
+    return {"graph.json": json_text(gdict), "linkage.json": json_text(linkage.to_dict())}
 
 
 def load_design(folder):

@@ -1,8 +1,11 @@
 """Stage files: read with clear errors, write atomically.
 
-Formats: ``graph.json`` (:mod:`linkcad.graph`), ``linkage.json``
-(:mod:`linkcad.linkage`). A write goes to a temporary file beside the target
-and is renamed over it, so a failed run never leaves a half-written file.
+Formats: ``graph.json`` (:mod:`linkcad.graph.model`), ``linkage.json``
+(:mod:`linkcad.linkage.model`), ``parts.json`` (:mod:`linkcad.kit.export`).
+A write goes to a temporary file beside the target and is renamed over it,
+so a failed run never leaves a half-written file; files and folders get the
+mode the user's umask asks for. Which folders the tool may write into is
+:mod:`linkcad.rundir`'s rule.
 """
 
 import json
@@ -13,6 +16,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from linkcad.errors import LinkcadError
+from linkcad.rundir import chmod_default, held_signals
 
 
 def read_json(path):
@@ -29,6 +33,11 @@ def read_json(path):
         raise LinkcadError("not a UTF-8 text file", source=str(path)) from None
 
 
+def json_text(data):
+    """The text :func:`write_json` writes (floats at full precision, no NaN)."""
+    return json.dumps(data, indent=1, allow_nan=False) + "\n"
+
+
 def write_json(path, data):
     """Write JSON atomically (temporary file + rename). Floats keep full precision."""
     path = Path(path)
@@ -38,6 +47,7 @@ def write_json(path, data):
         with os.fdopen(fd, "w") as fh:
             json.dump(data, fh, indent=1, allow_nan=False)
             fh.write("\n")
+        chmod_default(tmp)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -45,26 +55,34 @@ def write_json(path, data):
 
 
 @contextmanager
-def atomic_dir(target):
+def atomic_dir(target, owned_if=None):
     """Build a directory under a temporary name; rename it to ``target`` on success.
 
     An existing ``target`` is replaced only when the body finishes; on any
     error (or Ctrl-C) the temporary directory is removed and ``target`` is
-    left as it was.
+    left as it was. ``target`` must be absent, empty, or hold the file
+    ``owned_if`` names (the tool's own folder, e.g. a kit's parts.json):
+    a folder of the user's is never replaced.
     """
     target = Path(target)
+    if target.exists() and (not target.is_dir() or any(target.iterdir()) and
+                            (owned_if is None or not (target / owned_if).is_file())):
+        raise LinkcadError("holds files linkcad did not write", source=str(target),
+                           fix="give a new or empty folder")
     target.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
     try:
+        chmod_default(tmp, directory=True)
         yield tmp
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    old = None
-    if target.exists():
-        old = target.with_name(f".{target.name}.old")
-        shutil.rmtree(old, ignore_errors=True)
-        os.replace(target, old)
-    os.replace(tmp, target)
+    with held_signals():
+        old = None
+        if target.exists():
+            old = target.with_name(f".{target.name}.old")
+            shutil.rmtree(old, ignore_errors=True)
+            os.replace(target, old)
+        os.replace(tmp, target)
     if old is not None:
         shutil.rmtree(old, ignore_errors=True)

@@ -1,5 +1,6 @@
 """Hardware and printer presets (TOML files under ``templates/``)."""
 
+import math
 import tomllib
 from dataclasses import dataclass
 from importlib import resources
@@ -93,49 +94,93 @@ _KEYS = {
 }
 
 
+#: Smallest wall a printed bar keeps round its clearance hole, mm.
+MIN_WALL = 0.8
+
+
+def known_presets():
+    """Names of the presets under ``templates/hardware``."""
+    return sorted(p.stem for p in (templates_dir() / "hardware").glob("*.toml"))
+
+
 def load_hardware(name_or_path="m3"):
     """Load a hardware preset by name (``templates/hardware/NAME.toml``) or path.
 
     Raises
     ------
     LinkcadError
-        Unknown preset, unreadable TOML, a missing key or a non-positive size.
+        Unknown preset, unreadable or non-UTF-8 TOML, a missing key, a size
+        that is not a finite positive number, or sizes that contradict each
+        other (a hole smaller than its bolt, a bar narrower than its hole...).
     """
     path = Path(name_or_path)
-    if not path.suffix:
+    named = not path.suffix and len(path.parts) == 1
+    if named:
         path = templates_dir() / "hardware" / f"{name_or_path}.toml"
     if not path.is_file():
-        known = sorted(p.stem for p in (templates_dir() / "hardware").glob("*.toml"))
-        raise LinkcadError("no such hardware preset", source=str(path),
-                           fix=f"use one of {known} or a path to a .toml file")
+        raise LinkcadError("no such hardware preset",
+                           source=str(name_or_path) if named else str(path), item="--hardware",
+                           fix=f"use one of {known_presets()}, 'none', or a path to a .toml file")
+    src = str(name_or_path) if named else str(path)
     try:
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError:
+        raise LinkcadError("not a UTF-8 text file", source=src,
+                           fix="save the preset as UTF-8 TOML") from None
     except tomllib.TOMLDecodeError as exc:
-        raise LinkcadError(f"not valid TOML ({exc})", source=str(path)) from None
+        raise LinkcadError(f"not valid TOML ({exc})", source=src) from None
     values = {}
     for key, (section, field) in _KEYS.items():
         try:
             value = float(data[section][field])
         except (KeyError, TypeError, ValueError):
-            raise LinkcadError("missing or non-numeric key", source=str(path),
+            raise LinkcadError("missing or non-numeric key", source=src,
                                item=f"[{section}] {field}",
                                fix="copy templates/hardware/m3.toml and edit it") from None
-        if value < 0 or (section != "gaps" and value == 0):
-            raise LinkcadError(f"must be {'>= 0' if section == 'gaps' else '> 0'}, got {value}",
-                               source=str(path), item=f"[{section}] {field}")
+        if not math.isfinite(value) or value < 0 or (section != "gaps" and value == 0):
+            raise LinkcadError(f"must be a finite number {'>= 0' if section == 'gaps' else '> 0'}"
+                               f", got {value}", source=src, item=f"[{section}] {field}")
         values[key] = value
     try:
         lengths = tuple(sorted(float(x) for x in data["bolt"]["lengths"]))
         plate = tuple(float(x) for x in data["print"]["plate"])
-        thread, material = str(data["bolt"]["thread"]), str(data["print"]["material"])
-        if not lengths or len(plate) != 2 or min(plate) <= 0 or lengths[0] <= 0:
+        thread, material = data["bolt"]["thread"], data["print"]["material"]
+        if not isinstance(thread, str) or not isinstance(material, str) or not lengths or \
+                len(plate) != 2 or not all(math.isfinite(x) and x > 0 for x in lengths + plate):
             raise ValueError
     except (KeyError, TypeError, ValueError):
-        raise LinkcadError("missing or malformed list or name", source=str(path),
+        raise LinkcadError("missing or malformed list or name", source=src,
                            item="[bolt] lengths, thread / [print] plate, material",
                            fix="copy templates/hardware/m3.toml and edit it") from None
-    if values["pilot_hole"] >= values["bolt_diameter"]:
-        raise LinkcadError("pilot hole must be smaller than the bolt", source=str(path),
-                           item="[hub] pilot_hole")
-    return Hardware(name=str(data.get("name", path.stem)), bolt_lengths=lengths, plate=plate,
-                    thread=thread, material=material, **values)
+    consistent(values, lengths, plate, src)
+    name = data.get("name", path.stem)
+    return Hardware(name=str(name), bolt_lengths=lengths, plate=plate, thread=thread,
+                    material=material, **values)
+
+
+def consistent(v, lengths, plate, src):
+    """Refuse sizes that contradict each other, naming the key and the fix."""
+    rules = [
+        (v["clearance_hole"] > v["bolt_diameter"], "[bolt] clearance_hole",
+         f"must be larger than the bolt ({v['bolt_diameter']:g} mm)"),
+        (v["head_diameter"] > v["clearance_hole"], "[bolt] head_diameter",
+         f"must be larger than the clearance hole ({v['clearance_hole']:g} mm)"),
+        (v["washer_od"] > v["clearance_hole"], "[bolt] washer_od",
+         f"must be larger than the clearance hole ({v['clearance_hole']:g} mm)"),
+        (v["nut_width"] > v["bolt_diameter"], "[bolt] nut_width",
+         f"must be larger than the bolt ({v['bolt_diameter']:g} mm)"),
+        (v["bar_width"] >= v["clearance_hole"] + 2 * MIN_WALL, "[bar] width",
+         f"must leave {MIN_WALL:g} mm walls round the {v['clearance_hole']:g} mm hole "
+         f"(>= {v['clearance_hole'] + 2 * MIN_WALL:g} mm)"),
+        (v["pilot_hole"] < v["bolt_diameter"], "[hub] pilot_hole",
+         "must be smaller than the bolt"),
+        (v["label_depth"] < 0.5 * v["bar_thickness"], "[print] label_depth",
+         f"must be under half the bar thickness ({0.5 * v['bar_thickness']:g} mm)"),
+        (max(lengths) > v["nut_height"], "[bolt] lengths",
+         f"need a bolt longer than the nut ({v['nut_height']:g} mm)"),
+        (min(plate) > v["bar_width"], "[print] plate", "is smaller than one bar"),
+    ]
+    for ok, item, what in rules:
+        if not ok:
+            raise LinkcadError(what, source=src, item=item,
+                               fix="copy templates/hardware/m3.toml and edit it")

@@ -67,9 +67,13 @@ def owned(folder):
 
 
 def _legacy_run(folder):
+    return tool_file(Path(folder) / "linkage.json", "linkcad.linkage/1")
+
+
+def tool_file(path, fmt):
+    """Whether ``path`` is a JSON file of format ``fmt`` (one the tool wrote)."""
     try:
-        return json.loads((folder / "linkage.json").read_text()).get("format") == \
-            "linkcad.linkage/1"
+        return json.loads(Path(path).read_text()).get("format") == fmt
     except (OSError, ValueError, UnicodeDecodeError, AttributeError):
         return False
 

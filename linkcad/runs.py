@@ -73,27 +73,43 @@ def load_design(run):
     """(mesh, graph, linkage, hardware) of a run's design, the mesh re-prepared."""
     from linkcad.presets import load_hardware
 
+    if not (run / "design" / "linkage.json").is_file():  # check before keeping it
+        matching(read_graph(run / "graph.json"), read_linkage(run / "linkage.json"),
+                 run / "graph.json", run / "linkage.json")
     gpath, lpath = design_files(run)
     raw = read_json(gpath)
     graph, linkage = read_graph(gpath), read_linkage(lpath)
+    matching(graph, linkage, gpath, lpath)
     mesh = load_surface(gpath, base=gpath.parent.parent)
     hw = linkage.extra.get("hardware")
     return mesh, graph, linkage, (None if hw is None else load_hardware(hw)), raw
 
 
-def write_history(run, rows):
-    """history.csv: chain, sample, temperature, current, best, acceptance rate."""
+def matching(graph, linkage, gpath="graph.json", lpath="linkage.json"):
+    """Refuse a graph.json that is invalid or not the graph of the linkage.json beside it."""
+    from linkcad.graph.model import validate_graph
+
+    validate_graph(graph, None, max_valence=len(graph.nodes), allow_components=True,
+                   source=str(gpath))
+    nodes = int((linkage.track_node >= 0).sum())
+    if nodes != len(graph.nodes) or 2 * len(graph.edges) != linkage.n_units:
+        raise LinkcadError(f"the graph ({len(graph.nodes)} nodes, {len(graph.edges)} edges) is "
+                           f"not the linkage's ({nodes} node tracks, {linkage.n_units} units "
+                           f"in {lpath})", source=str(gpath),
+                           fix="rerun 'linkcad design' on this folder")
+
+
+def history_csv(rows):
+    """history.csv's text: chain, sample, temperature, current, best, acceptance rate."""
     buf = io.StringIO()
     w = csv.writer(buf)
     w.writerow(["chain", "sample", "temperature", "current", "best", "acceptance"])
     w.writerows(rows)
-    tmp = run / ".history.csv.tmp"
-    tmp.write_text(buf.getvalue())
-    os.replace(tmp, run / "history.csv")
+    return buf.getvalue()
 
 
-def plot_history(run, rows, objective):
-    """history.png: best and current objective and temperature per sample."""
+def plot_history(path, rows, objective):
+    """history.png at ``path``: best and current objective and temperature per sample."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -113,10 +129,8 @@ def plot_history(run, rows, objective):
     tx.set_yscale("log")
     ax.legend(fontsize=7, loc="upper right")
     fig.tight_layout()
-    tmp = run / ".history.png.tmp"
-    fig.savefig(tmp, format="png")
+    fig.savefig(path, format="png")
     plt.close(fig)
-    os.replace(tmp, run / "history.png")
 
 
 def write_checkpoint(run, state):

@@ -2,6 +2,8 @@
 
 from pathlib import Path
 
+from linkcad.cli.options import count, duration
+
 
 def cmd_bench(args):
     from linkcad.bench import run as bench
@@ -19,12 +21,12 @@ def add_parsers(sub):
     p = sub.add_parser("bench", help="benchmarks that print figures and ratios")
     p.add_argument("what", choices=["ccd", "optimize", "kit", "deform", "edit"])
     p.add_argument("-o", "--output", default="out/bench", help="folder for the JSON results")
-    p.add_argument("--repeat", type=int, default=20, help="timed repetitions (median)")
-    p.add_argument("--time-budget", default="5m", help="optimize: budget per shape")
+    p.add_argument("--repeat", type=count(1), default=20, help="timed repetitions (median)")
+    p.add_argument("--time-budget", default="5m", type=duration, help="optimize: budget per shape")
     p.add_argument("--shapes", nargs="*", help="optimize: only these suite shapes")
-    p.add_argument("--workers", type=int, default=1,
+    p.add_argument("--workers", type=count(1), default=1,
                    help="optimize: one chain per local worker process (default 1)")
-    p.add_argument("--seed", type=int, default=0,
+    p.add_argument("--seed", type=count(0), default=0,
                    help="optimize: the annealing chains' seed (default 0)")
     p.add_argument("--repositioned", metavar="DIR", default=None,
                    help="deform: bend the linkages 'bench optimize' saved in DIR "
@@ -32,7 +34,7 @@ def add_parsers(sub):
     p.add_argument("--objective", choices=["volume", "ratio", "angle"], default="volume",
                    help="optimize: the annealing objective (default volume, the paper's; "
                         "ratio is what the table reports)")
-    p.add_argument("--optimize", metavar="DURATION", default=None,
+    p.add_argument("--optimize", metavar="DURATION", default=None, type=duration,
                    help="deform: design with M3 at the bench sizes, reposition with that "
                         "hardware for DURATION (e.g. 2m, --workers chains), then bend")
     p.add_argument("--no-peer", action="store_true",

@@ -8,6 +8,7 @@ from pathlib import Path
 from linkcad import api
 from linkcad.api import hardware_preset
 from linkcad.api import surface as surface_for
+from linkcad.cli.options import count, number
 from linkcad.errors import LinkcadError
 
 
@@ -17,20 +18,47 @@ def graph_for(args, mesh, builtin):
                          args.max_valence)
 
 
+def run_hardware(run, asked=None):
+    """The hardware preset a stage uses on a run: ``--hardware`` or the run's own.
+
+    Raises
+    ------
+    LinkcadError
+        When the run was designed with ideal joints and no preset is asked for
+        (the tool does not guess one).
+    """
+    from linkcad.files import read_json
+
+    if asked not in (None, "none"):
+        return asked
+    name = read_json(Path(run) / "linkage.json").get("hardware")
+    if name is None or asked == "none":
+        raise LinkcadError("the run was designed with ideal joints (--hardware none); parts "
+                           "need real hardware", source=str(run), item="--hardware",
+                           fix=f"redesign with a preset (linkcad design ... --hardware m3), or "
+                               f"give --hardware NAME to build this geometry with it")
+    return name
+
+
 def default_out(spec):
     return Path("out") / Path(spec).stem
 
 
 def run_design(args):
     """Design stage shared by ``design``, ``demo`` and ``build``: returns (out_dir, linkage)."""
+    from linkcad import rundir
+
     t0 = time.perf_counter()
+    out = rundir.claim(Path(args.output or default_out(args.shape_or_mesh)), args.force)
     mesh, builtin, meta = surface_for(args.shape_or_mesh, args.size)
     graph, source = graph_for(args, mesh, builtin)
     d = api.design_on(mesh, graph, hardware_preset(args.hardware), meta, source=source,
                       max_valence=args.max_valence, surface_tol=args.surface_tol,
                       allow_components=args.allow_components, started=t0)
-    out = Path(args.output or default_out(args.shape_or_mesh))
-    d.save(out)
+    _, retired = d.save(out, force=args.force)
+    if retired:
+        print(f"moved what later stages wrote ({', '.join(retired)}) to {out / 'previous'}/",
+              file=sys.stderr)
     return out, d.linkage
 
 
@@ -54,26 +82,32 @@ def add_design_options(p):
                    help="built-in shape (see 'linkcad shapes') or mesh file (OBJ/STL/PLY/OFF/GLB)")
     p.add_argument("--graph", help="graph.json (linkcad.graph/1); default: built-in or automatic")
     p.add_argument("-o", "--output", help="run directory (default out/NAME)")
-    p.add_argument("--nodes", type=int, help="node count of the automatic graph")
+    p.add_argument("--nodes", type=count(4), help="node count of the automatic graph")
     add_size_options(p)
     p.add_argument("--hardware", default="m3",
                    help="hardware preset name or .toml path; 'none' for ideal joints (default m3)")
-    p.add_argument("--surface-tol", type=float, default=None,
+    p.add_argument("--surface-tol", type=number(unit=" mm"), default=None,
                    help="largest node distance from the surface that is projected, mm "
                         "(default 2%% of --size)")
     p.add_argument("--allow-components", action="store_true",
                    help="accept a disconnected graph (each component folds on its own)")
     p.add_argument("--no-report", action="store_true", help="do not write report.html")
+    p.add_argument("--force", action="store_true",
+                   help="write into a folder that holds other files (only the run's own "
+                        "files are written; none of the folder's is changed)")
 
 
 def add_size_options(p):
-    p.add_argument("--size", type=float, default=200.0,
+    p.add_argument("--size", type=number(unit=" mm"), default=200.0,
                    help="longest bounding-box side of the model, mm (default 200)")
-    p.add_argument("--max-valence", type=int, default=4, help="largest node valence (default 4)")
+    p.add_argument("--max-valence", type=count(2), default=4,
+                   help="largest node valence (default 4)")
 
 
 def parse_duration(text):
-    """'90', '90s', '5m', '1h' -> seconds."""
+    """'90', '90s', '5m', '1h' (or seconds already) -> seconds."""
+    if isinstance(text, (int, float)):
+        return float(text)
     m = re.fullmatch(r"\s*(\d+(?:\.\d+)?)\s*([smh]?)\s*", str(text))
     if not m:
         raise LinkcadError(f"not a duration: {text!r}", item="--time-budget",

@@ -5,6 +5,8 @@ import time
 
 import numpy as np
 
+from linkcad.cli.common import run_hardware
+from linkcad.cli.options import count, duration, number
 from linkcad.errors import LinkcadError, warn
 
 CHECKPOINT = "deform.checkpoint.json"
@@ -14,15 +16,16 @@ def add_parsers(sub):
     p = sub.add_parser("deform", help="bend bars to contract further with thick bars and "
                        "joints (paper 5.3); writes polylines into linkage.json")
     p.add_argument("run", help="run directory (or its linkage.json)")
-    p.add_argument("--steps", type=int, default=90, help="contraction steps over theta in [0, pi]")
-    p.add_argument("--segments", type=int, default=None,
+    p.add_argument("--steps", type=count(2), default=90,
+                   help="contraction steps over theta in [0, pi]")
+    p.add_argument("--segments", type=count(1), default=None,
                    help="segments per arm (default: particle spacing <= its radius)")
-    p.add_argument("--max-deviation", type=float, default=3.0,
+    p.add_argument("--max-deviation", type=number(unit=" mm"), default=3.0,
                    help="largest bend away from the straight arm, mm (default 3)")
-    p.add_argument("--max-curvature", type=float, default=1 / 30,
+    p.add_argument("--max-curvature", type=number(unit=" 1/mm"), default=1 / 30,
                    help="largest curvature, 1/mm (default 1/30: bend radius >= 30 mm)")
     p.add_argument("--hardware", default=None, help="preset (default: the run's)")
-    p.add_argument("--time-budget", default=None,
+    p.add_argument("--time-budget", default=None, type=duration,
                    help="stop after this long, e.g. 5m; the best so far is written and "
                         "--resume continues (default: no limit)")
     p.add_argument("--resume", action="store_true", help="continue from the checkpoint")
@@ -30,9 +33,10 @@ def add_parsers(sub):
 
 
 def cmd_deform(args):
+    from linkcad import rundir
     from linkcad.deform import model as rods
     from linkcad.deform.solve import bent_linkage, deform
-    from linkcad.files import read_json, write_json
+    from linkcad.files import json_text, read_json, write_json
     from linkcad.linkage.model import read_linkage
     from linkcad.presets import load_hardware
     from linkcad.runs import resolve
@@ -44,7 +48,7 @@ def cmd_deform(args):
     linkage = read_linkage(base)
     linkage.polylines = {}
     raw = read_json(base)
-    hw = load_hardware(args.hardware or raw.get("hardware") or "m3")
+    hw = load_hardware(run_hardware(run, args.hardware))
     if args.steps < 2:
         raise LinkcadError("need at least 2 steps", item="--steps")
     start = None
@@ -75,8 +79,8 @@ def cmd_deform(args):
     interrupted = False
     try:
         ch, res = deform(linkage, hw, steps=args.steps, segments=args.segments,
-                              limits=limits, progress=progress, start=start, state=state,
-                              time_budget=budget, bar_offset=offset)
+                        limits=limits, progress=progress, start=start, state=state,
+                        time_budget=budget, bar_offset=offset)
     except KeyboardInterrupt:
         interrupted = True
         if "best" not in state:
@@ -86,11 +90,15 @@ def cmd_deform(args):
     print(file=sys.stderr)
     write_json(ck, {"format": "linkcad.deform/1", "X": res.X.tolist(), "step": res.step,
                     "steps": args.steps})
-    if not straight.is_file():
-        write_json(straight, raw)
     out = bent_linkage(linkage, hw, ch, res, args.steps, offset, chirality, budget,
                        time.perf_counter() - t0, interrupted)
-    write_json(src, out.to_dict())
+    files = {"linkage.json": json_text(out.to_dict())}
+    if not straight.is_file():
+        files[straight.name] = json_text(raw)
+    retired = rundir.commit(run, "deform", files, retire=rundir.later_outputs(run, "deform"))
+    if retired:
+        print(f"moved what later stages wrote ({', '.join(retired)}) to {run / 'previous'}/",
+              file=sys.stderr)
     print(f"wrote {src}: straight thick bars to alpha {res.straight_alpha:.4f} "
           f"(ratio {out.extra['straight_contraction_ratio']:.3f}); bent to alpha "
           f"{res.alpha:.4f} (ratio {out.extra['deformed_contraction_ratio']:.3f}); "

@@ -11,6 +11,8 @@ from linkcad.cli.common import (
     surface_for,
     update_report,
 )
+from linkcad.cli.options import count
+from linkcad.errors import LinkcadError
 
 
 def summary_text(linkage):
@@ -53,15 +55,18 @@ def cmd_shapes(args):
 
 
 def cmd_graph(args):
+    from linkcad import rundir
     from linkcad.files import write_json
-
-    mesh, builtin, meta = surface_for(args.shape_or_mesh, args.size)
     from linkcad.graph.autograph import propose_graph
     from linkcad.graph.model import validate_graph
 
+    out = Path(args.output or default_out(args.shape_or_mesh) / "graph.json")
+    if out.exists() and not args.force and not rundir.tool_file(out, "linkcad.graph/1"):
+        raise LinkcadError("exists and is not a graph.json linkcad wrote", source=str(out),
+                           item="-o", fix="give another -o, or --force to replace it")
+    mesh, builtin, meta = surface_for(args.shape_or_mesh, args.size)
     graph = propose_graph(mesh, nodes=args.nodes, max_valence=args.max_valence)
     graph = validate_graph(graph, mesh, max_valence=args.max_valence, source="automatic graph")
-    out = Path(args.output or default_out(args.shape_or_mesh) / "graph.json")
     data = graph.to_dict()
     data.update(meta)
     if "mesh" in data:
@@ -92,14 +97,12 @@ def add_parsers(sub):
     p.set_defaults(func=cmd_shapes)
     p = sub.add_parser("graph", help="propose a linkage graph for a mesh (graph.json)")
     p.add_argument("shape_or_mesh", metavar="SHAPE_OR_MESH")
-    p.add_argument("--nodes", type=int, default=None, help="node count (default 30)")
+    p.add_argument("--nodes", type=count(4), default=None, help="node count (default 30)")
     p.add_argument("-o", "--output", help="graph.json path (default out/NAME/graph.json)")
+    p.add_argument("--force", action="store_true", help="replace a file linkcad did not write")
     add_size_options(p)
     p.set_defaults(func=cmd_graph)
     p = sub.add_parser("design", help="graph -> tracks -> linkage (graph.json, linkage.json)")
-    add_design_options(p)
-    p.set_defaults(func=cmd_design)
-    p = sub.add_parser("demo", help="the whole pipeline that exists on a built-in shape")
     add_design_options(p)
     p.set_defaults(func=cmd_design)
 

@@ -3,6 +3,7 @@
 from pathlib import Path
 
 from linkcad.cli.common import add_size_options
+from linkcad.cli.options import count
 from linkcad.errors import LinkcadError
 
 
@@ -12,11 +13,12 @@ def add_parsers(sub):
                    help="run directory, built-in shape or mesh file")
     p.add_argument("--graph", help="graph.json to start from (default: the run's, the built-in "
                    "shape's, or an automatic one)")
-    p.add_argument("--nodes", type=int, default=None, help="node count of an automatic graph")
+    p.add_argument("--nodes", type=count(4), default=None, help="node count of an automatic graph")
     p.add_argument("-o", "--output", help="where Save writes graph.json (default: the run's "
                    "graph.json, else out/NAME/graph.json)")
     p.add_argument("--host", default="127.0.0.1", help="bind address (default loopback only)")
-    p.add_argument("--port", type=int, default=8080, help="port (default 8080; 0 = any free)")
+    p.add_argument("--port", type=count(0, 65535), default=8080,
+                   help="port (default 8080; 0 = any free)")
     p.add_argument("--hardware", default="m3", help="hardware preset, or 'none' (default m3)")
     add_size_options(p)
     p.set_defaults(func=cmd_edit)

@@ -5,7 +5,8 @@ import sys
 import time
 from pathlib import Path
 
-from linkcad.cli.common import add_design_options
+from linkcad.cli.common import add_design_options, run_hardware
+from linkcad.cli.options import count, duration_or_zero
 from linkcad.errors import LinkcadError
 
 
@@ -15,12 +16,18 @@ def add_parsers(sub):
     p.add_argument("run", help="run directory (or its linkage.json)")
     _kit_options(p)
     p.set_defaults(func=cmd_kit)
-    p = sub.add_parser("build", help="the whole pipeline: design (and optionally optimise), "
-                       "then the kit")
+    for name, what in (("build", "the whole pipeline: design (and optionally optimise), then "
+                                 "the kit"),
+                       ("demo", "the whole pipeline on a built-in shape (default cube): design, "
+                                "kit and report, as 'build'")):
+        _build_parser(sub.add_parser(name, help=what))
+
+
+def _build_parser(p):
     add_design_options(p)
-    p.add_argument("--optimize", default="0", metavar="DURATION",
+    p.add_argument("--optimize", default=0.0, type=duration_or_zero, metavar="DURATION",
                    help="optimisation budget before the kit, e.g. 2m (default 0: none)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=count(0), default=0)
     p.add_argument("--fit-size", action="store_true",
                    help="grow --size by 25%% steps until the kit's parts clear each other")
     _kit_options(p, hardware=False)
@@ -31,9 +38,9 @@ def _kit_options(p, hardware=True):
     if hardware:
         p.add_argument("--hardware", default=None,
                        help="hardware preset name or .toml (default: the one the run used)")
-    p.add_argument("--samples", type=int, default=32,
+    p.add_argument("--samples", type=count(2), default=32,
                    help="alphas of the exact clearance check across the range (default 32)")
-    p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
+    p.add_argument("--workers", type=count(1), default=min(2, os.cpu_count() or 1),
                    help="processes for the clearance check")
     p.add_argument("--kit-dir", default=None, help="output folder (default RUN/kit)")
 
@@ -52,6 +59,7 @@ def _progress():
 
 def write_kit(run, linkage, hw, args):
     """Build, verify and write the kit of a run directory; returns (kit dir, kit)."""
+    from linkcad import rundir
     from linkcad.kit import export
     from linkcad.kit.build import build_kit, require_printable
 
@@ -64,6 +72,8 @@ def write_kit(run, linkage, hw, args):
     out = Path(args.kit_dir) if args.kit_dir else run / "kit"
     export.write_kit(kit, linkage, hw, out, run / "linkage.json" if run is not None else None,
                      started=t0)
+    if run is not None and out.resolve() == (run / "kit").resolve():
+        rundir.commit(run, "kit", {})  # the run's marker records the kit
     return out, kit
 
 
@@ -89,15 +99,13 @@ def _summary(out, kit):
 
 
 def cmd_kit(args):
-    from linkcad.files import read_json
     from linkcad.linkage.model import read_linkage
     from linkcad.presets import load_hardware
     from linkcad.runs import resolve
 
     run = resolve(args.run)
     linkage = read_linkage(run / "linkage.json")
-    name = args.hardware or read_json(run / "linkage.json").get("hardware") or "m3"
-    hw = load_hardware(name)
+    hw = load_hardware(run_hardware(run, args.hardware))
     out, kit = write_kit(run, linkage, hw, args)
     print(_summary(out, kit))
     from linkcad.cli.common import update_report
@@ -141,7 +149,7 @@ def cmd_build(args):
     if args.fit_size:
         out, linkage = _fit_size(args, out, linkage, load_hardware(args.hardware))
     print(f"design: {out}/linkage.json")
-    if args.optimize not in ("0", "0s", ""):
+    if args.optimize > 0:
         import argparse
 
         from linkcad.cli import optimize as cli_optimize
@@ -149,7 +157,7 @@ def cmd_build(args):
         # through the optimize parser, so its defaults are not copied here
         parser = argparse.ArgumentParser(prog="linkcad")
         cli_optimize.add_parsers(parser.add_subparsers())
-        ns = parser.parse_args(["optimize", str(out), "--time-budget", args.optimize,
+        ns = parser.parse_args(["optimize", str(out), "--time-budget", str(args.optimize),
                                 "--seed", str(args.seed), "--min-dihedral", "30"]
                                + (["--no-report"] if args.no_report else []))
         code = cli_optimize.cmd_optimize(ns)

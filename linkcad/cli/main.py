@@ -1,15 +1,18 @@
 """``linkcad``: the parser of every command and the one place errors become messages."""
 
-import argparse
+import os
+import signal
 import sys
 import warnings
+from contextlib import contextmanager
 
 from linkcad.cli import bench, deform, design, edit, kit, optimize
+from linkcad.cli.options import Parser
 from linkcad.errors import LinkcadError, LinkcadWarning
 
 
 def build_parser():
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="linkcad", description="Deployable 3D scissor linkages from any shape.")
     from linkcad import __version__
 
@@ -35,7 +38,7 @@ def main(argv=None):
         else:
             print(f"linkcad: warning: {category.__name__}: {message}", file=sys.stderr)
 
-    with warnings.catch_warnings():
+    with warnings.catch_warnings(), terminate_as_interrupt():
         warnings.showwarning = show
         try:
             return args.func(args)
@@ -45,6 +48,30 @@ def main(argv=None):
         except KeyboardInterrupt:
             print("linkcad: interrupted; nothing was written", file=sys.stderr)
             return 130
+        except Exception as exc:  # a bug: one line, the traceback on request
+            if os.environ.get("LINKCAD_DEBUG"):
+                raise
+            print(f"linkcad: error: internal error: {type(exc).__name__}: {exc} (fix: report "
+                  "this with the command and its input; LINKCAD_DEBUG=1 shows the traceback)",
+                  file=sys.stderr)
+            return 70
+
+
+@contextmanager
+def terminate_as_interrupt():
+    """SIGTERM ends a command as Ctrl-C does: the same clean-up, the same best result."""
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    try:
+        old = signal.signal(signal.SIGTERM, interrupt)
+    except ValueError:  # not the main thread: leave signals alone
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
 
 
 if __name__ == "__main__":

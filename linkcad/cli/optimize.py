@@ -6,6 +6,7 @@ import time
 from dataclasses import asdict
 
 from linkcad.cli.common import parse_duration
+from linkcad.cli.options import count, duration, number
 from linkcad.errors import LinkcadError
 
 
@@ -13,20 +14,21 @@ def add_parsers(sub):
     p = sub.add_parser("optimize", help="reposition nodes and track lengths by simulated "
                        "annealing (paper 5.2)")
     p.add_argument("run", help="run directory (or its linkage.json) from 'linkcad design'")
-    p.add_argument("--time-budget", default=None,
+    p.add_argument("--time-budget", default=None, type=duration,
                    help="wall-clock budget, e.g. 5m (default 5m unless --samples is given)")
-    p.add_argument("--samples", type=int, default=None,
+    p.add_argument("--samples", type=count(1), default=None,
                    help="length samples per chain: fixes the schedule, so runs repeat bit "
                         "for bit given --seed")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--chains", type=int, default=None, help="independent chains "
+    p.add_argument("--seed", type=count(0), default=0)
+    p.add_argument("--chains", type=count(1), default=None, help="independent chains "
                    "(default: --workers)")
-    p.add_argument("--workers", type=int, default=1, help="local worker processes")
+    p.add_argument("--workers", type=count(1), default=1, help="local worker processes")
     p.add_argument("--dask", metavar="SCHEDULER_ADDRESS", default=None,
                    help="run the chains on a Dask cluster (pip install 'linkcad[dask]')")
     p.add_argument("--resume", action="store_true", help="continue from the checkpoint")
     p.add_argument("--objective", choices=["volume", "ratio", "angle"], default="volume")
-    p.add_argument("--min-dihedral", type=float, default=15.0,
+    p.add_argument("--min-dihedral", default=15.0,
+                   type=number(0.0, 90.0, low_open=False, high_open=True, unit=" deg"),
                    help="smallest angle between the planes of units at a node, deg (default "
                         "15; kits need room for their hubs: 30-45)")
     p.add_argument("--ignore-joints", action="store_true",
@@ -35,7 +37,7 @@ def add_parsers(sub):
                         "on bars, bars) that meet end the motion too, since bending cannot "
                         "undo them")
     p.add_argument("--no-report", action="store_true", help="do not write report.html")
-    p.add_argument("--segment", type=int, default=200,
+    p.add_argument("--segment", type=count(1), default=200,
                    help="samples per chain between checkpoints")
     p.set_defaults(func=cmd_optimize)
 
@@ -86,18 +88,19 @@ class Progress:
 
 
 def cmd_optimize(args):
-    from linkcad.files import write_json
+    from linkcad import rundir
+    from linkcad.files import json_text
     from linkcad.optimize import runner as chains
     from linkcad.optimize.anneal import Schedule
     from linkcad.optimize.problem import Limits, Problem
     from linkcad.optimize.result import repositioned
     from linkcad.runs import (
+        history_csv,
         load_design,
         plot_history,
         read_checkpoint,
         resolve,
         write_checkpoint,
-        write_history,
     )
 
     run = resolve(args.run)
@@ -149,12 +152,15 @@ def cmd_optimize(args):
     link, design_link, gdict = repositioned(problem, state, linkage, graph, graph_raw,
                                             interrupted)
     tot = chains.totals(state)
-    write_json(run / "graph.json", gdict)
-    write_json(run / "linkage.json", link.to_dict())
     rows = chains.history_rows(state)
-    write_history(run, rows)
+    files = {"graph.json": json_text(gdict), "linkage.json": json_text(link.to_dict()),
+             "history.csv": history_csv(rows)}
     if rows:
-        plot_history(run, rows, state["schedule"]["objective"])
+        files["history.png"] = lambda path: plot_history(path, rows, state["schedule"]["objective"])
+    retired = rundir.commit(run, "optimize", files, retire=rundir.later_outputs(run, "optimize"))
+    if retired:
+        print(f"moved what later stages wrote ({', '.join(retired)}) to {run / 'previous'}/",
+              file=sys.stderr)
     r0, r1 = design_link.extra["contraction_ratio"], link.extra["contraction_ratio"]
     print(f"{'interrupted: ' if interrupted else ''}contraction ratio {r0:.4f} -> {r1:.4f} "
           f"({r1 / r0:.3f} of the original) after {tot['evaluations']} evaluations in "

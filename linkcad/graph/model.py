@@ -211,10 +211,19 @@ def validate_graph(graph, mesh=None, max_valence=4, surface_tol=None,
     if graph.L is not None:
         if len(graph.L) != n:
             raise LinkcadError(f"has {len(graph.L)} values for {n} nodes", source=source, item="L")
-        bad = np.flatnonzero(~(graph.L > 0))
+        bad = np.flatnonzero(~((graph.L > 0) & np.isfinite(graph.L)))
         if len(bad):
-            raise LinkcadError(f"track length must be > 0 mm, got {graph.L[bad[0]]}",
-                               source=source, item=f"L[{bad[0]}]")
+            raise LinkcadError(f"track length must be a finite number > 0 mm, got "
+                               f"{graph.L[bad[0]]}", source=source, item=f"L[{bad[0]}]")
+        if mesh is not None:
+            size = float(mesh.extents.max())
+            long = np.flatnonzero(graph.L > size)
+            if len(long):
+                i = int(long[0])
+                raise LinkcadError(f"track length {graph.L[i]:.4g} mm is longer than the whole "
+                                   f"model ({size:.4g} mm)", source=source, item=f"L[{i}]",
+                                   fix="L is each track's half length: keep it below the "
+                                       "edges at its node, or leave 'L' out for the default")
     labels = graph.components()
     ncomp = int(labels.max()) + 1
     if ncomp > 1:

@@ -264,7 +264,7 @@ def write_kit(kit, linkage, hw, out, linkage_path=None, started=None):
 
     out = Path(out)
     a_lo = kit.claim[0] if kit.claim is not None else linkage.alpha_range[1]
-    with atomic_dir(out) as tmp:
+    with atomic_dir(out, owned_if="parts.json") as tmp:
         paths = write_parts(kit, tmp)
         n1 = write_assembly(kit, linkage, kit.model.alpha_max, tmp / "assembly.step")
         if n1 != len(kit.model.instances):

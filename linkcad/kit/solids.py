@@ -15,7 +15,9 @@ import os
 
 import numpy as np
 
-from linkcad.errors import LinkcadError
+from linkcad.errors import LinkcadError, warn
+
+_WARNED = set()  # threads already warned about (once per process)
 
 #: Tessellation: linear deflection, mm, and angular deflection, rad.
 TESSELLATION = (0.05, 0.2)
@@ -190,17 +192,22 @@ def nut_solid(params, label=None, hw=None):
 def screw_solid(params, label=None, hw=None):
     """Socket head screw: head on z = 0 .. head_height, shank to z = -length."""
     bd = _bd()
-    try:
-        from bd_warehouse.fastener import SocketHeadCapScrew
+    from bd_warehouse.fastener import SocketHeadCapScrew
 
+    sizes = SocketHeadCapScrew.sizes("iso4762")
+    if params["thread"] in sizes:
         s = SocketHeadCapScrew(params["thread"], params["length"], "iso4762", simple=True)
         return _one_solid(s, label or "screw")
-    except Exception:  # a size bd_warehouse lacks: head and shank cylinders
-        a = (bd.Align.CENTER, bd.Align.CENTER, bd.Align.MIN)
-        solid = bd.Cylinder(params["head_diameter"] / 2, params["head_height"], align=a) + \
-            bd.Pos(0, 0, -params["length"]) * bd.Cylinder(params["diameter"] / 2,
-                                                           params["length"], align=a)
-        return _one_solid(solid, label or "screw")
+    if params["thread"] not in _WARNED:
+        _WARNED.add(params["thread"])
+        warn(f"bd_warehouse has no ISO 4762 screw {params['thread']!r} (it has e.g. "
+             f"{', '.join(sorted(sizes)[:4])}); the assembly shows plain cylinders of the "
+             "preset's head and shank sizes", source=label or "screw")
+    a = (bd.Align.CENTER, bd.Align.CENTER, bd.Align.MIN)
+    solid = bd.Cylinder(params["head_diameter"] / 2, params["head_height"], align=a) + \
+        bd.Pos(0, 0, -params["length"]) * bd.Cylinder(params["diameter"] / 2,
+                                                       params["length"], align=a)
+    return _one_solid(solid, label or "screw")
 
 
 def rod_solid(params, label=None, hw=None):

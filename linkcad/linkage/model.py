@@ -203,6 +203,26 @@ class Linkage:
                                    item=f"{name}[{bad}]" if bad is not None else name) from None
 
         tr, hg, bs, us = data["tracks"], data["hinges"], data["bars"], data["scissor_units"]
+        for name, items in (("tracks", tr), ("hinges", hg), ("bars", bs),
+                            ("scissor_units", us)):
+            if not isinstance(items, list) or not items or \
+                    not all(isinstance(it, dict) for it in items):
+                raise LinkcadError("must be a non-empty list of objects", source=source,
+                                   item=name)
+        try:
+            link = cls._from_lists(data, tr, hg, bs, us, col)
+        except (TypeError, ValueError) as exc:
+            raise LinkcadError(f"malformed numbers or shapes ({exc})", source=source,
+                               fix="rewrite it with 'linkcad design'") from None
+        known = {"format", "units", "center", "alpha_range", "tracks", "hinges", "bars",
+                 "scissor_units"}
+        link.extra = {k: v for k, v in data.items() if k not in known}
+        link.check_indices(source)
+        link.polylines = _polylines(link, bs, source)
+        return link
+
+    @classmethod
+    def _from_lists(cls, data, tr, hg, bs, us, col):
         node = [(-1 if t.get("node") is None else t["node"]) if isinstance(t, dict) else None
                 for t in tr]
         link = cls(center=np.array(data["center"], float),
@@ -218,16 +238,26 @@ class Linkage:
                    unit_edge=col(us, "scissor_units", "edge", np.int64).reshape(-1, 2),
                    plane_normal=col(us, "scissor_units", "plane_normal").reshape(-1, 3),
                    alpha_range=np.array(data["alpha_range"], float))
-        known = {"format", "units", "center", "alpha_range", "tracks", "hinges", "bars",
-                 "scissor_units"}
-        link.extra = {k: v for k, v in data.items() if k not in known}
-        link.polylines = _polylines(link, bs, source)
-        link.check_indices(source)
         return link
 
     def check_indices(self, source="linkage.json"):
-        """Refuse out-of-range ids and bad sides, naming the item."""
+        """Refuse out-of-range ids, bad sides, mismatched counts and non-finite numbers,
+        naming the item."""
         T, H, B, U = self.n_tracks, len(self.v), self.n_bars, self.n_units
+        for name, arr in (("center", self.center), ("tracks[].p", self.p),
+                          ("tracks[].n", self.n), ("tracks[].L", self.L),
+                          ("hinges[].v", self.v), ("scissor_units[].plane_normal",
+                                                   self.plane_normal)):
+            if not np.isfinite(arr).all():
+                raise LinkcadError("holds a non-finite number", source=source, item=name)
+        if self.center.shape != (3,) or len(self.n) != T or len(self.L) != T or \
+                len(self.track_node) != T or len(self.plane_normal) != U:
+            raise LinkcadError("tracks or scissor units have inconsistent entries",
+                               source=source, item="tracks")
+        bad = np.flatnonzero(~(self.L > 0))
+        if len(bad):
+            raise LinkcadError(f"track length must be > 0 mm, got {self.L[bad[0]]}",
+                               source=source, item=f"tracks[{bad[0]}].L")
         checks = [("bars", "ends", self.bar_ends[:, :, 0], T),
                   ("bars", "hinge", self.bar_hinge, H), ("bars", "unit", self.bar_unit, U),
                   ("scissor_units", "tracks", self.unit_tracks, T),
@@ -259,6 +289,8 @@ def _polylines(link, bars, source):
             continue
         try:
             poly = np.asarray(entry["polyline"], float).reshape(-1, 3)
+            if not np.isfinite(poly).all():
+                raise ValueError("non-finite")
         except (TypeError, ValueError):
             raise LinkcadError("polyline must be a list of [x, y, z] points", source=source,
                                item=f"bars[{b}].polyline") from None

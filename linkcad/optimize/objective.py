@@ -6,6 +6,8 @@ all joints; alpha* is the earliest collision of the bars
 their layers (:mod:`linkcad.collision.joint_ccd`), whichever comes first.
 """
 
+import numpy as np
+
 from linkcad.collision.detector import CollisionDetector, bars_of
 
 
@@ -49,3 +51,39 @@ def evaluate(linkage, detector=None, joints=None):
     linkage.extra["bbox_volume"] = {"expanded": float(linkage.bbox_volume(linkage.alpha_range[1])),
                                     "contracted": vol}
     return alpha, bars, ratio
+
+
+#: A design whose contraction ratio is above this does not fold in any useful sense.
+FOLDS_BELOW = 0.9
+
+
+def scored(linkage, hardware):
+    """:func:`evaluate` with the thick parts when there is hardware; (alpha, bars, ratio)."""
+    from linkcad.collision.joint_ccd import JointModel
+
+    joints = None if hardware is None else JointModel.following(linkage, hardware)
+    return evaluate(linkage, joints=joints)
+
+
+def folding_scale(linkage, hardware, upper=8.0, step=1.25):
+    """Smallest scale (>= 1, in ``step`` factors up to ``upper``) at which the linkage,
+    scored with its hardware's thick parts, contracts below :data:`FOLDS_BELOW`;
+    None if no scale up to ``upper`` does.
+
+    The hardware keeps its size while the linkage grows, so layers and joints
+    take less of the motion at a larger scale.
+    """
+    from linkcad.errors import LinkcadError
+    from linkcad.linkage.mechanics import alpha_range
+
+    k = 1.0
+    while k <= upper * (1 + 1e-9):
+        big = linkage.scaled(k)
+        try:
+            big.alpha_range = np.array(alpha_range(big, hardware, suggest=False))
+            if scored(big, hardware)[2] < FOLDS_BELOW:
+                return k
+        except LinkcadError:  # joints block it at this scale, or its hubs cannot be stacked
+            pass
+        k *= step
+    return None

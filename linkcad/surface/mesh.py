@@ -12,6 +12,7 @@ import numpy as np
 from linkcad.errors import LinkcadError, warn
 
 MESH_SUFFIXES = (".obj", ".stl", ".ply", ".off", ".glb", ".gltf")
+FLAT = 1e-3  # a bounding box thinner than this x its longest side has no volume
 
 
 def load_mesh(path):
@@ -62,8 +63,9 @@ def prepare_mesh(mesh, size=200.0, source="mesh", max_faces=None):
     """
     import trimesh
 
-    if not size > 0:
-        raise LinkcadError(f"size must be > 0 mm, got {size}", source=source)
+    if not (np.isfinite(size) and size > 0):
+        raise LinkcadError(f"must be a finite size > 0 mm, got {size}", item="--size",
+                           source=source)
     mesh = trimesh.Trimesh(np.asarray(mesh.vertices, float), np.asarray(mesh.faces),
                            process=False)
     if len(mesh.faces) == 0:
@@ -104,12 +106,59 @@ def prepare_mesh(mesh, size=200.0, source="mesh", max_faces=None):
     extent = float((hi - lo).max())
     if not extent > 0:
         raise LinkcadError("mesh has zero extent", source=source)
+    if float((hi - lo).min()) < FLAT * extent:
+        dims = " x ".join(f"{x * size / extent:.3g}" for x in hi - lo)
+        raise LinkcadError(f"mesh is flat ({dims} mm at --size {size:g}): a deployable linkage "
+                           "needs a shape with volume", source=source,
+                           fix="give a closed surface (an object, not a sheet or a face)")
+    orient(mesh, source)
     offset, scale = -(lo + hi) / 2, size / extent
     mesh.apply_translation(offset)
     mesh.apply_scale(scale)
     # x_prepared = (x_input + offset) * scale, for points given in input units
     mesh.metadata["linkcad_transform"] = {"offset": offset.tolist(), "scale": float(scale)}
     return mesh
+
+
+def orient(mesh, source="mesh"):
+    """Close small holes, make the winding consistent and the normals point out; warn
+    about each (tracks follow the outward normals: inward ones would fold the
+    linkage inside out)."""
+    import trimesh
+
+    if not mesh.is_watertight:
+        holes = _boundary_loops(mesh)
+        trimesh.repair.fill_holes(mesh)
+        left = _boundary_loops(mesh)
+        if left < holes:
+            warn(f"filled {holes - left} of {holes} holes in the surface", source)
+        if left:
+            warn(f"the surface is open ({left} holes left): nodes near the rims may get "
+                 "poor normals; close the mesh for the best kit", source)
+    if not mesh.is_winding_consistent:
+        trimesh.repair.fix_winding(mesh)
+        warn("faces were wound inconsistently; made them consistent", source)
+    c = mesh.vertices.mean(axis=0)
+    outward = float(np.sum(mesh.area_faces * np.einsum(
+        "ij,ij->i", mesh.triangles_center - c, mesh.face_normals)))
+    if mesh.is_watertight:
+        outward = float(mesh.volume)
+    if outward < 0:
+        mesh.invert()
+        warn("the normals pointed inward; flipped them", source)
+    return mesh
+
+
+def _boundary_loops(mesh):
+    """How many closed loops of boundary edges (holes) the surface has."""
+    import trimesh
+
+    edges = mesh.edges_sorted
+    g = trimesh.grouping.group_rows(edges, require_count=1)
+    if not len(g):
+        return 0
+    boundary = edges[g]
+    return len(trimesh.graph.connected_components(boundary, min_len=1))
 
 
 def project(mesh, points):
