@@ -54,6 +54,22 @@ def write_json(path, data):
         raise
 
 
+def replaceable(target, owned_if=None, item=None):
+    """``target`` as a Path, if it is absent, empty or holds ``owned_if`` (the tool's).
+
+    Raises
+    ------
+    LinkcadError
+        For a file, or a folder of the user's (checked before any work is done).
+    """
+    target = Path(target)
+    if target.exists() and (not target.is_dir() or any(target.iterdir()) and
+                            (owned_if is None or not (target / owned_if).is_file())):
+        raise LinkcadError("holds files linkcad did not write", source=str(target), item=item,
+                           fix="give a new or empty folder")
+    return target
+
+
 @contextmanager
 def atomic_dir(target, owned_if=None):
     """Build a directory under a temporary name; rename it to ``target`` on success.
@@ -64,11 +80,7 @@ def atomic_dir(target, owned_if=None):
     ``owned_if`` names (the tool's own folder, e.g. a kit's parts.json):
     a folder of the user's is never replaced.
     """
-    target = Path(target)
-    if target.exists() and (not target.is_dir() or any(target.iterdir()) and
-                            (owned_if is None or not (target / owned_if).is_file())):
-        raise LinkcadError("holds files linkcad did not write", source=str(target),
-                           fix="give a new or empty folder")
+    target = replaceable(target, owned_if)
     target.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
     try:

@@ -60,16 +60,18 @@ def _progress():
 def write_kit(run, linkage, hw, args):
     """Build, verify and write the kit of a run directory; returns (kit dir, kit)."""
     from linkcad import rundir
+    from linkcad.files import replaceable
     from linkcad.kit import export
     from linkcad.kit.build import build_kit, require_printable
 
     if args.samples < 2:
         raise LinkcadError("need at least 2 alphas", item="--samples")
     t0 = time.perf_counter()
+    out = replaceable(Path(args.kit_dir) if args.kit_dir else run / "kit", "parts.json",
+                      item="--kit-dir")
     kit = build_kit(linkage, hw, samples=args.samples, workers=args.workers,
                     progress=_progress())
     require_printable(kit, hw)
-    out = Path(args.kit_dir) if args.kit_dir else run / "kit"
     export.write_kit(kit, linkage, hw, out, run / "linkage.json" if run is not None else None,
                      started=t0)
     if run is not None and out.resolve() == (run / "kit").resolve():

@@ -111,7 +111,7 @@ def prepare_mesh(mesh, size=200.0, source="mesh", max_faces=None):
         raise LinkcadError(f"mesh is flat ({dims} mm at --size {size:g}): a deployable linkage "
                            "needs a shape with volume", source=source,
                            fix="give a closed surface (an object, not a sheet or a face)")
-    orient(mesh, source)
+    mesh = orient(mesh, source)
     offset, scale = -(lo + hi) / 2, size / extent
     mesh.apply_translation(offset)
     mesh.apply_scale(scale)
@@ -121,8 +121,8 @@ def prepare_mesh(mesh, size=200.0, source="mesh", max_faces=None):
 
 
 def orient(mesh, source="mesh"):
-    """Close small holes, make the winding consistent and the normals point out; warn
-    about each (tracks follow the outward normals: inward ones would fold the
+    """Close small holes, make the winding consistent and the normals point out (the
+    mesh, a new one if flipped); warn about each (tracks follow the outward normals: inward ones would fold the
     linkage inside out)."""
     import trimesh
 
@@ -143,8 +143,8 @@ def orient(mesh, source="mesh"):
         "ij,ij->i", mesh.triangles_center - c, mesh.face_normals)))
     if mesh.is_watertight:
         outward = float(mesh.volume)
-    if outward < 0:
-        mesh.invert()
+    if outward < 0:  # a fresh mesh: trimesh's invert() can keep stale cached normals
+        mesh = trimesh.Trimesh(mesh.vertices, mesh.faces[:, ::-1], process=False)
         warn("the normals pointed inward; flipped them", source)
     return mesh
 

@@ -1,0 +1,315 @@
+"""A user's files are sacred: the tool writes only its own, together, with the user's umask;
+bad options, presets and meshes get one line naming the item."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from linkcad import rundir
+from linkcad.cli.main import main
+from linkcad.errors import LinkcadError
+from linkcad.presets import load_hardware
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def snapshot(folder):
+    """{relative path: bytes} of every file under folder."""
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(Path(folder).rglob("*"))
+            if p.is_file()}
+
+
+def one_error_line(capsys, item):
+    err = capsys.readouterr().err.strip().splitlines()
+    errors = [ln for ln in err if ln.startswith("linkcad: error:")]
+    assert len(errors) == 1 and "Traceback" not in "\n".join(err), err
+    assert f"{item}:" in errors[0] and "(fix:" in errors[0], errors[0]
+    return errors[0]
+
+
+@pytest.fixture
+def user_folder(tmp_path):
+    """A folder of the user's: a document and a subfolder."""
+    f = tmp_path / "Documents"
+    (f / "photos").mkdir(parents=True)
+    (f / "thesis.txt").write_text("my work")
+    (f / "photos" / "a.jpg").write_bytes(b"\xff\xd8")
+    (f / "graph.json").write_text('{"mine": true}')
+    return f
+
+
+@pytest.fixture(scope="module")
+def ideal_run(tmp_path_factory):
+    run = tmp_path_factory.mktemp("runs") / "cube"
+    assert main(["design", "cube", "--hardware", "none", "-o", str(run), "--no-report"]) == 0
+    return run
+
+
+COMMANDS = [
+    ["design", "cube", "--hardware", "none", "--no-report", "-o", "{f}"],
+    ["build", "cube", "--samples", "2", "--no-report", "-o", "{f}"],
+    ["demo", "cube", "--samples", "2", "--no-report", "-o", "{f}"],
+    ["graph", "cube", "-o", "{f}/graph.json"],
+    ["optimize", "{f}", "--samples", "10"],
+    ["kit", "{f}", "--samples", "2"],
+    ["kit", "{run}", "--samples", "2", "--kit-dir", "{f}"],
+    ["deform", "{f}"],
+    ["report", "{f}"],
+]
+
+
+@pytest.mark.parametrize("cmd", COMMANDS, ids=lambda c: " ".join(c[:2]))
+def test_a_users_folder_survives_every_command(cmd, user_folder, ideal_run, capsys):
+    before = snapshot(user_folder)
+    code = main([a.format(f=user_folder, run=ideal_run) for a in cmd])
+    assert code == 2
+    assert snapshot(user_folder) == before
+    assert not [p for p in user_folder.parent.iterdir() if p.name.startswith(".")]
+    capsys.readouterr()
+
+
+def test_force_adds_the_runs_files_and_changes_none_of_the_users(user_folder, capsys):
+    before = snapshot(user_folder)
+    (user_folder / "graph.json").unlink()  # (the one name a run writes)
+    del before["graph.json"]
+    assert main(["design", "cube", "--hardware", "none", "--no-report", "--force",
+                 "-o", str(user_folder)]) == 0
+    after = snapshot(user_folder)
+    assert {k: after[k] for k in before} == before
+    assert {"graph.json", "linkage.json", "run.json"} <= set(after)
+    assert rundir.read_marker(user_folder)["stages"].keys() == {"design"}
+
+
+def test_output_dot_is_refused_before_any_work(user_folder, monkeypatch, capsys):
+    monkeypatch.chdir(user_folder)
+    t0 = time.perf_counter()
+    assert main(["design", "sphere", "-o", "."]) == 2
+    assert time.perf_counter() - t0 < 2.0  # refused up front, not after the design
+    one_error_line(capsys, "-o")
+    assert not [p for p in user_folder.iterdir() if p.name.startswith(".")]
+
+
+def test_rerunning_design_keeps_what_later_stages_wrote(tmp_path, capsys):
+    run = tmp_path / "cube"
+    assert main(["design", "cube", "--hardware", "none", "--no-report", "-o", str(run)]) == 0
+    assert main(["optimize", str(run), "--samples", "30", "--no-report"]) == 0
+    optimised = (run / "linkage.json").read_bytes()
+    assert (run / "design").is_dir() and (run / "history.csv").is_file()
+    capsys.readouterr()
+    assert main(["design", "cube", "--hardware", "none", "--no-report", "-o", str(run)]) == 0
+    err = capsys.readouterr().err
+    assert "previous" in err and "design" in err and "history.csv" in err
+    prev = run / "previous"
+    assert (prev / "design" / "linkage.json").is_file() and (prev / "history.csv").is_file()
+    assert not (run / "design").exists() and not (run / "history.csv").exists()
+    assert (run / "linkage.json").read_bytes() != optimised
+
+
+def test_a_failed_commit_leaves_the_folder_as_it_was(tmp_path):
+    run = tmp_path / "run"
+    rundir.commit(run, "design", {"graph.json": "{}", "linkage.json": "{}"})
+    before = snapshot(run)
+
+    def boom(path):
+        raise RuntimeError("disk full")
+
+    with pytest.raises(RuntimeError):
+        rundir.commit(run, "design", {"graph.json": "new", "linkage.json": boom})
+    assert snapshot(run) == before
+    assert not [p for p in run.iterdir() if p.name.startswith(".")]
+
+
+def test_files_and_folders_follow_the_umask(tmp_path, cube_build):
+    old = os.umask(0o022)
+    try:
+        run = tmp_path / "cube"
+        assert main(["design", "cube", "--no-report", "-o", str(run)]) == 0
+    finally:
+        os.umask(old)
+    for name in ("graph.json", "linkage.json", "run.json"):
+        assert (run / name).stat().st_mode & 0o777 == 0o644, name
+    kit = cube_build[0] / "kit"
+    assert kit.stat().st_mode & 0o777 == 0o777 & ~old
+    assert (kit / "parts.json").stat().st_mode & 0o777 == 0o666 & ~old
+
+
+def test_sigterm_is_handled_as_ctrl_c(tmp_path):
+    run = tmp_path / "ell"
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT),
+                                                      os.environ.get("PYTHONPATH", "")]))
+    cmd = [sys.executable, "-m", "linkcad.cli"]
+    subprocess.run(cmd + ["design", "ellipsoid", "--hardware", "none", "--no-report",
+                          "-o", str(run)], check=True, env=env, capture_output=True)
+    proc = subprocess.Popen(cmd + ["optimize", str(run), "--samples", "200000", "--segment",
+                                   "50", "--no-report"], env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while not (run / "anneal.checkpoint.json").exists() and time.time() < deadline:
+        time.sleep(0.2)
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "--resume" in err
+    assert not [p.name for p in run.iterdir() if p.name.startswith(".")]
+    assert json.loads((run / "linkage.json").read_text())["optimize"]["interrupted"] is True
+
+
+@pytest.mark.parametrize("args, item", [
+    (["design", "cube", "--size", "inf"], "--size"),
+    (["design", "cube", "--size", "nan"], "--size"),
+    (["design", "cube", "--size", "-3"], "--size"),
+    (["design", "cube", "--size", "0"], "--size"),
+    (["design", "cube", "--surface-tol", "inf"], "--surface-tol"),
+    (["design", "cube", "--nodes", "1"], "--nodes"),
+    (["design", "cube", "--max-valence", "x"], "--max-valence"),
+    (["optimize", "{run}", "--segment", "0"], "--segment"),
+    (["optimize", "{run}", "--samples", "-5"], "--samples"),
+    (["optimize", "{run}", "--samples", "0"], "--samples"),
+    (["optimize", "{run}", "--time-budget", "0"], "--time-budget"),
+    (["optimize", "{run}", "--min-dihedral", "95"], "--min-dihedral"),
+    (["kit", "{run}", "--samples", "1"], "--samples"),
+    (["deform", "{run}", "--steps", "1"], "--steps"),
+    (["edit", "cube", "--port", "70000"], "--port"),
+    (["design", "cube", "--hardware", "nonexistent"], "--hardware"),
+])
+def test_bad_options_get_one_line(args, item, ideal_run, capsys):
+    before = snapshot(ideal_run)
+    code = _run([a.format(run=ideal_run) for a in args])
+    assert code == 2
+    line = one_error_line(capsys, item)
+    assert "site-packages" not in line
+    assert snapshot(ideal_run) == before
+
+
+def _run(argv):
+    try:
+        return main(argv)
+    except SystemExit as exc:  # argparse refusals exit (status 2) like any CLI
+        return exc.code
+
+
+def test_unknown_preset_lists_the_known_ones(capsys):
+    assert _run(["design", "cube", "--hardware", "nonexistent"]) == 2
+    line = one_error_line(capsys, "--hardware")
+    assert "nonexistent" in line and "'m3'" in line and "templates" not in line
+
+
+def test_kit_and_deform_refuse_an_ideal_joint_run(ideal_run, capsys):
+    for cmd in (["kit", str(ideal_run), "--samples", "2"], ["deform", str(ideal_run)]):
+        before = snapshot(ideal_run)
+        assert main(cmd) == 2
+        assert "ideal joints" in one_error_line(capsys, "--hardware")
+        assert snapshot(ideal_run) == before
+
+
+M3 = (ROOT / "templates" / "hardware" / "m3.toml").read_text()
+
+
+@pytest.mark.parametrize("change, item", [
+    (("clearance_hole = 3.4", "clearance_hole = 2.9"), "[bolt] clearance_hole"),
+    (("width = 6.0", "width = 3.5"), "[bar] width"),
+    (("thickness = 3.0", "thickness = nan"), "[bar] thickness"),
+    (("thickness = 3.0", "thickness = inf"), "[bar] thickness"),
+    (("axial = 0.3", "axial = -0.1"), "[gaps] axial"),
+    (("pilot_hole = 2.5", "pilot_hole = 3.5"), "[hub] pilot_hole"),
+    (("label_depth = 0.4", "label_depth = 2.0"), "[print] label_depth"),
+    (("thread = \"M3-0.5\"", "thread = 3"), "[bolt] lengths, thread"),
+])
+def test_inconsistent_presets_are_named(tmp_path, change, item):
+    assert change[0] in M3
+    p = tmp_path / "hw.toml"
+    p.write_text(M3.replace(*change))
+    with pytest.raises(LinkcadError) as err:
+        load_hardware(str(p))
+    assert item in str(err.value)
+
+
+def test_a_preset_that_is_not_utf8_is_named(tmp_path):
+    p = tmp_path / "hw.toml"
+    p.write_bytes(M3.encode().replace(b"# Default", b"# D\xe9fault"))
+    with pytest.raises(LinkcadError, match="UTF-8"):
+        load_hardware(str(p))
+
+
+@pytest.mark.parametrize("mesh", ["triangle", "sheet"])
+def test_meshes_without_volume_are_refused(tmp_path, mesh, capsys):
+    if mesh == "triangle":
+        m = trimesh.Trimesh([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]])
+    else:
+        m = trimesh.creation.box(extents=(1, 1, 1e-6))
+    path = tmp_path / f"{mesh}.stl"
+    m.export(path)
+    assert main(["design", str(path), "-o", str(tmp_path / "run")]) == 2
+    assert "flat" in one_error_line(capsys, "")
+    assert not (tmp_path / "run").exists()
+
+
+def test_inverted_and_open_meshes_are_repaired_with_a_word(tmp_path, capsys):
+    m = trimesh.creation.icosphere(subdivisions=3)
+    m.invert()
+    m.update_faces(np.arange(len(m.faces)) != 5)  # a hole
+    path = tmp_path / "ball.stl"
+    m.export(path)
+    assert main(["design", str(path), "--hardware", "none", "--nodes", "12", "--no-report",
+                 "-o", str(tmp_path / "run")]) == 0
+    err = capsys.readouterr().err
+    assert "flipped" in err and "filled 1 of 1 holes" in err
+    lk = json.loads((tmp_path / "run" / "linkage.json").read_text())
+    c = np.asarray(lk["center"])
+    p = np.array([t["p"] for t in lk["tracks"] if t["node"] is not None])
+    n = np.array([t["n"] for t in lk["tracks"] if t["node"] is not None])
+    assert (np.einsum("ij,ij->i", p - c, n) > 0).all()  # tracks point out
+
+
+def test_track_longer_than_the_model_is_named(tmp_path, capsys):
+    from linkcad.graph.shapes import builtin_shape
+
+    g = builtin_shape("cube")[1].to_dict()
+    g["L"] = [1e5] * len(g["nodes"])
+    path = tmp_path / "g.json"
+    path.write_text(json.dumps(g))
+    assert main(["design", "cube", "--graph", str(path), "-o", str(tmp_path / "r")]) == 2
+    assert "longer than the whole model" in one_error_line(capsys, "L[0]")
+
+
+def test_a_ratio_above_one_is_refused():
+    from linkcad.api import check_folds
+
+    class Fake:
+        extra = {"contraction_ratio": 1.2, "collision": {"alpha": 0.5}}
+        alpha_range = (0.1, 0.9)
+
+    with pytest.raises(LinkcadError, match="grows as it folds"):
+        check_folds(Fake(), None)
+
+
+def test_a_design_that_cannot_fold_says_the_size_that_does(tmp_path, capsys):
+    assert main(["design", "sphere", "--no-report", "-o", str(tmp_path / "s")]) == 0
+    err = capsys.readouterr().err
+    assert "warning: contraction ratio 1.000" in err and "--size" in err
+    size = int(err.split("--size ")[1].split()[0])
+    assert main(["design", "sphere", "--no-report", "--size", str(size),
+                 "-o", str(tmp_path / "t")]) == 0
+    assert "warning" not in capsys.readouterr().err
+    lk = json.loads((tmp_path / "t" / "linkage.json").read_text())
+    assert lk["contraction_ratio"] < 0.9
+
+
+def test_unknown_thread_is_warned_not_hidden():
+    from linkcad.kit.parts import Part
+    from linkcad.kit.solids import part_solid
+
+    hw = load_hardware("m3")
+    part = Part("BOLT-M7", "bolt", {"thread": "M7-0.9", "length": 10.0, "diameter": 7.0,
+                                    "head_diameter": 11.0, "head_height": 7.0})
+    with pytest.warns(UserWarning, match="M7-0.9"):
+        part_solid(part, hw)
