@@ -230,11 +230,14 @@ def read_parts(path):
             raise bad(f"instances[{k}]", "names no part of 'parts'")
         T = i.get("placement")
         if not isinstance(T, list) or len(T) != 16 or \
-                not np.all(np.isfinite(np.asarray(T, dtype=float))):
+                not all(isinstance(x, (int, float)) and not isinstance(x, bool) and
+                        np.isfinite(x) for x in T):
             raise bad(f"instances[{k}].placement", "must be 16 finite numbers (a 4 x 4 matrix)")
         mw = i.get("moves_with")
-        if not isinstance(mw, dict) or len(mw) != 1 or \
-                next(iter(mw)) not in ("bar", "endpoint", "hinge"):
+        kind, val = next(iter(mw.items())) if isinstance(mw, dict) and len(mw) == 1 else (0, 0)
+        whole = lambda x: isinstance(x, int) and not isinstance(x, bool) and x >= 0  # noqa: E731
+        if not (kind in ("bar", "hinge") and whole(val) or kind == "endpoint" and
+                isinstance(val, list) and len(val) == 2 and whole(val[0]) and val[1] in (-1, 1)):
             raise bad(f"instances[{k}].moves_with", "must be {'bar': b}, {'endpoint': [t, s]} "
                       "or {'hinge': j}")
     return doc
