@@ -1,6 +1,7 @@
 """The editor's model without a browser: every edit, every rule, undo, symmetry."""
 
 import itertools
+import json
 
 import numpy as np
 import pytest
@@ -12,7 +13,7 @@ from linkcad.graph.shapes import builtin_shape
 from linkcad.graph.symmetry import detect_symmetry, mirror_map
 from linkcad.graph.tracks import TracksError, expanding_directions
 from linkcad.linkage.design import design_linkage
-from linkcad.optimize.objective import evaluate
+from linkcad.optimize.objective import scored
 from linkcad.presets import load_hardware
 from linkcad.surface.mesh import project
 
@@ -137,7 +138,8 @@ def test_preview_matches_design_stage():
     prev = ed.preview()
     g = validate_graph(ed.graph(), ed.mesh)
     link, _ = design_linkage(ed.mesh, g, HW)
-    alpha, bars, ratio = evaluate(link)
+    alpha, bars, ratio = scored(link, HW)  # thick parts included, as 'design' scores it
+    assert prev.kind == link.extra["collision"]["kind"]
     assert prev.ratio == pytest.approx(ratio, rel=1e-12)
     assert prev.alpha == (alpha if alpha is None else pytest.approx(alpha, rel=1e-12))
     assert np.allclose(prev.linkage.alpha_range, link.alpha_range)
@@ -162,7 +164,7 @@ def test_suggestions_keep_the_rules_and_preview_truthfully():
         assert all(k in e for e in s.edges)
         edges = np.vstack([ed.edges, s.edges])
         link, _ = design_linkage(ed.mesh, LinkageGraph(ed.nodes, edges), HW)
-        assert evaluate(link)[2] == pytest.approx(s.preview.ratio, rel=1e-12)
+        assert scored(link, HW)[2] == pytest.approx(s.preview.ratio, rel=1e-12)
     n_before = len(ed.edges)
     ed.apply(sug[0])
     assert len(ed.edges) == n_before + len(sug[0].edges)
@@ -239,3 +241,15 @@ def test_missing_viser_says_what_to_install(monkeypatch):
     monkeypatch.setitem(sys.modules, "viser", None)  # import viser -> ImportError
     with pytest.raises(LinkcadError, match=r"pip install 'linkcad\[editor\]'"):
         _viser()
+
+
+def test_preview_scores_the_thick_parts_like_design(tmp_path):
+    """On the cube with M3, design reports the joints meeting at alpha 0.3767; the
+    preview (and so the suggestions' ranking) must say the same."""
+    from linkcad.cli.main import main
+
+    assert main(["design", "cube", "--no-report", "-o", str(tmp_path / "c")]) == 0
+    col = json.loads((tmp_path / "c" / "linkage.json").read_text())["collision"]
+    prev = cube().preview()
+    assert col["kind"] == prev.kind == "joints"
+    assert prev.alpha == pytest.approx(col["alpha"], rel=1e-12)

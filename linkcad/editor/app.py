@@ -440,9 +440,11 @@ class EditorApp:
             lines.append(f"No linkage: {prev.error}")
         else:
             lo, hi = prev.linkage.alpha_range
+            what = {"joints": "the joints of", "joint-bar": "a joint of one on the other of",
+                    "bar-bar": "on their layers,"}.get(prev.kind, "")
             col = ("no collision down to alpha_min" if prev.alpha is None else
-                   f"earliest collision at alpha {prev.alpha:.4f}, bars {prev.bars[0]} and "
-                   f"{prev.bars[1]} (red)")
+                   f"earliest collision at alpha {prev.alpha:.4f}: {what} bars "
+                   f"{prev.bars[0]} and {prev.bars[1]} (red)".replace(":  ", ": "))
             lines += [f"{prev.linkage.n_units} scissor units, alpha range [{lo:.3f}, {hi:.3f}]",
                       f"{col}; contraction ratio **{prev.ratio:.4f}**",
                       f"linkage rebuilt in {1000 * prev.seconds:.0f} ms"]

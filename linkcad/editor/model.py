@@ -379,7 +379,7 @@ class GraphEditor:
     def build(self, nodes, edges, L):
         """Design and evaluate the linkage of a graph (no state change)."""
         from linkcad.linkage.design import design_linkage
-        from linkcad.optimize.objective import evaluate
+        from linkcad.optimize.objective import scored
 
         t0 = time.perf_counter()
         out = Preview()
@@ -403,13 +403,15 @@ class GraphEditor:
                                          max_valence=self.max_valence, allow_components=True,
                                          source="graph", normals=self._normals(g.nodes),
                                          suggest_size=False)
-            alpha, bars, ratio = evaluate(link)
+            # as 'design' scores it: with hardware the thick parts on their layers count
+            alpha, bars, ratio = scored(link, self.hardware)
         except LinkcadError as exc:
             out.error = str(exc)
             out.seconds = time.perf_counter() - t0
             return out
         out.linkage, out.nodes = link, used
         out.alpha, out.bars, out.ratio = alpha, bars, ratio
+        out.kind = link.extra["collision"]["kind"]
         out.seconds = time.perf_counter() - t0
         return out
 

@@ -21,6 +21,9 @@ class Preview:
         Earliest collision (None: none down to alpha_min).
     bars : (int, int) or None
         The colliding bars.
+    kind : str or None
+        What meets first, as ``design`` reports it: ``bars`` (zero-thickness
+        bars) or, with hardware, ``joints``, ``joint-bar`` or ``bar-bar``.
     ratio : float or None
         Contraction ratio V(alpha*) / V(alpha_max).
     seconds : float
@@ -33,6 +36,7 @@ class Preview:
     notes: list = field(default_factory=list)
     alpha: float | None = None
     bars: tuple | None = None
+    kind: str | None = None
     ratio: float | None = None
     seconds: float = 0.0
 
