@@ -63,3 +63,23 @@ def test_report_after_kit_shows_the_kit(cube_build):
     kit = json.loads((run / "kit" / "parts.json").read_text())
     cell = re.search(r'<td class="kit">([^<]*)</td>', html).group(1)
     assert float(cell) == pytest.approx(kit["contraction_ratio"]["solids"], abs=5e-5)
+
+
+def test_report_explains_its_numbers_and_marks_a_stale_kit(cube_build, tmp_path):
+    """Each ratio is defined, the BOM is a table, and a kit built from another linkage
+    is marked out of date."""
+    import shutil
+
+    from linkcad.report.page import write_report
+
+    html = (cube_build[0] / "report.html").read_text()
+    assert '<dl id="ratios">' in html and "kit (solids)" in html and "claimed range" in html
+    assert '<table id="bom">' in html and "<pre>" not in html
+    assert "Out of date" not in html
+    run = tmp_path / "cube"
+    shutil.copytree(cube_build[0], run)
+    lk = json.loads((run / "linkage.json").read_text())
+    lk["tracks"][0]["L"] *= 1.01
+    (run / "linkage.json").write_text(json.dumps(lk))
+    write_report(run)
+    assert "Out of date" in (run / "report.html").read_text()

@@ -88,9 +88,10 @@ def _summary(out, kit):
              f"  clearance: {len(r.alphas)} alphas, {r.pairs_checked} pairs, {r.seconds:.1f} s, "
              f"{'ok' if r.ok else 'FAILED'}"]
     if kit.claim is not None:
-        lines.append(f"  claimed alpha range [{kit.claim[0]:.4f}, {kit.claim[1]:.4f}], "
-                     f"contraction ratio {kit.ratio_solids:.3f} (solids) / "
-                     f"{kit.ratio_model:.3f} (joints)")
+        lines.append(f"  claimed alpha range [{kit.claim[0]:.4f}, {kit.claim[1]:.4f}] (the part "
+                     "of the mechanical range the solids are proven to clear)")
+        lines.append(f"  contraction ratio {kit.ratio_solids:.3f} by the solids' bounding box "
+                     f"({kit.ratio_model:.3f} by the joint centres at the same alpha)")
     if kit.true_range is not None:
         lines.append(f"  solids clean down to alpha = {kit.true_range[0]:.4f}")
     for msg in kit.notes:

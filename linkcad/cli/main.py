@@ -29,7 +29,7 @@ def main(argv=None):
     parser = build_parser()
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] == ["demo"] and len(argv) == 1:
-        argv = ["demo", "cube"]
+        argv = ["demo", "cube", "-o", "out/demo"]
     args = parser.parse_args(argv)
 
     def show(message, category, filename, lineno, file=None, line=None):

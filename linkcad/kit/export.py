@@ -14,6 +14,7 @@ b}``, ``{"endpoint": [track, side]}`` or ``{"hinge": j}``, and the joint),
 and any findings) and ``plates``. :func:`read_parts` is its one reader.
 """
 
+import json
 import os
 
 import numpy as np
@@ -164,6 +165,7 @@ def parts_json(kit, linkage, paths, linkage_path, plates):
              "interferences": [_finding(m, f) for f in rep.interferences[:50]],
              "clearance_violations": [_finding(m, f) for f in rep.clearance_violations[:50]]}
     return {"format": PARTS_FORMAT, "units": "mm", "linkage": linkage_path,
+            "linkage_fingerprint": fingerprint(linkage),
             "alpha_range": None if kit.claim is None else [float(a) for a in kit.claim],
             "alpha_max": float(m.alpha_max),
             "true_alpha_range": None if kit.true_range is None else
@@ -176,6 +178,16 @@ def parts_json(kit, linkage, paths, linkage_path, plates):
                          "rule": "see linkcad/linkage/layers.py"},
             "clearance": clear, "parts": parts, "instances": instances, "joints": joints,
             "plates": plates}
+
+
+def fingerprint(linkage):
+    """A short hash of a linkage's geometry (tracks, hinges, bars, polylines, range), so a
+    report can tell a kit built from another linkage."""
+    import hashlib
+
+    d = linkage.to_dict()
+    keep = {k: d[k] for k in ("center", "alpha_range", "tracks", "hinges", "bars")}
+    return hashlib.sha256(json.dumps(keep, sort_keys=True).encode()).hexdigest()[:16]
 
 
 def _finding(model, f):

@@ -6,6 +6,8 @@ and writes ``report.html`` beside them with its pictures in ``report/``
 the Jinja2 template ``templates/report.html.j2``.
 """
 
+import csv
+import io
 import json
 import time
 from pathlib import Path
@@ -13,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from linkcad.files import read_json
-from linkcad.kit.export import read_parts
+from linkcad.kit.export import fingerprint, read_parts
 from linkcad.linkage.model import read_linkage
 from linkcad.presets import templates_dir
 
@@ -52,6 +54,14 @@ def table(run):
         "kit": (kit or {}).get("contraction_ratio", {}).get("solids"),
         "timings_s": timings,
     }
+
+
+def _bom_table(path):
+    """(header, rows) of the kit's bom.csv, for an HTML table."""
+    if not path.is_file():
+        return [], []
+    rows = list(csv.reader(io.StringIO(path.read_text())))
+    return (rows[0], rows[1:]) if rows else ([], [])
 
 
 def write_report(run, progress=None):
@@ -103,8 +113,8 @@ def write_report(run, progress=None):
     kit = None
     if (run / "kit" / "parts.json").is_file():
         kit = read_parts(run / "kit" / "parts.json")
-        kit["bom_md"] = (run / "kit" / "bom.md").read_text() if (run / "kit" / "bom.md").is_file() \
-            else ""
+        kit["bom_header"], kit["bom_rows"] = _bom_table(run / "kit" / "bom.csv")
+        kit["stale"] = kit.get("linkage_fingerprint") not in (None, fingerprint(link))
         kit["labels"] = "kit/labels.svg"
         kit["renders"] = []
         a_lo = (kit.get("alpha_range") or [hi])[0]
