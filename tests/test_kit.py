@@ -393,3 +393,37 @@ def test_envelope_margin_in_chunks_equals_whole():
     whole = _margin(caps, P, pairs, chunk=10 ** 9)
     parts = _margin(caps, P, pairs, chunk=12 * 7)
     assert np.array_equal(whole[0], parts[0]) and np.array_equal(whole[1], parts[1])
+
+
+def test_hub_label_stays_on_its_boss_and_off_the_others():
+    """The ellipsoid's H03 (pins along -x, +x and +-60 deg): the label's flat went through
+    another boss and split the hub. It must land on one boss's side, leave one solid and
+    cut nothing within a boss radius of any other boss's axis."""
+    from linkcad.kit.solids import hub_label_place, hub_solid, to_trimesh
+
+    c, s = np.cos(np.radians(60)), np.sin(np.radians(60))
+    pins = [[-1, 0, 0], [c, s, 0], [c, -s, 0], [1, 0, 0]]
+    r = HW.joint_radius
+    params = {"pins": pins, "boss_lengths": [12.0] * 4, "boss_radius": r,
+              "pilot_hole": HW.pilot_hole, "pilot_depth": 6.5}
+    place = hub_label_place(params, HW)
+    assert place is not None
+    plain, labelled = hub_solid(params, None, HW), hub_solid(params, "H03", HW)
+    assert len(labelled.solids()) == 1 and labelled.is_valid
+    assert to_trimesh(labelled).is_watertight
+    removed = plain - labelled
+    assert 0 < removed.volume < 0.05 * plain.volume
+    k = int(np.argmax([np.dot(place[1], p) for p in pins]))  # the labelled boss
+    pts = np.array([tuple(v) for v in removed.vertices()])
+    for j, q in enumerate(np.asarray(pins, float)):
+        if j != k:
+            t = np.clip(pts @ q, 0, 12.0)
+            assert np.linalg.norm(pts - t[:, None] * q, axis=1).min() >= r - 1e-6
+
+
+def test_a_hub_with_no_room_gets_a_bag_tag():
+    from linkcad.kit.solids import hub_label_place
+
+    params = {"pins": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "boss_lengths": [4.0] * 3,
+              "boss_radius": HW.joint_radius, "pilot_hole": HW.pilot_hole, "pilot_depth": 3}
+    assert hub_label_place(params, HW) is None  # bosses too short for three characters

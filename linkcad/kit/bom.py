@@ -82,15 +82,17 @@ def bom_md(kit, hw):
     return "\n".join(lines) + "\n"
 
 
-def labels_svg(kit, cols=6, w=60.0, h=22.0):
+def labels_svg(kit, hw=None, cols=6, w=60.0, h=22.0):
     """A printable sheet (mm): one tag per printed part type with its quantity; spacers
-    (too small to engrave) get bag tags with their length."""
+    (too small to engrave) and hubs with no room for a label get bag tags."""
+    from linkcad.kit.solids import engraved
+
     tags = []
     for label, part in kit.model.parts.items():
         if not part.printed:
             continue
         extra = f"spacer {part.params['length']:.2f} mm - bag" if part.kind == "spacer" \
-            else f"{part.kind} (engraved)"
+            else f"{part.kind} (engraved)" if engraved(part, hw) else f"{part.kind} - bag"
         tags.append((label, f"x{part.quantity}  {extra}"))
     rows = (len(tags) + cols - 1) // cols
     W, H = cols * w + 10, rows * h + 10

@@ -290,7 +290,7 @@ def write_kit(kit, linkage, hw, out, linkage_path=None, started=None):
         plates = write_plates(kit, hw, tmp)
         (tmp / "bom.csv").write_text(bom.bom_csv(kit, hw))
         (tmp / "bom.md").write_text(bom.bom_md(kit, hw))
-        (tmp / "labels.svg").write_text(bom.labels_svg(kit))
+        (tmp / "labels.svg").write_text(bom.labels_svg(kit, hw))
         (tmp / "assembly.md").write_text(bom.assembly_md(kit, linkage))
         rel = None if linkage_path is None else \
             os.path.relpath(linkage_path, out.resolve().parent / out.name)

@@ -19,6 +19,9 @@ from linkcad.errors import LinkcadError, warn
 
 _WARNED = set()  # threads already warned about (once per process)
 
+#: How far a part's mesh volume may stray from its B-rep's (tessellation chords).
+VOLUME_REL = 0.01
+
 #: Tessellation: linear deflection, mm, and angular deflection, rad.
 TESSELLATION = (0.05, 0.2)
 
@@ -146,16 +149,53 @@ def hub_solid(params, label=None, hw=None):
                                                         bd.Align.MIN)))
     for h in holes:
         solid = solid - h
-    if label:
-        # a flat on the first boss's side (hub frame: pin 0 = x, track = z), engraved
-        L0 = params["boss_lengths"][0]
-        flat = 0.5
-        cut = bd.Pos(r + L0 / 2, r - flat + 5, 0) * bd.Box(L0, 10, 2 * r + 2)
-        solid = solid - cut
-        size = min(hw.label_size if hw else 3.0, 2 * np.sqrt(r * r - (r - flat) ** 2) - 0.6)
-        place = bd.Location((r / 2 + L0 / 2, r - flat, 0)) * bd.Location((0, 0, 0), (-90, 0, 0))
-        solid = _engrave(bd, solid, label, size, 0.3, place)
+    place = hub_label_place(params, hw) if label else None
+    if place is not None:
+        (cx, cy, cz), xd, zd, length, size = place
+        flat = bd.Plane(origin=(cx, cy, cz), x_dir=xd, z_dir=zd)  # z: out of the flat
+        solid = solid - flat * bd.Pos(0, 0, 5) * bd.Box(length, 2 * r + 2, 10)
+        solid = _engrave(bd, solid, label, size, 0.3, bd.Location(flat))
     return _one_solid(solid, label or "hub")
+
+
+def hub_label_place(params, hw, flat=0.5):
+    """Where a hub's label goes: a flat on the side of a boss, clear of the others.
+
+    Tries each boss and 12 sides round it; the flat (``flat`` mm deep, from the
+    core to the boss end) must stay ``hw.clearance`` away from every other
+    boss and leave room for the label. Returns ``(centre, x_dir, z_dir,
+    length, text size)`` of the flat (x along the pin, z across the flat's
+    depth) or None: then the label goes on the sheet's bag tag instead.
+    """
+    r = params["boss_radius"]
+    pins = [np.asarray(p, float) / np.linalg.norm(p) for p in params["pins"]]
+    size = min(hw.label_size if hw else 3.0, 2 * np.sqrt(r * r - (r - flat) ** 2) - 0.6)
+    need = 0.7 * size * 3 + 1.0  # three characters and a margin, mm
+    margin = hw.clearance if hw else 0.5
+    for k, (p, L) in enumerate(zip(pins, params["boss_lengths"])):
+        if L - r < need:
+            continue
+        e1 = np.cross(p, [0.0, 0.0, 1.0] if abs(p[2]) < 0.9 else [1.0, 0.0, 0.0])
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(p, e1)
+        for ang in np.radians(np.arange(0, 360, 30)):
+            s = np.cos(ang) * e1 + np.sin(ang) * e2
+            w = np.cross(p, s)
+            a, b, c = np.meshgrid(np.linspace(r, L, 7), np.linspace(r - flat, r - flat + 10, 7),
+                                  np.linspace(-r - 1, r + 1, 7), indexing="ij")
+            pts = (a[..., None] * p + b[..., None] * s + c[..., None] * w).reshape(-1, 3)
+            clear = True
+            for j, (q, Lq) in enumerate(zip(pins, params["boss_lengths"])):
+                if j == k:
+                    continue
+                tq = np.clip(pts @ q, 0.0, Lq)
+                if np.linalg.norm(pts - tq[:, None] * q, axis=1).min() < r + margin:
+                    clear = False
+                    break
+            if clear:
+                centre = (r - flat) * s + 0.5 * (r + L) * p
+                return tuple(centre), tuple(p), tuple(s), float(L - r), float(size)
+    return None
 
 
 def tube_solid(params, label=None, hw=None):
@@ -248,6 +288,13 @@ def _labelable(part):
     return part.kind in ("bar", "hub")
 
 
+def engraved(part, hw):
+    """Whether the part carries its label (else the label sheet's bag tag does)."""
+    if part.kind == "hub":
+        return hub_label_place(part.params, hw) is not None
+    return part.printed and _labelable(part)
+
+
 def _circ(r, n):
     """Radius of an n-gon that circumscribes a circle of radius r."""
     return r / np.cos(np.pi / n)
@@ -306,16 +353,34 @@ def check_mesh(part, hw):
 
 
 def to_trimesh(solid, tolerance=TESSELLATION):
-    """Watertight trimesh of a solid (vertices merged), mm."""
+    """Watertight trimesh of a solid, mm: its OCC tessellation made manifold by construction.
+
+    OCC can leave slivers where faces meet (open edges, extra bodies) even on a
+    valid B-rep; manifold3d merges the open edges' vertices within its
+    tolerance and builds a manifold (watertight, oriented). The result must
+    hold the B-rep's volume to :data:`VOLUME_REL` and be one body.
+    """
+    import manifold3d
     import trimesh
 
     v, f = solid.tessellate(*tolerance)
-    mesh = trimesh.Trimesh(np.array([tuple(p) for p in v], float), np.array(f, np.int64),
-                           process=True)
-    mesh.merge_vertices(digits_vertex=6)
-    if not mesh.is_watertight:
-        trimesh.repair.fill_holes(mesh)
-    if not mesh.is_watertight or mesh.volume <= 0:
-        raise LinkcadError("the tessellated part is not watertight", item=solid.label,
+    V = np.array([tuple(p) for p in v], float)
+    F = np.array(f, np.int64).reshape(-1, 3)
+    mesh = manifold3d.Mesh64(vert_properties=np.ascontiguousarray(V),
+                             tri_verts=np.ascontiguousarray(F, dtype=np.uint64))
+    mesh.merge()
+    man = manifold3d.Manifold(mesh)
+    bodies = len(man.decompose()) if man.num_tri() else 0
+    if man.status() != manifold3d.Error.NoError or bodies != 1:
+        raise LinkcadError(f"the tessellated part is not one closed solid ({man.status().name}, "
+                           f"{bodies} bodies)", item=solid.label,
                            fix="report this with the linkage.json")
-    return mesh
+    out = man.to_mesh64()
+    result = trimesh.Trimesh(np.asarray(out.vert_properties)[:, :3], np.asarray(out.tri_verts),
+                             process=True)
+    want = float(solid.volume)
+    if not (result.is_watertight and abs(result.volume - want) <= VOLUME_REL * want):
+        raise LinkcadError(f"the part's mesh holds {result.volume:.1f} mm^3, its solid "
+                           f"{want:.1f} mm^3", item=solid.label,
+                           fix="report this with the linkage.json")
+    return result
