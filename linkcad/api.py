@@ -157,7 +157,7 @@ def design_on(mesh, graph, hw, meta, source="graph", max_valence=4, surface_tol=
     ``started`` (``time.perf_counter()``) is when the design stage began, for
     ``timings_s.design``; default now.
     """
-    from linkcad.collision.joint_ccd import JointModel
+    from linkcad.collision.thick_parts import JointModel
     from linkcad.linkage.design import design_linkage
     from linkcad.optimize.objective import evaluate
 
@@ -175,13 +175,14 @@ def check_folds(linkage, hw, size=None):
     """Refuse a linkage whose box grows as it folds; warn, with the size that folds,
     about one that barely contracts."""
     from linkcad.errors import warn
-    from linkcad.optimize.objective import FOLDS_BELOW, folding_scale
+    from linkcad.optimize.objective import FOLDS_BELOW, folded, folding_scale
 
     ratio = linkage.extra["contraction_ratio"]
     if not ratio <= 1 + 1e-9:
         raise LinkcadError(f"the linkage's bounding box grows as it folds (contraction ratio "
                            f"{ratio:.4f})", item="graph",
                            fix="give the model more volume or shorter tracks (L)")
+    ratio = folded(linkage)
     if ratio < FOLDS_BELOW or hw is None:
         return
     col = linkage.extra["collision"]
@@ -191,7 +192,8 @@ def check_folds(linkage, hw, size=None):
     fix = (f"design at --size {np.ceil(size * k):.0f} or larger" if k and size else
            f"scale the model up {k:.2f}x" if k else
            "use smaller hardware, another graph, or 'linkcad optimize'")
-    warn(f"contraction ratio {ratio:.3f} with {hw.name} hardware: {what} ({fix})")
+    warn(f"the kit's parts would contract to {ratio:.3f} of their volume with {hw.name} "
+         f"hardware: {what} ({fix})")
 
 
 def stage_files(graph, linkage, meta, folder):

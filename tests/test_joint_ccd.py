@@ -9,6 +9,7 @@ import pytest
 from conftest import builtin_linkage
 
 from linkcad.collision import joint_ccd as jc
+from linkcad.collision import thick_parts
 from linkcad.deform import model as rods
 from linkcad.errors import LinkcadError
 from linkcad.linkage import hubs
@@ -151,7 +152,7 @@ def _brute_first_overlap(lk, model, n=3000):
 @pytest.fixture(scope="module")
 def cube():
     lk = builtin_linkage("cube")
-    return lk, jc.JointModel.of(lk, HW)
+    return lk, thick_parts.JointModel.of(lk, HW, kit=False)
 
 
 @pytest.fixture(scope="module", params=["joints", "joints and bars", "thick bars"])
@@ -172,12 +173,12 @@ def test_thick_bars_meet_on_their_layers():
     from dataclasses import replace
 
     lk = builtin_linkage("cube")
-    model = replace(jc.JointModel.of(lk, HW), radius=1e-3, bar_radius=4.0)
+    model = replace(thick_parts.JointModel.of(lk, HW, kit=False), radius=1e-3, bar_radius=4.0)
     a, bars, kind = jc.earliest_joint_contact(lk, model)
     assert kind == "bar-bar" and a is not None
     step = np.sin(np.arccos(a)) * (np.arccos(lk.alpha_range[0]) - np.arccos(lk.alpha_range[1])) / 2999
     assert _brute_first_overlap(lk, model) == pytest.approx(a, abs=1.5 * step)
-    X = jc.positions(lk, model.bar_z(lk), a - 1e-7).reshape(-1, 3, 3)
+    X = thick_parts.positions(lk, model.bar_z(lk), a - 1e-7).reshape(-1, 3, 3)
     d = min(_seg_seg_dist(X[bars[0], k], X[bars[0], 2], X[bars[1], m], X[bars[1], 2])
             for k in (0, 1) for m in (0, 1))
     assert d < 2 * model.bar_radius
@@ -188,7 +189,7 @@ def test_particles_are_the_rods_fixed_particles(cube):
     ch, _ = _rod_fixed(lk, model)
     for a in (lk.alpha_range[1], 0.7, lk.alpha_range[0]):
         Xa = rods.posed(ch, ch.X0, bar_motion(lk, ch.alpha_max, a))
-        X = jc.positions(lk, model.bar_z(lk), a).reshape(-1, 3, 3)
+        X = thick_parts.positions(lk, model.bar_z(lk), a).reshape(-1, 3, 3)
         assert np.abs(Xa[:, 0].reshape(-1, 2, 3) - X[:, :2]).max() < 1e-9 * lk.size
         assert np.abs(Xa[0::2, -1] - X[:, 2]).max() < 1e-9 * lk.size
 
@@ -202,7 +203,7 @@ def test_earliest_joint_contact_matches_brute_force(cube_models):
     step = np.sin(np.arccos(a)) * (np.arccos(lk.alpha_range[0]) - np.arccos(lk.alpha_range[1])) / 2999
     assert _brute_first_overlap(lk, model) == pytest.approx(a, abs=1.5 * step)
     # just below it the named parts overlap; above it nothing does
-    X = jc.positions(lk, model.bar_z(lk), a - 1e-7).reshape(-1, 3, 3)
+    X = thick_parts.positions(lk, model.bar_z(lk), a - 1e-7).reshape(-1, 3, 3)
     if kind == "joints":
         d = np.linalg.norm(X[bars[0]][:, None] - X[bars[1]][None], axis=-1)
         assert d.min() < 2 * model.radius
@@ -216,7 +217,7 @@ def test_earliest_joint_contact_matches_brute_force(cube_models):
 def test_a_shifted_layer_moves_the_contact(cube):
     """The offsets count: with every bar on its unit plane the contact changes."""
     lk, model = cube
-    planes = jc.JointModel(model.radius)
+    planes = thick_parts.JointModel(model.radius)
     a0 = jc.earliest_joint_contact(lk, model)[0]
     a1 = jc.earliest_joint_contact(lk, planes)[0]
     assert a0 != a1
@@ -302,7 +303,7 @@ def test_optimiser_with_hardware_scores_the_joints():
     assert (col["alpha"] is None) == (best["alpha"] is None)
     assert col["alpha"] is None or col["alpha"] == pytest.approx(best["alpha"], abs=1e-6)
     # an independent search finds no joints overlapping above that alpha
-    model = jc.JointModel.of(link, HW)
+    model = thick_parts.JointModel.of(link, HW, kit=False)
     a_brute = _brute_first_overlap(link, model, n=1500)
     assert a_brute is None or a_brute <= col["alpha"] + 1e-3
 
@@ -310,7 +311,7 @@ def test_optimiser_with_hardware_scores_the_joints():
 def test_overlap_depth_sums_the_overlaps_at_a_pose():
     """The sphere's design overlaps mid-track stacks at alpha_max (layers +-16 mm)."""
     lk = builtin_linkage("sphere")
-    model = jc.JointModel.following(lk, HW)
+    model = thick_parts.JointModel.following(lk, HW, kit=False)
     a = float(lk.alpha_range[1])
     assert jc.earliest_joint_contact(lk, model)[0] == a
     ch, _ = _rod_fixed(lk, model)
@@ -354,7 +355,7 @@ def test_stuck_start_is_scored_by_its_overlap():
     a_hi = s.linkage.alpha_range[1]
     assert s.alpha == a_hi and s.ratio == pytest.approx(1.0)
     depth = jc.overlap_depth(s.linkage, p.joints, a_hi)
-    assert s.energy == pytest.approx(1.0 + depth / (2 * HW.joint_radius), rel=1e-12)
+    assert s.energy == pytest.approx(1.0 + depth / (2 * p.joints.radius), rel=1e-12)
 
 
 def test_design_with_hardware_reports_thick_contacts(tmp_path, capsys):
@@ -393,3 +394,66 @@ def test_no_sample_overlaps_deeper_than_the_start():
     assert anneal.evaluate(p, s.P, s.L, s.n, "volume") == (None, "joints")
     p.stuck_limit = np.inf
     assert anneal.evaluate(p, s.P, s.L, s.n, "volume")[0] is not None
+
+
+@pytest.mark.parametrize("name, size", [("cube", 200.0), ("torus", 500.0)])
+def test_kit_model_contact_is_where_the_kits_claim_ends(name, size):
+    """With the kit's sizes the thick-part CCD is the kit's capsule model: its first
+    contact is the claimed range's end, found independently by the kit's envelope
+    (capsule distances on a dense grid, then bisection)."""
+    from linkcad.kit.build import model_floor
+    from linkcad.kit.envelope import envelope_range
+    from linkcad.kit.parts import build_model
+    from linkcad.linkage.layers import stacking
+    from linkcad.linkage.mechanics import alpha_range
+
+    lk = builtin_linkage(name).scaled(size / 200.0)
+    lk.alpha_range = np.array(alpha_range(lk, HW))
+    model = thick_parts.JointModel.of(lk, HW)
+    a = jc.earliest_joint_contact(lk, model, floor=model_floor(lk))[0]
+    st = stacking(lk, HW, chirality=model.chirality)
+    claim, _ = envelope_range(build_model(lk, st, HW), lk, HW, model_floor(lk))
+    assert a is not None and claim is not None
+    assert a == pytest.approx(claim[0], abs=1e-6)
+
+
+def test_kit_model_contact_matches_dense_sampling():
+    """The first contact of the kit-size model (joints, arms and hardware axes) against
+    a dense search of all its counted pairs with exact segment distances."""
+    from linkcad.collision.distance import segment_distance
+
+    lk = builtin_linkage("cube")
+    model = thick_parts.JointModel.of(lk, HW)
+    a = jc.earliest_joint_contact(lk, model)[0]
+    O, A, B, edge, joint, seg, seg_r, n_arms, K, _ = thick_parts.rows(lk, model)
+    # every piece as a segment (a joint: a degenerate one) with its radius
+    P = np.vstack([np.column_stack([np.arange(K), np.arange(K)]), seg])
+    rad = np.concatenate([np.full(K, model.radius), seg_r])
+    i, j = np.triu_indices(len(P), 1)
+    arm = np.r_[np.zeros(K, bool), np.arange(len(seg)) < n_arms]
+    keep = (edge[P[i, 0]] != edge[P[j, 0]]) & (joint[P[i, 0]] != joint[P[j, 0]])
+    keep &= ~(arm[i] & arm[j]) | model.bar_pairs
+    i, j = i[keep], j[keep]
+    lo, hi = lk.alpha_range
+    found = None
+    for al in np.cos(np.linspace(np.arccos(hi), np.arccos(lo), 3000)):
+        X = lk.center + O + al * A + np.sqrt(1 - al * al) * B
+        d = segment_distance(X[P[i, 0]], X[P[i, 1]], X[P[j, 0]], X[P[j, 1]])
+        if np.any(d < rad[i] + rad[j]):
+            found = al
+            break
+    step = np.sin(np.arccos(a)) * (np.arccos(lo) - np.arccos(hi)) / 2999
+    assert found == pytest.approx(a, abs=1.5 * step)
+
+
+def test_design_predicts_the_kits_solids_ratio(cube_build):
+    """What design reports for the kit (its parts' bounding box at the claim's end) is
+    what the solids give, within 10%."""
+    import json
+
+    run = cube_build[0]
+    lk = json.loads((run / "linkage.json").read_text())
+    kit = json.loads((run / "kit" / "parts.json").read_text())
+    assert kit["alpha_range"][0] == pytest.approx(lk["collision"]["alpha"], abs=1e-6)
+    assert kit["contraction_ratio"]["solids"] == pytest.approx(lk["kit_contraction_ratio"],
+                                                               rel=0.10)

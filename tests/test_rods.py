@@ -366,7 +366,7 @@ def test_bench_deform_optimized_reports_the_pipeline(monkeypatch, tmp_path):
     from linkcad.bench import deform as bench_deform
     from linkcad.cli import main as cli
     from linkcad.collision.detector import earliest_collision
-    from linkcad.collision.joint_ccd import JointModel
+    from linkcad.collision.thick_parts import JointModel
     from linkcad.linkage.mechanics import alpha_range
     from linkcad.linkage.model import read_linkage
     from linkcad.optimize.objective import evaluate

@@ -49,13 +49,14 @@ def run_design(args):
     from linkcad import rundir
 
     t0 = time.perf_counter()
-    out = rundir.claim(Path(args.output or default_out(args.shape_or_mesh)), args.force)
+    out = rundir.claim(Path(args.output or default_out(args.shape_or_mesh)),
+                       getattr(args, "force", False))
     mesh, builtin, meta = surface_for(args.shape_or_mesh, args.size)
     graph, source = graph_for(args, mesh, builtin)
     d = api.design_on(mesh, graph, hardware_preset(args.hardware), meta, source=source,
                       max_valence=args.max_valence, surface_tol=args.surface_tol,
                       allow_components=args.allow_components, started=t0)
-    _, retired = d.save(out, force=args.force)
+    _, retired = d.save(out, force=getattr(args, "force", False))
     if retired:
         print(f"moved what later stages wrote ({', '.join(retired)}) to {out / 'previous'}/",
               file=sys.stderr)

@@ -33,6 +33,10 @@ def summary_text(linkage):
             what = thick[col["kind"]].format(*col["bars"]) if is_thick else f"bars {col['bars']}"
             lines.append(f"earliest collision at alpha {col['alpha']:.6f} ({what}), "
                          f"contraction ratio {linkage.extra['contraction_ratio']:.4f}")
+            if "kit_contraction_ratio" in linkage.extra:
+                lines.append(f"the kit: its parts' bounding box contracts to "
+                             f"{linkage.extra['kit_contraction_ratio']:.4f} (what 'linkcad kit' "
+                             "claims and its solids are checked to)")
             if col["alpha"] >= a1 - 1e-9:
                 lines.append("they overlap already expanded (layers offset to clear the hubs "
                              "meet); 'linkcad optimize' moves them apart, or design at a larger "

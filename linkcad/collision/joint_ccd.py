@@ -10,29 +10,30 @@ M3 joint and bar, and cannot undo dozens of crossings at once. This module
 finds where the first of these contacts happens, so that the optimiser
 (:mod:`linkcad.optimize.anneal`) moves it away and scores what the parts can do.
 
-Model: exactly the fixed particles of :func:`linkcad.deform.model.make_chains`. Each
-bar has three, at its two endpoints and its hinge, each offset by the bar's
-layer ``z`` along its unit's plane normal (the kit's stacking rule,
-:mod:`linkcad.linkage.layers`), all of the joint radius ``r``; its two arms are the
-segments from each endpoint particle to the hinge particle (the chains'
-centrelines, of radius ``r_b``, half the bar thickness). Relative to the
-centre a particle moves as ``O + cos(phi) A + sin(phi) B`` with
-``phi = acos(alpha)`` (``B = 0`` at hinges).
+Model (:mod:`linkcad.collision.thick_parts`): joints of radius ``r`` at each
+bar's endpoints and hinge on its layer ``z`` (the kit's stacking rule,
+:mod:`linkcad.linkage.layers`), the arms between them of radius ``r_b``, and
+each joint's hardware along its axis as segments of radius ``r``. With the
+kit's sizes these are the kit's capsules (what ends its claimed range); with
+``kit=False`` the bend's fixed particles and centrelines
+(:func:`linkcad.deform.model.make_chains`). Relative to the centre a point
+moves as ``O + cos(phi) A + sin(phi) B`` with ``phi = acos(alpha)``.
 
 - Joint pairs: the squared distance minus ``(2 r)^2`` is a trigonometric
   polynomial of degree 2, ``g = a0 + a1 cos phi + b1 sin phi + a2 cos 2 phi
   + b2 sin 2 phi``, with ``|g'| <= |(a1, b1)| + 2 |(a2, b2)|``.
-- Joint against arm: the point-segment distance minus ``r + r_b``, whose
-  slope is at most the particle's larger relative speed to either end
-  (``|(dA, dB)|``; every point of the segment is a convex combination).
-- Arm against arm: the segment-segment distance minus ``2 r_b``, with the
-  largest relative speed of two of their ends.
+- Joint against a segment (arm or axis): the point-segment distance minus
+  the radii, whose slope is at most the particle's larger relative speed to
+  either end (``|(dA, dB)|``; every point of the segment is a convex
+  combination).
+- Segment against segment: the segment-segment distance minus the radii,
+  with the largest relative speed of two of their ends.
 
 Each one's first negative phi is found by bisection with its Lipschitz bound,
 which proves every skipped interval clear (no contact is missed, however
-brief). Pairs that never count are those of the rods: bars of one graph edge
-(its two coplanar units), and parts at the same endpoint (same track and
-side: one bolt or hub).
+brief). Pairs that never count are those of the rods and the kit: bars of one
+graph edge (its two coplanar units), and parts at the same joint (one bolt
+stack or hub).
 
 Search: alpha intervals from alpha_max down, as the bar CCD's broad phase.
 Over each, a sort and sweep of swept boxes (particles inflated by ``r``,
@@ -40,150 +41,15 @@ arms by ``r_b``) gives the pairs to solve; the first interval with a contact
 holds the earliest.
 """
 
-from dataclasses import dataclass
-
 import numpy as np
 from numba import njit
 
 from linkcad.collision.broadphase import point_boxes
 from linkcad.collision.sweep_kernels import sweep_order
+from linkcad.collision.thick_parts import rows
 
 INTERVALS = 16  # over phi in [0, pi / 2], as the bar CCD's
 PHI_TOL = 1e-11  # rad: the contact phi is found to this
-
-
-@dataclass
-class JointModel:
-    """The joints' size and the kit's layer rule.
-
-    Attributes
-    ----------
-    radius : float, mm
-        Joint bounding-sphere radius (``hardware.joint_radius``).
-    chirality : (T,) float or None
-        Node chirality of the layers; None: bars on their unit planes (the
-        kit cannot stack the linkage).
-    pitch : float, mm
-    D : (T,) float, mm, or None
-        Fixed layer offset per node track (the kit's stacking).
-    table : (G,) float, mm, or None
-        Else: :func:`linkcad.linkage.hubs.hub_offset_table` (1 deg steps), so that
-        each node's offset follows its hubs' gaps as the optimiser reshapes
-        the linkage (the stacking itself takes seconds).
-    units : (N, valence) int or None
-        :func:`linkcad.linkage.layers.node_units`, with ``table``.
-    bar_radius : float, mm
-        Half the bar thickness: a joint closer than ``radius + bar_radius``
-        to another bar's centreline meets it (0: joints against joints only).
-    bar_pairs : bool
-        Whether two bars closer than ``2 bar_radius`` meet too.
-    """
-
-    radius: float
-    chirality: np.ndarray = None
-    pitch: float = 0.0
-    D: np.ndarray = None
-    table: np.ndarray = None
-    units: np.ndarray = None
-    bar_radius: float = 0.0
-    bar_pairs: bool = True
-
-    @classmethod
-    def of(cls, linkage, hardware):
-        """The kit's layers for ``linkage`` (:func:`linkcad.linkage.layers.first_stacking`;
-        on the unit planes if it cannot stack them)."""
-        from linkcad.errors import LinkcadError
-        from linkcad.linkage.layers import first_stacking
-
-        r, rb = float(hardware.joint_radius), hardware.bar_thickness / 2
-        try:
-            st, chi = first_stacking(linkage, hardware)
-        except LinkcadError:
-            return cls(r, bar_radius=rb)
-        return cls(r, np.asarray(chi, float), float(st.pitch), D=np.asarray(st.D, float),
-                   bar_radius=rb)
-
-    @classmethod
-    def following(cls, linkage, hardware):
-        """Layers whose offsets follow the hub gaps (for an optimiser), counter-clockwise
-        or as recorded; on the unit planes if the start's hubs cannot be stacked."""
-        from linkcad.linkage.hubs import hub_offset_table
-        from linkcad.linkage.layers import node_units, recorded_layers
-
-        rec = recorded_layers(linkage)
-        chi = np.ones(linkage.n_tracks) if rec is None else rec[0]
-        m = cls(float(hardware.joint_radius), chi, hardware.bar_thickness + hardware.axial_gap,
-                table=hub_offset_table(hardware), units=node_units(linkage),
-                bar_radius=hardware.bar_thickness / 2)
-        return m if m.offsets(linkage) is not None else cls(m.radius, bar_radius=m.bar_radius)
-
-    def offsets(self, linkage):
-        """Layer offset per track, (T,) float, mm; None when a hub cannot be stacked."""
-        if self.table is None:
-            return self.D
-        from linkcad.linkage.layers import hub_gaps
-
-        g = np.degrees(hub_gaps(linkage, self.units))
-        need = self.table[np.clip(np.floor(g), 0, len(self.table) - 1).astype(int)].max(axis=1)
-        if not np.all(np.isfinite(need)):
-            return None
-        node = linkage.track_node
-        D = np.full(linkage.n_tracks, self.table[-1])  # (mid tracks: unused)
-        D[node >= 0] = need[node[node >= 0]]
-        return D
-
-    def bar_z(self, linkage):
-        """Each bar's layer along its unit's plane normal, (B,) float, mm (None: a hub
-        cannot be stacked)."""
-        from linkcad.linkage.layers import bar_layers
-
-        if self.chirality is None:
-            return np.zeros(linkage.n_bars)
-        D = self.offsets(linkage)
-        return None if D is None else bar_layers(linkage, D, self.pitch, self.chirality)
-
-    def record(self, linkage):
-        """``linkage.extra["layers"]`` (:func:`linkcad.linkage.layers.recorded_layers`), or None."""
-        D = None if self.chirality is None else self.offsets(linkage)
-        if D is None:
-            return None
-        return {"chirality": self.chirality.tolist(), "D": np.asarray(D).tolist()}
-
-
-def particles(linkage, bar_z):
-    """Fixed particles relative to the centre: per bar end 0, end 1, hinge.
-
-    Returns
-    -------
-    O, A, B : (3B, 3) float, mm
-        Particle ``3 b + k`` is at ``c + O + alpha A + sqrt(1 - alpha^2) B``.
-    edge : (3B,) int
-        Graph edge of its bar.
-    joint : (3B,) int
-        ``2 track + (side > 0)`` for endpoints, ``-1 - k`` (unique) for hinges.
-    """
-    c = linkage.center
-    B_ = linkage.n_bars
-    ends = linkage.bar_ends  # (B, 2, 2): [track, side]
-    t, s = ends[:, :, 0], ends[:, :, 1].astype(float)
-    A = np.empty((B_, 3, 3))
-    Bv = np.zeros((B_, 3, 3))
-    A[:, :2] = linkage.p[t] - c
-    Bv[:, :2] = (s * linkage.L[t])[..., None] * linkage.n[t]
-    A[:, 2] = linkage.v[linkage.bar_hinge] - c
-    O = np.repeat((bar_z[:, None] * linkage.plane_normal[linkage.bar_unit])[:, None], 3, axis=1)
-    edge = np.repeat(linkage.bar_unit // 2, 3)
-    joint = np.empty((B_, 3), np.int64)
-    joint[:, :2] = 2 * t + (ends[:, :, 1] > 0)
-    joint[:, 2] = -1 - np.arange(B_)
-    return O.reshape(-1, 3), A.reshape(-1, 3), Bv.reshape(-1, 3), edge, joint.ravel()
-
-
-def positions(linkage, bar_z, alpha):
-    """World positions of the fixed particles at alpha, (3B, 3) float, mm."""
-    O, A, B, _, _ = particles(linkage, bar_z)
-    s = np.sqrt(max(0.0, 1.0 - alpha * alpha))
-    return linkage.center + O + alpha * A + s * B
 
 
 @njit(cache=True, inline="always")
@@ -343,18 +209,16 @@ def first_cross(O, A, B, a0, a1, b0, b1, reach, p0, p1, tol):
 
 
 @njit(cache=True)
-def _sweep(O, A, B, lo, hi, edge, joint, seg, reach, reach_bar, reach_bars, p0, p1, tol,
-           depth):
+def _sweep(O, A, B, lo, hi, edge, joint, seg, seg_r, n_arms, r, bar_pairs, p0, p1, tol, depth):
     """Earliest contact phi in [p0, p1] among pairs whose boxes meet; (phi, i, j).
 
-    Boxes 0..K-1 are the particles, K.. the arm segments ``seg`` (particle ids
-    of their two ends, the first an endpoint); particle pairs count as joints
-    (reach ``reach``), particle-segment pairs as a joint against a bar (reach
-    ``reach_bar``; ``j`` is then K + the segment), segment pairs as two thick
-    bars on their layers (``reach_bars``). With ``depth``: the summed overlap
-    at p0 instead, (sum, -1, -1).
+    Boxes 0..K-1 are the joint particles (radius ``r``), K.. the segments
+    ``seg`` (row ids of their two ends; the first ``n_arms`` are the bars'
+    arms, the rest the joints' hardware axes), of radius ``seg_r``. A pair
+    meets closer than the sum of its radii; two arms only with ``bar_pairs``.
+    With ``depth``: the summed overlap at p0 instead, (sum, -1, -1).
     """
-    K = edge.shape[0]
+    K = lo.shape[0] - seg.shape[0]
     N = lo.shape[0]
     ax, ay, az, order = sweep_order(lo, hi)
     coef = np.empty(5)
@@ -374,6 +238,7 @@ def _sweep(O, A, B, lo, hi, edge, joint, seg, reach, reach_bar, reach_bars, p0, 
             if j < K:
                 if edge[i] == edge[j] or joint[i] == joint[j]:
                     continue
+                reach = 2 * r
                 if depth:
                     x, y = _at(O, A, B, i, c0, s0), _at(O, A, B, j, c0, s0)
                     d = np.sqrt((x[0] - y[0]) ** 2 + (x[1] - y[1]) ** 2 + (x[2] - y[2]) ** 2)
@@ -385,34 +250,36 @@ def _sweep(O, A, B, lo, hi, edge, joint, seg, reach, reach_bar, reach_bars, p0, 
                 e0, e1 = seg[j - K, 0], seg[j - K, 1]
                 if edge[i] == edge[e0] or joint[i] == joint[e0]:
                     continue
+                reach = r + seg_r[j - K]
                 if depth:
-                    total += max(0.0, reach_bar - _point_segment(O, A, B, i, e0, e1, p0))
+                    total += max(0.0, reach - _point_segment(O, A, B, i, e0, e1, p0))
                     continue
-                phi = first_touch(O, A, B, i, e0, e1, reach_bar, p0, min(p1, best), tol)
-            elif reach_bars > 0:
+                phi = first_touch(O, A, B, i, e0, e1, reach, p0, min(p1, best), tol)
+            else:
+                if i - K < n_arms and j - K < n_arms and not bar_pairs:
+                    continue
                 a0, a1 = seg[i - K, 0], seg[i - K, 1]
                 e0, e1 = seg[j - K, 0], seg[j - K, 1]
                 if edge[a0] == edge[e0] or joint[a0] == joint[e0]:
                     continue
+                reach = seg_r[i - K] + seg_r[j - K]
                 if depth:
-                    total += max(0.0, reach_bars - _segment_segment(O, A, B, a0, a1, e0, e1, p0))
+                    total += max(0.0, reach - _segment_segment(O, A, B, a0, a1, e0, e1, p0))
                     continue
-                phi = first_cross(O, A, B, a0, a1, e0, e1, reach_bars, p0, min(p1, best), tol)
-            else:
-                continue
+                phi = first_cross(O, A, B, a0, a1, e0, e1, reach, p0, min(p1, best), tol)
             if phi < best or (phi == best and i * N + j < bi * N + bj):
                 best, bi, bj = phi, i, j
     return (total, -1, -1) if depth else (best, bi, bj)
 
 
-def _boxes(O, A, B, seg, p0, p1, r_joint, r_bar):
-    """Inflated boxes of the particles, then of the segments (when r_bar > 0)."""
+def _boxes(O, A, B, K, seg, seg_r, p0, p1, r_joint):
+    """Inflated boxes of the K joint particles, then of the segments."""
     lo, hi = point_boxes(A, B, p0, p1)
     lo, hi = O + lo, O + hi
-    blo, bhi = [lo - r_joint], [hi + r_joint]
-    if r_bar > 0:
-        blo.append(np.minimum(lo[seg[:, 0]], lo[seg[:, 1]]) - r_bar)
-        bhi.append(np.maximum(hi[seg[:, 0]], hi[seg[:, 1]]) + r_bar)
+    blo, bhi = [lo[:K] - r_joint], [hi[:K] + r_joint]
+    if len(seg):
+        blo.append(np.minimum(lo[seg[:, 0]], lo[seg[:, 1]]) - seg_r[:, None])
+        bhi.append(np.maximum(hi[seg[:, 0]], hi[seg[:, 1]]) + seg_r[:, None])
     return np.concatenate(blo), np.concatenate(bhi)
 
 
@@ -438,6 +305,7 @@ def earliest_joint_contact(linkage, model, floor=None, intervals=INTERVALS, bar_
         The two bars (of the joints, the joint's and the one it meets, or the
         two that meet).
     kind : {"joints", "joint-bar", "bar-bar"} or None
+        A joint's hardware axis counts as the joint.
     """
     lo_a, hi_a = (float(a) for a in linkage.alpha_range)
     if floor is not None:
@@ -445,36 +313,20 @@ def earliest_joint_contact(linkage, model, floor=None, intervals=INTERVALS, bar_
     p0, p1 = np.arccos(min(hi_a, 1.0)), np.arccos(max(lo_a, 0.0))
     if not p1 >= p0:
         return None, None, None
-    O, A, B, edge, joint, seg = _state(linkage, model, bar_z)
-    rj, rb = model.radius, model.bar_radius
+    st = rows(linkage, model, bar_z)
+    O, A, B, edge, joint, seg, seg_r, n_arms, K, seg_bar = st
     n = max(1, int(np.ceil(intervals * (p1 - p0) / (np.pi / 2) - 1e-9)))
     grid = np.linspace(p0, p1, n + 1)
-    K = len(edge)
     for u, w in zip(grid[:-1], grid[1:]):
-        lo, hi = _boxes(O, A, B, seg, u, w, rj, rb)
-        phi, i, j = _sweep(O, A, B, lo, hi, edge, joint, seg, *_reaches(model), u, w, PHI_TOL,
-                           False)
+        lo, hi = _boxes(O, A, B, K, seg, seg_r, u, w, model.radius)
+        phi, i, j = _sweep(O, A, B, lo, hi, edge, joint, seg, seg_r, n_arms, model.radius,
+                           model.bar_pairs, u, w, PHI_TOL, False)
         if np.isfinite(phi):
-            kind = "joints" if j < K else "joint-bar" if i < K else "bar-bar"
-            bars = tuple(int(k // 3 if k < K else (k - K) // 2) for k in (i, j))
+            arm = [k >= K and k - K < n_arms for k in (i, j)]
+            kind = "bar-bar" if all(arm) else "joint-bar" if any(arm) else "joints"
+            bars = tuple(int(k // 3 if k < K else seg_bar[k - K]) for k in (i, j))
             return float(np.cos(phi)) if phi > p0 else hi_a, bars, kind
     return None, None, None
-
-
-def _reaches(model):
-    """Contact distances: joint-joint, joint-arm, arm-arm (negative: not counted)."""
-    rj, rb = model.radius, model.bar_radius
-    return 2 * rj, rj + rb, 2 * rb if model.bar_pairs else -1.0
-
-
-def _state(linkage, model, z=None):
-    z = model.bar_z(linkage) if z is None else z
-    if z is None:
-        raise ValueError("a hub cannot be stacked: check JointModel.bar_z first")
-    O, A, B, edge, joint = particles(linkage, z)
-    b = np.repeat(np.arange(linkage.n_bars), 2)
-    seg = np.column_stack([3 * b + np.tile([0, 1], linkage.n_bars), 3 * b + 2])  # arm 2b + k
-    return O, A, B, edge, joint, seg
 
 
 def overlap_depth(linkage, model, alpha, bar_z=None):
@@ -484,8 +336,10 @@ def overlap_depth(linkage, model, alpha, bar_z=None):
     Where they already overlap at alpha_max the earliest contact is flat in
     the linkage's shape; this measure tells an optimiser which way is apart.
     """
-    O, A, B, edge, joint, seg = _state(linkage, model, bar_z)
+    O, A, B, edge, joint, seg, seg_r, n_arms, K, _ = rows(linkage, model, bar_z)
     phi = float(np.arccos(np.clip(alpha, 0.0, 1.0)))
-    lo, hi = _boxes(O, A, B, seg, phi, phi, model.radius, model.bar_radius)
-    return float(_sweep(O, A, B, lo, hi, edge, joint, seg, *_reaches(model), phi, phi, PHI_TOL,
-                        True)[0])
+    lo, hi = _boxes(O, A, B, K, seg, seg_r, phi, phi, model.radius)
+    return float(_sweep(O, A, B, lo, hi, edge, joint, seg, seg_r, n_arms, model.radius,
+                        model.bar_pairs, phi, phi, PHI_TOL, True)[0])
+
+

@@ -408,11 +408,14 @@ class EditorApp:
         link = prev.linkage
         arms = link.extra["collision"]["arms"]
         pts = link.bar_points(prev.alpha)  # (B, 3, 3): end0, hinge, end1
-        segs = [pts[a // 2][[0, 1]] if a % 2 == 0 else pts[a // 2][[2, 1]] for a in arms]
-
         t = np.linspace(0, 1, 41)[:, None]
-        p = segs[0][0] + t * (segs[0][1] - segs[0][0])
-        q = segs[1][0] + t * (segs[1][1] - segs[1][0])
+
+        def along(b, ends):  # points along one arm, or both arms of bar b
+            return np.vstack([pts[b][k] + t * (pts[b][1] - pts[b][k]) for k in ends])
+        if arms is not None:  # two zero-thickness arms: arm 2b + k is end k of bar b
+            p, q = (along(a // 2, [0 if a % 2 == 0 else 2]) for a in arms)
+        else:  # thick parts: the two bars (their joints or layers)
+            p, q = (along(b, [0, 2]) for b in prev.bars)
         d = np.linalg.norm(p[:, None] - q[None], axis=-1)
         i, j = np.unravel_index(d.argmin(), d.shape)
         where = 0.5 * (p[i] + q[j]) * self.S

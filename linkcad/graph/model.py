@@ -129,7 +129,7 @@ def _array(value, dtype, shape, source, key, what):
             arr = arr.reshape(0, *shape[1:])
         if arr.ndim != len(shape) or any(s != -1 and s != a for s, a in zip(shape, arr.shape)):
             raise ValueError
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise LinkcadError(f"must be a list of {what}", source=source, item=key) from None
     if not np.isfinite(arr).all():
         bad = int(np.argwhere(~np.isfinite(arr))[0][0])

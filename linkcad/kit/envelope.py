@@ -18,7 +18,7 @@ import numpy as np
 
 from linkcad.collision.broadphase import box_pairs
 from linkcad.collision.distance import segment_distance
-from linkcad.linkage.hubs import TOUCH
+from linkcad.linkage.hubs import capsule_sizes
 
 
 @dataclass
@@ -37,10 +37,8 @@ def kit_capsules(model, linkage, hw):
     """Capsules that contain every part, with exemption keys per capsule."""
     st = model.stacking
     N = linkage.plane_normal[linkage.bar_unit]
-    c = hw.clearance
-    rho_bar = float(np.hypot(hw.bar_width / 2, hw.bar_thickness / 2)) + c / 2
-    rho_joint = 0.5 * max(hw.washer_od, hw.head_diameter, hw.nut_width / np.cos(np.pi / 6),
-                          2 * hw.joint_radius) + c / 2
+    size = capsule_sizes(hw)
+    rho_bar, rho_joint = size["bar"], size["joint"]
     radius, group, ends = [], [], []
     joint_of = {}
     flat = {b: float(np.ptp((np.asarray(q) - np.asarray(q)[0]) @ N[b])) < 1e-6
@@ -79,18 +77,14 @@ def kit_capsules(model, linkage, hw):
         spec = ("endpoint", j.at[1], j.at[2]) if j.at[0] == "endpoint" else ("hinge", j.at[1], 0)
         keys = {("joint", ji)}
         if j.kind == "hub":
-            reach = hw.bar_thickness / 2 + 2 * hw.axial_gap + hw.washer_thickness + TOUCH + \
-                hw.head_height
+            reach = size["hub"]
             for b, pin, D in zip(j.bars, j.pins, j.z):
                 radius.append(rho_joint)
                 group.append(keys | {("hub", ji), ("pin", ji, int(b))})
                 ends.append((spec + (np.zeros(3),), spec + (pin * (D + reach),)))
         else:
             a = j.axis / np.linalg.norm(j.axis)
-            lo = min(j.z) - hw.bar_thickness / 2 - hw.axial_gap - hw.washer_thickness - \
-                TOUCH - hw.nut_height - hw.bolt_diameter
-            hi = max(j.z) + hw.bar_thickness / 2 + hw.axial_gap + hw.washer_thickness + \
-                TOUCH + max(hw.head_height, hw.nut_height + hw.bolt_diameter)
+            lo, hi = min(j.z) - size["below"], max(j.z) + size["above"]
             radius.append(rho_joint)
             group.append(keys)
             ends.append((spec + (a * lo,), spec + (a * hi,)))

@@ -19,6 +19,29 @@ TOUCH = 0.02
 
 
 # -- hub cross-section check ---------------------------------------------------
+def capsule_sizes(hw):
+    """The sizes of the kit's conservative capsules, mm, shared by the kit's claimed range
+    (:mod:`linkcad.kit.envelope`) and the thick-part CCD that design and optimise score
+    (:mod:`linkcad.collision.joint_ccd`), so that what they predict is what the kit claims.
+
+    Returns
+    -------
+    dict
+        ``bar``: a bar's capsule radius (half its section's diagonal); ``joint``: a
+        joint's (washer, head, nut across corners); both with half the clearance.
+        ``below``, ``above``: how far a bolt stack reaches past its lowest and highest
+        bar layer; ``hub``: how far a hub's screw reaches past its bar's layer.
+    """
+    c, t, g = hw.clearance, hw.bar_thickness, hw.axial_gap
+    side = t / 2 + g + hw.washer_thickness + TOUCH
+    return {"bar": float(np.hypot(hw.bar_width / 2, t / 2)) + c / 2,
+            "joint": 0.5 * max(hw.washer_od, hw.head_diameter, hw.nut_width / np.cos(np.pi / 6),
+                               2 * hw.joint_radius) + c / 2,
+            "below": side + hw.nut_height + hw.bolt_diameter,
+            "above": side + max(hw.head_height, hw.nut_height + hw.bolt_diameter),
+            "hub": t / 2 + 2 * g + hw.washer_thickness + TOUCH + hw.head_height}
+
+
 def _rect(b0, b1, c0, c1):
     return np.array([[b0, c0], [b1, c0], [b1, c1], [b0, c1]], float)
 

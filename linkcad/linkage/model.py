@@ -196,7 +196,7 @@ class Linkage:
         def col(items, name, key, dtype=float):
             try:
                 return np.array([it[key] for it in items], dtype=dtype)
-            except (KeyError, TypeError, ValueError):
+            except (KeyError, TypeError, ValueError, OverflowError):
                 bad = next((k for k, it in enumerate(items)
                             if not isinstance(it, dict) or key not in it), None)
                 raise LinkcadError(f"missing or malformed key {key!r}", source=source,
@@ -211,7 +211,7 @@ class Linkage:
                                    item=name)
         try:
             link = cls._from_lists(data, tr, hg, bs, us, col)
-        except (TypeError, ValueError) as exc:
+        except (TypeError, ValueError, OverflowError) as exc:
             raise LinkcadError(f"malformed numbers or shapes ({exc})", source=source,
                                fix="rewrite it with 'linkcad design'") from None
         known = {"format", "units", "center", "alpha_range", "tracks", "hinges", "bars",

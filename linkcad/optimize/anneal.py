@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from linkcad.collision.joint_ccd import JointModel
+from linkcad.collision.thick_parts import JointModel
 from linkcad.graph.tracks import resolve_near
 from linkcad.linkage.model import build_linkage
 from linkcad.optimize.problem import REJECTIONS, evaluate, initial_sample, length_bounds

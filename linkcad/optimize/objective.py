@@ -40,11 +40,15 @@ def evaluate(linkage, detector=None, joints=None):
     kind = None if alpha is None else "bars"
     if joints is not None:
         from linkcad.collision.joint_ccd import earliest_joint_contact
+        from linkcad.collision.thick_parts import parts_ratio
 
         a_j, jb, what = earliest_joint_contact(linkage, joints, floor=alpha)
         if a_j is not None and (alpha is None or a_j > alpha):
             alpha, bars, pair, kind = a_j, list(jb), None, what
     vol, ratio = contraction(linkage, alpha)
+    if joints is not None and joints.bar_z(linkage) is not None:
+        a = linkage.alpha_range[0] if alpha is None else alpha
+        linkage.extra["kit_contraction_ratio"] = parts_ratio(linkage, joints, a)
     linkage.extra["collision"] = {"alpha": alpha, "bars": bars, "kind": kind,
                                   "arms": None if pair is None else list(pair)}
     linkage.extra["contraction_ratio"] = ratio
@@ -57,9 +61,15 @@ def evaluate(linkage, detector=None, joints=None):
 FOLDS_BELOW = 0.9
 
 
+def folded(linkage):
+    """How far a scored linkage folds, as its kit will: the parts' box ratio with hardware
+    (``kit_contraction_ratio``), else the joints' (``contraction_ratio``)."""
+    return linkage.extra.get("kit_contraction_ratio", linkage.extra["contraction_ratio"])
+
+
 def scored(linkage, hardware):
     """:func:`evaluate` with the thick parts when there is hardware; (alpha, bars, ratio)."""
-    from linkcad.collision.joint_ccd import JointModel
+    from linkcad.collision.thick_parts import JointModel
 
     joints = None if hardware is None else JointModel.following(linkage, hardware)
     return evaluate(linkage, joints=joints)
@@ -81,7 +91,8 @@ def folding_scale(linkage, hardware, upper=8.0, step=1.25):
         big = linkage.scaled(k)
         try:
             big.alpha_range = np.array(alpha_range(big, hardware, suggest=False))
-            if scored(big, hardware)[2] < FOLDS_BELOW:
+            scored(big, hardware)
+            if folded(big) < FOLDS_BELOW:
                 return k
         except LinkcadError:  # joints block it at this scale, or its hubs cannot be stacked
             pass

@@ -31,7 +31,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from linkcad.collision.detector import CollisionDetector
-from linkcad.collision.joint_ccd import JointModel, earliest_joint_contact, overlap_depth
+from linkcad.collision.joint_ccd import earliest_joint_contact, overlap_depth
+from linkcad.collision.thick_parts import JointModel
 from linkcad.errors import LinkcadError
 from linkcad.graph.symmetry import plane_of, require_mirror_map
 from linkcad.linkage.mechanics import unit_frames, unit_theta_ranges

@@ -1,0 +1,282 @@
+"""The thick parts on their layers (paper Fig. 11), as the thick-part CCD sees them.
+
+Joints (spheres at each bar end and hinge, offset by the bar's layer along its
+unit's plane normal), the bars' arms between them, and each joint's hardware
+along its axis (a bolt stack, or a hub's boss and screw), each with a
+radius. :class:`JointModel` holds the sizes and the layer rule; with the
+kit's sizes (:func:`linkcad.linkage.hubs.capsule_sizes`) these are the kit's
+own conservative capsules, so the first contact
+(:func:`linkcad.collision.joint_ccd.earliest_joint_contact`) is where the
+kit's claimed range ends, and :func:`parts_ratio` the box its parts fill.
+Every point moves as ``c + O + alpha A + sqrt(1 - alpha^2) B``.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class JointModel:
+    """The joints' size and the kit's layer rule.
+
+    Attributes
+    ----------
+    radius : float, mm
+        Joint bounding-sphere radius (``hardware.joint_radius``).
+    chirality : (T,) float or None
+        Node chirality of the layers; None: bars on their unit planes (the
+        kit cannot stack the linkage).
+    pitch : float, mm
+    D : (T,) float, mm, or None
+        Fixed layer offset per node track (the kit's stacking).
+    table : (G,) float, mm, or None
+        Else: :func:`linkcad.linkage.hubs.hub_offset_table` (1 deg steps), so that
+        each node's offset follows its hubs' gaps as the optimiser reshapes
+        the linkage (the stacking itself takes seconds).
+    units : (N, valence) int or None
+        :func:`linkcad.linkage.layers.node_units`, with ``table``.
+    bar_radius : float, mm
+        Half the bar thickness: a joint closer than ``radius + bar_radius``
+        to another bar's centreline meets it (0: joints against joints only).
+    bar_pairs : bool
+        Whether two bars closer than ``2 bar_radius`` meet too.
+    stack : (2,) float, mm, or None
+        With it every joint is also its hardware along its axis: a capsule of
+        the joint radius per unit at the joint, from ``stack[0]`` below its
+        lowest bar to ``stack[0]`` above its highest (a bolt stack: nut, washer,
+        head), or for a hub from the unit plane (its boss) to ``stack[1]``
+        past its bar (the screw). These are what the kit builds between the
+        layers; without them a bar may pass through a stack the spheres at its
+        layers miss.
+
+    :meth:`of` and :meth:`following` give the kit's capsules
+    (:func:`linkcad.linkage.hubs.capsule_sizes`): what they find first is where
+    the kit's claimed range ends. ``kit=False`` gives the bend's particles
+    (:mod:`linkcad.deform.model`) instead.
+    """
+
+    radius: float
+    chirality: np.ndarray = None
+    pitch: float = 0.0
+    D: np.ndarray = None
+    table: np.ndarray = None
+    units: np.ndarray = None
+    bar_radius: float = 0.0
+    bar_pairs: bool = True
+    stack: tuple = None
+
+    @classmethod
+    def of(cls, linkage, hardware, kit=True):
+        """The kit's layers for ``linkage`` (:func:`linkcad.linkage.layers.first_stacking`;
+        on the unit planes if it cannot stack them); ``kit``: the kit's capsules
+        (else the bend's particles)."""
+        from linkcad.errors import LinkcadError
+        from linkcad.linkage.layers import first_stacking
+
+        r, rb, e = sizes(hardware, kit)
+        try:
+            st, chi = first_stacking(linkage, hardware)
+        except LinkcadError:
+            return cls(r, bar_radius=rb, stack=e)
+        return cls(r, np.asarray(chi, float), float(st.pitch), D=np.asarray(st.D, float),
+                   bar_radius=rb, stack=e)
+
+    @classmethod
+    def following(cls, linkage, hardware, kit=True):
+        """Layers whose offsets follow the hub gaps (for an optimiser), counter-clockwise
+        or as recorded; on the unit planes if the start's hubs cannot be stacked."""
+        from linkcad.linkage.hubs import hub_offset_table
+        from linkcad.linkage.layers import node_units, recorded_layers
+
+        rec = recorded_layers(linkage)
+        chi = np.ones(linkage.n_tracks) if rec is None else rec[0]
+        r, rb, e = sizes(hardware, kit)
+        m = cls(r, chi, hardware.bar_thickness + hardware.axial_gap,
+                table=hub_offset_table(hardware), units=node_units(linkage), bar_radius=rb,
+                stack=e)
+        return m if m.offsets(linkage) is not None else \
+            cls(m.radius, bar_radius=m.bar_radius, stack=m.stack)
+
+    def offsets(self, linkage):
+        """Layer offset per track, (T,) float, mm; None when a hub cannot be stacked."""
+        if self.table is None:
+            return self.D
+        from linkcad.linkage.layers import hub_gaps
+
+        g = np.degrees(hub_gaps(linkage, self.units))
+        need = self.table[np.clip(np.floor(g), 0, len(self.table) - 1).astype(int)].max(axis=1)
+        if not np.all(np.isfinite(need)):
+            return None
+        node = linkage.track_node
+        D = np.full(linkage.n_tracks, self.table[-1])  # (mid tracks: unused)
+        D[node >= 0] = need[node[node >= 0]]
+        return D
+
+    def bar_z(self, linkage):
+        """Each bar's layer along its unit's plane normal, (B,) float, mm (None: a hub
+        cannot be stacked)."""
+        from linkcad.linkage.layers import bar_layers
+
+        if self.chirality is None:
+            return np.zeros(linkage.n_bars)
+        D = self.offsets(linkage)
+        return None if D is None else bar_layers(linkage, D, self.pitch, self.chirality)
+
+    def record(self, linkage):
+        """``linkage.extra["layers"]`` (:func:`linkcad.linkage.layers.recorded_layers`), or None."""
+        D = None if self.chirality is None else self.offsets(linkage)
+        if D is None:
+            return None
+        return {"chirality": self.chirality.tolist(), "D": np.asarray(D).tolist()}
+
+
+def particles(linkage, bar_z):
+    """Fixed particles relative to the centre: per bar end 0, end 1, hinge.
+
+    Returns
+    -------
+    O, A, B : (3B, 3) float, mm
+        Particle ``3 b + k`` is at ``c + O + alpha A + sqrt(1 - alpha^2) B``.
+    edge : (3B,) int
+        Graph edge of its bar.
+    joint : (3B,) int
+        ``2 track + (side > 0)`` for endpoints, ``-1 - k`` (unique) for hinges.
+    """
+    c = linkage.center
+    B_ = linkage.n_bars
+    ends = linkage.bar_ends  # (B, 2, 2): [track, side]
+    t, s = ends[:, :, 0], ends[:, :, 1].astype(float)
+    A = np.empty((B_, 3, 3))
+    Bv = np.zeros((B_, 3, 3))
+    A[:, :2] = linkage.p[t] - c
+    Bv[:, :2] = (s * linkage.L[t])[..., None] * linkage.n[t]
+    A[:, 2] = linkage.v[linkage.bar_hinge] - c
+    O = np.repeat((bar_z[:, None] * linkage.plane_normal[linkage.bar_unit])[:, None], 3, axis=1)
+    edge = np.repeat(linkage.bar_unit // 2, 3)
+    joint = np.empty((B_, 3), np.int64)
+    joint[:, :2] = 2 * t + (ends[:, :, 1] > 0)
+    joint[:, 2] = -1 - np.arange(B_)
+    return O.reshape(-1, 3), A.reshape(-1, 3), Bv.reshape(-1, 3), edge, joint.ravel()
+
+
+def positions(linkage, bar_z, alpha):
+    """World positions of the fixed particles at alpha, (3B, 3) float, mm."""
+    O, A, B, _, _ = particles(linkage, bar_z)
+    s = np.sqrt(max(0.0, 1.0 - alpha * alpha))
+    return linkage.center + O + alpha * A + s * B
+
+
+def sizes(hardware, kit=True):
+    """(joint radius, bar radius, stack reaches or None), mm: the kit's capsules
+    (:func:`linkcad.linkage.hubs.capsule_sizes`) or the bend's particles."""
+    if not kit:
+        return float(hardware.joint_radius), hardware.bar_thickness / 2, None
+    from linkcad.linkage.hubs import capsule_sizes
+
+    s = capsule_sizes(hardware)
+    return s["joint"], s["bar"], (max(s["below"], s["above"]), s["hub"])
+
+
+def axes(linkage, bar_z, reach, hub_reach):
+    """The joints' hardware along their axes, as segments between extra rows.
+
+    Per joint (an endpoint with two or more bars, or a unit's hinge) and unit:
+    from ``reach`` below its lowest bar to ``reach`` above its highest, along
+    the unit's plane normal; at a hub (a node track) from the unit plane to
+    ``hub_reach`` past the bar.
+
+    Returns
+    -------
+    O, A, B : (2S, 3) float
+        The segments' ends, as :func:`particles` rows.
+    bar : (S,) int
+        A bar of each segment (its edge and joint are the segment's).
+    """
+    ends = linkage.bar_ends
+    groups = {}
+    for b in range(linkage.n_bars):
+        u = int(linkage.bar_unit[b])
+        for k in range(2):
+            t, s = int(ends[b, k, 0]), int(ends[b, k, 1])
+            groups.setdefault(("end", t, s, u), []).append((b, k))
+        groups.setdefault(("hinge", int(linkage.bar_hinge[b]), 0, u), []).append((b, 2))
+    count = {}
+    for key, members in groups.items():
+        if key[0] == "end":
+            count[key[1:3]] = count.get(key[1:3], 0) + len(members)
+    c = linkage.center
+    O, A, B, bar = [], [], [], []
+    for key, members in groups.items():
+        kind, t, s, u = key
+        if kind == "end" and count[(t, s)] < 2:
+            continue  # a free end: no hardware
+        z = np.array([bar_z[b] for b, _ in members])
+        lo, hi = z.min() - reach, z.max() + reach
+        if kind == "end" and linkage.track_node[t] >= 0:  # a hub: its boss from the core
+            far = z[np.argmax(np.abs(z))]
+            lo, hi = (0.0, far + hub_reach) if far >= 0 else (far - hub_reach, 0.0)
+        nrm = linkage.plane_normal[u]
+        b0 = members[0][0]
+        if kind == "end":
+            a, bv = linkage.p[t] - c, s * linkage.L[t] * linkage.n[t]
+        else:
+            a, bv = linkage.v[t] - c, np.zeros(3)
+        for zz in (lo, hi):
+            O.append(zz * nrm)
+            A.append(a)
+            B.append(bv)
+        bar.append(b0 * 3 + (members[0][1] if kind == "end" else 2))
+    if not bar:
+        return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, np.int64)
+    return np.array(O), np.array(A), np.array(B), np.array(bar, np.int64)
+
+
+def rows(linkage, model, z=None):
+    """Rows (joint particles, then the hardware axes' ends), their edge and joint ids,
+    the segments (arms, then axes), their radii and bars."""
+    z = model.bar_z(linkage) if z is None else z
+    if z is None:
+        raise ValueError("a hub cannot be stacked: check JointModel.bar_z first")
+    O, A, B, edge, joint = particles(linkage, z)
+    K = len(edge)
+    b = np.repeat(np.arange(linkage.n_bars), 2)
+    seg = np.column_stack([3 * b + np.tile([0, 1], linkage.n_bars), 3 * b + 2])  # arm 2b + k
+    seg_r = np.full(len(seg), float(model.bar_radius))
+    seg_bar = b.copy()
+    n_arms = len(seg) if model.bar_radius > 0 else 0
+    if not n_arms:
+        seg, seg_r, seg_bar = seg[:0], seg_r[:0], seg_bar[:0]
+    if model.stack is not None:
+        o2, a2, b2, row = axes(linkage, z, *model.stack)
+        S = len(row)
+        ids = K + np.arange(2 * S).reshape(S, 2)
+        O, A, B = np.vstack([O, o2]), np.vstack([A, a2]), np.vstack([B, b2])
+        edge = np.concatenate([edge, np.repeat(edge[row], 2)])
+        joint = np.concatenate([joint, np.repeat(joint[row], 2)])
+        seg = np.vstack([seg, ids]).astype(np.int64)
+        seg_r = np.concatenate([seg_r, np.full(S, float(model.radius))])
+        seg_bar = np.concatenate([seg_bar, row // 3])
+    return (O, A, B, edge, joint, np.ascontiguousarray(seg, np.int64), seg_r, n_arms, K,
+            seg_bar)
+
+
+def parts_box(linkage, model, alpha, bar_z=None):
+    """Bounding box of the modelled parts at alpha (joints, bars, hardware axes with their
+    radii), ((3,), (3,)) float, mm: the box the kit's parts fill, to within the capsules'
+    margin."""
+    O, A, B, edge, joint, seg, seg_r, n_arms, K, _ = rows(linkage, model, bar_z)
+    s = np.sqrt(max(0.0, 1.0 - alpha * alpha))
+    X = linkage.center + O + alpha * A + s * B
+    rad = np.full(len(X), float(model.radius))
+    if len(seg):
+        np.maximum.at(rad, seg[:, 0], seg_r)
+        np.maximum.at(rad, seg[:, 1], seg_r)
+    return (X - rad[:, None]).min(axis=0), (X + rad[:, None]).max(axis=0)
+
+
+def parts_ratio(linkage, model, alpha, bar_z=None):
+    """V(parts at alpha) / V(parts at alpha_max) of :func:`parts_box`."""
+    lo, hi = parts_box(linkage, model, alpha, bar_z)
+    lo1, hi1 = parts_box(linkage, model, float(linkage.alpha_range[1]), bar_z)
+    return float(np.prod(hi - lo) / np.prod(hi1 - lo1))
