@@ -227,7 +227,7 @@ def load_design(folder):
                   hardware_preset(linkage.extra.get("hardware")), meta)
 
 
-def reposition(d, samples=None, time_budget=None, seed=0, chains=1, objective="volume",
+def reposition(d, samples=None, time_budget=None, seed=0, chains=1, objective="ratio",
                min_dihedral=15.0, joint_contacts=True, progress=None):
     """Paper 5.2: move nodes and track lengths by simulated annealing; a new :class:`Design`.
 
@@ -241,7 +241,10 @@ def reposition(d, samples=None, time_budget=None, seed=0, chains=1, objective="v
     chains : int
         Independent chains, run one after the other here (the CLI runs them
         in parallel); the best counts.
-    objective : {"volume", "ratio", "angle"}
+    objective : {"ratio", "volume", "angle"}
+        What the chains minimise (default the contraction ratio; "volume", the
+        paper's, may shrink the expanded shape). The written result is
+        chosen by the kit's measure either way and never worse than the start.
     min_dihedral : float, deg
         Smallest angle between the units at a node.
     joint_contacts : bool

@@ -323,11 +323,11 @@ def test_bench_optimize_takes_the_seed(monkeypatch, tmp_path):
     monkeypatch.setattr(bench, "bench_optimize", fake)
     assert cli.main(["bench", "optimize", "--seed", "7", "--shapes", "cube",
                      "-o", str(tmp_path)]) == 0
-    assert seen == {"seed": 7, "shapes": ["cube"], "objective": "volume"}
+    assert seen == {"seed": 7, "shapes": ["cube"], "objective": "ratio"}
     assert json.loads((tmp_path / "optimize.json").read_text())["seed"] == 7
-    assert cli.main(["bench", "optimize", "--objective", "ratio", "-o", str(tmp_path)]) == 0
-    assert seen["objective"] == "ratio"
-    assert json.loads((tmp_path / "optimize.json").read_text())["objective"] == "ratio"
+    assert cli.main(["bench", "optimize", "--objective", "volume", "-o", str(tmp_path)]) == 0
+    assert seen["objective"] == "volume"
+    assert json.loads((tmp_path / "optimize.json").read_text())["objective"] == "volume"
 
 
 def test_bench_reposition_runs_the_objective_it_is_given():
@@ -347,3 +347,50 @@ def test_bench_reposition_runs_the_objective_it_is_given():
         assert s.energy == pytest.approx(best["energy"], rel=1e-12)
         if objective == "ratio":
             assert best["energy"] == pytest.approx(best["ratio"], rel=1e-12)
+
+
+def test_a_result_worse_than_the_start_is_not_written(monkeypatch):
+    """Whatever the chains found, the written result is never worse than the start by the
+    kit's measure: when every chain's best rescores worse, the start is kept and said."""
+    import linkcad
+    from linkcad.optimize import result
+
+    d = linkcad.design("cube", hardware="m3")
+    real = result.final_linkage
+
+    def worse(problem, packed):  # every state but the start rescores 10% worse
+        link = real(problem, packed)
+        if packed is not runner_start[0]:
+            link.extra["kit_contraction_ratio"] *= 1.1
+        return link
+
+    runner_start = [None]
+    orig_best = chains.best_chain
+
+    def best_chain(state):
+        b = orig_best(state)
+        runner_start[0] = b["original"]
+        return b
+
+    monkeypatch.setattr(result, "final_linkage", worse)
+    monkeypatch.setattr(result.runner, "best_chain", best_chain)
+    out = linkcad.reposition(d, samples=40, seed=2)
+    rec = out.linkage.extra["optimize"]
+    assert rec["kept_start"] and rec["best_found"] > out.linkage.extra["kit_contraction_ratio"]
+    assert out.linkage.extra["kit_contraction_ratio"] == pytest.approx(
+        d.linkage.extra["kit_contraction_ratio"], rel=1e-9)
+    assert np.allclose(out.graph.nodes, d.graph.nodes)
+
+
+def test_the_written_result_is_the_best_rescored_state():
+    """On the cube with M3 the result is each chain's best rescored on the kit's layers;
+    the one written is the lowest of them and never above the start."""
+    import linkcad
+
+    d = linkcad.design("cube", hardware="m3")
+    out = linkcad.reposition(d, samples=150, seed=1, chains=2)
+    rec = out.linkage.extra["optimize"]
+    assert rec["measure"] == "kit_contraction_ratio"
+    got = out.linkage.extra["kit_contraction_ratio"]
+    assert got <= d.linkage.extra["kit_contraction_ratio"] + 1e-12
+    assert got == pytest.approx(rec["best_found"] if not rec["kept_start"] else got)

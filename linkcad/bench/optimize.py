@@ -13,7 +13,7 @@ OPTIMIZE_SUITE = (("cube", None), ("sphere", None), ("ellipsoid", None), ("torus
 
 
 def bench_optimize(time_budget=300.0, seed=0, shapes=None, meshes="../shared/meshes",
-                   save=None, workers=1, objective="volume"):
+                   save=None, workers=1, objective="ratio"):
     """Reposition every suite shape for ``time_budget`` s (ideal joints); one row each.
 
     ``workers`` independent chains run in as many local processes; the best

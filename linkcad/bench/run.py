@@ -6,7 +6,7 @@ from linkcad.bench.suite import machine
 
 
 def run(what, out, repeat=20, peer=True, time_budget=300.0, seed=0, shapes=None,
-        repositioned=None, workers=1, optimize=None, objective="volume"):
+        repositioned=None, workers=1, optimize=None, objective="ratio"):
     """Run a benchmark, print its table and write ``out/WHAT.json``."""
     from pathlib import Path
 

@@ -87,7 +87,7 @@ def machine():
 
 
 def reposition(mesh, graph, link, hw, time_budget, seed, workers, limits=None,
-               objective="volume"):
+               objective="ratio"):
     """Anneal ``workers`` chains for ``time_budget`` s; (problem, run state, seconds)."""
     from linkcad.optimize import runner as chains
     from linkcad.optimize.anneal import Schedule

@@ -31,9 +31,9 @@ def add_parsers(sub):
     p.add_argument("--repositioned", metavar="DIR", default=None,
                    help="deform: bend the linkages 'bench optimize' saved in DIR "
                         "(e.g. out/bench/optimize) instead of fresh designs")
-    p.add_argument("--objective", choices=["volume", "ratio", "angle"], default="volume",
-                   help="optimize: the annealing objective (default volume, the paper's; "
-                        "ratio is what the table reports)")
+    p.add_argument("--objective", choices=["volume", "ratio", "angle"], default="ratio",
+                   help="optimize: the annealing objective (default ratio, what the table "
+                        "reports; volume is the paper's)")
     p.add_argument("--optimize", metavar="DURATION", default=None, type=duration,
                    help="deform: design with M3 at the bench sizes, reposition with that "
                         "hardware for DURATION (e.g. 2m, --workers chains), then bend")

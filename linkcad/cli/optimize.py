@@ -8,6 +8,7 @@ from dataclasses import asdict
 from linkcad.cli.common import parse_duration
 from linkcad.cli.options import count, duration, number
 from linkcad.errors import LinkcadError
+from linkcad.optimize.objective import folded
 
 
 def add_parsers(sub):
@@ -26,7 +27,9 @@ def add_parsers(sub):
     p.add_argument("--dask", metavar="SCHEDULER_ADDRESS", default=None,
                    help="run the chains on a Dask cluster (pip install 'linkcad[dask]')")
     p.add_argument("--resume", action="store_true", help="continue from the checkpoint")
-    p.add_argument("--objective", choices=["volume", "ratio", "angle"], default="volume")
+    p.add_argument("--objective", choices=["volume", "ratio", "angle"], default="ratio",
+                   help="annealing objective: ratio (default: the contraction ratio), volume "
+                        "(the paper's: may shrink the expanded shape), angle")
     p.add_argument("--min-dihedral", default=15.0,
                    type=number(0.0, 90.0, low_open=False, high_open=True, unit=" deg"),
                    help="smallest angle between the planes of units at a node, deg (default "
@@ -161,8 +164,14 @@ def cmd_optimize(args):
     if retired:
         print(f"moved what later stages wrote ({', '.join(retired)}) to {run / 'previous'}/",
               file=sys.stderr)
-    r0, r1 = design_link.extra["contraction_ratio"], link.extra["contraction_ratio"]
-    print(f"{'interrupted: ' if interrupted else ''}contraction ratio {r0:.4f} -> {r1:.4f} "
+    r0, r1 = folded(design_link), folded(link)
+    what = "the kit's parts' ratio" if "kit_contraction_ratio" in link.extra else \
+        "contraction ratio"
+    rec = link.extra["optimize"]
+    if rec["kept_start"]:
+        print(f"kept the start: the best found ({rec['best_found']:.4f}) is not below the "
+              f"start's {r0:.4f} by {what}", file=sys.stderr)
+    print(f"{'interrupted: ' if interrupted else ''}{what} {r0:.4f} -> {r1:.4f} "
           f"({r1 / r0:.3f} of the original) after {tot['evaluations']} evaluations in "
           f"{state['elapsed_s']:.1f} s; wrote {run}/graph.json, linkage.json, history.csv"
           + (", history.png" if rows else ""))
