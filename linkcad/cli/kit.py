@@ -29,9 +29,10 @@ def _build_parser(p):
                    help="optimisation budget before the kit, e.g. 2m (default 0: none)")
     p.add_argument("--seed", type=count(0), default=0)
     p.add_argument("--fit-size", action="store_true",
-                   help="grow --size by 25%% steps until the kit's parts clear each other")
+                   help="grow --size from the one given to the smallest at which the kit's "
+                        "parts fold below 0.9 of their volume (the default without --size)")
     _kit_options(p, hardware=False)
-    p.set_defaults(func=cmd_build)
+    p.set_defaults(func=cmd_build, size=None)
 
 
 def _kit_options(p, hardware=True):
@@ -117,28 +118,30 @@ def cmd_kit(args):
     return 3 if kit.flagged else 0
 
 
-FIT_GROWTH, FIT_TRIES, FIT_SPAN = 1.25, 8, 0.05
+def fitted_size(args, hw, base):
+    """The smallest --size (from ``base``) at which the kit's parts fold below 0.9 of their
+    volume, by the model the kit's claim comes from; mm."""
+    import numpy as np
+
+    from linkcad.cli.common import graph_for, surface_for
+    from linkcad.linkage.design import design_linkage
+    from linkcad.optimize.objective import FOLDS_BELOW, folding_scale
+
+    mesh, builtin, _ = surface_for(args.shape_or_mesh, base)
+    graph, source = graph_for(args, mesh, builtin)
+    link, _ = design_linkage(mesh, graph, None, max_valence=args.max_valence,
+                             surface_tol=args.surface_tol, allow_components=args.allow_components,
+                             source=source)
+    k = folding_scale(link, hw, upper=FIT_UPPER)
+    if k is None:
+        raise LinkcadError(f"no size up to {base * FIT_UPPER:.0f} mm lets the kit's parts fold "
+                           f"below {FOLDS_BELOW:g} of their volume with {hw.name} hardware",
+                           item="--size", fix="use smaller hardware, or a graph with fewer "
+                                              "nodes (longer arms) or wider angles at its nodes")
+    return float(np.ceil(base * k))
 
 
-def _fit_size(args, out, linkage, hw):
-    """Grow --size by 25% until the kit's capsules claim an alpha range of >= FIT_SPAN."""
-    from linkcad.cli.common import run_design
-    from linkcad.kit.build import best_stacking, model_floor
-
-    for _ in range(FIT_TRIES):
-        try:
-            claim = best_stacking(linkage, hw, model_floor(linkage))[1]
-        except LinkcadError as exc:  # e.g. hub angles: growing does not help
-            raise LinkcadError(f"no kit fits at any size: {exc.message}", item="--fit-size",
-                               fix=exc.fix) from None
-        span = 0.0 if claim is None else float(claim[1] - claim[0])
-        print(f"fit size: {args.size:.0f} mm -> claimed alpha span {span:.3f}")
-        if span >= FIT_SPAN:
-            return out, linkage
-        args.size *= FIT_GROWTH
-        out, linkage = run_design(args)
-    raise LinkcadError(f"no size up to {args.size:.0f} mm gives the kit an alpha span of "
-                       f"{FIT_SPAN}", item="--fit-size", fix="use smaller hardware or edit the graph")
+FIT_UPPER = 8.0  # x the starting size
 
 
 def cmd_build(args):
@@ -148,9 +151,12 @@ def cmd_build(args):
 
     if args.hardware == "none":
         raise LinkcadError("a kit needs real hardware", item="--hardware", fix="use m3 or a .toml")
+    if args.size is None or args.fit_size:
+        base = 200.0 if args.size is None else args.size
+        args.size = fitted_size(args, load_hardware(args.hardware), base)
+        print(f"size: {args.size:.0f} mm, the smallest from {base:.0f} mm at which the kit's "
+              f"parts fold below 0.9 of their volume (--size chooses one)", file=sys.stderr)
     out, linkage = run_design(args)
-    if args.fit_size:
-        out, linkage = _fit_size(args, out, linkage, load_hardware(args.hardware))
     print(f"design: {out}/linkage.json")
     if args.optimize > 0:
         import argparse

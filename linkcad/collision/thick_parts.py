@@ -190,46 +190,67 @@ def axes(linkage, bar_z, reach, hub_reach):
     -------
     O, A, B : (2S, 3) float
         The segments' ends, as :func:`particles` rows.
-    bar : (S,) int
-        A bar of each segment (its edge and joint are the segment's).
+    row : (S,) int
+        A particle row of each segment (its edge and joint are the segment's).
     """
+    g = axis_groups(linkage)
+    if not len(g["row"]):
+        return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, np.int64)
+    m = g["members"]
+    zz = np.asarray(bar_z, float)[np.maximum(m, 0)]
+    have = m >= 0
+    lo = np.where(have, zz, np.inf).min(axis=1) - reach
+    hi = np.where(have, zz, -np.inf).max(axis=1) + reach
+    far = zz[np.arange(len(m)), np.argmax(np.where(have, np.abs(zz), -1.0), axis=1)]
+    hub = g["hub"]
+    lo = np.where(hub, np.where(far >= 0, 0.0, far - hub_reach), lo)
+    hi = np.where(hub, np.where(far >= 0, far + hub_reach, 0.0), hi)
+    nrm = linkage.plane_normal[g["unit"]]
+    c = linkage.center
+    end, t, s = g["end"], g["track"], g["side"]
+    A = np.where(end[:, None], linkage.p[t] - c, linkage.v[g["hinge"]] - c)
+    B = np.where(end[:, None], (s * linkage.L[t])[:, None] * linkage.n[t], 0.0)
+    O = np.stack([lo[:, None] * nrm, hi[:, None] * nrm], axis=1).reshape(-1, 3)
+    return O, np.repeat(A, 2, axis=0), np.repeat(B, 2, axis=0), g["row"]
+
+
+_GROUPS = {}
+
+
+def axis_groups(linkage):
+    """The joints' hardware groups of a linkage's topology (cached): per (endpoint, unit)
+    with hardware and per (hinge, unit), its bars (padded with -1), whether it is a hub,
+    its track, side, hinge and unit, and a particle row of it."""
+    key = (linkage.bar_ends.tobytes(), linkage.bar_unit.tobytes(), linkage.bar_hinge.tobytes(),
+           linkage.track_node.tobytes())
+    if key in _GROUPS:
+        return _GROUPS[key]
     ends = linkage.bar_ends
-    groups = {}
+    groups, count = {}, {}
     for b in range(linkage.n_bars):
         u = int(linkage.bar_unit[b])
         for k in range(2):
             t, s = int(ends[b, k, 0]), int(ends[b, k, 1])
-            groups.setdefault(("end", t, s, u), []).append((b, k))
-        groups.setdefault(("hinge", int(linkage.bar_hinge[b]), 0, u), []).append((b, 2))
-    count = {}
-    for key, members in groups.items():
-        if key[0] == "end":
-            count[key[1:3]] = count.get(key[1:3], 0) + len(members)
-    c = linkage.center
-    O, A, B, bar = [], [], [], []
-    for key, members in groups.items():
-        kind, t, s, u = key
-        if kind == "end" and count[(t, s)] < 2:
-            continue  # a free end: no hardware
-        z = np.array([bar_z[b] for b, _ in members])
-        lo, hi = z.min() - reach, z.max() + reach
-        if kind == "end" and linkage.track_node[t] >= 0:  # a hub: its boss from the core
-            far = z[np.argmax(np.abs(z))]
-            lo, hi = (0.0, far + hub_reach) if far >= 0 else (far - hub_reach, 0.0)
-        nrm = linkage.plane_normal[u]
-        b0 = members[0][0]
-        if kind == "end":
-            a, bv = linkage.p[t] - c, s * linkage.L[t] * linkage.n[t]
-        else:
-            a, bv = linkage.v[t] - c, np.zeros(3)
-        for zz in (lo, hi):
-            O.append(zz * nrm)
-            A.append(a)
-            B.append(bv)
-        bar.append(b0 * 3 + (members[0][1] if kind == "end" else 2))
-    if not bar:
-        return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, np.int64)
-    return np.array(O), np.array(A), np.array(B), np.array(bar, np.int64)
+            groups.setdefault((1, t, s, u), []).append((b, 3 * b + k))
+            count[(t, s)] = count.get((t, s), 0) + 1
+        groups.setdefault((0, int(linkage.bar_hinge[b]), 0, u), []).append((b, 3 * b + 2))
+    keep = [(k, v) for k, v in groups.items() if not (k[0] and count[(k[1], k[2])] < 2)]
+    width = max((len(v) for _, v in keep), default=1)
+    members = -np.ones((len(keep), width), np.int64)
+    for i, (_, v) in enumerate(keep):
+        members[i, :len(v)] = [b for b, _ in v]
+    end = np.array([k[0] == 1 for k, _ in keep], bool)
+    idx = np.array([k[1] for k, _ in keep], np.int64)
+    out = {"members": members, "end": end,
+           "track": np.where(end, idx, 0), "hinge": np.where(end, 0, idx),
+           "side": np.array([k[2] for k, _ in keep], float),
+           "unit": np.array([k[3] for k, _ in keep], np.int64),
+           "hub": end & (linkage.track_node[np.where(end, idx, 0)] >= 0),
+           "row": np.array([v[0][1] for _, v in keep], np.int64)}
+    if len(_GROUPS) > 32:
+        _GROUPS.clear()
+    _GROUPS[key] = out
+    return out
 
 
 def rows(linkage, model, z=None):

@@ -165,6 +165,16 @@ def build_kit(linkage, hw, samples=32, workers=2, progress=None, extend=8):
 
         kit.ratio_model = contraction(linkage, claim[0])[1]
         kit.ratio_solids = solids_bbox_volume(model, hulls, linkage, claim[0]) / v_max
+    from linkcad.optimize.objective import FOLDS_BELOW
+
+    if kit.ratio_solids is None or not kit.ratio_solids < FOLDS_BELOW:
+        kit.flagged = True
+        got = "does not fold" if kit.ratio_solids is None else \
+            f"contracts only to {kit.ratio_solids:.3f} of its volume"
+        kit.messages.append(f"the kit {got} (under {1 - FOLDS_BELOW:.0%}): its parts meet at "
+                            f"alpha {claim[0] if claim is not None else model.alpha_max:.4f}; "
+                            "design it larger (linkcad build without --size finds the size), "
+                            "or optimise it")
     return kit
 
 

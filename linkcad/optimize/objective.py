@@ -75,26 +75,36 @@ def scored(linkage, hardware):
     return evaluate(linkage, joints=joints)
 
 
-def folding_scale(linkage, hardware, upper=8.0, step=1.25):
-    """Smallest scale (>= 1, in ``step`` factors up to ``upper``) at which the linkage,
-    scored with its hardware's thick parts, contracts below :data:`FOLDS_BELOW`;
-    None if no scale up to ``upper`` does.
+def folding_scale(linkage, hardware, upper=8.0, step=1.25, start=1.0, refine=6):
+    """Smallest scale (>= ``start``, up to ``upper``) at which the linkage, scored with its
+    hardware's thick parts, folds below :data:`FOLDS_BELOW` as its kit will; None if no
+    scale up to ``upper`` does.
 
-    The hardware keeps its size while the linkage grows, so layers and joints
-    take less of the motion at a larger scale.
+    Scales grow by ``step`` until one folds, then the last step is bisected
+    ``refine`` times (geometrically). The hardware keeps its size while the
+    linkage grows, so layers and joints take less of the motion.
     """
-    from linkcad.errors import LinkcadError
-    from linkcad.linkage.mechanics import alpha_range
+    def folds(k):
+        from linkcad.errors import LinkcadError
+        from linkcad.linkage.mechanics import alpha_range
 
-    k = 1.0
-    while k <= upper * (1 + 1e-9):
         big = linkage.scaled(k)
         try:
             big.alpha_range = np.array(alpha_range(big, hardware, suggest=False))
             scored(big, hardware)
-            if folded(big) < FOLDS_BELOW:
-                return k
         except LinkcadError:  # joints block it at this scale, or its hubs cannot be stacked
-            pass
-        k *= step
-    return None
+            return False
+        return folded(big) < FOLDS_BELOW
+
+    k, prev = float(start), None
+    while k <= upper * (1 + 1e-9):
+        if folds(k):
+            break
+        prev, k = k, k * step
+    else:
+        return None
+    if prev is not None:
+        for _ in range(refine):
+            mid = (prev * k) ** 0.5
+            prev, k = (prev, mid) if folds(mid) else (mid, k)
+    return k
