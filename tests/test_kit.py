@@ -332,27 +332,20 @@ def test_bent_bar_tilting_into_its_washer_is_flagged():
     assert kit.flagged and "WASHER" in " ".join(kit.messages)
 
 
-def test_fit_size_grows_until_the_kit_claims_a_range(monkeypatch, tmp_path):
-    from linkcad.cli import kit as cli_kit
-    from linkcad.kit import build as kit
+def test_fit_size_is_the_smallest_at_which_the_kit_folds():
+    """The sphere with M3 does not fold at 200 mm; the fitted size does (kit's parts below
+    0.9 of their volume), and a size 5% smaller does not (the search is refined)."""
+    import linkcad
+    from linkcad.cli.kit import fitted_size
 
-    calls = []
-
-    def fake(linkage, hw, lo):
-        calls.append(float(linkage.size))
-        return None, (None if len(calls) < 3 else np.array([0.80, 0.95])), None
-
-    monkeypatch.setattr(kit, "best_stacking", fake)
-    monkeypatch.setattr(kit, "model_floor", lambda lk: 0.5)
-    args = SimpleNamespace(size=200.0, shape_or_mesh="cube", graph=None, output=str(tmp_path / "r"),
-                           nodes=None, max_valence=4, hardware="m3", surface_tol=None,
-                           allow_components=False)
-    from linkcad.cli.common import run_design
-
-    out, lk = run_design(args)
-    out, lk = cli_kit._fit_size(args, out, lk, HW)
-    assert args.size == pytest.approx(200.0 * 1.25 ** 2)
-    assert calls[2] / calls[0] == pytest.approx(1.25 ** 2, rel=1e-6)
+    args = SimpleNamespace(shape_or_mesh="sphere", graph=None, nodes=None, max_valence=4,
+                           surface_tol=None, allow_components=False)
+    size = fitted_size(args, HW, 200.0)
+    assert 250 < size < 500
+    folded = lambda s: linkcad.design("sphere", size=s).linkage.extra["kit_contraction_ratio"]  # noqa: E731
+    assert folded(size) < 0.9 <= folded(size / 1.05)
+    args.shape_or_mesh = "cube"
+    assert fitted_size(args, HW, 200.0) == 200.0  # folds as it is
 
 
 def test_too_narrow_hub_is_refused_naming_the_node():

@@ -90,6 +90,21 @@ def peer_earliest(link, steps):
 MOVE_REPEATS = 3
 
 
+#: A row whose collision alpha differs from the peer's by more than this is a bug.
+PEER_TOL = 1e-5
+
+
+def disagreements(row):
+    """Why a row is a bug: the incremental search differs from the full one, or the
+    peer (ipctk) finds another earliest collision."""
+    bad = [] if row["incremental_equals_full"] else ["incremental != full"]
+    if "peer_alpha" in row and (row["peer_alpha"] is None) != (row["collision_alpha"] is None):
+        bad.append("the peer finds a collision where this finds none, or the reverse")
+    elif row.get("alpha_difference") is not None and row["alpha_difference"] > PEER_TOL:
+        bad.append(f"|d alpha| {row['alpha_difference']:.2e} > {PEER_TOL:g}")
+    return bad
+
+
 def bench_ccd(repeat=20, peer_steps=400, peer=True, meshes="../shared/meshes"):
     """Full, incremental and peer CCD on the suite; one row per linkage.
 
@@ -161,6 +176,7 @@ def bench_ccd(repeat=20, peer_steps=400, peer=True, meshes="../shared/meshes"):
                         "peer_over_full": round(pms / full, 1), "peer_alpha": pa,
                         "alpha_difference": None if pa is None or alpha is None
                         else abs(pa - alpha)})
+        row["disagrees"] = disagreements(row)
         rows.append(row)
         print(_format_row(row), flush=True)
     return rows

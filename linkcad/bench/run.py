@@ -6,7 +6,8 @@ from linkcad.bench.suite import machine
 
 
 def run(what, out, repeat=20, peer=True, time_budget=300.0, seed=0, shapes=None,
-        repositioned=None, workers=1, optimize=None, objective="ratio"):
+        repositioned=None, workers=1, optimize=None, objective="ratio", meshes=False,
+        size=400.0):
     """Run a benchmark, print its table and write ``out/WHAT.json``."""
     from pathlib import Path
 
@@ -50,6 +51,14 @@ def run(what, out, repeat=20, peer=True, time_budget=300.0, seed=0, shapes=None,
         print(EDIT_HEADER, flush=True)
         rows = bench_edit(shapes)
         extra = {"hardware": "m3", "target_ms": 100}
+    elif what == "kit" and meshes:
+        from linkcad.bench.kit_meshes import HEADER as MESHES_HEADER
+        from linkcad.bench.kit_meshes import bench_kit_meshes
+
+        print(MESHES_HEADER, flush=True)
+        rows = bench_kit_meshes(size, only=shapes, workers=max(workers, 2))
+        extra = {"samples": 32, "hardware": "m3", "size_mm": size}
+        what = "kit_meshes"
     elif what == "kit":
         from linkcad.bench.kit import HEADER as KIT_HEADER
         from linkcad.bench.kit import bench_kit
@@ -68,4 +77,9 @@ def run(what, out, repeat=20, peer=True, time_budget=300.0, seed=0, shapes=None,
     write_json(out / f"{what}.json", {"benchmark": what, **extra, "machine": machine(),
                                        "rows": rows})
     print(f"wrote {out / (what + '.json')}")
+    bugs = [r for r in rows if isinstance(r, dict) and r.get("disagrees")]
+    if bugs:
+        print(f"linkcad: error: bench {what}: {len(bugs)} rows disagree with their peers "
+              f"({', '.join(str(r.get('shape', r.get('linkage'))) for r in bugs)})")
+        return 1
     return 0

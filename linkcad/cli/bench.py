@@ -2,7 +2,7 @@
 
 from pathlib import Path
 
-from linkcad.cli.options import count, duration
+from linkcad.cli.options import count, duration, number
 
 
 def cmd_bench(args):
@@ -14,7 +14,7 @@ def cmd_bench(args):
                      shapes=args.shapes, repositioned=args.repositioned, workers=args.workers,
                      seed=args.seed,
                      optimize=parse_duration(args.optimize) if args.optimize else None,
-                     objective=args.objective)
+                     objective=args.objective, meshes=args.meshes, size=args.size)
 
 
 def add_parsers(sub):
@@ -37,6 +37,11 @@ def add_parsers(sub):
     p.add_argument("--optimize", metavar="DURATION", default=None, type=duration,
                    help="deform: design with M3 at the bench sizes, reposition with that "
                         "hardware for DURATION (e.g. 2m, --workers chains), then bend")
+    p.add_argument("--meshes", action="store_true",
+                   help="kit: one row per built-in and shared mesh (build at --size): kit or "
+                        "why not, predicted and solids ratio, counts, time")
+    p.add_argument("--size", type=number(unit=" mm"), default=400.0,
+                   help="kit --meshes: the model size (default 400)")
     p.add_argument("--no-peer", action="store_true",
                    help="skip the ipctk peer (needs pip install 'linkcad[bench]')")
     p.set_defaults(func=cmd_bench)

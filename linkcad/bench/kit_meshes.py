@@ -1,0 +1,108 @@
+"""``linkcad bench kit --meshes``: the table a maker wants, one row per shape.
+
+For every built-in and every mesh in ``../shared/meshes`` at one size (400 mm by
+default), what ``linkcad build MESH --size 400`` gives: nodes, the narrowest
+angle between units at a node, whether a kit was built (or why not), the
+ratio design predicted for the kit's parts and the ratio its solids reach,
+the parts and hardware counts, whether every STL is watertight, and the time.
+A row whose solids ratio strays more than 10% from the prediction, or whose
+kit is built with a non-watertight part, is a bug: the bench then exits 1.
+"""
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+HEADER = (f"{'shape':10} {'size':>5} {'nodes':>5} {'min deg':>7} {'kit':>4} {'predicted':>9} "
+          f"{'solids':>7} {'printed':>7} {'hardware':>8} {'tight':>5} {'s':>6}  why not")
+TOLERANCE = 0.10  # solids ratio against the predicted one, relative
+
+
+def shapes(meshes):
+    """(name, spec) of the built-ins and the shared meshes."""
+    from linkcad.graph.shapes import shape_names
+
+    out = [(n, n) for n in shape_names()]
+    folder = Path(meshes)
+    out += [(p.stem, str(p)) for p in sorted(folder.glob("*.obj"))] if folder.is_dir() else []
+    return out
+
+
+def narrowest(linkage, graph):
+    """The smallest angle between the planes of units at a node, deg."""
+    from linkcad.linkage.model import dihedral_angles, node_unit_pairs
+
+    pairs = node_unit_pairs(graph.edges, len(graph.nodes))
+    return float(dihedral_angles(linkage, pairs).min()) if len(pairs) else float("nan")
+
+
+def one(name, spec, size, samples, workers):
+    """The row of one shape (never raises for the shape's own failure: says why)."""
+    import warnings
+
+    import linkcad
+    from linkcad.errors import LinkcadError
+
+    t0 = time.perf_counter()
+    row = {"shape": name, "size_mm": size, "nodes": None, "min_angle_deg": None, "kit": False,
+           "predicted": None, "solids": None, "printed": None, "hardware": None,
+           "watertight": None, "seconds": None, "why_not": ""}
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            d = linkcad.design(spec, size=size, hardware="m3")
+        row["nodes"] = int(len(d.graph.nodes))
+        row["min_angle_deg"] = narrowest(d.linkage, d.graph)
+        row["predicted"] = d.linkage.extra.get("kit_contraction_ratio")
+        kit = linkcad.build_kit(d, samples=samples, workers=workers)
+    except LinkcadError as exc:
+        row["why_not"] = str(exc)
+        row["seconds"] = time.perf_counter() - t0
+        return row
+    m = kit.model
+    row.update(kit=not kit.flagged, solids=kit.ratio_solids,
+               printed=int(sum(p.quantity for p in m.parts.values() if p.printed)),
+               hardware=int(sum(p.quantity for p in m.parts.values() if not p.printed)),
+               watertight=bool(all(mesh.is_watertight for mesh in kit.meshes.values())),
+               why_not="; ".join(kit.messages))
+    row["seconds"] = time.perf_counter() - t0
+    return row
+
+
+def disagreements(row):
+    """Why a row is a bug (empty: none)."""
+    bad = []
+    if row["kit"] and row["watertight"] is False:
+        bad.append("a part's mesh is not watertight")
+    if row["solids"] is not None and row["predicted"] is not None and \
+            abs(row["solids"] - row["predicted"]) > TOLERANCE * row["predicted"]:
+        bad.append(f"solids {row['solids']:.3f} vs predicted {row['predicted']:.3f}")
+    return bad
+
+
+def format_row(r):
+    f = lambda v, spec: "-" if v is None else format(v, spec)  # noqa: E731
+    return (f"{r['shape']:10} {r['size_mm']:5.0f} {f(r['nodes'], '5d')} "
+            f"{f(r['min_angle_deg'], '7.1f')} {'yes' if r['kit'] else 'no':>4} "
+            f"{f(r['predicted'], '9.3f')} {f(r['solids'], '7.3f')} {f(r['printed'], '7d')} "
+            f"{f(r['hardware'], '8d')} {f(r['watertight'], '>5')} {f(r['seconds'], '6.0f')}  "
+            f"{r['why_not'][:90]}")
+
+
+def bench_kit_meshes(size=400.0, meshes="../shared/meshes", only=None, samples=32, workers=2):
+    """Rows for every shape; prints each as it comes."""
+    rows = []
+    for name, spec in shapes(meshes):
+        if only and name not in only:
+            continue
+        r = one(name, spec, size, samples, workers)
+        r["disagrees"] = disagreements(r)
+        print(format_row(r) + ("  BUG: " + "; ".join(r["disagrees"]) if r["disagrees"] else ""),
+              flush=True)
+        rows.append(r)
+    ratios = [r["solids"] for r in rows if r["kit"] and r["solids"] is not None]
+    if ratios:
+        print(f"kits: {sum(r['kit'] for r in rows)} of {len(rows)}; median solids ratio "
+              f"{float(np.median(ratios)):.3f}", flush=True)
+    return rows
