@@ -77,7 +77,9 @@ def brute_force(link, samples=None, chunk=4000):
     alphas = np.linspace(hi, lo, samples)[1:]
     alphas = alphas[alphas > 0]
     S = len(alphas)
-    tol = 1e-8 * size  # a real crossing is ~1e-13 x size at the bisected root
+    # a real crossing is ~1e-13 x size at the bisected root; arms passing within the
+    # physical floor (a micrometre) meet too
+    tol = max(1e-8 * size, ccd.MEET_FLOOR)
     A = len(tab[0])
     H, E = segs(tab, c, np.tile(np.arange(A), S), np.repeat(alphas, A))
     H, E = H.reshape(S, A, 3), E.reshape(S, A, 3)
@@ -173,6 +175,26 @@ def test_random_against_brute_force(seed):
 
             big.alpha_range = np.array(alpha_range(big, hw))
             link = big
+    assert_agrees(link)
+
+
+def test_kernel_and_reference_share_the_meeting_floor():
+    from linkcad.collision import ccd_kernels
+
+    assert ccd_kernels.MEET_FLOOR == ccd.MEET_FLOOR
+
+
+@pytest.mark.slow
+def test_endpoints_meeting_within_a_micrometre_collide():
+    """The CCD bench's torus 14x7 with ideal joints: arms 465 and 519 become coplanar at
+    alpha 0.414662551 with their lines meeting 0.2 micrometres past both ends (line
+    parameters 1.0000042 and 0.9999958): two joints meeting. The CCD must find it, as
+    the brute force and ipctk do; it used to report 0.27778."""
+    from linkcad.bench.suite import suite_linkage
+
+    link = suite_linkage((14, 7), None)[0]
+    got = detector.CollisionDetector(link).earliest()[0]
+    assert got == pytest.approx(0.414662551, abs=5e-6)  # (within 1e-5 of the peer)
     assert_agrees(link)
 
 

@@ -244,12 +244,13 @@ def test_missing_viser_says_what_to_install(monkeypatch):
 
 
 def test_preview_scores_the_thick_parts_like_design(tmp_path):
-    """On the cube with M3, design reports the joints meeting at alpha 0.3767; the
-    preview (and so the suggestions' ranking) must say the same."""
+    """On the cube with M3, design reports a joint meeting a bar at alpha 0.4320 (where
+    the kit's claim ends); the preview (and so the suggestions' ranking) must say the
+    same, where it once showed no collision at all."""
     from linkcad.cli.main import main
 
     assert main(["design", "cube", "--no-report", "-o", str(tmp_path / "c")]) == 0
     col = json.loads((tmp_path / "c" / "linkage.json").read_text())["collision"]
     prev = cube().preview()
-    assert col["kind"] == prev.kind == "joints"
+    assert col["kind"] == prev.kind == "joint-bar"  # a joint meets a bar, as the kit claims
     assert prev.alpha == pytest.approx(col["alpha"], rel=1e-12)

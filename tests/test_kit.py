@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 from conftest import builtin_linkage
 
-from linkcad import rundir
 from linkcad.errors import LinkcadError
 from linkcad.kit.clearance import check
 from linkcad.kit.envelope import theta_grid
@@ -233,7 +232,7 @@ def test_sphere_kit_passes_over_its_claim():
     from linkcad.kit.build import build_kit
 
     kit = build_kit(_builtin_at("sphere", 400.0), HW, samples=32, workers=2, extend=0)
-    assert rundir.claim is not None and rundir.claim[1] - rundir.claim[0] > 0.1
+    assert kit.claim is not None and kit.claim[1] - kit.claim[0] > 0.1
     assert kit.report.ok and not kit.flagged and len(kit.report.alphas) >= 32
     assert kit.ratio_solids < 0.85  # measured 0.785 (model joints 0.781)
 
@@ -244,7 +243,7 @@ def test_sphere_kit_at_200mm_is_flagged_with_parts_named():
     from linkcad.kit.build import build_kit
 
     kit = build_kit(_builtin_at("sphere", 200.0), HW, samples=32, workers=2, extend=0)
-    assert kit.flagged and rundir.claim is None
+    assert kit.flagged and kit.claim is None
     assert kit.report.interferences
     text = " ".join(kit.messages)
     assert "alpha" in text and "B0" in text

@@ -295,7 +295,7 @@ def test_a_ratio_above_one_is_refused():
 def test_a_design_that_cannot_fold_says_the_size_that_does(tmp_path, capsys):
     assert main(["design", "sphere", "--no-report", "-o", str(tmp_path / "s")]) == 0
     err = capsys.readouterr().err
-    assert "warning: contraction ratio 1.000" in err and "--size" in err
+    assert "warning: the kit's parts would contract to 1.000" in err and "--size" in err
     size = int(err.split("--size ")[1].split()[0])
     assert main(["design", "sphere", "--no-report", "--size", str(size),
                  "-o", str(tmp_path / "t")]) == 0

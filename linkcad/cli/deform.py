@@ -29,6 +29,7 @@ def add_parsers(sub):
                    help="stop after this long, e.g. 5m; the best so far is written and "
                         "--resume continues (default: no limit)")
     p.add_argument("--resume", action="store_true", help="continue from the checkpoint")
+    p.add_argument("--no-report", action="store_true", help="do not rewrite report.html")
     p.set_defaults(func=cmd_deform)
 
 
@@ -105,7 +106,8 @@ def cmd_deform(args):
           f"stopped: {res.stop}")
     from linkcad.cli.common import update_report
 
-    update_report(run)
+    if not args.no_report:
+        update_report(run)
     if interrupted:
         print(f"interrupted: best so far written; continue with 'linkcad deform {run} --resume'",
               file=sys.stderr)

@@ -28,6 +28,9 @@ def _build_parser(p):
     p.add_argument("--optimize", default=0.0, type=duration_or_zero, metavar="DURATION",
                    help="optimisation budget before the kit, e.g. 2m (default 0: none)")
     p.add_argument("--seed", type=count(0), default=0)
+    p.add_argument("--deform", action="store_true",
+                   help="bend the bars (paper 5.3) before the kit: the kit's bars follow "
+                        "the bend and are checked like the others")
     p.add_argument("--fit-size", action="store_true",
                    help="grow --size from the one given to the smallest at which the kit's "
                         "parts fold below 0.9 of their volume (the default without --size)")
@@ -144,6 +147,16 @@ def fitted_size(args, hw, base):
 FIT_UPPER = 8.0  # x the starting size
 
 
+def _stage(module, argv):
+    """Run a later stage's command through its own parser (its defaults are not copied)."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="linkcad")
+    module.add_parsers(parser.add_subparsers())
+    ns = parser.parse_args(argv)
+    return ns.func(ns)
+
+
 def cmd_build(args):
     from linkcad.cli.common import run_design
     from linkcad.linkage.model import read_linkage
@@ -158,21 +171,21 @@ def cmd_build(args):
               f"parts fold below 0.9 of their volume (--size chooses one)", file=sys.stderr)
     out, linkage = run_design(args)
     print(f"design: {out}/linkage.json")
+    quiet = ["--no-report"] if args.no_report else []
     if args.optimize > 0:
-        import argparse
-
         from linkcad.cli import optimize as cli_optimize
 
-        # through the optimize parser, so its defaults are not copied here
-        parser = argparse.ArgumentParser(prog="linkcad")
-        cli_optimize.add_parsers(parser.add_subparsers())
-        ns = parser.parse_args(["optimize", str(out), "--time-budget", str(args.optimize),
-                                "--seed", str(args.seed), "--min-dihedral", "30"]
-                               + (["--no-report"] if args.no_report else []))
-        code = cli_optimize.cmd_optimize(ns)
+        code = _stage(cli_optimize, ["optimize", str(out), "--time-budget", str(args.optimize),
+                                     "--seed", str(args.seed), "--min-dihedral", "30"] + quiet)
         if code:
             return code
-        linkage = read_linkage(out / "linkage.json")
+    if args.deform:
+        from linkcad.cli import deform as cli_deform
+
+        code = _stage(cli_deform, ["deform", str(out)] + quiet)
+        if code:
+            return code
+    linkage = read_linkage(out / "linkage.json")
     hw = load_hardware(args.hardware)
     kdir, kit = write_kit(out, linkage, hw, args)
     print(_summary(kdir, kit))

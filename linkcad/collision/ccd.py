@@ -28,7 +28,8 @@ hinge); arms sharing an endpoint joint (same track and side); arms of the two
 units of one graph edge (coplanar, layered apart in fabrication). The
 search range is ``[alpha_min, alpha_max)``: alpha_max itself is excluded, and
 so is alpha = 0, where every hinge meets the centre (with the tolerances,
-every alpha <= ALPHA_COLLAPSE = 1e-9 is that collapse, not a collision).
+every alpha <= ALPHA_COLLAPSE = 1e-9
+MEET_FLOOR = 1e-3  # mm: arms passing within a micrometre meet, whatever the size is that collapse, not a collision).
 
 This module is the numpy reference of the pair solve; the compiled twins are
 in :mod:`linkcad.collision.ccd_kernels`, the cached search over all pairs in
@@ -46,6 +47,7 @@ PLANE_TOL = 1e-11
 # alpha 0.7256); pairs up to this get the roots and the in-plane solve
 NEAR_PLANE_TOL = 1e-8
 ALPHA_COLLAPSE = 1e-9
+MEET_FLOOR = 1e-3  # mm: arms passing within a micrometre meet, whatever the size
 INTERVALS = 16
 TOLS = np.array([DIST_TOL, PARAM_TOL, PLANE_TOL, ALPHA_COLLAPSE,  # as the kernels take them
                   NEAR_PLANE_TOL])
@@ -89,19 +91,29 @@ def _closest_params(e1, e2, e3, e4):
 
 
 def segments_meet(e1, e2, e3, e4, size):
-    """Do segments [e1, e2] and [e3, e4] meet (within the tolerances)? (...,) bool."""
+    """Do segments [e1, e2] and [e3, e4] meet (within the tolerances)? (...,) bool.
+
+    They meet when their lines pass within ``max(DIST_TOL x size, MEET_FLOOR)``
+    at points no farther than that outside either segment: two arms whose ends
+    pass within a micrometre collide in any real linkage (an endpoint meeting
+    an endpoint lands a hair outside both by rounding).
+    """
     sa, sb, par = _closest_params(e1, e2, e3, e4)
-    lo, hi = -PARAM_TOL, 1 + PARAM_TOL
+    dist = np.maximum(DIST_TOL * size, MEET_FLOOR)
+    la = np.sqrt(np.maximum(_dot(e2 - e1, e2 - e1), 1e-300))
+    lb = np.sqrt(np.maximum(_dot(e4 - e3, e4 - e3), 1e-300))
+    pa_tol, pb_tol = np.maximum(PARAM_TOL, dist / la), np.maximum(PARAM_TOL, dist / lb)
+    lo, hi = -pa_tol, 1 + pa_tol
     pa = e1 + sa[..., None] * (e2 - e1)
     pb = e3 + sb[..., None] * (e4 - e3)
-    hit = (sa >= lo) & (sa <= hi) & (sb >= lo) & (sb <= hi)
-    hit &= np.linalg.norm(pa - pb, axis=-1) <= DIST_TOL * size
+    hit = (sa >= lo) & (sa <= hi) & (sb >= -pb_tol) & (sb <= 1 + pb_tol)
+    hit &= np.linalg.norm(pa - pb, axis=-1) <= dist
     if par.any():  # parallel: collinear and overlapping
         d1 = e2 - e1
         a = np.maximum(_dot(d1, d1), 1e-300)
         t3, t4 = _dot(e3 - e1, d1) / a, _dot(e4 - e1, d1) / a
         foot = e1 + t3[..., None] * d1
-        line = np.linalg.norm(e3 - foot, axis=-1) <= DIST_TOL * size
+        line = np.linalg.norm(e3 - foot, axis=-1) <= dist
         overlap = (np.maximum(t3, t4) >= lo) & (np.minimum(t3, t4) <= hi)
         hit = np.where(par, line & overlap, hit)
     return hit

@@ -13,6 +13,7 @@ import numpy as np
 from numba import njit
 
 NEAR = 8  # _solve_pair returns NEAR + n for a nearly planar pair with n roots
+MEET_FLOOR = 1e-3  # mm, as ccd.MEET_FLOOR (the tests hold the two equal)
 
 # 3-vectors are tuples here: numba keeps them on the stack (arrays would be
 # heap-allocated per pair, which costs more than the mathematics)
@@ -75,11 +76,14 @@ def segments_meet(e1, e2, e3, e4, dist_tol, param_tol):
     a, e, b = _dot(d1, d1), _dot(d2, d2), _dot(d1, d2)
     c, f = _dot(d1, r), _dot(d2, r)
     den = a * e - b * b
-    lo, hi = -param_tol, 1 + param_tol
+    dist_tol = max(dist_tol, MEET_FLOOR)
+    ta = max(param_tol, dist_tol / np.sqrt(max(a, 1e-300)))
+    tb = max(param_tol, dist_tol / np.sqrt(max(e, 1e-300)))
+    lo, hi = -ta, 1 + ta
     if den > 1e-14 * a * e:
         sa = (b * f - c * e) / den
         sb = (a * f - b * c) / den
-        if not (sa >= lo and sa <= hi and sb >= lo and sb <= hi):
+        if not (sa >= lo and sa <= hi and sb >= -tb and sb <= 1 + tb):
             return False
         g = _sub(_axpy(sa, d1, e1), _axpy(sb, d2, e3))
         return np.sqrt(_dot(g, g)) <= dist_tol

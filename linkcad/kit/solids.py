@@ -363,18 +363,42 @@ def to_trimesh(solid, tolerance=TESSELLATION):
     import manifold3d
     import trimesh
 
-    v, f = solid.tessellate(*tolerance)
-    V = np.array([tuple(p) for p in v], float)
-    F = np.array(f, np.int64).reshape(-1, 3)
-    mesh = manifold3d.Mesh64(vert_properties=np.ascontiguousarray(V),
-                             tri_verts=np.ascontiguousarray(F, dtype=np.uint64))
-    mesh.merge()
-    man = manifold3d.Manifold(mesh)
-    bodies = len(man.decompose()) if man.num_tri() else 0
-    if man.status() != manifold3d.Error.NoError or bodies != 1:
-        raise LinkcadError(f"the tessellated part is not one closed solid ({man.status().name}, "
-                           f"{bodies} bodies)", item=solid.label,
-                           fix="report this with the linkage.json")
+    from OCP.BRepTools import BRepTools
+
+    man, why = None, "no triangulation"
+    for tol in (tolerance, (tolerance[0] / 2, tolerance[1] / 2),
+                (tolerance[0] * 2, tolerance[1] * 2), (tolerance[0] / 5, tolerance[1] / 2)):
+        BRepTools.Clean_s(solid.wrapped)  # a failed or coarser mesh must not be reused
+        try:  # OCC can fail to mesh a face at one deflection, or leave a crack
+            v, f = solid.tessellate(*tol)
+        except (AttributeError, TypeError):
+            continue
+        V = np.array([tuple(p) for p in v], float)
+        F = np.array(f, np.int64).reshape(-1, 3)
+        mesh = manifold3d.Mesh64(vert_properties=np.ascontiguousarray(V),
+                                 tri_verts=np.ascontiguousarray(F, dtype=np.uint64))
+        mesh.merge()
+        cand = manifold3d.Manifold(mesh)
+        bodies = len(cand.decompose()) if cand.num_tri() else 0
+        if cand.status() == manifold3d.Error.NoError and bodies == 1:
+            man = cand
+            break
+        why = f"{cand.status().name}, {bodies} bodies"
+        # trimesh's vertex merge and hole filling close other cracks (a lofted bar's seams)
+        tm = trimesh.Trimesh(V, F, process=True)
+        tm.merge_vertices(digits_vertex=6)
+        trimesh.repair.fill_holes(tm)
+        trimesh.repair.fix_normals(tm)
+        if tm.is_watertight and tm.is_volume and len(tm.split(only_watertight=False)) == 1:
+            man = manifold3d.Manifold(manifold3d.Mesh64(
+                vert_properties=np.ascontiguousarray(tm.vertices, float),
+                tri_verts=np.ascontiguousarray(tm.faces, dtype=np.uint64)))
+            if man.status() == manifold3d.Error.NoError:
+                break
+            man = None
+    if man is None:
+        raise LinkcadError(f"the tessellated part is not one closed solid ({why})",
+                           item=solid.label, fix="report this with the linkage.json")
     out = man.to_mesh64()
     result = trimesh.Trimesh(np.asarray(out.vert_properties)[:, :3], np.asarray(out.tri_verts),
                              process=True)
