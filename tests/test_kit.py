@@ -420,3 +420,28 @@ def test_a_hub_with_no_room_gets_a_bag_tag():
     params = {"pins": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "boss_lengths": [4.0] * 3,
               "boss_radius": HW.joint_radius, "pilot_hole": HW.pilot_hole, "pilot_depth": 3}
     assert hub_label_place(params, HW) is None  # bosses too short for three characters
+
+
+def test_bench_kit_meshes_rows_and_their_bugs(monkeypatch, tmp_path):
+    """A row whose solids stray >10% from the prediction, or with a leaky part, is a bug,
+    and the bench then exits 1."""
+    from linkcad.bench import kit_meshes, run
+
+    ok = {"shape": "a", "kit": True, "watertight": True, "predicted": 0.50, "solids": 0.52}
+    assert kit_meshes.disagreements(ok) == []
+    assert kit_meshes.disagreements(dict(ok, solids=0.60))
+    assert kit_meshes.disagreements(dict(ok, watertight=False))
+    monkeypatch.setattr(kit_meshes, "bench_kit_meshes",
+                        lambda *a, **k: [dict(ok, disagrees=["solids 0.60 vs 0.50"])])
+    assert run.run("kit", tmp_path, meshes=True) == 1
+    monkeypatch.setattr(kit_meshes, "bench_kit_meshes", lambda *a, **k: [dict(ok, disagrees=[])])
+    assert run.run("kit", tmp_path, meshes=True) == 0
+
+
+@pytest.mark.slow
+def test_bench_kit_meshes_row_of_the_cube():
+    from linkcad.bench.kit_meshes import disagreements, one
+
+    row = one("cube", "cube", 200.0, samples=4, workers=1)
+    assert row["kit"] and row["watertight"] and not disagreements(row), row
+    assert row["nodes"] == 8 and row["min_angle_deg"] == pytest.approx(90.0, abs=1e-6)

@@ -33,7 +33,7 @@ def narrowest(linkage, graph):
     """The smallest angle between the planes of units at a node, deg."""
     from linkcad.linkage.model import dihedral_angles, node_unit_pairs
 
-    pairs = node_unit_pairs(graph.edges, len(graph.nodes))
+    pairs, _ = node_unit_pairs(graph.edges, len(graph.nodes))
     return float(dihedral_angles(linkage, pairs).min()) if len(pairs) else float("nan")
 
 
