@@ -65,6 +65,16 @@ def triple(u, v, w):
     return u0 * (v1 * w2 - v2 * w1) + u1 * (v2 * w0 - v0 * w2) + u2 * (v0 * w1 - v1 * w0)
 
 
+def extended(h1, e1, h2, e2):
+    """Both arms lengthened by the CCD's physical floor past each end (joints meeting
+    end on end a hair outside both, by rounding, meet)."""
+    out = []
+    for a, b in ((h1, e1), (h2, e2)):
+        u = (b - a) / np.linalg.norm(b - a, axis=-1, keepdims=True)
+        out += [a - ccd.MEET_FLOOR * u, b + ccd.MEET_FLOOR * u]
+    return out
+
+
 def brute_force(link, samples=None, chunk=4000):
     """Largest colliding alpha in [lo, hi): dense sampling, then bisection on the
     signed tetrahedron volume (crossing pairs) and on the segment distance
@@ -77,9 +87,7 @@ def brute_force(link, samples=None, chunk=4000):
     alphas = np.linspace(hi, lo, samples)[1:]
     alphas = alphas[alphas > 0]
     S = len(alphas)
-    # a real crossing is ~1e-13 x size at the bisected root; arms passing within the
-    # physical floor (a micrometre) meet too
-    tol = max(1e-8 * size, ccd.MEET_FLOOR)
+    tol = 1e-8 * size  # a real crossing is ~1e-13 x size at the bisected root
     A = len(tab[0])
     H, E = segs(tab, c, np.tile(np.arange(A), S), np.repeat(alphas, A))
     H, E = H.reshape(S, A, 3), E.reshape(S, A, 3)
@@ -117,7 +125,7 @@ def brute_force(link, samples=None, chunk=4000):
             same = np.sign(fm) == np.sign(f_hi)
             a_hi, f_hi, a_lo = np.where(same, m, a_hi), np.where(same, fm, f_hi), np.where(same, a_lo, m)
         root = 0.5 * (a_hi + a_lo)
-        d = segment_distance(*vol_at(root)[1])
+        d = segment_distance(*extended(*vol_at(root)[1]))
         for kk, r in zip(k[d <= tol], root[d <= tol]):
             best[kk] = max(best.get(kk, -1), r)
     for kk, s0 in touches:
@@ -178,12 +186,6 @@ def test_random_against_brute_force(seed):
     assert_agrees(link)
 
 
-def test_kernel_and_reference_share_the_meeting_floor():
-    from linkcad.collision import ccd_kernels
-
-    assert ccd_kernels.MEET_FLOOR == ccd.MEET_FLOOR
-
-
 @pytest.mark.slow
 def test_endpoints_meeting_within_a_micrometre_collide():
     """The CCD bench's torus 14x7 with ideal joints: arms 465 and 519 become coplanar at
@@ -194,7 +196,7 @@ def test_endpoints_meeting_within_a_micrometre_collide():
 
     link = suite_linkage((14, 7), None)[0]
     got = detector.CollisionDetector(link).earliest()[0]
-    assert got == pytest.approx(0.414662551, abs=5e-6)  # (within 1e-5 of the peer)
+    assert got == pytest.approx(0.414662551, abs=1e-8)
     assert_agrees(link)
 
 
@@ -287,15 +289,19 @@ def test_parallel_collinear_overlap():
 
 
 def test_touching_endpoint_tolerance():
-    """A segment end exactly on the other segment counts; 1e-6 beyond does not."""
-    e1, e2 = np.array([0, 0, 0.0]), np.array([1, 0, 0.0])
-    e3, e4 = np.array([0.5, 0, 0.0]), np.array([0.5, 1, 0.0])
-    assert ccd.segments_meet(e1, e2, e3, e4, 1.0)
-    assert not ccd.segments_meet(e1, e2, e3 + [0, 1e-6, 0], e4, 1.0)
-    # an end within PARAM_TOL (1e-9) of the other segment counts, 1e-8 does not
-    down = np.array([0, -1, 0.0])
-    assert ccd.segments_meet(e1, e2, [1 + 5e-10, 1, 0], [1 + 5e-10, 0, 0] + down, 1.0)
-    assert not ccd.segments_meet(e1, e2, [1 + 1e-8, 1, 0], [1 + 1e-8, 0, 0] + down, 1.0)
+    """A segment end on the other segment counts, and so does one within the physical
+    floor past it (a micrometre: two joints meeting end on end land a hair outside
+    both by rounding); twice the floor past does not, nor lines a micrometre apart."""
+    f = ccd.MEET_FLOOR
+    e1, e2 = np.array([0, 0, 0.0]), np.array([100, 0, 0.0])
+    e3, e4 = np.array([50, 0, 0.0]), np.array([50, 100, 0.0])
+    assert ccd.segments_meet(e1, e2, e3, e4, 100.0)
+    assert not ccd.segments_meet(e1, e2, e3 + [0, 0, f], e4 + [0, 0, f], 100.0)
+    # end on end, the lines meeting 0.2 um past both (the torus 14x7's joints)
+    P = np.array
+    assert ccd.segments_meet(e1, e2, P([100 + 2e-4, 2e-4, 0]), P([100 + 2e-4, 100, 0]), 100.0)
+    assert ccd.segments_meet(e1, e2, P([100 + f / 2, 100, 0]), P([100 + f / 2, 0, 0]), 100.0)
+    assert not ccd.segments_meet(e1, e2, P([100 + 2 * f, 100, 0]), P([100 + 2 * f, 0, 0]), 100.0)
 
 
 def test_range_end_excluded_and_included():

@@ -2,7 +2,7 @@
 
 For every built-in and every mesh in ``../shared/meshes`` at one size (400 mm by
 default), what ``linkcad build MESH --size 400`` gives: nodes, the narrowest
-angle between units at a node, whether a kit was built (or why not), the
+gap between units around a node's track, whether a kit was built (or why not), the
 ratio design predicted for the kit's parts and the ratio its solids reach,
 the parts and hardware counts, whether every STL is watertight, and the time.
 A row whose solids ratio strays more than 10% from the prediction, or whose
@@ -30,11 +30,13 @@ def shapes(meshes):
 
 
 def narrowest(linkage, graph):
-    """The smallest angle between the planes of units at a node, deg."""
-    from linkcad.linkage.model import dihedral_angles, node_unit_pairs
+    """The smallest gap between neighbouring units around a node's track, deg (what a
+    flat-plate hub must clear, :func:`linkcad.linkage.layers.hub_gaps`)."""
+    from linkcad.linkage.layers import hub_gaps, node_units
 
-    pairs, _ = node_unit_pairs(graph.edges, len(graph.nodes))
-    return float(dihedral_angles(linkage, pairs).min()) if len(pairs) else float("nan")
+    g = hub_gaps(linkage, node_units(linkage))
+    g = g[np.isfinite(g)]
+    return float(np.degrees(g.min())) if g.size else float("nan")
 
 
 def one(name, spec, size, samples, workers):

@@ -5,9 +5,9 @@ centre, every point moves as ``alpha x + s y`` with ``s = sqrt(1 - alpha^2)``
 (hinges: y = 0). With both hinges as e1, e3 the coplanarity determinant is
 ``alpha s^2 (b3 t^2 + b2 t + b1)`` with ``t = alpha / s = cot(theta / 2)``: a
 quadratic in t, solved without squaring, so there are no spurious roots. A
-root counts only if the two segments really meet there: both line
-parameters in ``[-PARAM_TOL, 1 + PARAM_TOL]`` and the lines within
-``DIST_TOL x size``.
+root counts only if the two segments really meet there: the lines within
+``DIST_TOL x size`` at points on both segments or within ``MEET_FLOOR`` (a
+micrometre) of their ends.
 
 Degenerate cases:
 
@@ -28,8 +28,7 @@ hinge); arms sharing an endpoint joint (same track and side); arms of the two
 units of one graph edge (coplanar, layered apart in fabrication). The
 search range is ``[alpha_min, alpha_max)``: alpha_max itself is excluded, and
 so is alpha = 0, where every hinge meets the centre (with the tolerances,
-every alpha <= ALPHA_COLLAPSE = 1e-9
-MEET_FLOOR = 1e-3  # mm: arms passing within a micrometre meet, whatever the size is that collapse, not a collision).
+every alpha <= ALPHA_COLLAPSE = 1e-9 is that collapse, not a collision).
 
 This module is the numpy reference of the pair solve; the compiled twins are
 in :mod:`linkcad.collision.ccd_kernels`, the cached search over all pairs in
@@ -38,7 +37,7 @@ in :mod:`linkcad.collision.ccd_kernels`, the cached search over all pairs in
 
 import numpy as np
 
-PARAM_TOL = 1e-9
+
 DIST_TOL = 1e-7
 PLANE_TOL = 1e-11
 # symmetric designs are solved to ~1e-9 x size, so mirror-image arms (coplanar
@@ -49,7 +48,7 @@ NEAR_PLANE_TOL = 1e-8
 ALPHA_COLLAPSE = 1e-9
 MEET_FLOOR = 1e-3  # mm: arms passing within a micrometre meet, whatever the size
 INTERVALS = 16
-TOLS = np.array([DIST_TOL, PARAM_TOL, PLANE_TOL, ALPHA_COLLAPSE,  # as the kernels take them
+TOLS = np.array([DIST_TOL, MEET_FLOOR, PLANE_TOL, ALPHA_COLLAPSE,  # as the kernels take them
                   NEAR_PLANE_TOL])
 
 
@@ -91,30 +90,30 @@ def _closest_params(e1, e2, e3, e4):
 
 
 def segments_meet(e1, e2, e3, e4, size):
-    """Do segments [e1, e2] and [e3, e4] meet (within the tolerances)? (...,) bool.
+    """Do segments [e1, e2] and [e3, e4] meet? (...,) bool.
 
-    They meet when their lines pass within ``max(DIST_TOL x size, MEET_FLOOR)``
-    at points no farther than that outside either segment: two arms whose ends
-    pass within a micrometre collide in any real linkage (an endpoint meeting
-    an endpoint lands a hair outside both by rounding).
+    Their lines must pass within ``DIST_TOL x size`` (the design's precision),
+    at points on both segments or within ``MEET_FLOOR`` of their ends: two
+    joints meeting end on end land a hair outside both lines' parameter
+    ranges by rounding, and a micrometre apart they collide in any real
+    linkage. Parallel segments: collinear and overlapping, to the same
+    tolerances.
     """
     sa, sb, par = _closest_params(e1, e2, e3, e4)
-    dist = np.maximum(DIST_TOL * size, MEET_FLOOR)
     la = np.sqrt(np.maximum(_dot(e2 - e1, e2 - e1), 1e-300))
     lb = np.sqrt(np.maximum(_dot(e4 - e3, e4 - e3), 1e-300))
-    pa_tol, pb_tol = np.maximum(PARAM_TOL, dist / la), np.maximum(PARAM_TOL, dist / lb)
-    lo, hi = -pa_tol, 1 + pa_tol
+    ta, tb = MEET_FLOOR / la, MEET_FLOOR / lb
     pa = e1 + sa[..., None] * (e2 - e1)
     pb = e3 + sb[..., None] * (e4 - e3)
-    hit = (sa >= lo) & (sa <= hi) & (sb >= -pb_tol) & (sb <= 1 + pb_tol)
-    hit &= np.linalg.norm(pa - pb, axis=-1) <= dist
+    hit = (sa >= -ta) & (sa <= 1 + ta) & (sb >= -tb) & (sb <= 1 + tb)
+    hit &= np.linalg.norm(pa - pb, axis=-1) <= DIST_TOL * size
     if par.any():  # parallel: collinear and overlapping
         d1 = e2 - e1
         a = np.maximum(_dot(d1, d1), 1e-300)
         t3, t4 = _dot(e3 - e1, d1) / a, _dot(e4 - e1, d1) / a
         foot = e1 + t3[..., None] * d1
-        line = np.linalg.norm(e3 - foot, axis=-1) <= dist
-        overlap = (np.maximum(t3, t4) >= lo) & (np.minimum(t3, t4) <= hi)
+        line = np.linalg.norm(e3 - foot, axis=-1) <= DIST_TOL * size
+        overlap = (np.maximum(t3, t4) >= -ta) & (np.minimum(t3, t4) <= 1 + ta)
         hit = np.where(par, line & overlap, hit)
     return hit
 

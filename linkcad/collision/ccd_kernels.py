@@ -13,7 +13,6 @@ import numpy as np
 from numba import njit
 
 NEAR = 8  # _solve_pair returns NEAR + n for a nearly planar pair with n roots
-MEET_FLOOR = 1e-3  # mm, as ccd.MEET_FLOOR (the tests hold the two equal)
 
 # 3-vectors are tuples here: numba keeps them on the stack (arrays would be
 # heap-allocated per pair, which costs more than the mathematics)
@@ -70,31 +69,30 @@ def quadratic_roots(q2, q1, q0):
 
 
 @njit(cache=True)
-def segments_meet(e1, e2, e3, e4, dist_tol, param_tol):
-    """Scalar twin of ccd.segments_meet for one pair of segments (3-tuples)."""
+def segments_meet(e1, e2, e3, e4, dist_tol, floor):
+    """Scalar twin of ccd.segments_meet for one pair of segments (3-tuples); ``floor``
+    (mm, ccd.MEET_FLOOR as ``TOLS[1]``) is how far past their ends they may meet."""
     d1, d2, r = _sub(e2, e1), _sub(e4, e3), _sub(e1, e3)
     a, e, b = _dot(d1, d1), _dot(d2, d2), _dot(d1, d2)
     c, f = _dot(d1, r), _dot(d2, r)
     den = a * e - b * b
-    dist_tol = max(dist_tol, MEET_FLOOR)
-    ta = max(param_tol, dist_tol / np.sqrt(max(a, 1e-300)))
-    tb = max(param_tol, dist_tol / np.sqrt(max(e, 1e-300)))
-    lo, hi = -ta, 1 + ta
+    ta = floor / np.sqrt(max(a, 1e-300))
+    tb = floor / np.sqrt(max(e, 1e-300))
     if den > 1e-14 * a * e:
         sa = (b * f - c * e) / den
         sb = (a * f - b * c) / den
-        if not (sa >= lo and sa <= hi and sb >= -tb and sb <= 1 + tb):
+        if not (sa >= -ta and sa <= 1 + ta and sb >= -tb and sb <= 1 + tb):
             return False
         g = _sub(_axpy(sa, d1, e1), _axpy(sb, d2, e3))
         return np.sqrt(_dot(g, g)) <= dist_tol
     aa = max(a, 1e-300)  # parallel: collinear and overlapping
     t3, t4 = _dot(_sub(e3, e1), d1) / aa, _dot(_sub(e4, e1), d1) / aa
     g = _sub(e3, _axpy(t3, d1, e1))
-    return np.sqrt(_dot(g, g)) <= dist_tol and max(t3, t4) >= lo and min(t3, t4) <= hi
+    return np.sqrt(_dot(g, g)) <= dist_tol and max(t3, t4) >= -ta and min(t3, t4) <= 1 + ta
 
 
 @njit(cache=True, inline="always")
-def _solve_pair(hx, ex, ey, i, j, size, dist_tol, param_tol, plane_tol, alpha_collapse,
+def _solve_pair(hx, ex, ey, i, j, size, dist_tol, floor, plane_tol, alpha_collapse,
                 near_tol, out):
     """Verified collision alphas of arms i, j into out[0:2].
 
@@ -128,7 +126,7 @@ def _solve_pair(hx, ex, ey, i, j, size, dist_tol, param_tol, plane_tol, alpha_co
         s = np.sqrt(max(1 - a * a, 0.0))
         z = (0.0, 0.0, 0.0)
         if segments_meet(_axpy(a, hi_, z), _axpy(s, yi, _axpy(a, ei, z)), _axpy(a, hj, z),
-                         _axpy(s, yj, _axpy(a, ej, z)), dist_tol * size, param_tol):
+                         _axpy(s, yj, _axpy(a, ej, z)), dist_tol * size, floor):
             out[n] = a
             n += 1
     return near + n
