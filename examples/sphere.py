@@ -1,9 +1,9 @@
-"""A Hoberman-like sphere: the icosidodecahedron graph, 120 scissor units, M3 hardware.
+"""A Hoberman-like sphere (the icosidodecahedron, 120 units) at the size its kit folds.
 
     python examples/sphere.py [OUT]      # default out/examples/sphere
 
-With M3 joints the sphere needs about 400 mm: at 200 mm the hubs' layer
-offsets make its parts meet already expanded.
+With M3 joints the hubs' layer offsets make the parts meet already expanded
+at 200 mm; ``folding_size`` finds the smallest size at which they fold.
 """
 
 import sys
@@ -12,16 +12,14 @@ from pathlib import Path
 import linkcad
 
 
-def main(out="out/examples/sphere", samples=32, workers=2, size=400):
-    out = Path(out)
+def main(out="out/examples/sphere", samples=32, workers=2):
+    size = linkcad.folding_size("sphere", hardware="m3")
     d = linkcad.design("sphere", size=size, hardware="m3")
-    print(f"sphere at {size} mm: earliest contact at alpha {d.collision['alpha']:.4f} "
-          f"({d.collision['kind']}), contraction ratio {d.contraction_ratio:.3f}")
-    d.save(out)
+    print(f"sphere at {size:.0f} mm: the kit's parts fold to "
+          f"{d.linkage.extra['kit_contraction_ratio']:.3f}")
     kit = linkcad.build_kit(d, samples=samples, workers=workers)
-    linkcad.write_kit(kit, d, out / "kit", linkage_path=out / "linkage.json")
-    print(f"kit: {out / 'kit'}, {len(kit.model.parts)} unique parts, "
-          f"contraction ratio {kit.ratio_solids:.3f} by the solids")
+    folder, _ = d.save(out)
+    linkcad.write_kit(kit, d, Path(folder) / "kit", linkage_path=Path(folder) / "linkage.json")
     return d, kit
 
 

@@ -9,14 +9,15 @@ subpackages, lowest first: :mod:`~linkcad.surface`, :mod:`~linkcad.graph`,
 :mod:`~linkcad.editor`, :mod:`~linkcad.bench` and :mod:`~linkcad.cli` on top;
 :mod:`linkcad.files` and :mod:`linkcad.presets` sit below them all.
 
-The API (:mod:`linkcad.api`): ``design``, ``reposition``, ``bend``,
-``build_kit``, ``write_kit``, ``load_design``, ``shapes``.
+The API (:mod:`linkcad.api`): ``design``, ``folding_size``, ``reposition``,
+``bend``, ``build_kit``, ``write_kit``, ``load_design``, ``shapes``.
 """
 
 __version__ = "0.1.0"
 
-from linkcad.api import Design, bend, build_kit, design, load_design, reposition, shapes, write_kit  # noqa: F401
+from linkcad.api import (  # noqa: F401
+    Design, bend, build_kit, design, folding_size, load_design, reposition, shapes, write_kit)
 from linkcad.errors import LinkcadError, LinkcadWarning  # noqa: F401
 
 __all__ = ["Design", "LinkcadError", "LinkcadWarning", "bend", "build_kit", "design",
-           "load_design", "reposition", "shapes", "write_kit"]
+           "folding_size", "load_design", "reposition", "shapes", "write_kit"]

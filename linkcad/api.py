@@ -5,6 +5,7 @@
 >>> round(d.contraction_ratio, 4) < 1
 True
 
+``folding_size`` finds the smallest size at which a kit folds;
 ``reposition`` (paper 5.2), ``bend`` (paper 5.3) and ``build_kit`` take a
 :class:`Design` and return a new one (or a kit); ``save`` and ``load_design``
 read and write the stage files (``graph.json``, ``linkage.json``) that the
@@ -225,6 +226,35 @@ def load_design(folder):
         meta["mesh"] = str((run / meta["mesh"]).resolve())
     return Design(load_surface(run / "graph.json"), graph, linkage,
                   hardware_preset(linkage.extra.get("hardware")), meta)
+
+
+def folding_size(shape_or_mesh, hardware="m3", graph=None, base=200.0, nodes=None,
+                 max_valence=4, upper=8.0):
+    """The smallest size (mm, from ``base``) at which the kit's parts fold below 0.9 of
+    their volume with ``hardware``, by the model the kit's claim comes from.
+
+    Raises
+    ------
+    LinkcadError
+        When no size up to ``upper x base`` does.
+    """
+    from linkcad.linkage.design import design_linkage
+    from linkcad.optimize.objective import FOLDS_BELOW, folding_scale
+
+    hw = hardware_preset(hardware)
+    if hw is None:
+        raise LinkcadError("a kit's size needs real hardware", item="hardware",
+                           fix="give a preset, e.g. hardware='m3'")
+    mesh, builtin, _ = surface(shape_or_mesh, base)
+    g, source = graph_for(mesh, builtin, graph, nodes, max_valence)
+    link, _ = design_linkage(mesh, g, None, max_valence=max_valence, source=source)
+    k = folding_scale(link, hw, upper=upper)
+    if k is None:
+        raise LinkcadError(f"no size up to {base * upper:.0f} mm lets the kit's parts fold "
+                           f"below {FOLDS_BELOW:g} of their volume with {hw.name} hardware",
+                           item="--size", fix="use smaller hardware, or a graph with fewer "
+                                              "nodes (longer arms) or wider angles at its nodes")
+    return float(np.ceil(base * k))
 
 
 def reposition(d, samples=None, time_budget=None, seed=0, chains=1, objective="ratio",

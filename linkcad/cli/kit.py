@@ -123,28 +123,11 @@ def cmd_kit(args):
 
 def fitted_size(args, hw, base):
     """The smallest --size (from ``base``) at which the kit's parts fold below 0.9 of their
-    volume, by the model the kit's claim comes from; mm."""
-    import numpy as np
+    volume (:func:`linkcad.api.folding_size`), mm."""
+    from linkcad import api
 
-    from linkcad.cli.common import graph_for, surface_for
-    from linkcad.linkage.design import design_linkage
-    from linkcad.optimize.objective import FOLDS_BELOW, folding_scale
-
-    mesh, builtin, _ = surface_for(args.shape_or_mesh, base)
-    graph, source = graph_for(args, mesh, builtin)
-    link, _ = design_linkage(mesh, graph, None, max_valence=args.max_valence,
-                             surface_tol=args.surface_tol, allow_components=args.allow_components,
-                             source=source)
-    k = folding_scale(link, hw, upper=FIT_UPPER)
-    if k is None:
-        raise LinkcadError(f"no size up to {base * FIT_UPPER:.0f} mm lets the kit's parts fold "
-                           f"below {FOLDS_BELOW:g} of their volume with {hw.name} hardware",
-                           item="--size", fix="use smaller hardware, or a graph with fewer "
-                                              "nodes (longer arms) or wider angles at its nodes")
-    return float(np.ceil(base * k))
-
-
-FIT_UPPER = 8.0  # x the starting size
+    return api.folding_size(args.shape_or_mesh, hw, graph=args.graph, base=base,
+                            nodes=getattr(args, "nodes", None), max_valence=args.max_valence)
 
 
 def _stage(module, argv):
