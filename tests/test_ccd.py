@@ -154,12 +154,16 @@ def assert_agrees(link):
         h1, e1 = segs(tab, link.center, np.array([pair[0]]), alpha)
         h2, e2 = segs(tab, link.center, np.array([pair[1]]), alpha)
         d = segment_distance(h1, e1, h2, e2)[0]
-        assert d <= 1e-6 * size, f"invented collision at {alpha}: distance {d}"
+        # (ends may meet up to the physical floor past each other)
+        assert d <= max(1e-6 * size, 2 * ccd.MEET_FLOOR), f"invented collision at {alpha}: {d}"
     if bf is None:
         assert alpha is None, f"closed form {alpha} {pair}, brute force none"
         return
     assert alpha is not None, f"missed collision at {bf}"
-    assert abs(alpha - bf[0]) <= 1e-7 * max(bf[0], 1e-3), (alpha, pair, bf)
+    # a contact the floor admits may come as far ahead as a point needs to move the floor
+    # (two roots of one pair closer than the brute force's samples: a grazing end)
+    assert abs(alpha - bf[0]) <= max(1e-7 * max(bf[0], 1e-3), ccd.MEET_FLOOR / size), \
+        (alpha, pair, bf)
 
 
 @pytest.mark.parametrize("name", BUILTINS)

@@ -89,7 +89,7 @@ def _closest_params(e1, e2, e3, e4):
     return sa, sb, par
 
 
-def segments_meet(e1, e2, e3, e4, size):
+def segments_meet(e1, e2, e3, e4, size, floor=MEET_FLOOR):
     """Do segments [e1, e2] and [e3, e4] meet? (...,) bool.
 
     Their lines must pass within ``DIST_TOL x size`` (the design's precision),
@@ -97,12 +97,13 @@ def segments_meet(e1, e2, e3, e4, size):
     joints meeting end on end land a hair outside both lines' parameter
     ranges by rounding, and a micrometre apart they collide in any real
     linkage. Parallel segments: collinear and overlapping, to the same
-    tolerances.
+    tolerances. The in-plane solve asks with ``floor=0``: it reads a sample's
+    hit as a crossing over the piece between the orientation roots around it.
     """
     sa, sb, par = _closest_params(e1, e2, e3, e4)
     la = np.sqrt(np.maximum(_dot(e2 - e1, e2 - e1), 1e-300))
     lb = np.sqrt(np.maximum(_dot(e4 - e3, e4 - e3), 1e-300))
-    ta, tb = MEET_FLOOR / la, MEET_FLOOR / lb
+    ta, tb = floor / la, floor / lb
     pa = e1 + sa[..., None] * (e2 - e1)
     pb = e3 + sb[..., None] * (e4 - e3)
     hit = (sa >= -ta) & (sa <= 1 + ta) & (sb >= -tb) & (sb <= 1 + tb)
@@ -222,7 +223,7 @@ def planar_samples(hx, ex, ey, pairs, size):
     rep = lambda x: np.repeat(x, S, axis=0)  # noqa: E731
     H1, E1 = positions(rep(hx[i]), rep(ex[i]), rep(ey[i]), alpha.ravel())
     H2, E2 = positions(rep(hx[j]), rep(ex[j]), rep(ey[j]), alpha.ravel())
-    hit = segments_meet(H1, E1, H2, E2, size).reshape(K, S)
+    hit = segments_meet(H1, E1, H2, E2, size, floor=0.0).reshape(K, S)
     # the 0+ end sample is the collapse onto the centre (alpha = 0 is excluded):
     # every arm is there within tolerance, which says nothing about the pair
     hit[:, 0] = False

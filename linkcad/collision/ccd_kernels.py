@@ -219,7 +219,7 @@ def _planar_pair(hx, ex, ey, i, j, size, tols, alpha, hit):
         s = np.sqrt(max(1 - a * a, 0.0))
         hit[m] = segments_meet(_scale(a, px[0]), _axpy(s, py[1], _scale(a, px[1])),
                                _scale(a, px[2]), _axpy(s, py[3], _scale(a, px[3])),
-                               tols[0] * size, tols[1])
+                               tols[0] * size, 0.0)  # (a sample's hit spans its piece)
 
 
 @njit(cache=True)

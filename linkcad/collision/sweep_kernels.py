@@ -4,6 +4,10 @@ Sort and sweep over the arms' swept boxes, solving each candidate pair as it
 is found (:func:`linkcad.collision.ccd_kernels.visit`), and the detector's
 bookkeeping per update (arm set-up, moved arms, done-matrix clearing, the
 cache's answer), held to their numpy references by the tests.
+
+numba caches these by this file's own stamp, not by the pair kernels they
+inline from :mod:`linkcad.collision.ccd_kernels`: after editing that file,
+delete the ``__pycache__/*.nbi``/``*.nbc`` files (an install does it).
 """
 
 import numpy as np
