@@ -130,16 +130,20 @@ def design(shape_or_mesh, graph=None, size=200.0, hardware="m3", nodes=None, max
     """
     t0 = time.perf_counter()
     mesh, builtin, meta = surface(shape_or_mesh, size)
-    graph, source = graph_for(mesh, builtin, graph, nodes, max_valence)
-    return design_on(mesh, graph, hardware_preset(hardware), meta, source=source,
+    hw = hardware_preset(hardware)
+    graph, source = graph_for(mesh, builtin, graph, nodes, max_valence, hw)
+    return design_on(mesh, graph, hw, meta, source=source,
                      max_valence=max_valence, surface_tol=surface_tol,
                      allow_components=allow_components, started=t0)
 
 
-def graph_for(mesh, builtin, graph=None, nodes=None, max_valence=4):
+def graph_for(mesh, builtin, graph=None, nodes=None, max_valence=4, hw=None):
     """(graph, where it came from): ``graph`` (a LinkageGraph or a graph.json path), else
-    the built-in shape's, else an automatic graph of ``nodes`` nodes."""
+    the built-in shape's, else an automatic graph of ``nodes`` nodes; with hardware ``hw``
+    the automatic graph keeps the angles between edges at a node its hubs need
+    (:func:`linkcad.linkage.hubs.hub_min_angle`)."""
     from linkcad.graph.autograph import propose_graph
+    from linkcad.linkage.hubs import hub_min_angle
     from linkcad.graph.model import LinkageGraph, read_graph
 
     if isinstance(graph, LinkageGraph):
@@ -148,7 +152,42 @@ def graph_for(mesh, builtin, graph=None, nodes=None, max_valence=4):
         return read_graph(graph), str(graph)
     if builtin is not None:
         return builtin, "built-in graph"
-    return propose_graph(mesh, nodes=nodes, max_valence=max_valence), "automatic graph"
+    if hw is None or nodes is not None:
+        return propose_graph(mesh, nodes=nodes, max_valence=max_valence,
+                             min_angle=None if hw is None else hub_min_angle(hw)), \
+            "automatic graph"
+    return coarsest_needed(mesh, hw, max_valence), "automatic graph"
+
+
+#: Node counts an automatic graph tries with hardware, finest first.
+NODE_COUNTS = (30, 24, 19, 15, 12, 10, 8)
+
+
+def coarsest_needed(mesh, hw, max_valence=4):
+    """The finest automatic graph (of :data:`NODE_COUNTS` nodes) whose kit folds at the
+    mesh's size with ``hw``; the finest that can be made when none does (the design
+    then says at which size it would)."""
+    from linkcad.errors import LinkcadError
+    from linkcad.graph.autograph import propose_graph
+    from linkcad.linkage.design import design_linkage
+    from linkcad.linkage.hubs import hub_min_angle
+    from linkcad.optimize.objective import folding_scale
+
+    first, angle = None, hub_min_angle(hw)
+    for k in NODE_COUNTS:
+        try:
+            g = propose_graph(mesh, nodes=min(k, len(mesh.vertices)), max_valence=max_valence,
+                              min_angle=angle)
+            link, g = design_linkage(mesh, g, None, max_valence=max_valence,
+                                     source="automatic graph")
+        except LinkcadError:
+            continue
+        first = first or g
+        if folding_scale(link, hw, upper=1.0) is not None:
+            return g
+    if first is None:
+        return propose_graph(mesh, max_valence=max_valence, min_angle=angle)
+    return first
 
 
 def design_on(mesh, graph, hw, meta, source="graph", max_valence=4, surface_tol=None,
@@ -246,7 +285,7 @@ def folding_size(shape_or_mesh, hardware="m3", graph=None, base=200.0, nodes=Non
         raise LinkcadError("a kit's size needs real hardware", item="hardware",
                            fix="give a preset, e.g. hardware='m3'")
     mesh, builtin, _ = surface(shape_or_mesh, base)
-    g, source = graph_for(mesh, builtin, graph, nodes, max_valence)
+    g, source = graph_for(mesh, builtin, graph, nodes, max_valence, hw)
     link, _ = design_linkage(mesh, g, None, max_valence=max_valence, source=source)
     k = folding_scale(link, hw, upper=upper)
     if k is None:

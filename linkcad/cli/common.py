@@ -12,10 +12,11 @@ from linkcad.cli.options import count, number
 from linkcad.errors import LinkcadError
 
 
-def graph_for(args, mesh, builtin):
-    """(graph, source) from ``--graph``, the built-in shape's, or an automatic one."""
+def graph_for(args, mesh, builtin, hw=None):
+    """(graph, source) from ``--graph``, the built-in shape's, or an automatic one (which
+    keeps the angles the hardware ``hw`` needs at its nodes)."""
     return api.graph_for(mesh, builtin, args.graph, getattr(args, "nodes", None),
-                         args.max_valence)
+                         args.max_valence, hw)
 
 
 def run_hardware(run, asked=None):
@@ -52,8 +53,9 @@ def run_design(args):
     out = rundir.claim(Path(args.output or default_out(args.shape_or_mesh)),
                        getattr(args, "force", False))
     mesh, builtin, meta = surface_for(args.shape_or_mesh, args.size)
-    graph, source = graph_for(args, mesh, builtin)
-    d = api.design_on(mesh, graph, hardware_preset(args.hardware), meta, source=source,
+    hw = hardware_preset(args.hardware)
+    graph, source = graph_for(args, mesh, builtin, hw)
+    d = api.design_on(mesh, graph, hw, meta, source=source,
                       max_valence=args.max_valence, surface_tol=args.surface_tol,
                       allow_components=args.allow_components, started=t0)
     _, retired = d.save(out, force=getattr(args, "force", False))

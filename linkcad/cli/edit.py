@@ -50,7 +50,7 @@ def open_editor(args):
         save = Path(args.output or target / "graph.json")
     else:
         mesh, builtin, meta = surface_for(args.target, args.size)
-        graph, _ = graph_for(args, mesh, builtin)
+        graph, _ = graph_for(args, mesh, builtin, hw)
         save = Path(args.output or default_out(args.target) / "graph.json")
     return GraphEditor(mesh, graph, hw, max_valence=args.max_valence, meta=meta), save
 

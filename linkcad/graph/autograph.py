@@ -62,7 +62,7 @@ def farthest_points(mesh, k, adjacency=None, start=None):
 
 
 def propose_graph(mesh, nodes=None, max_valence=4, max_edge_ratio=1.8, max_gap=0.25,
-                  tries=8):
+                  tries=8, min_angle=None):
     """Propose a connected graph on a prepared mesh.
 
     Without ``nodes``, start from ``DEFAULT_NODES`` (paper-sized) and grow by
@@ -70,12 +70,13 @@ def propose_graph(mesh, nodes=None, max_valence=4, max_edge_ratio=1.8, max_gap=0
     limbs need nodes along them). See :func:`graph_with_nodes`.
     """
     if nodes is not None:
-        return graph_with_nodes(mesh, nodes, max_valence, max_edge_ratio, max_gap)
+        return graph_with_nodes(mesh, nodes, max_valence, max_edge_ratio, max_gap,
+                                min_angle=min_angle)
     k, last = DEFAULT_NODES, None
     for _ in range(tries):
         try:
             return graph_with_nodes(mesh, min(k, len(mesh.vertices)), max_valence,
-                                    max_edge_ratio, max_gap)
+                                    max_edge_ratio, max_gap, min_angle=min_angle)
         except LinkcadError as exc:
             last, k = exc, int(np.ceil(k * 1.25))
     raise last
@@ -110,7 +111,8 @@ def crowded_pairs(points, edges, axes, min_angle=None):
     return out
 
 
-def graph_with_nodes(mesh, nodes, max_valence=4, max_edge_ratio=1.8, max_gap=0.25, start=None):
+def graph_with_nodes(mesh, nodes, max_valence=4, max_edge_ratio=1.8, max_gap=0.25, start=None,
+                     min_angle=None):
     """Propose a connected linkage graph with ``nodes`` nodes on a prepared mesh.
 
     Parameters
@@ -194,7 +196,7 @@ def graph_with_nodes(mesh, nodes, max_valence=4, max_edge_ratio=1.8, max_gap=0.2
         if not chosen[idx] and val[a] < max_valence and val[b] < max_valence:
             trial = pairs[chosen | (np.arange(len(pairs)) == idx)]
             new = int(np.flatnonzero(np.all(trial == pairs[idx], axis=1))[0])
-            if any(new in p for p in crowded_pairs(nodes_xyz, trial, normals)):
+            if any(new in p for p in crowded_pairs(nodes_xyz, trial, normals, min_angle)):
                 continue
             val[a] += 1
             val[b] += 1
@@ -206,7 +208,7 @@ def graph_with_nodes(mesh, nodes, max_valence=4, max_edge_ratio=1.8, max_gap=0.2
         except LinkcadError:
             edges = _drop_worst(nodes_xyz, edges, normals)
             continue
-        crowded = crowded_pairs(nodes_xyz, edges, n)
+        crowded = crowded_pairs(nodes_xyz, edges, n, min_angle)
         rest = _drop_crowded(nodes_xyz, edges, crowded) if crowded else None
         if rest is None:
             break

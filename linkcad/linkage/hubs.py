@@ -42,6 +42,15 @@ def capsule_sizes(hw):
             "hub": t / 2 + 2 * g + hw.washer_thickness + TOUCH + hw.head_height}
 
 
+def hub_min_angle(hw, margin=4.0):
+    """The narrowest gap between neighbouring units at a node that the hardware's
+    flat-plate hubs clear with room, deg: the offset table's first clearable gap plus
+    ``margin`` (what an automatic graph should keep at its nodes)."""
+    table = hub_offset_table(hw)
+    ok = np.flatnonzero(np.isfinite(table))
+    return float(ok[0]) + margin if len(ok) else 90.0
+
+
 def _rect(b0, b1, c0, c1):
     return np.array([[b0, c0], [b1, c0], [b1, c1], [b0, c1]], float)
 

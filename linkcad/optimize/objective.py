@@ -88,12 +88,17 @@ def folding_scale(linkage, hardware, upper=8.0, step=1.25, start=1.0, refine=6):
         from linkcad.errors import LinkcadError
         from linkcad.linkage.mechanics import alpha_range
 
+        from linkcad.collision.thick_parts import JointModel
+
         big = linkage.scaled(k)
         try:
             big.alpha_range = np.array(alpha_range(big, hardware, suggest=False))
-            scored(big, hardware)
-        except LinkcadError:  # joints block it at this scale, or its hubs cannot be stacked
+        except LinkcadError:  # joints block it at this scale
             return False
+        joints = JointModel.following(big, hardware)
+        if joints.chirality is None:  # no layer offset clears a hub: no kit at any size
+            return False
+        evaluate(big, joints=joints)
         return folded(big) < FOLDS_BELOW
 
     k, prev = float(start), None
