@@ -204,6 +204,12 @@ def test_endpoints_meeting_within_a_micrometre_collide():
     assert_agrees(link)
 
 
+def test_kernel_and_reference_share_the_parameter_slack():
+    from linkcad.collision import ccd_kernels
+
+    assert ccd_kernels.PARAM_TOL == ccd.PARAM_TOL
+
+
 def test_nearly_planar_mirror_pairs_against_brute_force():
     """The CCD bench's torus 6x4 with M3 joints: mirror-image arms are coplanar only
     to ~1e-10 x size^3 (the design's own precision), so their polynomial is

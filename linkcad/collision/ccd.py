@@ -38,6 +38,7 @@ in :mod:`linkcad.collision.ccd_kernels`, the cached search over all pairs in
 import numpy as np
 
 
+PARAM_TOL = 1e-9  # the line parameters' slack past an end, whatever the floor
 DIST_TOL = 1e-7
 PLANE_TOL = 1e-11
 # symmetric designs are solved to ~1e-9 x size, so mirror-image arms (coplanar
@@ -103,7 +104,7 @@ def segments_meet(e1, e2, e3, e4, size, floor=MEET_FLOOR):
     sa, sb, par = _closest_params(e1, e2, e3, e4)
     la = np.sqrt(np.maximum(_dot(e2 - e1, e2 - e1), 1e-300))
     lb = np.sqrt(np.maximum(_dot(e4 - e3, e4 - e3), 1e-300))
-    ta, tb = floor / la, floor / lb
+    ta, tb = np.maximum(PARAM_TOL, floor / la), np.maximum(PARAM_TOL, floor / lb)
     pa = e1 + sa[..., None] * (e2 - e1)
     pb = e3 + sb[..., None] * (e4 - e3)
     hit = (sa >= -ta) & (sa <= 1 + ta) & (sb >= -tb) & (sb <= 1 + tb)

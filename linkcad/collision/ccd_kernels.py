@@ -13,6 +13,7 @@ import numpy as np
 from numba import njit
 
 NEAR = 8  # _solve_pair returns NEAR + n for a nearly planar pair with n roots
+PARAM_TOL = 1e-9  # as ccd.PARAM_TOL (the tests hold the two equal)
 
 # 3-vectors are tuples here: numba keeps them on the stack (arrays would be
 # heap-allocated per pair, which costs more than the mathematics)
@@ -76,8 +77,8 @@ def segments_meet(e1, e2, e3, e4, dist_tol, floor):
     a, e, b = _dot(d1, d1), _dot(d2, d2), _dot(d1, d2)
     c, f = _dot(d1, r), _dot(d2, r)
     den = a * e - b * b
-    ta = floor / np.sqrt(max(a, 1e-300))
-    tb = floor / np.sqrt(max(e, 1e-300))
+    ta = max(PARAM_TOL, floor / np.sqrt(max(a, 1e-300)))
+    tb = max(PARAM_TOL, floor / np.sqrt(max(e, 1e-300)))
     if den > 1e-14 * a * e:
         sa = (b * f - c * e) / den
         sb = (a * f - b * c) / den
