@@ -417,6 +417,7 @@ def test_kit_model_contact_is_where_the_kits_claim_ends(name, size):
     assert a == pytest.approx(claim[0], abs=1e-6)
 
 
+@pytest.mark.slow
 def test_kit_model_contact_matches_dense_sampling():
     """The first contact of the kit-size model (joints, arms and hardware axes) against
     a dense search of all its counted pairs with exact segment distances."""
