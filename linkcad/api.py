@@ -385,7 +385,7 @@ def build_kit(d, samples=32, workers=1, progress=None):
         Without hardware, or when a part cannot be printed.
     """
     from linkcad.kit.build import build_kit as build
-    from linkcad.kit.build import require_printable
+    from linkcad.kit.plates import require_printable
 
     if d.hardware is None:
         raise LinkcadError("a kit needs real hardware", item="hardware",

@@ -165,6 +165,7 @@ def test_suggestions_keep_the_rules_and_preview_truthfully():
         edges = np.vstack([ed.edges, s.edges])
         link, _ = design_linkage(ed.mesh, LinkageGraph(ed.nodes, edges), HW)
         assert scored(link, HW)[2] == pytest.approx(s.preview.ratio, rel=1e-12)
+        assert ed.narrow_nodes(ed.nodes, edges) == {}  # a corner's diagonal has 0 deg: left out
     n_before = len(ed.edges)
     ed.apply(sug[0])
     assert len(ed.edges) == n_before + len(sug[0].edges)
@@ -254,3 +255,38 @@ def test_preview_scores_the_thick_parts_like_design(tmp_path):
     prev = cube().preview()
     assert col["kind"] == prev.kind == "joint-bar"  # a joint meets a bar, as the kit claims
     assert prev.alpha == pytest.approx(col["alpha"], rel=1e-12)
+
+
+def test_an_edit_that_narrows_a_node_below_the_hub_limit_is_refused():
+    # paper 5.2 keeps dihedral angles above a threshold; M3 flat hubs need 26 deg
+    ed = cube()
+    assert ed.hub_limit == pytest.approx(26.0) and ed.narrow_nodes() == {}
+    ed.add_node([-100, -70, 40])  # on the face x = -100, near edge 0-1
+    k = len(ed.nodes) - 1
+    before = ed.edges.copy()
+    refused(ed.add_edge, k, 3, match=r"node 3 would have units 25\.0 deg apart .* need 26 deg")
+    refused(ed.add_edge, k, 0, match=r"node 0 would have units 15\.0 deg apart")
+    assert np.array_equal(ed.edges, before)
+    ed.add_edge(k, 2)  # wide enough at both ends
+    ed.add_edge(k, 1)
+    assert ed.narrow_nodes() == {}
+    # ideal joints have no hubs: the same edge is allowed
+    free = cube(hardware=None)
+    free.add_node([-100, -70, 40])
+    free.add_edge(len(free.nodes) - 1, 0)
+    assert free.narrow_nodes() == {}
+
+
+def test_a_loaded_narrow_node_is_marked_and_may_be_widened():
+    mesh, graph = builtin_shape("cube")
+    nodes = np.vstack([graph.nodes, [[-100, -70, 40]]])
+    edges = np.vstack([graph.edges, [[8, 0], [8, 2]]])
+    ed = GraphEditor(mesh, LinkageGraph(nodes, edges), HW)
+    narrow = ed.narrow_nodes()
+    assert set(narrow) == {0} and narrow[0] == pytest.approx(15.0, abs=0.1)
+    prev = ed.preview()
+    assert prev.narrow == narrow
+    assert any("node 0: units 15.0 deg apart" in n and "no kit" in n for n in prev.notes)
+    ed.move_node(8, [-100, -60, 20])  # still narrow but no narrower than it was: allowed
+    ed.delete_edge(8, 0)  # widens node 0
+    assert ed.narrow_nodes() == {} and ed.preview().narrow == {}

@@ -15,7 +15,7 @@ from linkcad.kit.envelope import theta_grid
 from linkcad.kit.parts import build_model, instance_poses
 from linkcad.linkage.hubs import TOUCH, hub_clearance
 from linkcad.linkage.layers import hub_azimuths, stacking
-from linkcad.presets import load_hardware
+from linkcad.presets import known_presets, load_hardware
 
 HW = load_hardware("m3")
 
@@ -138,6 +138,28 @@ def test_stacking_rule(name):
     chi = np.ones(lk.n_tracks)
     for (t, s), (bars, phis) in hub_azimuths(lk, chi).items():
         assert hub_clearance(phis, np.abs(st.bar_z[bars]), HW) >= HW.clearance - 1e-9
+
+
+@pytest.mark.parametrize("preset", known_presets())
+def test_joint_capsules_contain_the_hardware_check_meshes(preset):
+    # the capsules that design scores and the kit claims with must contain what the
+    # clearance check meshes (circumscribed polygons), else the claim's end has less
+    # than the clearance (the bunny's washer and spacer once met 0.48 mm apart)
+    from linkcad.kit.solids import hardware_check_mesh
+    from linkcad.linkage.hubs import capsule_sizes
+
+    hw = load_hardware(preset)
+    lk = builtin_linkage("cube")
+    model = build_model(lk, stacking(lk, hw), hw)
+    reach = capsule_sizes(hw)["joint"] - hw.clearance / 2
+    kinds = set()
+    for part in model.parts.values():
+        if part.printed:
+            continue
+        v = np.asarray(hardware_check_mesh(part).vertices)
+        assert np.hypot(v[:, 0], v[:, 1]).max() <= reach + 1e-6, part.label  # float32 mesh
+        kinds.add(part.kind)
+    assert {"washer", "nut"} <= kinds
 
 
 def test_hub_check_sees_units_too_close():
@@ -445,3 +467,56 @@ def test_bench_kit_meshes_row_of_the_cube():
     row = one("cube", "cube", 200.0, samples=4, workers=1)
     assert row["kit"] and row["watertight"] and not disagreements(row), row
     assert row["nodes"] == 8 and row["min_angle_deg"] == pytest.approx(120.0, abs=1e-6)
+
+
+def test_a_bar_longer_than_the_plate_prints_along_its_diagonal():
+    # cube.obj's 237 mm bar on a 220 x 220 plate: no kit before, though it fits turned
+    from linkcad.kit.plates import plate_turn
+
+    def bar(L, w):
+        return np.array([[0, 0], [L, 0], [L, w], [0, w]], float)
+
+    def extents(p, turn):
+        c, s = np.cos(turn), np.sin(turn)
+        q = p @ np.array([[c, s], [-s, c]])
+        return np.ptp(q, axis=0)
+
+    assert plate_turn(bar(100, 20), 220, 220) == 0.0
+    assert plate_turn(bar(20, 100), 220, 220) == pytest.approx(np.pi / 2)
+    assert plate_turn(bar(20, 100), 220, 50) == pytest.approx(np.pi / 2)
+    turn = plate_turn(bar(237, 12), 220, 220)
+    assert turn is not None and 0.1 < turn % (np.pi / 2) < 1.47
+    assert np.all(extents(bar(237, 12), turn) <= 220 + 1e-9)
+    assert plate_turn(bar(300, 12), 220, 220) is None  # the diagonal is 311 mm, the bar's 12 mm wide
+    assert plate_turn(bar(237, 12), 200, 100) is None
+
+
+def test_plates_hold_every_printed_instance_inside_and_apart():
+    import trimesh
+
+    from linkcad.kit.plates import PLATE_GAP, pack_plates
+
+    lk = builtin_linkage("cube")
+    model = build_model(lk, stacking(lk, HW), HW)
+    meshes = {}
+    for label, part in model.parts.items():
+        if part.printed:  # a stand-in box of the part's own size
+            ext = (230.0, 10.0, 5.0) if part.kind == "bar" else (30.0, 30.0, 20.0)
+            meshes[label] = trimesh.creation.box(ext)
+    kit = SimpleNamespace(model=model, meshes=meshes)
+    hw = SimpleNamespace(plate=(220.0, 220.0))
+    flat, plates = pack_plates(kit, hw)
+    placed = [lab for plate in plates for lab, _, _ in plate]
+    assert Counter(placed) == Counter(i.label for i in model.instances
+                                      if model.parts[i.label].printed)
+    for plate in plates:
+        boxes = []
+        for lab, x, y in plate:
+            m = flat[lab]
+            lo, hi = m.bounds[0, :2] + (x, y), m.bounds[1, :2] + (x, y)
+            assert np.all(lo >= -1e-9) and np.all(hi <= 220 + 1e-6), (lab, lo, hi)
+            boxes.append((lo, hi))
+        for i in range(len(boxes)):
+            for j in range(i):
+                (a0, a1), (b0, b1) = boxes[i], boxes[j]
+                assert np.any(a0 >= b1 + PLATE_GAP - 1e-6) or np.any(b0 >= a1 + PLATE_GAP - 1e-6)

@@ -66,7 +66,8 @@ def write_kit(run, linkage, hw, args):
     from linkcad import rundir
     from linkcad.files import replaceable
     from linkcad.kit import export
-    from linkcad.kit.build import build_kit, require_printable
+    from linkcad.kit.build import build_kit
+    from linkcad.kit.plates import require_printable
 
     if args.samples < 2:
         raise LinkcadError("need at least 2 alphas", item="--samples")

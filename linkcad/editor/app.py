@@ -30,6 +30,7 @@ EDGE = (30, 30, 30)
 BAR = (40, 110, 220)
 HIT = (230, 30, 30)
 PREVIEW = (20, 170, 90)
+NARROW = (220, 0, 60)  # a node narrower than the hubs build
 
 
 def _viser():
@@ -137,7 +138,7 @@ class EditorApp:
         nums = [int(x) for x in re.findall(r"\d+", self.picked_text.value)]
         with self.lock:
             self.picked = [k for k in nums if k < len(self.model.nodes)][-2:]
-            self._draw_nodes()
+            self._draw_nodes(self.model.preview().narrow)
 
     def _pick(self, k):
         with self.lock:
@@ -146,7 +147,7 @@ class EditorApp:
             self.picked_text.value = " ".join(map(str, self.picked))
             if self.picked:
                 self.move_to.value = tuple(float(x) for x in self.model.nodes[self.picked[-1]])
-            self._draw_nodes()
+            self._draw_nodes(self.model.preview().narrow)
 
     def _two(self):
         if len(self.picked) != 2:
@@ -346,9 +347,9 @@ class EditorApp:
     # -- drawing ------------------------------------------------------------
     def redraw(self):
         with self.lock:
-            self._draw_nodes()
-            self._draw_edges()
             prev = self.model.preview()
+            self._draw_nodes(prev.narrow)
+            self._draw_edges()
             if prev.linkage is not None:
                 lo, hi = (float(a) for a in prev.linkage.alpha_range)
                 if (self.fold.min, self.fold.max) != (lo, hi):
@@ -358,11 +359,14 @@ class EditorApp:
             self._draw_linkage()
             self._draw_status(prev)
 
-    def _draw_nodes(self):
+    def _draw_nodes(self, narrow=()):
+        def colour(k):
+            return PICKED if k in self.picked else NARROW if k in narrow else NODE
+
         if len(self.node_handles) == len(self.model.nodes):  # move, don't recreate (drags)
             for k, (h, p) in enumerate(zip(self.node_handles, self.model.nodes)):
                 h.position = tuple(p * self.S)
-                h.color = PICKED if k in self.picked else NODE
+                h.color = colour(k)
             return
         for h in self.node_handles:
             h.remove()
@@ -370,7 +374,7 @@ class EditorApp:
         r = 0.035
         for k, p in enumerate(self.model.nodes):
             h = self.server.scene.add_icosphere(
-                f"/graph/node{k}", radius=r, color=PICKED if k in self.picked else NODE,
+                f"/graph/node{k}", radius=r, color=colour(k),
                 position=tuple(p * self.S), subdivisions=2)
             h.on_click(lambda _, k=k: self._pick(k))
             h.on_drag(lambda e, k=k: self._on_node_drag(k, e))

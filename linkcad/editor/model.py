@@ -18,12 +18,10 @@ components; the linkage preview is built from the nodes that carry edges,
 each component folding on its own, and says so.
 """
 
-import time
-import warnings
 
 import numpy as np
 
-from linkcad.editor.preview import Preview, Suggestion
+from linkcad.editor.preview import Suggestion, build_preview
 from linkcad.editor.rules import (
     MAX_GAP,
     MERGE,
@@ -31,9 +29,10 @@ from linkcad.editor.rules import (
     EditRefused,
     crossing_pairs,
     joins,
+    narrow_nodes,
+    newly_narrow,
     used_nodes,
 )
-from linkcad.errors import LinkcadError
 from linkcad.graph.model import LinkageGraph
 from linkcad.graph.symmetry import mirror_map, mirror_points
 
@@ -115,7 +114,7 @@ class GraphEditor:
 
     def graph(self):
         """The current graph, (nodes, edges, L, symmetry, meta) as a LinkageGraph."""
-        L = None if np.isnan(self.L).all() else self._filled_L(self.nodes, self.edges, self.L)
+        L = None if np.isnan(self.L).all() else self.filled_lengths(self.nodes, self.edges, self.L)
         sym = None if self.plane is None else {"point": self.plane[0].tolist(),
                                                "normal": self.plane[1].tolist()}
         return LinkageGraph(self.nodes.copy(), self.edges.copy(), L, sym, dict(self.meta))
@@ -125,7 +124,7 @@ class GraphEditor:
         return self.graph().to_dict()
 
     # -- rules ---------------------------------------------------------
-    def _normals(self, nodes):
+    def normals(self, nodes):
         """Surface normals at nodes, (n, 3); remembered per position (edits move few)."""
         from linkcad.surface.mesh import surface_normals
 
@@ -141,18 +140,67 @@ class GraphEditor:
         return np.array([cache[key] for key in keys]).reshape(-1, 3)
 
     def _check_tracks(self, nodes, edges):
-        """Refuse a graph whose tracks cannot be made coplanar."""
-        from linkcad.graph.tracks import TracksError, expanding_directions
+        """Refuse a graph whose tracks cannot be made coplanar, or (with hardware) that
+        makes a node narrower than the hubs can build (:meth:`narrow_nodes`)."""
+        from linkcad.graph.tracks import TracksError
 
-        used, sub = used_nodes(len(nodes), edges)
-        if not len(used):
-            return
         try:
-            expanding_directions(nodes[used], sub, self._normals(nodes[used]))
+            narrow = self.narrow_nodes(nodes, edges)
         except TracksError:
             raise EditRefused("the tracks could not be made coplanar with this edit (too many "
                               "edges near it for the directions to satisfy)", item="edges",
                               fix="remove an edge near the edit, or move a node") from None
+        why = self.narrowing(nodes, edges, narrow)
+        if why:
+            raise EditRefused(why[1], item=f"nodes[{why[0]}]",
+                              fix="join a node farther round, or move one apart")
+
+    def narrowing(self, nodes, edges, narrow=None):
+        """(node, why) when the graph makes a node narrower than the hubs build and
+        than it is now, else None (a loaded narrow node may stay while it widens)."""
+        from linkcad.graph.tracks import TracksError
+
+        try:
+            narrow = self.narrow_nodes(nodes, edges) if narrow is None else narrow
+        except TracksError:  # (no linkage at all: the tracks rule says why)
+            return None
+        if not narrow:
+            return None
+        try:
+            before = self.narrow_nodes(self.nodes, self.edges)
+        except TracksError:
+            before = {}
+        k = newly_narrow(self.nodes, before, nodes, narrow)
+        return None if k is None else (k, f"node {k} would have units {narrow[k]:.1f} deg apart "
+                                          f"around its track; the {self.hardware.name} hubs "
+                                          f"need {self.hub_limit:.0f} deg")
+
+    @property
+    def hub_limit(self):
+        """The narrowest angle between units around a node's track that the hardware's
+        hubs build, deg (None without hardware)."""
+        from linkcad.linkage.hubs import hub_min_angle
+
+        return None if self.hardware is None else hub_min_angle(self.hardware, margin=0.0)
+
+    def narrow_nodes(self, nodes=None, edges=None):
+        """Nodes below :attr:`hub_limit`: {node: narrowest angle between its units, deg}.
+
+        Empty without hardware. Raises ``TracksError`` when the tracks of the
+        graph cannot be made coplanar.
+        """
+        from linkcad.graph.tracks import expanding_directions
+
+        nodes = self.nodes if nodes is None else nodes
+        edges = self.edges if edges is None else edges
+        used, sub = used_nodes(len(nodes), edges)
+        if not len(used):
+            return {}
+        axes, _ = expanding_directions(nodes[used], sub, self.normals(nodes[used]))
+        if self.hub_limit is None:
+            return {}
+        found = narrow_nodes(nodes[used], sub, axes, self.hub_limit)
+        return {int(used[k]): a for k, a in found.items()}
 
     def _project(self, points):
         from linkcad.surface.mesh import project
@@ -188,7 +236,7 @@ class GraphEditor:
         for v in (i, j):
             if val[v] >= self.max_valence:
                 return f"node {v} already has {val[v]} edges (valence limit {self.max_valence})"
-        return self._placement_refusal(self.nodes, edges, self._normals(self.nodes), [(i, j)])
+        return self._placement_refusal(self.nodes, edges, self.normals(self.nodes), [(i, j)])
 
     def _placement_refusal(self, nodes, edges, normals, pairs):
         """Why some edge of ``pairs`` at these node positions breaks a surface rule, or None."""
@@ -304,7 +352,7 @@ class GraphEditor:
                            axis=0)
         if len(others) and np.linalg.norm(others - p, axis=1).min() < MERGE * self.size:
             raise EditRefused("would land on another node", item=f"nodes[{i}]")
-        normals = self._normals(nodes)
+        normals = self.normals(nodes)
         moved = {i} if self.mirror is None else {i, int(self.mirror[i])}
         touched = [(int(a), int(b)) for a, b in self.edges if a in moved or b in moved]
         why = self._placement_refusal(nodes, self.edges, normals, touched) if touched else None
@@ -357,7 +405,7 @@ class GraphEditor:
             self._restore(state)
 
     # -- the linkage ---------------------------------------------------
-    def _filled_L(self, nodes, edges, L):
+    def filled_lengths(self, nodes, edges, L):
         from linkcad.graph.tracks import default_lengths
 
         out = L.copy()
@@ -377,43 +425,8 @@ class GraphEditor:
         return self._preview
 
     def build(self, nodes, edges, L):
-        """Design and evaluate the linkage of a graph (no state change)."""
-        from linkcad.linkage.design import design_linkage
-        from linkcad.optimize.objective import scored
-
-        t0 = time.perf_counter()
-        out = Preview()
-        used, sub_edges = used_nodes(len(nodes), edges)
-        if len(used) < 2:
-            out.error = "add at least one edge to see a linkage"
-            return out
-        if len(used) < len(nodes):
-            lone = int(np.setdiff1d(np.arange(len(nodes)), used)[0])
-            out.notes.append(f"{len(nodes) - len(used)} node(s) without edges are left out "
-                             f"(node {lone})")
-        fullL = self._filled_L(nodes, edges, L)[used]
-        g = LinkageGraph(nodes[used], sub_edges, fullL)
-        if g.components().max() > 0:
-            out.notes.append(f"the graph has {g.components().max() + 1} components; "
-                             "each folds on its own")
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                link, _ = design_linkage(self.mesh, g, self.hardware,
-                                         max_valence=self.max_valence, allow_components=True,
-                                         source="graph", normals=self._normals(g.nodes),
-                                         suggest_size=False)
-            # as 'design' scores it: with hardware the thick parts on their layers count
-            alpha, bars, ratio = scored(link, self.hardware)
-        except LinkcadError as exc:
-            out.error = str(exc)
-            out.seconds = time.perf_counter() - t0
-            return out
-        out.linkage, out.nodes = link, used
-        out.alpha, out.bars, out.ratio = alpha, bars, ratio
-        out.kind = link.extra["collision"]["kind"]
-        out.seconds = time.perf_counter() - t0
-        return out
+        """Design and evaluate the linkage of a graph (no state change): a Preview."""
+        return build_preview(self, nodes, edges, L)
 
     # -- topology suggestions (paper Fig. 8) -----------------------------
     def suggestions(self, i, count=4, seed=0, neighbours=8, max_new=2, tries=24):
@@ -456,7 +469,7 @@ class GraphEditor:
                     added.append((a, b))
                 if not ok:
                     break
-            if not ok:
+            if not ok or self.narrowing(self.nodes, edges):
                 continue
             prev = self.build(self.nodes, edges, self.L)  # no linkage if tracks fail
             if prev.linkage is not None:

@@ -2,8 +2,9 @@
 
 An edit is refused (:class:`EditRefused`, with the reason) when it breaks the
 valence limit, makes edges cross on the surface (:func:`crossing_pairs`),
-puts an edge through the model, places nodes too near each other, or gives
-tracks that cannot be coplanar.
+puts an edge through the model, places nodes too near each other, gives
+tracks that cannot be coplanar, or (with hardware) makes a node narrower than
+its hubs can build (:func:`narrow_nodes`; the paper's dihedral threshold, 5.2).
 """
 
 import numpy as np
@@ -76,3 +77,57 @@ def crossing_pairs(points, edges, normals, new):
     near = segment_distance(pa, pb, c[hit], d[hit]) < 0.25 * np.minimum(
         np.linalg.norm(pb - pa), np.linalg.norm(d[hit] - c[hit], axis=1))
     return idx[hit[near]]
+
+
+def narrow_nodes(points, edges, axes, limit):
+    """Nodes whose edges leave within ``limit`` deg of each other around their track.
+
+    A hub there cannot clear its units (:func:`linkcad.linkage.hubs.hub_min_angle`
+    with no margin is the hardware's limit), so no kit has that node.
+
+    Parameters
+    ----------
+    points : (n, 3) float, mm
+    edges : (m, 2) int
+    axes : (n, 3) float
+        Each node's track direction (:func:`linkcad.graph.tracks.expanding_directions`).
+    limit : float, deg
+
+    Returns
+    -------
+    dict int -> float
+        Node -> its narrowest angle between edges, deg, for the nodes below ``limit``.
+    """
+    from linkcad.graph.autograph import crowded_pairs
+
+    out = {}
+    for x, y in crowded_pairs(points, edges, axes, limit):
+        (a, b), (c, d) = edges[x], edges[y]
+        node = ({int(a), int(b)} & {int(c), int(d)}).pop()
+        u, v = (int(b) if a == node else int(a)), (int(d) if c == node else int(c))
+        du, dv = (points[u] - points[node]), (points[v] - points[node])
+        n = axes[node] / np.linalg.norm(axes[node])
+        du, dv = du - (du @ n) * n, dv - (dv @ n) * n
+        cos = du @ dv / max(np.linalg.norm(du) * np.linalg.norm(dv), 1e-300)
+        ang = float(np.degrees(np.arccos(np.clip(cos, -1, 1))))
+        out[node] = min(out.get(node, np.inf), ang)
+    return out
+
+
+def newly_narrow(old_nodes, old, nodes, new):
+    """The narrowest node that an edit makes narrow or narrower, or None.
+
+    ``old`` and ``new`` are :func:`narrow_nodes` of the graph before and after
+    (a node already narrow may stay so while it does not narrow further). Nodes
+    match by index when the edit keeps their number, else by position.
+    """
+    same = len(nodes) == len(old_nodes)
+    if same:
+        before = old
+    else:
+        before = {np.asarray(old_nodes[k], float).tobytes(): a for k, a in old.items()}
+    for k, ang in sorted(new.items(), key=lambda kv: kv[1]):
+        key = k if same else np.asarray(nodes[k], float).tobytes()
+        if ang < before.get(key, np.inf) - 1e-6:
+            return k
+    return None

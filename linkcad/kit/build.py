@@ -242,16 +242,3 @@ def _where(ins):
     if "endpoint" in mw:
         return f"endpoint {mw['endpoint']}"
     return f"hinge {mw['hinge']}"
-
-
-def require_printable(kit, hw):
-    """Raise when a printed part does not fit the build plate."""
-    W, H = hw.plate
-    for label, mesh in kit.meshes.items():
-        part = kit.model.parts[label]
-        if part.printed:
-            ext = np.sort(mesh.extents)[::-1]
-            if ext[0] > max(W, H) or ext[1] > min(W, H):
-                raise LinkcadError(f"part is {ext[0]:.0f} x {ext[1]:.0f} mm, larger than the "
-                                   f"{W:g} x {H:g} mm build plate", item=label,
-                                   fix="use a larger [print] plate or a smaller --size")

@@ -8,8 +8,9 @@
   the linkage's range and bisected. Capsules contain the solids, so the range
   they clear is the range the kit *claims*. Pairs that the stacking rule
   separates for every alpha (parallel bars on distinct layers of one edge,
-  flat bars pinned to one hub, parts of one joint) are left to the exact
-  check; a bar bent out of its plane loses the hub exemption.
+  flat bars pinned to one hub, parts of one joint) and the joints at a track's
+  two ends (they translate apart along it, nearest at alpha_max) are left to the
+  exact check; a bar bent out of its plane loses the hub exemption.
 """
 
 from dataclasses import dataclass
@@ -75,7 +76,9 @@ def kit_capsules(model, linkage, hw):
         if j.kind == "free":
             continue
         spec = ("endpoint", j.at[1], j.at[2]) if j.at[0] == "endpoint" else ("hinge", j.at[1], 0)
-        keys = {("joint", ji)}
+        # the joints at a track's two ends only translate along it, nearest at alpha_max,
+        # which the exact check samples: the pair is left to it (as design's model does)
+        keys = {("joint", ji)} | ({("track", int(j.at[1]))} if j.at[0] == "endpoint" else set())
         if j.kind == "hub":
             reach = size["hub"]
             for b, pin, D in zip(j.bars, j.pins, j.z):

@@ -22,11 +22,11 @@ import numpy as np
 from linkcad.errors import LinkcadError
 from linkcad.files import read_json
 from linkcad.kit.parts import instance_poses
+from linkcad.kit.plates import pack_plates
 
 PARTS_FORMAT = "linkcad.parts/1"
 COLOURS = {"bar": "orange", "hub": "steelblue", "spacer": "gray", "screw": "black",
            "bolt": "black", "rod": "black", "nut": "silver", "washer": "silver"}
-PLATE_GAP = 5.0  # mm between parts on a build plate
 
 
 def _location(bd, T):
@@ -71,57 +71,6 @@ def write_assembly(kit, linkage, alpha, path):
     asm.label = f"linkcad kit at alpha={alpha:.4f}"
     bd.export_step(asm, str(path))
     return len(children)
-
-
-def _flat(mesh, kind):
-    """A copy lying on z = 0 on its largest flat face (bars: their face)."""
-    import trimesh
-
-    m = mesh.copy()
-    if kind != "bar":
-        # stable pose with the biggest footprint: trimesh's first stable pose
-        poses, _ = trimesh.poses.compute_stable_poses(m, n_samples=1, sigma=0)
-        if len(poses):
-            m.apply_transform(poses[0])
-    m.apply_translation(-m.bounds[0])
-    return m
-
-
-def pack_plates(kit, hw):
-    """Shelf-pack every printed instance onto plates; returns a list of trimesh scenes
-    as (plate meshes, [(label, x, y)])."""
-    W, H = hw.plate
-    items = []
-    for ins in kit.model.instances:
-        part = kit.model.parts[ins.label]
-        if part.printed:
-            items.append(ins.label)
-    flat = {}
-    for label in set(items):
-        m = _flat(kit.meshes[label], kit.model.parts[label].kind)
-        ext = m.extents[:2]
-        if ext[0] < ext[1]:  # long side along x
-            R = np.eye(4)
-            R[:2, :2] = [[0, -1], [1, 0]]
-            m.apply_transform(R)
-            m.apply_translation(-m.bounds[0])
-        flat[label] = m
-    items.sort(key=lambda lab: (-flat[lab].extents[1], -flat[lab].extents[0], lab))
-    plates, cur = [], []
-    x = y = shelf = 0.0
-    for lab in items:
-        w, h = flat[lab].extents[:2]
-        if x + w > W:
-            x, y, shelf = 0.0, y + shelf + PLATE_GAP, 0.0
-        if y + h > H:
-            plates.append(cur)
-            cur, x, y, shelf = [], 0.0, 0.0, 0.0
-        cur.append((lab, x, y))
-        x += w + PLATE_GAP
-        shelf = max(shelf, h)
-    if cur:
-        plates.append(cur)
-    return flat, plates
 
 
 def write_plates(kit, hw, out):

@@ -16,6 +16,7 @@ import os
 import numpy as np
 
 from linkcad.errors import LinkcadError, warn
+from linkcad.linkage.hubs import CHECK_SEGMENTS, round_radius
 
 _WARNED = set()  # threads already warned about (once per process)
 
@@ -297,10 +298,10 @@ def engraved(part, hw):
 
 def _circ(r, n):
     """Radius of an n-gon that circumscribes a circle of radius r."""
-    return r / np.cos(np.pi / n)
+    return round_radius(2 * r, n)
 
 
-def hardware_check_mesh(part, segments=24):
+def hardware_check_mesh(part, segments=CHECK_SEGMENTS):
     """A light watertight mesh that contains a hardware part or spacer (trimesh).
 
     Outer surfaces are circumscribed polygons, bores inscribed ones, so the

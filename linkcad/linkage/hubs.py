@@ -17,6 +17,16 @@ import numpy as np
 #: coplanar faces in the boolean checks.
 TOUCH = 0.02
 
+#: Sides of the polygons the clearance check meshes round hardware with
+#: (:func:`linkcad.kit.solids.hardware_check_mesh`); they circumscribe the circle.
+CHECK_SEGMENTS = 24
+
+
+def round_radius(diameter, sides=CHECK_SEGMENTS):
+    """Radius that contains a round hardware part of this diameter as the clearance check
+    meshes it (a circumscribed polygon of ``sides``), mm."""
+    return 0.5 * diameter / np.cos(np.pi / sides)
+
 
 # -- hub cross-section check ---------------------------------------------------
 def capsule_sizes(hw):
@@ -28,15 +38,16 @@ def capsule_sizes(hw):
     -------
     dict
         ``bar``: a bar's capsule radius (half its section's diagonal); ``joint``: a
-        joint's (washer, head, nut across corners); both with half the clearance.
+        joint's (washer, head, nut across corners, as the clearance check meshes them:
+        :func:`round_radius`); both with half the clearance.
         ``below``, ``above``: how far a bolt stack reaches past its lowest and highest
         bar layer; ``hub``: how far a hub's screw reaches past its bar's layer.
     """
     c, t, g = hw.clearance, hw.bar_thickness, hw.axial_gap
     side = t / 2 + g + hw.washer_thickness + TOUCH
     return {"bar": float(np.hypot(hw.bar_width / 2, t / 2)) + c / 2,
-            "joint": 0.5 * max(hw.washer_od, hw.head_diameter, hw.nut_width / np.cos(np.pi / 6),
-                               2 * hw.joint_radius) + c / 2,
+            "joint": max(round_radius(hw.washer_od), round_radius(hw.head_diameter),
+                         0.5 * hw.nut_width / np.cos(np.pi / 6), hw.joint_radius) + c / 2,
             "below": side + hw.nut_height + hw.bolt_diameter,
             "above": side + max(hw.head_height, hw.nut_height + hw.bolt_diameter),
             "hub": t / 2 + 2 * g + hw.washer_thickness + TOUCH + hw.head_height}
@@ -62,8 +73,9 @@ def _unit_elements(D, hw, pilot_depth):
     top = D + t / 2
     parts = {
         "plate": _rect(-hw.bar_width / 2, 1e4, D - t / 2, top),
-        "washer": _rect(-hw.washer_od / 2, hw.washer_od / 2, top + g, top + g + hw.washer_thickness),
-        "head": _rect(-hw.head_diameter / 2, hw.head_diameter / 2,
+        "washer": _rect(-round_radius(hw.washer_od), round_radius(hw.washer_od), top + g,
+                        top + g + hw.washer_thickness),
+        "head": _rect(-round_radius(hw.head_diameter), round_radius(hw.head_diameter),
                       top + g + hw.washer_thickness + TOUCH,
                       top + g + hw.washer_thickness + TOUCH + hw.head_height),
         "boss": _rect(-hw.joint_radius, hw.joint_radius, 0.0, D - t / 2 - g),
