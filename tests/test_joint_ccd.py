@@ -458,3 +458,19 @@ def test_design_predicts_the_kits_solids_ratio(cube_build):
     assert kit["alpha_range"][0] == pytest.approx(lk["collision"]["alpha"], abs=1e-6)
     assert kit["contraction_ratio"]["solids"] == pytest.approx(lk["kit_contraction_ratio"],
                                                                rel=0.10)
+
+
+@pytest.mark.slow
+def test_kit_model_contact_is_where_the_bunnys_kit_claim_ends():
+    """On the bunny at 400 mm the two joints at a track's ends overlapped as capsules
+    at alpha_max (design's model leaves them to the exact check): the claim then rested
+    on exact samples only. Now the claim's end is design's first contact."""
+    import linkcad
+    from conftest import shared_mesh
+    from linkcad.kit.build import best_stacking, model_floor
+
+    d = linkcad.design(str(shared_mesh("bunny")), size=400, hardware="m3")
+    lk = d.linkage
+    _, claim, blocker = best_stacking(lk, d.hardware, model_floor(lk))
+    assert claim is not None, blocker
+    assert claim[0] == pytest.approx(lk.extra["collision"]["alpha"], abs=1e-6)

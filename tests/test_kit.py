@@ -162,6 +162,23 @@ def test_joint_capsules_contain_the_hardware_check_meshes(preset):
     assert {"washer", "nut"} <= kinds
 
 
+def test_hub_clearance_equals_its_pair_by_pair_reference():
+    from linkcad.linkage.hubs import hub_clearance_reference, poly_distance, poly_distances
+
+    rng = np.random.default_rng(3)
+    for _ in range(150):
+        d = int(rng.integers(2, 6))
+        phis, off = rng.uniform(0, 2 * np.pi, d), rng.uniform(4.0, 40.0, d)
+        assert hub_clearance(phis, off, HW) == pytest.approx(
+            hub_clearance_reference(phis, off, HW), abs=1e-12)
+    P, Q = rng.normal(size=(2, 200, 3, 2)) * 5 + rng.normal(size=(2, 200, 1, 2)) * 8
+    from scipy.spatial import ConvexHull  # random triangles: convex, either winding
+    ref = [poly_distance(p[ConvexHull(p).vertices], q[ConvexHull(q).vertices])
+           for p, q in zip(P, Q)]
+    assert np.allclose(poly_distances(P, Q), ref, atol=1e-12)
+    assert (np.asarray(ref) == 0).any() and (np.asarray(ref) > 0).any()
+
+
 def test_hub_check_sees_units_too_close():
     # two units 20 degrees apart around a track cannot clear at a small offset
     d = hub_clearance(np.radians([0.0, 20.0]), [10.0, 10.0], HW)

@@ -66,9 +66,11 @@ def best_stacking(linkage, hw, lo):
 
     Bent bars keep the layers they were bent on (``deform.chirality``); an
     optimised linkage first tries the layers it was scored on
-    (:func:`linkcad.linkage.layers.recorded_layers`).
+    (:func:`linkcad.linkage.layers.recorded_layers`). Straight bars are ranked on
+    the thick-part model, whose first contact is the capsules' claim
+    (:mod:`linkcad.collision.thick_parts`), so the envelope runs once.
     """
-    best, err = None, None
+    err, found = None, []
     bent = linkage.extra.get("deform", {}).get("chirality") if linkage.polylines else None
     rec = recorded_layers(linkage)
     if bent is not None:
@@ -80,10 +82,16 @@ def best_stacking(linkage, hw, lo):
                                                          (node_chirality(linkage), None)]
     for chi, start in choices:
         try:
-            st = stacking(linkage, hw, chirality=chi, start=start)
+            found.append((chi, stacking(linkage, hw, chirality=chi, start=start)))
         except LinkcadError as e:  # (recorded offsets above a hub's feasible interval)
             err = e
-            continue
+    if not found:
+        raise err
+    if not linkage.polylines and len(found) > 1:
+        contact = [_thick_contact(linkage, hw, chi, st, lo) for chi, st in found]
+        found = [found[int(np.argmin(contact))]]  # the first of equals: design's choice
+    best = None
+    for chi, st in found:
         model = build_model(linkage, st, hw)
         claim, blocker = envelope_range(model, linkage, hw, lo)
         score = -np.inf if claim is None else -claim[0]
@@ -91,9 +99,19 @@ def best_stacking(linkage, hw, lo):
             best = (score, model, claim, blocker)
         if claim is not None and np.isclose(claim[0], lo):
             break
-    if best is None:
-        raise err
     return best[1:]
+
+
+def _thick_contact(linkage, hw, chi, st, lo):
+    """The first contact of the kit's capsules on these layers (lo when none above it)."""
+    from linkcad.collision.joint_ccd import earliest_joint_contact
+    from linkcad.collision.thick_parts import JointModel, sizes
+
+    r, rb, e = sizes(hw)
+    model = JointModel(r, np.asarray(chi, float), float(st.pitch), D=np.asarray(st.D, float),
+                       bar_radius=rb, stack=e)
+    a = earliest_joint_contact(linkage, model, floor=lo)[0]
+    return lo if a is None else a
 
 
 def solids_bbox_volume(model, hulls, linkage, alpha):

@@ -99,8 +99,9 @@ def _separated(P, Q):
     return False
 
 
-def _poly_distance(P, Q):
-    """Distance between convex polygons (k, 2); 0 when they overlap."""
+def poly_distance(P, Q):
+    """Distance between convex polygons (k, 2); 0 when they overlap (the loop reference
+    that :func:`poly_distances` is held equal to)."""
     if not _separated(P, Q):
         return 0.0
     best = np.inf
@@ -113,6 +114,38 @@ def _poly_distance(P, Q):
     return best
 
 
+def poly_distances(P, Q):
+    """Distances between pairs of convex polygons, (n, k, 2) and (n, k, 2) -> (n,), mm;
+    0 where a pair overlaps (separating axes, then vertex-to-edge distances both ways)."""
+    P, Q = np.asarray(P, float), np.asarray(Q, float)
+    sep = np.zeros(len(P), bool)
+    for poly in (P, Q):
+        e = np.roll(poly, -1, axis=1) - poly
+        nrm = np.stack([-e[..., 1], e[..., 0]], axis=-1)  # (n, k, 2)
+        a = np.einsum("nvc,nkc->nvk", P, nrm)
+        b = np.einsum("nvc,nkc->nvk", Q, nrm)
+        sep |= np.any((a.max(1) < b.min(1)) | (b.max(1) < a.min(1)), axis=1)
+    best = np.full(len(P), np.inf)
+    for A, B in ((P, Q), (Q, P)):
+        s0 = B[:, None, :, :]  # (n, 1, k, 2): edges
+        d = np.roll(B, -1, axis=1)[:, None] - s0
+        w = A[:, :, None, :] - s0  # (n, v, k, 2)
+        u = np.clip(np.sum(w * d, -1) / np.sum(d * d, -1), 0.0, 1.0)
+        r = w - u[..., None] * d
+        best = np.minimum(best, np.sqrt(np.sum(r * r, -1)).min(axis=(1, 2)))
+    return np.where(sep, best, 0.0)
+
+
+@functools.lru_cache(maxsize=16)
+def _unit_pairs(d):
+    """Index pairs (unit i, element ki, unit j, element kj) a hub's check needs: every
+    element of unit i but its boss against every element of unit j != i (element order
+    plate, washer, head, boss; a symmetric pair once)."""
+    out = [(i, ki, j, kj) for i in range(d) for j in range(d) if i != j
+           for ki in range(3) for kj in range(4) if kj == 3 or j > i]
+    return np.array(out, np.int64).reshape(-1, 4)
+
+
 def hub_clearance(phis, offsets, hw, pilot_depth=0.0):
     """Smallest clearance between different units' parts at one hub, mm.
 
@@ -123,6 +156,16 @@ def hub_clearance(phis, offsets, hw, pilot_depth=0.0):
     offsets : (d,) float, mm
         Each unit's layer offset D_u.
     """
+    elems = np.array([[_place(r, phi) for r in _unit_elements(D, hw, pilot_depth).values()]
+                      for phi, D in zip(phis, offsets)])  # (d, 4, 4, 2)
+    idx = _unit_pairs(len(elems))
+    if not len(idx):
+        return np.inf
+    return float(poly_distances(elems[idx[:, 0], idx[:, 1]], elems[idx[:, 2], idx[:, 3]]).min())
+
+
+def hub_clearance_reference(phis, offsets, hw, pilot_depth=0.0):
+    """:func:`hub_clearance` pair by pair with :func:`poly_distance` (the test oracle)."""
     elems = [{k: _place(r, phi) for k, r in _unit_elements(D, hw, pilot_depth).items()}
              for phi, D in zip(phis, offsets)]
     best = np.inf
@@ -134,7 +177,7 @@ def hub_clearance(phis, offsets, hw, pilot_depth=0.0):
                 for kj in ("plate", "washer", "head", "boss"):
                     if kj != "boss" and j < i:
                         continue  # symmetric pair done already
-                    best = min(best, _poly_distance(elems[i][ki], elems[j][kj]))
+                    best = min(best, poly_distance(elems[i][ki], elems[j][kj]))
     return best
 
 
