@@ -370,7 +370,7 @@ def bend(d, steps=90, time_budget=None, progress=None):
     return Design(d.mesh, d.graph, out, d.hardware, dict(d.meta))
 
 
-def build_kit(d, samples=32, workers=1, progress=None):
+def build_kit(d, samples=32, workers=None, progress=None):
     """The kit of a design: parts, B-rep solids and the clearance proof (not yet written).
 
     Returns
@@ -392,6 +392,10 @@ def build_kit(d, samples=32, workers=1, progress=None):
                            fix="design with a hardware preset, e.g. hardware='m3'")
     if int(samples) != samples or samples < 2:
         raise LinkcadError("need at least 2 alphas", item="samples")
+    if workers is None:
+        from linkcad.kit.clearance import cores
+
+        workers = cores()
     kit = build(d.linkage, d.hardware, samples=int(samples), workers=workers, progress=progress)
     require_printable(kit, d.hardware)
     return kit

@@ -223,6 +223,28 @@ def test_clearance_check_finds_planted_interference():
     assert model_floor(lk) >= lk.alpha_range[0]
 
 
+def test_congruent_pairs_checked_once_find_what_every_pair_finds():
+    # the cube's symmetric copies: below its claim (0.432) the solids collide in many
+    # congruent places; checking one of each names every one of them all the same
+    from linkcad.kit.solids import check_mesh
+
+    lk = builtin_linkage("cube")
+    model = build_model(lk, stacking(lk, HW), HW)
+    meshes = {k: check_mesh(p, HW) for k, p in model.parts.items()}
+    alphas = [float(lk.alpha_range[1]), 0.42, 0.38]
+    fast = check(model, lk, meshes, alphas, HW.clearance)
+    every = check(model, lk, meshes, alphas, HW.clearance, congruent=False)
+    assert fast.pairs_congruent > 0.3 * every.pairs_checked
+    assert fast.pairs_checked + fast.pairs_congruent == every.pairs_checked
+    for kind in ("interferences", "clearance_violations"):
+        a = sorted((f.alpha, f.a, f.b, round(f.volume, 6), round(f.gap, 6))
+                   for f in getattr(fast, kind))
+        b = sorted((f.alpha, f.a, f.b, round(f.volume, 6), round(f.gap, 6))
+                   for f in getattr(every, kind))
+        assert a == b, kind
+    assert len(every.interferences) > 4
+
+
 def test_failed_kit_leaves_no_directory(tmp_path, monkeypatch):
     from linkcad.cli.kit import write_kit
     from linkcad.kit import export

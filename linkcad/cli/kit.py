@@ -1,6 +1,5 @@
 """``linkcad kit RUN`` and ``linkcad build SHAPE_OR_MESH``: write a fabrication kit."""
 
-import os
 import sys
 import time
 from pathlib import Path
@@ -44,8 +43,8 @@ def _kit_options(p, hardware=True):
                        help="hardware preset name or .toml (default: the one the run used)")
     p.add_argument("--samples", type=count(2), default=32,
                    help="alphas of the exact clearance check across the range (default 32)")
-    p.add_argument("--workers", type=count(1), default=min(2, os.cpu_count() or 1),
-                   help="processes for the clearance check")
+    p.add_argument("--workers", type=count(1), default=None,
+                   help="processes for the clearance check (default: the cores)")
     p.add_argument("--kit-dir", default=None, help="output folder (default RUN/kit)")
 
 
@@ -74,7 +73,9 @@ def write_kit(run, linkage, hw, args):
     t0 = time.perf_counter()
     out = replaceable(Path(args.kit_dir) if args.kit_dir else run / "kit", "parts.json",
                       item="--kit-dir")
-    kit = build_kit(linkage, hw, samples=args.samples, workers=args.workers,
+    from linkcad.kit.clearance import cores
+
+    kit = build_kit(linkage, hw, samples=args.samples, workers=args.workers or cores(),
                     progress=_progress())
     require_printable(kit, hw)
     export.write_kit(kit, linkage, hw, out, run / "linkage.json" if run is not None else None,

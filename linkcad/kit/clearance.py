@@ -28,6 +28,17 @@ from linkcad.collision.broadphase import box_pairs
 from linkcad.collision.distance import point_segment_distance, segment_distance
 from linkcad.kit.parts import poses
 
+
+def cores():
+    """The CPUs this process may run on (the clearance check's default workers)."""
+    import os
+
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # (not Linux)
+        return max(1, os.cpu_count() or 1)
+
+
 #: An interference below this volume is numerical noise, mm^3.
 VOLUME_TOL = 1e-3
 
@@ -45,6 +56,7 @@ class Finding:
 class Report:
     alphas: np.ndarray
     pairs_checked: int
+    pairs_congruent: int = 0  # pairs not intersected: congruent to one that was
     interferences: list = field(default_factory=list)
     clearance_violations: list = field(default_factory=list)
     seconds: float = 0.0
@@ -196,6 +208,30 @@ def _init_worker(meshes, placements, labels, members):
               members=members)
 
 
+def body_shapes(placements, labels, members):
+    """An id per body for its shape: bodies of the same parts placed alike in their own
+    frame (the first instance's part frame) share it, (n_bodies,) int."""
+    ids, out = {}, []
+    for idx in members:
+        inv = np.linalg.inv(placements[idx[0]])
+        sig = tuple(sorted((labels[i], _rounded(inv @ placements[i])) for i in idx))
+        out.append(ids.setdefault(sig, len(ids)))
+    return np.array(out, np.int64)
+
+
+def _rounded(T):
+    # 1e-7 in rotation, 1e-5 mm in translation; + 0.0 folds -0.0 into 0.0
+    return (np.round(T[:3, :3], 7) + 0.0).tobytes() + (np.round(T[:3, 3], 5) + 0.0).tobytes()
+
+
+def pair_key(shape, frame, pair, need_gap):
+    """What an exact check of a body pair depends on: both shapes, whether the gap counts,
+    and the second body's pose in the first's frame (``frame``: (n, 4, 4) at this alpha)."""
+    x, y = pair
+    rel = np.linalg.solve(frame[x], frame[y])
+    return int(shape[x]), int(shape[y]), bool(need_gap), _rounded(rel)
+
+
 def _pair(a, b, need_gap, clearance):
     vol = (a ^ b).volume()
     if vol > VOLUME_TOL:
@@ -245,7 +281,7 @@ def _self_pairs(model, members, meshes, clearance):
     return out
 
 
-def check(model, linkage, meshes, alphas, clearance, workers=1, progress=None):
+def check(model, linkage, meshes, alphas, clearance, workers=1, progress=None, congruent=True):
     """Exact interference and clearance check of the kit's solids.
 
     Parameters
@@ -256,11 +292,15 @@ def check(model, linkage, meshes, alphas, clearance, workers=1, progress=None):
     alphas : (A,) float
     clearance : float, mm
         Required gap between bodies that do not mate.
+    congruent : bool
+        Intersect one pair of each congruent set (False: every pair, the oracle).
 
     Returns
     -------
     Report
-        ``pairs_checked`` counts body pairs intersected with manifold3d.
+        ``pairs_checked`` counts body pairs intersected with manifold3d;
+        ``pairs_congruent`` those skipped as congruent to one checked (the same
+        two body shapes in the same relative pose: a symmetric linkage's copies).
     """
     import time
 
@@ -275,10 +315,12 @@ def check(model, linkage, meshes, alphas, clearance, workers=1, progress=None):
     labels = model.instance_labels()
     arrays = {k: (np.asarray(m.vertices), np.asarray(m.faces)) for k, m in meshes.items()}
     init = (arrays, placements, labels, members)
-    tasks, done_fixed, n_pairs = [], set(), 0
-    for a in alphas:
+    shape = body_shapes(placements, labels, members)
+    tasks, done_fixed, n_pairs, seen, same, n_all = [], set(), 0, {}, {}, 0
+    for ai, a in enumerate(alphas):
         # body motions from alpha_max: one pose per body (its first instance)
         M = poses(placements[first], moves, linkage, model.alpha_max, a) @ inv0
+        frame = M @ placements[first]  # each body's frame at alpha
         keep, need = [], []
         for x, y in geo.candidates(M, clearance):
             p = (int(x), int(y))
@@ -286,12 +328,18 @@ def check(model, linkage, meshes, alphas, clearance, workers=1, progress=None):
                 if p in done_fixed:
                     continue
                 done_fixed.add(p)
+            n_all += 1
+            key = pair_key(shape, frame, p, p not in mates)
+            if congruent and key in seen:  # congruent to a pair checked already (symmetric linkages)
+                same.setdefault(seen[key], []).append((ai, p, p not in mates))
+                continue
+            seen[key] = (ai, p)
             keep.append(p)
             need.append(p not in mates)
         n_pairs += len(keep)
         for s in range(0, len(keep), 300):
             tasks.append((float(a), M, keep[s:s + 300], need[s:s + 300], clearance))
-    report = Report(np.asarray(alphas), n_pairs)
+    report = Report(np.asarray(alphas), n_pairs, pairs_congruent=n_all - n_pairs)
     _init_worker(*init)
     _collect(report, _self_pairs(model, members, meshes, clearance))
     if workers > 1 and len(tasks) > 1:
@@ -305,6 +353,15 @@ def check(model, linkage, meshes, alphas, clearance, workers=1, progress=None):
             _collect(report, _check_pairs(task))
             if progress:
                 progress(k + 1, len(tasks))
+    # a congruent pair fails with its representative: check those to name their parts
+    index = {float(a): ai for ai, a in enumerate(alphas)}
+    hit = {(index[f.alpha], (int(of[f.a]), int(of[f.b])))
+           for f in report.interferences + report.clearance_violations if f.alpha in index}
+    hit |= {(ai, (y, x)) for ai, (x, y) in hit}
+    for rep in sorted(hit & set(same)):
+        for ai, p, nd in same[rep]:
+            M = poses(placements[first], moves, linkage, model.alpha_max, alphas[ai]) @ inv0
+            _collect(report, _check_pairs((float(alphas[ai]), M, [p], [nd], clearance)))
     report.seconds = time.perf_counter() - t0
     return report
 
