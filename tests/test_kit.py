@@ -310,10 +310,10 @@ def test_sphere_kit_at_200mm_is_flagged_with_parts_named():
     assert "alpha" in text and "B0" in text
 
 
-def _bent(lk, bars, bulge, out_of_plane):
+def _bent(lk, bars, bulge, out_of_plane, points=7):
     pts = lk.bar_points(lk.alpha_range[1])
     N = lk.plane_normal[lk.bar_unit]
-    s = np.linspace(0.0, 1.0, 7)[:, None]
+    s = np.linspace(0.0, 1.0, points)[:, None]
     for b in bars:
         arms = []
         for a, c in ((pts[b, 0], pts[b, 1]), (pts[b, 1], pts[b, 2])):
@@ -321,6 +321,26 @@ def _bent(lk, bars, bulge, out_of_plane):
             arms.append(a + s * (c - a) + bulge * np.sin(np.pi * s) * d)
         lk.polylines[b] = np.vstack([arms[0], arms[1][1:]])
     return lk
+
+
+def test_a_finely_bent_bar_is_one_watertight_engraved_solid():
+    # what `linkcad deform` writes: 91 points, 0.65 mm out of the plane, a corner at
+    # the hinge. A smooth loft through it made shells OCC could not close ("not one
+    # closed solid"), and a label cutter short of the curved face a sealed void
+    from copy import deepcopy
+
+    from linkcad.kit.solids import part_solid, to_trimesh
+
+    lk = deepcopy(builtin_linkage("cube"))
+    lk.polylines = {}
+    _bent(lk, [1], -0.65, True, points=46)
+    model = build_model(lk, stacking(lk, HW), HW)
+    part = next(model.parts[i.label] for i in model.instances if i.moves_with.get("bar") == 1)
+    mesh = to_trimesh(part_solid(part, HW, engraved=True))
+    assert mesh.is_watertight and len(mesh.split(only_watertight=False)) == 1
+    flat = to_trimesh(part_solid(part, HW, engraved=False))
+    engraved = flat.volume - mesh.volume
+    assert 0.1 < engraved < 0.05 * flat.volume  # the label is cut, and only the label
 
 
 @pytest.mark.parametrize("out_of_plane", [False, True])

@@ -46,10 +46,12 @@ def font_path():
     return path
 
 
-def _engrave(bd, solid, label, size, depth, location):
-    """Cut ``label`` ``depth`` deep into the face at ``location`` (text on its XY plane)."""
+def _engrave(bd, solid, label, size, depth, location, above=0.01):
+    """Cut ``label`` ``depth`` deep into the face at ``location`` (text on its XY plane);
+    the cutter reaches ``above`` past it (a bent bar's face curves away from the plane:
+    a cutter short of it leaves a sealed void, a second body)."""
     text = bd.Text(label, font_size=size, font_path=font_path())
-    cutter = bd.extrude(text, amount=depth + 0.01)
+    cutter = bd.extrude(text, amount=depth + above)
     cutter = location * bd.Pos(0, 0, -depth) * cutter
     return solid - cutter
 
@@ -67,19 +69,31 @@ def _flat_outline(bd, pts, w):
     return sk
 
 
-def _lofted(bd, poly, w, t):
-    """A bar bent out of its plane: rectangles w x t normal to the path, the thickness
-    kept along the joint axis (z), lofted; flat discs at the three joints."""
+BEND_SECTIONS_TOL = 0.01  # mm: sections kept where the centreline bends more than this
+
+
+def _lofted(bd, poly, w, t, hinge):
+    """A bar bent out of its plane: per arm (the hinge is a corner), rectangles w x t
+    normal to the path with the thickness kept along the joint axis (z), ruled from
+    section to section. A smooth loft through the hinge's corner, or through a
+    hundred sections, makes shells OCC cannot close."""
+    from linkcad.kit.envelope import simplify_polyline
+
     poly = np.asarray(poly, float)
-    tang = np.gradient(poly, axis=0)
-    tang /= np.linalg.norm(tang, axis=1, keepdims=True)
-    sections = []
-    for p, T in zip(poly, tang):
-        u = np.cross([0.0, 0.0, 1.0], T)
-        u /= np.linalg.norm(u)
-        plane = bd.Plane(origin=tuple(p), x_dir=tuple(u), z_dir=tuple(T))
-        sections.append(plane * bd.Rectangle(w, t))
-    return bd.loft(sections, ruled=False)
+    solid = None
+    for arm in (poly[:hinge + 1], poly[hinge:]):
+        q = arm[simplify_polyline(arm, BEND_SECTIONS_TOL)]
+        tang = np.gradient(q, axis=0) if len(q) > 2 else np.repeat(q[1:] - q[:1], len(q), 0)
+        tang /= np.linalg.norm(tang, axis=1, keepdims=True)
+        sections = []
+        for p, T in zip(q, tang):
+            u = np.cross([0.0, 0.0, 1.0], T)
+            u /= np.linalg.norm(u)
+            plane = bd.Plane(origin=tuple(p), x_dir=tuple(u), z_dir=tuple(T))
+            sections.append(plane * bd.Rectangle(w, t))
+        piece = bd.loft(sections, ruled=True)
+        solid = piece if solid is None else solid + piece
+    return solid
 
 
 def bar_solid(params, label=None, hw=None):
@@ -101,9 +115,15 @@ def bar_solid(params, label=None, hw=None):
         solid = bd.extrude(_flat_outline(bd, [tuple(q[:2]) for q in poly], w), amount=t / 2,
                            both=True)
     else:
-        solid = _lofted(bd, poly, w, t)
+        solid = _lofted(bd, poly, w, t, params["hinge_index"])
         for x, y in pts:
             solid = solid + bd.Pos(x, y, 0) * bd.Cylinder(w / 2, t)
+        length = float(np.linalg.norm(np.diff(np.asarray(poly, float), axis=0), axis=1).sum())
+        low, high = 0.95 * w * t * length, 1.05 * w * t * (length + 1.5 * w)
+        if not low <= abs(solid.volume) <= high:  # a broken shell can pass as a solid
+            raise LinkcadError(f"the bent bar's solid has {abs(solid.volume):.0f} mm^3, not "
+                               f"{low:.0f}-{high:.0f}", item=label or "bar",
+                               fix="report this with the linkage.json")
     hole_d = hw.clearance_hole if hw is not None else params.get("hole", 3.4)
     for (x, y), has in zip(pts, params["holes"]):
         if has:
@@ -121,7 +141,8 @@ def bar_solid(params, label=None, hw=None):
             ang = float(np.degrees(np.arctan2(d[1], d[0])))
         place = bd.Location((at[0], at[1], at[2] + t / 2), (0, 0, ang))
         size = min(hw.label_size if hw else 3.0, 0.6 * w)
-        solid = _engrave(bd, solid, label, size, hw.label_depth if hw else 0.4, place)
+        solid = _engrave(bd, solid, label, size, hw.label_depth if hw else 0.4, place,
+                         above=0.01 if poly is None else 0.5)
     return _one_solid(solid, label or "bar")
 
 
