@@ -185,6 +185,23 @@ def test_deform_run_is_collision_free_at_every_step(layers):
     rest = np.linalg.norm(np.diff(ch.X0, axis=1), axis=2).sum(axis=1)
     now = np.linalg.norm(np.diff(res.X, axis=1), axis=2).sum(axis=1)
     assert np.all(np.abs(now / rest - 1) < 0.02)
+    # no bar leaves its layer by more than half the axial gap (its neighbour's room)
+    off = np.abs(np.einsum("cpk,ck->cp", res.X - ch.X0, ch.normal))
+    assert off.max() <= HW.axial_gap / 2 + 1e-9
+
+
+def test_a_bar_bending_off_its_layer_stops_the_bend():
+    # `build cube --deform` once bent a bar 0.65 mm out of its plane into its unit
+    # partner, 0.5 mm away on the next layer (9 mm^3 of interference in the solids)
+    lk = builtin_linkage("cube")
+    off = rods.layer_offsets(lk, HW)[0]
+    _, free = solve.deform(lk, HW, steps=40, segments=12, max_nfev=30, bar_offset=off,
+                           limits=rods.Limits(max_out_of_plane=np.inf))
+    ch, res = solve.deform(lk, HW, steps=40, segments=12, max_nfev=30, bar_offset=off)
+    moved = np.abs(np.einsum("cpk,ck->cp", free.X - ch.X0, ch.normal)).max()
+    assert moved > HW.axial_gap / 2, "the free bend leaves its layer's room (else this shows nothing)"
+    assert "off its layer" in res.stop and res.alpha > free.alpha
+    assert np.abs(np.einsum("cpk,ck->cp", res.X - ch.X0, ch.normal)).max() <= HW.axial_gap / 2
 
 
 def test_a_bend_stopped_early_keeps_the_straight_bars():

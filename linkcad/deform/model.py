@@ -42,6 +42,10 @@ class Limits:
 
     max_deviation: float = 3.0  # from the straight arm
     max_curvature: float = 1.0 / 30.0  # 1 / smallest bend radius
+    #: off its layer along the unit's normal; None: half the hardware's axial gap, so
+    #: that two bars on adjacent layers (a unit's pair, a stack) cannot bend into each
+    #: other, which the particles (spheres of the half thickness) do not see
+    max_out_of_plane: float = None
 
 
 @dataclass

@@ -146,6 +146,8 @@ def _deform(linkage, hw, steps, segments, limits, progress, start, max_nfev, sta
             time_budget, bar_offset, floor):
     deadline = None if time_budget is None else time.monotonic() + time_budget
     limits = limits or Limits()
+    out_of_plane = hw.axial_gap / 2 if limits.max_out_of_plane is None else \
+        limits.max_out_of_plane
     ch = make_chains(linkage, hw, segments, bar_offset)
     if floor is None:
         from linkcad.linkage.mechanics import joint_limit
@@ -190,9 +192,11 @@ def _deform(linkage, hw, steps, segments, limits, progress, start, max_nfev, sta
                 a = float(np.cos(0.5 * (np.arccos(prev) + np.arccos(a))))  # half step in theta
                 continue
             dev, cur = deviation(ch, Xn).max(), curvature(ch, Xn).max()
-            if dev > limits.max_deviation or cur > limits.max_curvature:
+            off = float(np.abs(np.einsum("cpk,ck->cp", Xn - ch.X0, ch.normal)).max())
+            if dev > limits.max_deviation or cur > limits.max_curvature or off > out_of_plane:
                 stop = (f"bend limit at alpha {a:.4f} (deviation {dev:.2f} mm, "
-                        f"curvature {cur:.4f} /mm)")
+                        f"curvature {cur:.4f} /mm, {off:.2f} mm off its layer, at most "
+                        f"{out_of_plane:.2f})")
                 break
             X, terms, prev = Xn, tn, a
             if a == target:
