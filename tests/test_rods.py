@@ -199,7 +199,7 @@ def test_a_bar_bending_off_its_layer_stops_the_bend():
                            limits=rods.Limits(max_out_of_plane=np.inf))
     ch, res = solve.deform(lk, HW, steps=40, segments=12, max_nfev=30, bar_offset=off)
     moved = np.abs(np.einsum("cpk,ck->cp", free.X - ch.X0, ch.normal)).max()
-    assert moved > HW.axial_gap / 2, "the free bend leaves its layer's room (else this shows nothing)"
+    assert moved > HW.axial_gap / 2, "the free bend leaves its layer's room (else: no test)"
     assert "off its layer" in res.stop and res.alpha > free.alpha
     assert np.abs(np.einsum("cpk,ck->cp", res.X - ch.X0, ch.normal)).max() <= HW.axial_gap / 2
 
