@@ -50,6 +50,7 @@ class Kit:
     ratio_solids: float = None
     messages: list = field(default_factory=list)
     notes: list = field(default_factory=list)
+    laid: dict = field(default_factory=dict)  # label -> on the plate (kit.plates), once
 
 
 def model_floor(linkage):

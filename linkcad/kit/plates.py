@@ -81,12 +81,23 @@ def on_plate(mesh, kind, W, H):
     return m
 
 
+def laid_out(kit, label, hw):
+    """:func:`on_plate` of a kit's part, computed once per kit (``kit.laid``)."""
+    laid = getattr(kit, "laid", None)
+    if laid is None or label not in laid:
+        m = on_plate(kit.meshes[label], kit.model.parts[label].kind, *hw.plate)
+        if laid is None:
+            return m
+        laid[label] = m
+    return laid[label]
+
+
 def require_printable(kit, hw):
     """Raise when a printed part fits the build plate at no turn."""
     W, H = hw.plate
     for label, mesh in kit.meshes.items():
         part = kit.model.parts[label]
-        if part.printed and on_plate(mesh, part.kind, W, H) is None:
+        if part.printed and laid_out(kit, label, hw) is None:
             m = lay_flat(mesh, part.kind)
             ext = np.sort(m.extents[:2])[::-1]
             raise LinkcadError(f"part is {ext[0]:.0f} x {ext[1]:.0f} mm laid flat and fits the "
@@ -108,7 +119,7 @@ def pack_plates(kit, hw):
     items = [ins.label for ins in kit.model.instances if kit.model.parts[ins.label].printed]
     flat = {}
     for label in sorted(set(items)):
-        m = on_plate(kit.meshes[label], kit.model.parts[label].kind, W, H)
+        m = laid_out(kit, label, hw)
         if m is None:
             raise LinkcadError("part fits the build plate at no turn", item=label,
                                fix="use a larger [print] plate or a smaller --size")
