@@ -165,15 +165,17 @@ NODE_COUNTS = (30, 24, 19, 15, 12, 10, 8)
 
 def coarsest_needed(mesh, hw, max_valence=4):
     """The finest automatic graph (of :data:`NODE_COUNTS` nodes) whose kit folds at the
-    mesh's size with ``hw``; the finest that can be made when none does (the design
-    then says at which size it would)."""
+    mesh's size with ``hw``; when none does, the finest whose hubs can be stacked (the
+    design then says at which size it folds), else the finest that can be made."""
     from linkcad.errors import LinkcadError
     from linkcad.graph.autograph import propose_graph
     from linkcad.linkage.design import design_linkage
     from linkcad.linkage.hubs import hub_min_angle
     from linkcad.optimize.objective import folding_scale
 
-    first, angle = None, hub_min_angle(hw)
+    from linkcad.linkage.layers import hub_gaps, node_units
+
+    first, buildable, angle = None, None, hub_min_angle(hw)
     for k in NODE_COUNTS:
         try:
             g = propose_graph(mesh, nodes=min(k, len(mesh.vertices)), max_valence=max_valence,
@@ -183,8 +185,12 @@ def coarsest_needed(mesh, hw, max_valence=4):
         except LinkcadError:
             continue
         first = first or g
+        gaps = hub_gaps(link, node_units(link))
+        if buildable is None and np.degrees(gaps.min()) >= hub_min_angle(hw, margin=0.0):
+            buildable = g  # (a kit at some size: its hubs can be stacked)
         if folding_scale(link, hw, upper=1.0) is not None:
             return g
+    first = buildable or first
     if first is None:
         return propose_graph(mesh, max_valence=max_valence, min_angle=angle)
     return first

@@ -131,6 +131,21 @@ def test_auto_graph_on_shared_mesh(tmp_path):
     assert data["coplanarity_residual"] <= 1e-9 * 200
 
 
+def test_automatic_graph_that_cannot_fold_here_can_still_be_built():
+    # bob at 400 mm with M3: no node count folds; the 30-node graph had a node 1.3 deg
+    # wide (no hub at any size), so the design must pick one whose hubs stack
+    import linkcad
+    from conftest import shared_mesh
+    from linkcad.linkage.hubs import hub_min_angle
+    from linkcad.linkage.layers import hub_gaps, node_units
+    from linkcad.presets import load_hardware
+
+    with pytest.warns(UserWarning, match="design at --size"):
+        d = linkcad.design(str(shared_mesh("bob")), size=400, hardware="m3")
+    gaps = np.degrees(hub_gaps(d.linkage, node_units(d.linkage)))
+    assert gaps.min() >= hub_min_angle(load_hardware("m3"), margin=0.0)
+
+
 @pytest.mark.parametrize("suffix", [".obj", ".stl", ".ply", ".off", ".glb"])
 def test_every_mesh_format_loads_and_scales(tmp_path, suffix):
     import trimesh
