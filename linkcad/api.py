@@ -163,17 +163,33 @@ def graph_for(mesh, builtin, graph=None, nodes=None, max_valence=4, hw=None):
 NODE_COUNTS = (30, 24, 19, 15, 12, 10, 8)
 
 
+def _buildable(link, hw):
+    """Whether the hubs of a linkage can be stacked and no unit is blocked by its joints
+    at every angle (then a kit folds at some size)."""
+    from linkcad.errors import LinkcadError
+    from linkcad.linkage.hubs import hub_min_angle
+    from linkcad.linkage.layers import hub_gaps, node_units
+    from linkcad.linkage.mechanics import alpha_range
+
+    if np.degrees(hub_gaps(link, node_units(link)).min()) < hub_min_angle(hw, margin=0.0):
+        return False
+    try:
+        alpha_range(link, hw, suggest=False)
+    except LinkcadError:
+        return False
+    return True
+
+
 def coarsest_needed(mesh, hw, max_valence=4):
     """The finest automatic graph (of :data:`NODE_COUNTS` nodes) whose kit folds at the
-    mesh's size with ``hw``; when none does, the finest whose hubs can be stacked (the
-    design then says at which size it folds), else the finest that can be made."""
+    mesh's size with ``hw``; when none does, the finest whose hubs can be stacked and
+    whose units the joints do not block (the design then says at which size it
+    folds), else the finest that can be made."""
     from linkcad.errors import LinkcadError
     from linkcad.graph.autograph import propose_graph
     from linkcad.linkage.design import design_linkage
     from linkcad.linkage.hubs import hub_min_angle
     from linkcad.optimize.objective import folding_scale
-
-    from linkcad.linkage.layers import hub_gaps, node_units
 
     first, buildable, angle = None, None, hub_min_angle(hw)
     for k in NODE_COUNTS:
@@ -185,9 +201,8 @@ def coarsest_needed(mesh, hw, max_valence=4):
         except LinkcadError:
             continue
         first = first or g
-        gaps = hub_gaps(link, node_units(link))
-        if buildable is None and np.degrees(gaps.min()) >= hub_min_angle(hw, margin=0.0):
-            buildable = g  # (a kit at some size: its hubs can be stacked)
+        if buildable is None and _buildable(link, hw):
+            buildable = g  # (a kit at some larger size)
         if folding_scale(link, hw, upper=1.0) is not None:
             return g
     first = buildable or first
