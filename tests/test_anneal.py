@@ -349,6 +349,24 @@ def test_bench_reposition_runs_the_objective_it_is_given():
             assert best["energy"] == pytest.approx(best["ratio"], rel=1e-12)
 
 
+def test_bench_optimize_with_hardware_rows(tmp_path, capsys):
+    """``linkcad bench optimize --hardware m3``: both rates from the same process, the
+    kit ratios at the start and of the best state, and the issue's targets."""
+    from linkcad.cli.main import main
+
+    assert main(["bench", "optimize", "--hardware", "m3", "--shapes", "cube",
+                 "--time-budget", "2s", "--size", "200", "-o", str(tmp_path)]) == 0
+    doc = json.loads((tmp_path / "optimize_hardware.json").read_text())
+    row = doc["rows"][0]
+    assert doc["hardware"] == "m3" and row["shape"] == "cube" and row["size_mm"] == 200
+    assert 0 < row["evaluations_per_s"] <= row["tried_per_s"]
+    assert row["ideal_evaluations_per_s"] > 0
+    assert row["hardware_over_ideal"] == pytest.approx(
+        row["evaluations_per_s"] / row["ideal_evaluations_per_s"], rel=1e-2)
+    assert row["best_kit_ratio"] <= row["start_kit_ratio"] and not row["disagrees"]
+    assert "eval/s" in capsys.readouterr().out
+
+
 def test_a_result_worse_than_the_start_is_not_written(monkeypatch):
     """Whatever the chains found, the written result is never worse than the start by the
     kit's measure: when every chain's best rescores worse, the start is kept and said."""

@@ -7,7 +7,7 @@ from linkcad.bench.suite import machine
 
 def run(what, out, repeat=20, peer=True, time_budget=300.0, seed=0, shapes=None,
         repositioned=None, workers=1, optimize=None, objective="ratio", meshes=False,
-        size=400.0):
+        size=400.0, hardware=None):
     """Run a benchmark, print its table and write ``out/WHAT.json``."""
     from pathlib import Path
 
@@ -66,6 +66,15 @@ def run(what, out, repeat=20, peer=True, time_budget=300.0, seed=0, shapes=None,
         print(KIT_HEADER, flush=True)
         rows = bench_kit(shapes)
         extra = {"samples": 32, "workers": 2, "hardware": "m3"}
+    elif hardware is not None:
+        from linkcad.bench.optimize_hardware import HEADER as HW_HEADER
+        from linkcad.bench.optimize_hardware import bench_optimize_hardware
+
+        print(HW_HEADER, flush=True)
+        rows = bench_optimize_hardware(time_budget, seed, shapes, hardware, size)
+        extra = {"time_budget_s": time_budget, "seed": seed, "hardware": hardware,
+                 "size_mm": size, "chains": 1}
+        what = "optimize_hardware"
     else:
         print(OPTIMIZE_HEADER, flush=True)
         rows = bench_optimize(time_budget, seed, shapes, save=Path(out) / "optimize",

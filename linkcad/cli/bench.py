@@ -14,7 +14,8 @@ def cmd_bench(args):
                      shapes=args.shapes, repositioned=args.repositioned, workers=args.workers,
                      seed=args.seed,
                      optimize=parse_duration(args.optimize) if args.optimize else None,
-                     objective=args.objective, meshes=args.meshes, size=args.size)
+                     objective=args.objective, meshes=args.meshes, size=args.size,
+                     hardware=args.hardware)
 
 
 def add_parsers(sub):
@@ -41,7 +42,10 @@ def add_parsers(sub):
                    help="kit: one row per built-in and shared mesh (build at --size): kit or "
                         "why not, predicted and solids ratio, counts, time")
     p.add_argument("--size", type=number(unit=" mm"), default=400.0,
-                   help="kit --meshes: the model size (default 400)")
+                   help="kit --meshes, optimize --hardware: the model size (default 400)")
+    p.add_argument("--hardware", default=None,
+                   help="optimize: anneal with this preset's thick parts at --size, one chain, "
+                        "with the ideal-joint rate on the same linkage as the baseline")
     p.add_argument("--no-peer", action="store_true",
                    help="skip the ipctk peer (needs pip install 'linkcad[bench]')")
     p.set_defaults(func=cmd_bench)
