@@ -432,8 +432,16 @@ def test_kit_model_contact_matches_dense_sampling():
     rad = np.concatenate([np.full(K, model.radius), seg_r])
     i, j = np.triu_indices(len(P), 1)
     arm = np.r_[np.zeros(K, bool), np.arange(len(seg)) < n_arms]
-    keep = (edge[P[i, 0]] != edge[P[j, 0]]) & (joint[P[i, 0]] != joint[P[j, 0]])
-    keep &= ~(arm[i] & arm[j]) | model.bar_pairs
+    # the kit envelope's exemptions, written out: two arms of one edge or sharing a joint;
+    # an arm and a joint it is attached to; two parts of one joint or of one track's ends
+    ends = joint[P]  # (pieces, 2): an arm's endpoint and hinge joints, else the joint twice
+    share = (ends[i][:, :, None] == ends[j][:, None, :]).any(axis=(1, 2))
+    ji, jj = ends[i, 0], ends[j, 0]
+    track = (ji >= 0) & (jj >= 0) & (ji // 2 == jj // 2)
+    both = arm[i] & arm[j]
+    keep = np.where(both, ~share & (edge[P[i, 0]] != edge[P[j, 0]]),
+                    np.where(arm[i] | arm[j], ~share, ~share & ~track))
+    keep &= ~both | model.bar_pairs
     i, j = i[keep], j[keep]
     lo, hi = lk.alpha_range
     found = None

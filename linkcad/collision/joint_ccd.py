@@ -208,8 +208,41 @@ def first_cross(O, A, B, a0, a1, b0, b1, reach, p0, p1, tol):
     return _first(2, _NONE[0], O, A, B, a0, a1, b0, b1, reach, lip, p0, p1, tol)
 
 
+@njit(cache=True, inline="always")
+def _same_joint(a, b):
+    """One joint, or the two ends of one track (ids 2 t + side; they only move apart along
+    it, nearest at alpha_max, which the kit's exact check samples)."""
+    return a == b or (a >= 0 and b >= 0 and a // 2 == b // 2)
+
+
+@njit(cache=True, inline="always")
+def _exempt(edge, joint, seg, n_arms, K, i, j, kit):
+    """Whether boxes i < j never count.
+
+    Rods (``kit`` False): parts of one graph edge or one joint (their first rows).
+    Kit: as the envelope (:mod:`linkcad.kit.envelope`): two arms of one edge or sharing
+    a joint (a bar's own, a unit's hinge, a stack, a hub), a joint and the arms attached
+    to it, and the parts of one joint or of one track's two ends.
+    """
+    ri = i if i < K else seg[i - K, 0]
+    rj = j if j < K else seg[j - K, 0]
+    if not kit:
+        return edge[ri] == edge[rj] or joint[ri] == joint[rj]
+    arm_i = i >= K and i - K < n_arms
+    arm_j = j >= K and j - K < n_arms
+    if arm_i and arm_j:
+        a0, a1, b0, b1 = joint[seg[i - K, 0]], joint[seg[i - K, 1]], joint[seg[j - K, 0]], \
+            joint[seg[j - K, 1]]
+        return edge[ri] == edge[rj] or a0 == b0 or a0 == b1 or a1 == b0 or a1 == b1
+    if arm_i or arm_j:  # an arm against a joint (particle or hardware axis)
+        arm, other = (i, joint[rj]) if arm_i else (j, joint[ri])
+        return other == joint[seg[arm - K, 0]] or other == joint[seg[arm - K, 1]]
+    return _same_joint(joint[ri], joint[rj])
+
+
 @njit(cache=True)
-def _sweep(O, A, B, lo, hi, edge, joint, seg, seg_r, n_arms, r, bar_pairs, p0, p1, tol, depth):
+def _sweep(O, A, B, lo, hi, edge, joint, seg, seg_r, n_arms, r, bar_pairs, p0, p1, tol, depth,
+           kit):
     """Earliest contact phi in [p0, p1] among pairs whose boxes meet; (phi, i, j).
 
     Boxes 0..K-1 are the joint particles (radius ``r``), K.. the segments
@@ -217,6 +250,10 @@ def _sweep(O, A, B, lo, hi, edge, joint, seg, seg_r, n_arms, r, bar_pairs, p0, p
     arms, the rest the joints' hardware axes), of radius ``seg_r``. A pair
     meets closer than the sum of its radii; two arms only with ``bar_pairs``.
     With ``depth``: the summed overlap at p0 instead, (sum, -1, -1).
+
+    Pairs that never count (:func:`_exempt`): with ``kit`` those the kit's
+    envelope leaves to its exact check, else the rods' (any two parts of one
+    graph edge, or of one joint).
     """
     K = lo.shape[0] - seg.shape[0]
     N = lo.shape[0]
@@ -235,9 +272,9 @@ def _sweep(O, A, B, lo, hi, edge, joint, seg, seg_r, n_arms, r, bar_pairs, p0, p
                     min(hi[j0, az], hi[i0, az]) < max(lo[j0, az], lo[i0, az]):
                 continue
             i, j = min(i0, j0), max(i0, j0)
+            if _exempt(edge, joint, seg, n_arms, K, i, j, kit):
+                continue
             if j < K:
-                if edge[i] == edge[j] or joint[i] == joint[j]:
-                    continue
                 reach = 2 * r
                 if depth:
                     x, y = _at(O, A, B, i, c0, s0), _at(O, A, B, j, c0, s0)
@@ -248,8 +285,6 @@ def _sweep(O, A, B, lo, hi, edge, joint, seg, seg_r, n_arms, r, bar_pairs, p0, p
                 phi = first_negative(coef, p0, min(p1, best), tol)
             elif i < K:
                 e0, e1 = seg[j - K, 0], seg[j - K, 1]
-                if edge[i] == edge[e0] or joint[i] == joint[e0]:
-                    continue
                 reach = r + seg_r[j - K]
                 if depth:
                     total += max(0.0, reach - _point_segment(O, A, B, i, e0, e1, p0))
@@ -260,8 +295,6 @@ def _sweep(O, A, B, lo, hi, edge, joint, seg, seg_r, n_arms, r, bar_pairs, p0, p
                     continue
                 a0, a1 = seg[i - K, 0], seg[i - K, 1]
                 e0, e1 = seg[j - K, 0], seg[j - K, 1]
-                if edge[a0] == edge[e0] or joint[a0] == joint[e0]:
-                    continue
                 reach = seg_r[i - K] + seg_r[j - K]
                 if depth:
                     total += max(0.0, reach - _segment_segment(O, A, B, a0, a1, e0, e1, p0))
@@ -320,7 +353,7 @@ def earliest_joint_contact(linkage, model, floor=None, intervals=INTERVALS, bar_
     for u, w in zip(grid[:-1], grid[1:]):
         lo, hi = _boxes(O, A, B, K, seg, seg_r, u, w, model.radius)
         phi, i, j = _sweep(O, A, B, lo, hi, edge, joint, seg, seg_r, n_arms, model.radius,
-                           model.bar_pairs, u, w, PHI_TOL, False)
+                           model.bar_pairs, u, w, PHI_TOL, False, model.stack is not None)
         if np.isfinite(phi):
             arm = [k >= K and k - K < n_arms for k in (i, j)]
             kind = "bar-bar" if all(arm) else "joint-bar" if any(arm) else "joints"
@@ -340,6 +373,6 @@ def overlap_depth(linkage, model, alpha, bar_z=None):
     phi = float(np.arccos(np.clip(alpha, 0.0, 1.0)))
     lo, hi = _boxes(O, A, B, K, seg, seg_r, phi, phi, model.radius)
     return float(_sweep(O, A, B, lo, hi, edge, joint, seg, seg_r, n_arms, model.radius,
-                        model.bar_pairs, phi, phi, PHI_TOL, True)[0])
+                        model.bar_pairs, phi, phi, PHI_TOL, True, model.stack is not None)[0])
 
 

@@ -141,7 +141,7 @@ def particles(linkage, bar_z):
     edge : (3B,) int
         Graph edge of its bar.
     joint : (3B,) int
-        ``2 track + (side > 0)`` for endpoints, ``-1 - k`` (unique) for hinges.
+        ``2 track + (side > 0)`` for endpoints, ``-1 - h`` for hinge h.
     """
     c = linkage.center
     B_ = linkage.n_bars
@@ -156,7 +156,7 @@ def particles(linkage, bar_z):
     edge = np.repeat(linkage.bar_unit // 2, 3)
     joint = np.empty((B_, 3), np.int64)
     joint[:, :2] = 2 * t + (ends[:, :, 1] > 0)
-    joint[:, 2] = -1 - np.arange(B_)
+    joint[:, 2] = -1 - linkage.bar_hinge  # a unit's two bars share their hinge
     return O.reshape(-1, 3), A.reshape(-1, 3), Bv.reshape(-1, 3), edge, joint.ravel()
 
 
