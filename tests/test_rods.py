@@ -239,6 +239,11 @@ def test_deform_cli_writes_polylines_and_resumes(tmp_path):
     lk = read_linkage(run / "linkage.json")  # validates every polyline against its joints
     assert len(lk.polylines) == lk.n_bars
     assert (run / "linkage.straight.json").is_file()
+    # the report says what bending gained, from these fields
+    html = (run / "report.html").read_text()
+    gain = 100 * (1 - doc["deformed_contraction_ratio"] / doc["straight_contraction_ratio"])
+    assert 'id="bending"' in html and f'<span class="gain">{gain:.1f}%</span>' in html
+    assert f'<span class="bent">{len(lk.polylines)}</span>' in html
     # resume from the checkpoint: same answer, nothing re-solved past the end
     assert main(["deform", str(run), "--steps", "30", "--segments", "6", "--resume"]) == 0
     again = json.loads((run / "linkage.json").read_text())

@@ -56,6 +56,27 @@ def table(run):
     }
 
 
+def bending(lk):
+    """What ``linkcad deform`` (paper 5.3) gained, from linkage.json's fields, or None.
+
+    Returns
+    -------
+    dict or None
+        ``straight_alpha``, ``straight_ratio`` (the straight thick bars' end),
+        ``bent_alpha``, ``bent_ratio``, ``gain`` (1 - bent / straight ratio),
+        ``bars`` (bent), ``max_deviation_mm`` and the solve's ``stop``.
+    """
+    d = lk.get("deform")
+    if not d or lk.get("straight_contraction_ratio") is None:
+        return None
+    r0, r1 = lk["straight_contraction_ratio"], lk.get("deformed_contraction_ratio")
+    bent = sum(1 for b in lk.get("bars", []) if isinstance(b, dict) and b.get("polyline"))
+    return {"straight_alpha": lk.get("thick_collision_alpha"), "straight_ratio": r0,
+            "bent_alpha": lk.get("deformed_alpha"), "bent_ratio": r1,
+            "gain": None if r1 is None or not r0 else 1.0 - r1 / r0, "bars": bent,
+            "max_deviation_mm": d.get("max_deviation_mm"), "stop": d.get("stop", "")}
+
+
 def _bom_table(path):
     """(header, rows) of the kit's bom.csv, for an HTML table."""
     if not path.is_file():
@@ -127,6 +148,7 @@ def write_report(run, progress=None):
                       autoescape=select_autoescape(["html", "j2"]))
     html = env.get_template("report.html.j2").render(
         run=run.name, row=row, images=images, extra=extra, kit=kit,
+        bending=bending(read_json(run / "linkage.json")),
         linkage=link.extra, alpha_range=[float(lo), float(hi)], glb="report/linkage.glb",
         generated=time.strftime("%Y-%m-%d %H:%M"))
     tmp = run / ".report.html.tmp"
