@@ -20,12 +20,15 @@ TOLERANCE = 0.10  # solids ratio against the predicted one, relative
 
 
 def shapes(meshes):
-    """(name, spec) of the built-ins and the shared meshes."""
+    """(name, spec) of the built-ins and the shared meshes (a mesh named like a built-in
+    is ``NAME.obj``)."""
     from linkcad.graph.shapes import shape_names
 
     out = [(n, n) for n in shape_names()]
     folder = Path(meshes)
-    out += [(p.stem, str(p)) for p in sorted(folder.glob("*.obj"))] if folder.is_dir() else []
+    files = sorted(folder.glob("*.obj")) if folder.is_dir() else []
+    # a mesh named like a built-in keeps its suffix ("cube.obj"), so rows and --shapes differ
+    out += [(p.name if p.stem in shape_names() else p.stem, str(p)) for p in files]
     return out
 
 
