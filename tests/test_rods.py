@@ -190,9 +190,10 @@ def test_deform_run_is_collision_free_at_every_step(layers):
     assert off.max() <= HW.axial_gap / 2 + 1e-9
 
 
-def test_a_bar_bending_off_its_layer_stops_the_bend():
+def test_bars_bend_round_in_their_planes_not_into_the_next_layer():
     # `build cube --deform` once bent a bar 0.65 mm out of its plane into its unit
-    # partner, 0.5 mm away on the next layer (9 mm^3 of interference in the solids)
+    # partner, 0.5 mm away on the next layer (9 mm^3 of interference in the solids). The
+    # layer penalty keeps every particle within its room, and the bend gets as far
     lk = builtin_linkage("cube")
     off = rods.layer_offsets(lk, HW)[0]
     _, free = solve.deform(lk, HW, steps=40, segments=12, max_nfev=30, bar_offset=off,
@@ -200,8 +201,22 @@ def test_a_bar_bending_off_its_layer_stops_the_bend():
     ch, res = solve.deform(lk, HW, steps=40, segments=12, max_nfev=30, bar_offset=off)
     moved = np.abs(np.einsum("cpk,ck->cp", free.X - ch.X0, ch.normal)).max()
     assert moved > HW.axial_gap / 2, "the free bend leaves its layer's room (else: no test)"
-    assert "off its layer" in res.stop and res.alpha > free.alpha
     assert np.abs(np.einsum("cpk,ck->cp", res.X - ch.X0, ch.normal)).max() <= HW.axial_gap / 2
+    assert res.alpha <= free.alpha + 1e-3 and res.alpha < res.straight_alpha
+    # the residual is zero on the layers, one per particle, and its Jacobian its derivative
+    assert not np.any(energies.layer(ch, ch.X0)[0])
+    r0, _ = energies.layer(ch, res.X)
+    X = res.X.copy()
+    X[0, 2] += 0.2 * ch.normal[0]  # one particle (chain 0, free variable 1) past its room
+    r, J = energies.layer(ch, X)
+    assert np.count_nonzero(r != r0) == 1 and r.max() > 0
+    z = X[:, 1:-1].ravel()
+    e = np.zeros_like(z)
+    e[3:6] = ch.normal[0]
+    h = 1e-6
+    Xp = rods.unpack(ch, z + h * e)
+    fd = (energies.layer(ch, Xp)[0] - r) / h
+    assert np.allclose(J @ e, fd, atol=1e-4)
 
 
 def test_a_bend_stopped_early_keeps_the_straight_bars():

@@ -7,7 +7,11 @@ Residuals (all squared in the objective):
   the discrete curvature binormal ``kb = 2 e0 x e1 / (l0_prev l0_next + e0 . e1)``;
 - collision, per particle pair and step: ``sqrt(beta) (1 - d) / sqrt(d)`` for
   ``d < 1`` (that is ``beta f(d)`` with ``f = 1/d + d - 2``), ``d`` the distance
-  over 1.1 times the sum of the radii.
+  over 1.1 times the sum of the radii;
+- layer, per free particle: ``w (|delta| - 0.8 room)`` where positive, ``delta``
+  its offset along its unit's normal and ``room`` the bars' room off their layers
+  (``Chains.layer_room``): the bend goes round in its plane rather than into the
+  next layer, where the solve's limit would stop it.
 
 Each comes with its sparse Jacobian over the free particles
 (:func:`linkcad.deform.model.free_index`).
@@ -153,12 +157,42 @@ def collision(ch, X, terms, active=None):
                               shape=(n, nv))
 
 
+LAYER_W = 30.0  # 1/mm: the layer penalty's slope, stiff against the bend's energies
+LAYER_SOFT = 0.8  # of the room: where the penalty starts, short of the solve's limit
+
+
+def layer(ch, X, active=None):
+    """Layer residuals of the ``active`` chains' free particles and their Jacobian."""
+    rows_ = slice(None) if active is None else np.asarray(active)
+    idx = free_index(ch, active)[rows_][:, 1:-1]
+    nv = n_vars(ch, active)
+    room = ch.layer_room
+    if room is None or not np.isfinite(room):
+        return np.zeros(0), sp.csr_matrix((0, nv))
+    nrm = ch.normal[rows_]
+    delta = np.einsum("cpk,ck->cp", X[rows_][:, 1:-1] - ch.X0[rows_][:, 1:-1], nrm)
+    over = np.abs(delta) - LAYER_SOFT * room
+    on = over > 0
+    r = np.where(on, LAYER_W * over, 0.0).ravel()
+    rid = np.arange(r.size).reshape(delta.shape)
+    g = LAYER_W * np.sign(delta)[..., None] * nrm[:, None, :]  # d r / d x
+    rows, cols, vals = [], [], []
+    for k in range(3):
+        rows.append(rid[on])
+        cols.append(3 * idx[on] + k)
+        vals.append(g[..., k][on])
+    J = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                      shape=(r.size, nv))
+    return r, J
+
+
 def residuals(ch, z, terms, active=None, base=None):
     """All residuals and the Jacobian at the ``active`` chains' variables ``z``."""
     X = unpack(ch, z, active, base)
     r1, J1 = elastic(ch, X, active)
     r2, J2 = collision(ch, X, terms, active)
-    return np.concatenate([r1, r2]), sp.vstack([J1, J2]).tocsr()
+    r3, J3 = layer(ch, X, active)
+    return np.concatenate([r1, r2, r3]), sp.vstack([J1, J2, J3]).tocsr()
 
 
 # -- checks -----------------------------------------------------------------------

@@ -71,6 +71,7 @@ class Chains:
     normal: np.ndarray = None  # (C, 3): its unit's plane normal (world, fixed)
     unit_reach: float = 0.0  # mm: joint-to-other-bar reach in a unit (0: not counted)
     unit_pairs: np.ndarray = None  # (n, 2) flat particle ids of those pairs
+    layer_room: float = None  # mm a bar may leave its layer (None: not penalised)
 
     @property
     def n_free(self):

@@ -149,6 +149,7 @@ def _deform(linkage, hw, steps, segments, limits, progress, start, max_nfev, sta
     out_of_plane = hw.axial_gap / 2 if limits.max_out_of_plane is None else \
         limits.max_out_of_plane
     ch = make_chains(linkage, hw, segments, bar_offset)
+    ch.layer_room = out_of_plane
     if floor is None:
         from linkcad.linkage.mechanics import joint_limit
 
