@@ -18,7 +18,6 @@ components; the linkage preview is built from the nodes that carry edges,
 each component folding on its own, and says so.
 """
 
-
 import numpy as np
 
 from linkcad.editor.preview import Suggestion, build_preview
@@ -67,6 +66,7 @@ class GraphEditor:
         self.mirror = None
         self._undo, self._redo = [], []
         self._preview = None
+        self._narrow = None  # the current graph's narrow nodes, once per edit
         self._normal_cache = {}  # node position (bytes) -> surface normal
         if graph.symmetry is not None:
             self.set_symmetry(graph.symmetry, record=False)
@@ -79,6 +79,7 @@ class GraphEditor:
     def _restore(self, state):
         self.nodes, self.edges, self.L, self.mirror, self.plane = state
         self._preview = None
+        self._narrow = None  # the current graph's narrow nodes, once per edit
 
     def undo(self):
         """Step back one edit; False when there is none."""
@@ -166,11 +167,12 @@ class GraphEditor:
             return None
         if not narrow:
             return None
-        try:
-            before = self.narrow_nodes(self.nodes, self.edges)
-        except TracksError:
-            before = {}
-        k = newly_narrow(self.nodes, before, nodes, narrow)
+        if self._narrow is None:
+            try:
+                self._narrow = self.narrow_nodes(self.nodes, self.edges)
+            except TracksError:
+                self._narrow = {}
+        k = newly_narrow(self.nodes, self._narrow, nodes, narrow)
         return None if k is None else (k, f"node {k} would have units {narrow[k]:.1f} deg apart "
                                           f"around its track; the {self.hardware.name} hubs "
                                           f"need {self.hub_limit:.0f} deg")
