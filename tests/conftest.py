@@ -71,9 +71,3 @@ def random_linkage(seed, hardware=None):
 
 
 BUILTINS = shape_names()
-
-
-def pytest_collection_modifyitems(items):
-    """The slow tests first (stable within each group): on several workers (-n auto) the
-    longest start early and the quick ones fill in round them, so the run ends sooner."""
-    items.sort(key=lambda item: 0 if item.get_closest_marker("slow") else 1)
