@@ -166,18 +166,12 @@ NODE_COUNTS = (30, 24, 19, 15, 12, 10, 8)
 def _buildable(link, hw):
     """Whether the hubs of a linkage can be stacked and no unit is blocked by its joints
     at every angle (then a kit folds at some size)."""
-    from linkcad.errors import LinkcadError
     from linkcad.linkage.hubs import hub_min_angle
     from linkcad.linkage.layers import hub_gaps, node_units
-    from linkcad.linkage.mechanics import alpha_range
+    from linkcad.linkage.mechanics import fits
 
-    if np.degrees(hub_gaps(link, node_units(link)).min()) < hub_min_angle(hw, margin=0.0):
-        return False
-    try:
-        alpha_range(link, hw, suggest=False)
-    except LinkcadError:
-        return False
-    return True
+    gaps = np.degrees(hub_gaps(link, node_units(link)))
+    return bool(gaps.min() >= hub_min_angle(hw, margin=0.0) and fits(link, hw))
 
 
 def coarsest_needed(mesh, hw, max_valence=4):

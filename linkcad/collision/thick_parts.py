@@ -74,13 +74,20 @@ class JointModel:
         from linkcad.errors import LinkcadError
         from linkcad.linkage.layers import first_stacking
 
-        r, rb, e = sizes(hardware, kit)
         try:
             st, chi = first_stacking(linkage, hardware)
         except LinkcadError:
+            r, rb, e = sizes(hardware, kit)
             return cls(r, bar_radius=rb, stack=e)
-        return cls(r, np.asarray(chi, float), float(st.pitch), D=np.asarray(st.D, float),
-                   bar_radius=rb, stack=e)
+        return cls.on(st, chi, hardware, kit)
+
+    @classmethod
+    def on(cls, stacking, chirality, hardware, kit=True):
+        """The model on given layers (a :class:`~linkcad.linkage.layers.Stacking` and its
+        node chirality); ``kit``: the kit's capsules (else the bend's particles)."""
+        r, rb, e = sizes(hardware, kit)
+        return cls(r, np.asarray(chirality, float), float(stacking.pitch),
+                   D=np.asarray(stacking.D, float), bar_radius=rb, stack=e)
 
     @classmethod
     def following(cls, linkage, hardware, kit=True):

@@ -106,12 +106,9 @@ def best_stacking(linkage, hw, lo):
 def _thick_contact(linkage, hw, chi, st, lo):
     """The first contact of the kit's capsules on these layers (lo when none above it)."""
     from linkcad.collision.joint_ccd import earliest_joint_contact
-    from linkcad.collision.thick_parts import JointModel, sizes
+    from linkcad.collision.thick_parts import JointModel
 
-    r, rb, e = sizes(hw)
-    model = JointModel(r, np.asarray(chi, float), float(st.pitch), D=np.asarray(st.D, float),
-                       bar_radius=rb, stack=e)
-    a = earliest_joint_contact(linkage, model, floor=lo)[0]
+    a = earliest_joint_contact(linkage, JointModel.on(st, chi, hw), floor=lo)[0]
     return lo if a is None else a
 
 

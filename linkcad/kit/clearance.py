@@ -316,10 +316,11 @@ def check(model, linkage, meshes, alphas, clearance, workers=1, progress=None, c
     arrays = {k: (np.asarray(m.vertices), np.asarray(m.faces)) for k, m in meshes.items()}
     init = (arrays, placements, labels, members)
     shape = body_shapes(placements, labels, members)
-    tasks, done_fixed, n_pairs, seen, same, n_all = [], set(), 0, {}, {}, 0
+    tasks, done_fixed, n_pairs, seen, same, n_all, motions = [], set(), 0, {}, {}, 0, []
     for ai, a in enumerate(alphas):
         # body motions from alpha_max: one pose per body (its first instance)
         M = poses(placements[first], moves, linkage, model.alpha_max, a) @ inv0
+        motions.append(M)
         frame = M @ placements[first]  # each body's frame at alpha
         keep, need = [], []
         for x, y in geo.candidates(M, clearance):
@@ -330,7 +331,7 @@ def check(model, linkage, meshes, alphas, clearance, workers=1, progress=None, c
                 done_fixed.add(p)
             n_all += 1
             key = pair_key(shape, frame, p, p not in mates)
-            if congruent and key in seen:  # congruent to a pair checked already (symmetric linkages)
+            if congruent and key in seen:  # congruent to one checked (symmetric linkages)
                 same.setdefault(seen[key], []).append((ai, p, p not in mates))
                 continue
             seen[key] = (ai, p)
@@ -360,8 +361,7 @@ def check(model, linkage, meshes, alphas, clearance, workers=1, progress=None, c
     hit |= {(ai, (y, x)) for ai, (x, y) in hit}
     for rep in sorted(hit & set(same)):
         for ai, p, nd in same[rep]:
-            M = poses(placements[first], moves, linkage, model.alpha_max, alphas[ai]) @ inv0
-            _collect(report, _check_pairs((float(alphas[ai]), M, [p], [nd], clearance)))
+            _collect(report, _check_pairs((float(alphas[ai]), motions[ai], [p], [nd], clearance)))
     report.seconds = time.perf_counter() - t0
     return report
 
