@@ -65,6 +65,7 @@ class JointModel:
     bar_radius: float = 0.0
     bar_pairs: bool = True
     stack: tuple = None
+    hardware: object = None
 
     @classmethod
     def of(cls, linkage, hardware, kit=True):
@@ -87,7 +88,8 @@ class JointModel:
         node chirality); ``kit``: the kit's capsules (else the bend's particles)."""
         r, rb, e = sizes(hardware, kit)
         return cls(r, np.asarray(chirality, float), float(stacking.pitch),
-                   D=np.asarray(stacking.D, float), bar_radius=rb, stack=e)
+                   D=np.asarray(stacking.D, float), bar_radius=rb, stack=e,
+                   hardware=hardware if kit else None)
 
     @classmethod
     def following(cls, linkage, hardware, kit=True):
@@ -101,7 +103,7 @@ class JointModel:
         r, rb, e = sizes(hardware, kit)
         m = cls(r, chi, hardware.bar_thickness + hardware.axial_gap,
                 table=hub_offset_table(hardware), units=node_units(linkage), bar_radius=rb,
-                stack=e)
+                stack=e, hardware=hardware if kit else None)
         return m if m.offsets(linkage) is not None else \
             cls(m.radius, bar_radius=m.bar_radius, stack=m.stack)
 
@@ -121,14 +123,23 @@ class JointModel:
         return D
 
     def bar_z(self, linkage):
-        """Each bar's layer along its unit's plane normal, (B,) float, mm (None: a hub
-        cannot be stacked)."""
-        from linkcad.linkage.layers import bar_layers
+        """Each bar's body layer along its unit's plane normal, (B,) float, mm (None: a
+        hub cannot be stacked)."""
+        z = self.layer_rows(linkage)
+        return None if z is None else z[:, 2].copy()
+
+    def layer_rows(self, linkage):
+        """The layers of each bar's end 0, end 1 and hinge, (B, 3) float, mm (None: a hub
+        cannot be stacked); see :attr:`hardware`."""
+        from linkcad.linkage.layers import layer_rows
 
         if self.chirality is None:
-            return np.zeros(linkage.n_bars)
+            return np.zeros((linkage.n_bars, 3))
         D = self.offsets(linkage)
-        return None if D is None else bar_layers(linkage, D, self.pitch, self.chirality)
+        if D is None:
+            return None
+        return layer_rows(linkage, D, self.pitch, self.chirality,
+                          cranked=self.hardware is not None)
 
     def record(self, linkage):
         """``linkage.extra["layers"]`` (:func:`linkcad.linkage.layers.recorded_layers`), or None."""
@@ -140,6 +151,9 @@ class JointModel:
 
 def particles(linkage, bar_z):
     """Fixed particles relative to the centre: per bar end 0, end 1, hinge.
+
+    ``bar_z``: (B,) one layer per bar, or (B, 3) the layers of its end 0, end 1 and
+    hinge (:meth:`JointModel.layer_rows`).
 
     Returns
     -------
@@ -159,7 +173,9 @@ def particles(linkage, bar_z):
     A[:, :2] = linkage.p[t] - c
     Bv[:, :2] = (s * linkage.L[t])[..., None] * linkage.n[t]
     A[:, 2] = linkage.v[linkage.bar_hinge] - c
-    O = np.repeat((bar_z[:, None] * linkage.plane_normal[linkage.bar_unit])[:, None], 3, axis=1)
+    z = np.asarray(bar_z, float)
+    z = np.repeat(z[:, None], 3, axis=1) if z.ndim == 1 else z
+    O = z[:, :, None] * linkage.plane_normal[linkage.bar_unit][:, None, :]
     edge = np.repeat(linkage.bar_unit // 2, 3)
     joint = np.empty((B_, 3), np.int64)
     joint[:, :2] = 2 * t + (ends[:, :, 1] > 0)
@@ -204,7 +220,9 @@ def axes(linkage, bar_z, reach, hub_reach):
     if not len(g["row"]):
         return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, np.int64)
     m = g["members"]
-    zz = np.asarray(bar_z, float)[np.maximum(m, 0)]
+    z = np.asarray(bar_z, float)
+    z = np.repeat(z[:, None], 3, axis=1) if z.ndim == 1 else z
+    zz = z.ravel()[np.maximum(g["member_rows"], 0)]
     have = m >= 0
     lo = np.where(have, zz, np.inf).min(axis=1) - reach
     hi = np.where(have, zz, -np.inf).max(axis=1) + reach
@@ -226,7 +244,8 @@ _GROUPS = {}
 
 def axis_groups(linkage):
     """The joints' hardware groups of a linkage's topology (cached): per (endpoint, unit)
-    with hardware and per (hinge, unit), its bars (padded with -1), whether it is a hub,
+    with hardware and per (hinge, unit), its bars and their particle rows (padded with
+    -1), whether it is a hub,
     its track, side, hinge and unit, and a particle row of it."""
     key = (linkage.bar_ends.tobytes(), linkage.bar_unit.tobytes(), linkage.bar_hinge.tobytes(),
            linkage.track_node.tobytes())
@@ -244,11 +263,13 @@ def axis_groups(linkage):
     keep = [(k, v) for k, v in groups.items() if not (k[0] and count[(k[1], k[2])] < 2)]
     width = max((len(v) for _, v in keep), default=1)
     members = -np.ones((len(keep), width), np.int64)
+    member_rows = -np.ones((len(keep), width), np.int64)
     for i, (_, v) in enumerate(keep):
         members[i, :len(v)] = [b for b, _ in v]
+        member_rows[i, :len(v)] = [r for _, r in v]
     end = np.array([k[0] == 1 for k, _ in keep], bool)
     idx = np.array([k[1] for k, _ in keep], np.int64)
-    out = {"members": members, "end": end,
+    out = {"members": members, "member_rows": member_rows, "end": end,
            "track": np.where(end, idx, 0), "hinge": np.where(end, 0, idx),
            "side": np.array([k[2] for k, _ in keep], float),
            "unit": np.array([k[3] for k, _ in keep], np.int64),
@@ -261,24 +282,52 @@ def axis_groups(linkage):
 
 
 def rows(linkage, model, z=None):
-    """Rows (joint particles, then the hardware axes' ends), their edge and joint ids,
-    the segments (arms, then axes), their radii and bars."""
-    z = model.bar_z(linkage) if z is None else z
+    """Rows (joint particles, the cranks' corners, then the hardware axes' ends), their
+    edge and joint ids, the segments (arms, then axes), their radii and bars.
+
+    ``z``: :meth:`JointModel.layer_rows` (computed when None). A bar's node arm
+    whose end is off its body layer is three segments (pad, ramp, body,
+    :func:`linkcad.linkage.hubs.crank_run`): the pad's corner row carries the
+    hub's joint id (the hub's cross-section check covers the pad), the ramp's
+    and body's corners a joint id of their own, so that the CCD checks the
+    ramp and body against the hub's other units.
+    """
+    z = model.layer_rows(linkage) if z is None else np.asarray(z, float)
     if z is None:
-        raise ValueError("a hub cannot be stacked: check JointModel.bar_z first")
+        raise ValueError("a hub cannot be stacked: check JointModel.layer_rows first")
+    if z.ndim == 1:
+        z = np.repeat(z[:, None], 3, axis=1)
     O, A, B, edge, joint = particles(linkage, z)
     K = len(edge)
-    b = np.repeat(np.arange(linkage.n_bars), 2)
-    seg = np.column_stack([3 * b + np.tile([0, 1], linkage.n_bars), 3 * b + 2])  # arm 2b + k
+    nb = linkage.n_bars
+    if model.bar_radius > 0:
+        cb, ck, (o1, a1, b1), (o2, a2, b2) = crank_rows(linkage, z, model.hardware)
+        crank = np.zeros((nb, 2), bool)
+        crank[cb, ck] = True
+        sb, sk = np.nonzero(~crank)
+        n = len(cb)
+        first = K + 3 * np.arange(n)  # pad's end, ramp's start, ramp's end
+        seg = np.vstack([np.column_stack([3 * sb + sk, 3 * sb + 2]),
+                         np.column_stack([3 * cb + ck, first]),
+                         np.column_stack([first + 1, first + 2]),
+                         np.column_stack([first + 2, 3 * cb + 2])])
+        seg_bar = np.concatenate([sb, cb, cb, cb])
+        if n:
+            rows3 = lambda x, y: np.stack([x, x, y], axis=1).reshape(-1, 3)  # noqa: E731
+            O = np.vstack([O, rows3(o1, o2)])
+            A = np.vstack([A, rows3(a1, a2)])
+            B = np.vstack([B, rows3(b1, b2)])
+            own = 2 * linkage.n_tracks + 2 * (2 * cb + ck)  # ramp and body: not the hub's
+            edge = np.concatenate([edge, np.repeat(edge[3 * cb], 3)])
+            joint = np.concatenate([joint, np.column_stack([joint[3 * cb + ck], own, own]).ravel()])
+    else:
+        seg, seg_bar = np.zeros((0, 2), np.int64), np.zeros(0, np.int64)
     seg_r = np.full(len(seg), float(model.bar_radius))
-    seg_bar = b.copy()
-    n_arms = len(seg) if model.bar_radius > 0 else 0
-    if not n_arms:
-        seg, seg_r, seg_bar = seg[:0], seg_r[:0], seg_bar[:0]
+    n_arms = len(seg)
     if model.stack is not None:
         o2, a2, b2, row = axes(linkage, z, *model.stack)
         S = len(row)
-        ids = K + np.arange(2 * S).reshape(S, 2)
+        ids = len(O) + np.arange(2 * S).reshape(S, 2)
         O, A, B = np.vstack([O, o2]), np.vstack([A, a2]), np.vstack([B, b2])
         edge = np.concatenate([edge, np.repeat(edge[row], 2)])
         joint = np.concatenate([joint, np.repeat(joint[row], 2)])
@@ -287,6 +336,66 @@ def rows(linkage, model, z=None):
         seg_bar = np.concatenate([seg_bar, row // 3])
     return (O, A, B, edge, joint, np.ascontiguousarray(seg, np.int64), seg_r, n_arms, K,
             seg_bar)
+
+
+def cranks(linkage, z, hw):
+    """The bars' cranked ends (:func:`linkcad.linkage.hubs.crank_run`): node ends off their
+    bar's body layer (none without ``hw``).
+
+    Returns
+    -------
+    bars, ends : (n,) int
+    a1, a2 : (n,) float, mm
+        The pad's and the ramp's ends, from the node end along the arm.
+    arm : (n,) float, mm
+        The arm's length, end to hinge.
+    """
+    from linkcad.linkage.hubs import crank_run
+
+    z = np.asarray(z, float)
+    t = linkage.bar_ends[:, :, 0]
+    want = (linkage.track_node[t] >= 0) & (np.abs(z[:, :2] - z[:, 2:]) > 1e-9)
+    if hw is None:
+        want[:] = False
+    cb, ck = np.nonzero(want)
+    tt = t[cb, ck]
+    side = linkage.bar_ends[cb, ck, 1]
+    c = linkage.center
+    Ae, Be = linkage.p[tt] - c, (side * linkage.L[tt])[:, None] * linkage.n[tt]
+    Ah = linkage.v[linkage.bar_hinge[cb]] - c
+    a = float(linkage.alpha_range[1])
+    arm = np.linalg.norm(a * (Ae - Ah) + np.sqrt(max(0.0, 1.0 - a * a)) * Be, axis=1)
+    zh = z[cb, ck]
+    if not len(cb):
+        return cb, ck, np.zeros(0), np.zeros(0), arm
+    a1, a2 = crank_run(zh, z[cb, 2], side, arm, hw)
+    return cb, ck, a1, a2, arm
+
+
+def crank_rows(linkage, z, hw):
+    """The corners of the bars' cranks (:func:`cranks`) as particle rows.
+
+    Returns
+    -------
+    bars, ends : (n,) int
+    pad, ramp : ((n, 3), (n, 3), (n, 3)) float
+        O, A, B (:func:`particles`) of the pad's end (= the ramp's start) and of
+        the ramp's end.
+    """
+    z = np.asarray(z, float)
+    cb, ck, a1, a2, arm = cranks(linkage, z, hw)
+    tt = linkage.bar_ends[cb, ck, 0]
+    side = linkage.bar_ends[cb, ck, 1].astype(float)
+    c = linkage.center
+    Ae, Be = linkage.p[tt] - c, (side * linkage.L[tt])[:, None] * linkage.n[tt]
+    Ah = linkage.v[linkage.bar_hinge[cb]] - c
+    N = linkage.plane_normal[linkage.bar_unit[cb]]
+
+    def at(d, zz):
+        f = (d / arm)[:, None]
+        return zz[:, None] * N, (1 - f) * Ae + f * Ah, (1 - f) * Be
+
+    return cb, ck, at(a1, z[cb, ck]), at(a2, z[cb, 2])
 
 
 def parts_box(linkage, model, alpha, bar_z=None):

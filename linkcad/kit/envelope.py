@@ -10,7 +10,10 @@
   separates for every alpha (parallel bars on distinct layers of one edge,
   flat bars pinned to one hub, parts of one joint) and the joints at a track's
   two ends (they translate apart along it, nearest at alpha_max) are left to the
-  exact check; a bar bent out of its plane loses the hub exemption.
+  exact check; a bar bent out of its plane loses the hub exemption. A cranked
+  bar (:func:`linkcad.linkage.hubs.crank_run`) keeps it for its pad only: its
+  ramp and body are checked against the hub's other units, as the thick-part
+  CCD that design and optimise score does.
 """
 
 from dataclasses import dataclass
@@ -34,8 +37,45 @@ class Capsules:
 BEND_TOL = 0.25  # mm: how far a bent bar's capsules may cut its centreline's corners
 
 
+def crank_centreline(q, hinge, end, dz, a1, a2, normal):
+    """A cranked bar's centreline from its body-layer centreline (k, 3) (end 0 - hinge -
+    end 1, world): points inserted where the pad and ramp end (distance along the
+    chord from the cranked end towards the hinge), then lifted by the crank.
+
+    Returns
+    -------
+    points : (m, 3) float, mm
+    pad : (m - 1,) bool
+        The segments on the pad.
+    """
+    q = np.asarray(q, float)
+    if end == 1:
+        q, hinge = q[::-1], len(q) - 1 - hinge
+    d = q[hinge] - q[0]
+    d = d / np.linalg.norm(d)
+    u = (q - q[0]) @ d
+    pts, us = [q[0]], [u[0]]
+    for k in range(1, len(q)):
+        for cut in (a1, a2):
+            if us[-1] < cut < u[k]:
+                f = (cut - us[-1]) / (u[k] - us[-1])
+                pts.append(pts[-1] + f * (q[k] - pts[-1]))
+                us.append(cut)
+        pts.append(q[k])
+        us.append(u[k])
+    pts, us = np.array(pts), np.array(us)
+    lift = np.where(us <= a1, 1.0, np.clip((a2 - us) / max(a2 - a1, 1e-12), 0.0, 1.0))
+    pts = pts + (dz * lift)[:, None] * normal
+    pad = (us[:-1] <= a1 + 1e-9) & (us[1:] <= a1 + 1e-9)
+    if end == 1:
+        pts, pad = pts[::-1], pad[::-1]
+    return pts, pad
+
+
 def kit_capsules(model, linkage, hw):
     """Capsules that contain every part, with exemption keys per capsule."""
+    from linkcad.kit.parts import bar_cranks
+
     st = model.stacking
     N = linkage.plane_normal[linkage.bar_unit]
     size = capsule_sizes(hw)
@@ -56,9 +96,30 @@ def kit_capsules(model, linkage, hw):
                 if flat.get(b, True):
                     keys.add(("hub", ji))
     edge = linkage.bar_unit // 2
+    crank = bar_cranks(linkage, st, hw)
+    pts = linkage.bar_points(float(linkage.alpha_range[1]))
     for b in range(linkage.n_bars):
         off = st.bar_z[b] * N[b]
         keys = {("bar", b), ("edge", int(edge[b]))} | joint_of.get(b, set())
+        if b in crank:  # pad with the hub, ramp and body against it
+            end, dz, a1, a2 = crank[b]
+            q, hinge, tol = pts[b], 1, 0.0
+            if b in linkage.polylines:  # cut from a plate: its bend in the plane (parts.py)
+                q = np.asarray(linkage.polylines[b], float)
+                q = q - np.outer((q - q[0]) @ N[b], N[b])
+                hinge = int(np.argmin(np.linalg.norm(q - pts[b][1], axis=1)))
+                tol = BEND_TOL
+            c, pad = crank_centreline(q + off, hinge, end, dz, a1, a2, N[b])
+            free = {k for k in keys if k[0] != "hub"}
+            for part, group_keys in ((pad, keys), (~pad, free)):
+                for k0, k1 in _runs(part):
+                    sub = c[k0:k1 + 1]
+                    keep = simplify_polyline(sub, tol) if tol > 0 else np.arange(len(sub))
+                    for p0, p1 in zip(sub[keep[:-1]], sub[keep[1:]]):
+                        radius.append(rho_bar + tol)
+                        group.append(group_keys)
+                        ends.append((("bar", b, 0, p0), ("bar", b, 0, p1)))
+            continue
         if b in linkage.polylines:  # bent bar: capsules along a simplified centreline
             q = np.asarray(linkage.polylines[b], float) + off
             keep = simplify_polyline(q, BEND_TOL)
@@ -94,6 +155,21 @@ def kit_capsules(model, linkage, hw):
     return Capsules(np.array(radius), group, ends)
 
 
+def _runs(mask):
+    """(first, last) point indices of each run of True segments in ``mask``."""
+    out, k = [], 0
+    while k < len(mask):
+        if mask[k]:
+            j = k
+            while j + 1 < len(mask) and mask[j + 1]:
+                j += 1
+            out.append((k, j + 1))
+            k = j + 1
+        else:
+            k += 1
+    return out
+
+
 def simplify_polyline(q, tol):
     """Indices of a sub-polyline of q (k, 3) within tol of every point (Douglas-Peucker).
 
@@ -127,7 +203,7 @@ def _bar_motions(linkage, alpha):
 def _capsule_points(caps, linkage, alpha):
     """(C, 2, 3) capsule end points at alpha."""
     e, h = linkage.endpoints(alpha), linkage.hinges(alpha)
-    M = _bar_motions(linkage, alpha) if linkage.polylines else None
+    M = _bar_motions(linkage, alpha) if any(p[0][0] == "bar" for p in caps.ends) else None
     out = np.empty((len(caps.ends), 2, 3))
     for i, pair in enumerate(caps.ends):
         for k, (kind, idx, side, off) in enumerate(pair):

@@ -124,6 +124,7 @@ def parts_json(kit, linkage, paths, linkage_path, plates):
             "stacking": {"D_per_track": [float(x) for x in np.asarray(st.D).ravel()],
                          "pitch": st.pitch,
                          "bar_layers": [float(z) for z in st.bar_z],
+                         "end_layers": np.asarray(st.z_rows[:, :2], float).tolist(),
                          "rule": "see linkcad/linkage/layers.py"},
             "clearance": clear, "parts": parts, "instances": instances, "joints": joints,
             "plates": plates}

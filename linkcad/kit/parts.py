@@ -108,11 +108,15 @@ class _Catalogue:
         return part.label
 
 
-def _bar_part(pts, holes, w, t, polyline=None):
+def _bar_part(pts, holes, w, t, polyline=None, crank=None):
     """Canonical bar frame and shape for [end0, hinge, end1] and hole flags.
 
     ``polyline`` (k, 3), world, bent bars: stored in the part frame as
     ``params["polyline"]`` (end - hinge - end in the frame's arm order).
+    ``crank`` ``(end, dz, a1, a2)``: the end (0, 1 of ``pts``) that cranks to the
+    layer ``dz`` along ``z_world`` (the unit normal; pad to ``a1``, ramp to ``a2``
+    from the end, :func:`linkcad.linkage.hubs.crank_run`); stored as
+    ``params["crank"] = {"arm", "dz", "a1", "a2"}`` in the frame's arm order.
     """
     h = pts[1]
     a = [pts[0] - h, pts[2] - h]
@@ -132,6 +136,12 @@ def _bar_part(pts, holes, w, t, polyline=None):
                        bool(holes[2 if order[0] == 0 else 0])],
              "width": w, "thickness": t}
     sig = _key(shape["arms"]) + tuple(shape["holes"])
+    if crank is not None:
+        end, dz, a1, a2, z_world = crank
+        shape["crank"] = {"arm": 0 if end == order[0] else 1,
+                          "dz": float(dz * np.sign(z_world @ frame[:3, 2])),
+                          "a1": float(a1), "a2": float(a2)}
+        sig = sig + ("crank",) + _key([shape["crank"][k] for k in ("arm", "dz", "a1", "a2")])
     if polyline is not None:
         local = (np.asarray(polyline) - h) @ R
         if order[0] == 1:
@@ -140,6 +150,20 @@ def _bar_part(pts, holes, w, t, polyline=None):
         shape["hinge_index"] = int(np.argmin(np.linalg.norm(local, axis=1)))
         sig = sig + _key(local)
     return frame, shape, sig
+
+
+def bar_cranks(linkage, stacking, hw):
+    """{bar: (end, dz, a1, a2)}: each cranked bar's node end, its hub layer above its body
+    layer along the unit normal, and where its pad and ramp end, mm (the thick-part
+    model's, :func:`linkcad.collision.thick_parts.cranks`)."""
+    from linkcad.collision.thick_parts import cranks
+
+    if stacking.end_z is None:
+        return {}
+    z = stacking.z_rows
+    cb, ck, a1, a2, _ = cranks(linkage, z, hw)
+    return {int(b): (int(k), float(z[b, k] - z[b, 2]), float(x1), float(x2))
+            for b, k, x1, x2 in zip(cb, ck, a1, a2)}
 
 
 def pin_screw(hw):
@@ -211,14 +235,22 @@ def build_model(linkage, stacking, hw):
 
     # bars
     w, t = hw.bar_width, hw.bar_thickness
+    crank = bar_cranks(linkage, stacking, hw)
     for b in range(linkage.n_bars):
         ends = [tuple(int(x) for x in linkage.bar_ends[b, k]) for k in range(2)]
         holes = [bar_joint.get((b, ends[0])) != "free", True,
                  bar_joint.get((b, ends[1])) != "free"]
         off = stacking.bar_z[b] * N[b]
         poly = linkage.polylines.get(b)
+        if poly is not None and b in crank:
+            # a cranked bar is cut from a plate: its bend stays in the plane (the exact
+            # check verifies what this leaves out, at most the bend's out-of-plane limit)
+            poly = np.asarray(poly, float)
+            poly = poly - np.outer((poly - poly[0]) @ N[b], N[b])
+        c = crank.get(b)
         frame, shape, sig = _bar_part(pts[b] + off, holes, w, t,
-                                      None if poly is None else np.asarray(poly) + off)
+                                      None if poly is None else np.asarray(poly) + off,
+                                      None if c is None else c + (N[b],))
         label = cat.get("bar", sig, shape)
         insts.append(Instance(label, frame, {"bar": b}, -1))
 

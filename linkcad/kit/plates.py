@@ -16,11 +16,14 @@ TURN_STEP = 0.25  # deg: the turns tried for a part that fits neither way round
 
 
 def lay_flat(mesh, kind):
-    """A copy lying on z = 0 on its largest flat face (bars: their face), x, y >= 0."""
+    """A copy lying on z = 0 on its largest flat face (bars: their body's face, a crank
+    rising from it), x, y >= 0."""
     import trimesh
 
     m = mesh.copy()
-    if kind != "bar":
+    if kind == "bar" and -m.bounds[0][2] > m.bounds[1][2] + 1e-6:  # crank below the body
+        m.apply_transform(trimesh.transformations.rotation_matrix(np.pi, [1.0, 0.0, 0.0]))
+    elif kind != "bar":
         # stable pose with the biggest footprint: trimesh's first stable pose
         poses, _ = trimesh.poses.compute_stable_poses(m, n_samples=1, sigma=0)
         if len(poses):

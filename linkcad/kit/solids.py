@@ -96,8 +96,55 @@ def _lofted(bd, poly, w, t, hinge):
     return solid
 
 
+def _cranked(bd, solid, params):
+    """Cut a bar's plate (extruded well past its layers) to its crank: the side profile
+    along the cranked arm (pad on ``dz``, ramp, body on z = 0, round inner and outer
+    corners), extruded across the arm."""
+    (ax, _), (bx, by) = params["arms"]
+    c = params["crank"]
+    w, t = params["width"], params["thickness"]
+    e = np.array([ax, 0.0]) if c["arm"] == 0 else np.array([bx, by])
+    d = -e / np.linalg.norm(e)
+    big = 2.0 * (np.hypot(ax, 0.0) + np.hypot(bx, by)) + 2 * w
+    dz, a1, a2 = c["dz"], c["a1"], c["a2"]
+    plane = bd.Plane(origin=(float(e[0]), float(e[1]), 0.0), x_dir=(float(d[0]), float(d[1]), 0.0),
+                     z_dir=(float(d[1]), float(-d[0]), 0.0))  # local y = +z
+    prof = bd.Pos((a1 - w) / 2, dz) * bd.Rectangle(a1 + w, t)
+    prof = prof + bd.Pos((a2 + big) / 2, 0.0) * bd.Rectangle(big - a2, t)
+    run = float(np.hypot(a2 - a1, dz))
+    if run > 1e-6:
+        ang = float(np.degrees(np.arctan2(-dz, a2 - a1)))
+        prof = prof + bd.Pos((a1 + a2) / 2, dz / 2) * bd.Rot(0, 0, ang) * bd.Rectangle(run, t)
+    prof = prof + bd.Pos(a1, dz) * bd.Circle(t / 2) + bd.Pos(a2, 0.0) * bd.Circle(t / 2)
+    side = bd.extrude(plane * prof, amount=big, both=True)
+    return solid & side
+
+
+def _label_place(params, poly):
+    """Where a bar's label goes: (point, angle deg) on a flat stretch of its top face."""
+    (ax, _), (bx, by) = params["arms"]
+    c = params.get("crank")
+    if c is not None and c["arm"] == 0:
+        flat0 = ax - c["a2"]  # arm 0 from the hinge to its ramp
+        if flat0 < np.hypot(bx, by):
+            return (bx / 2, by / 2, 0.0), float(np.degrees(np.arctan2(by, bx)))
+        return (flat0 / 2, 0.0, 0.0), 0.0
+    if poly is None:
+        return (ax / 2, 0.0, 0.0), 0.0
+    q = np.asarray(poly, float)[:params["hinge_index"] + 1]  # half way along arm 0's arc
+    seg = np.linalg.norm(np.diff(q, axis=0), axis=1)
+    s_half = 0.5 * seg.sum()
+    k = int(np.searchsorted(np.cumsum(seg), s_half))
+    f = (s_half - np.r_[0, np.cumsum(seg)][k]) / max(seg[k], 1e-12)
+    at, d = q[k] + f * (q[k + 1] - q[k]), q[k + 1] - q[k]
+    return tuple(at), float(np.degrees(np.arctan2(d[1], d[0])))
+
+
 def bar_solid(params, label=None, hw=None):
     """A flat angulated bar, z in [-t/2, t/2], holes where ``params['holes']`` says.
+
+    With ``params['crank']`` one arm's end lies on ``dz`` instead (its pad), and
+    a ramp joins it to the rest (:func:`linkcad.linkage.hubs.crank_run`).
 
     With ``params['polyline']`` (bent bars, paper 5.3) the centreline follows
     the polyline: in the plane it is offset and extruded; out of the plane it
@@ -108,11 +155,13 @@ def bar_solid(params, label=None, hw=None):
     w, t = params["width"], params["thickness"]
     pts = [(ax, 0.0), (0.0, 0.0), (bx, by)]
     poly = params.get("polyline")
+    crank = params.get("crank")
+    deep = t / 2 if crank is None else abs(crank["dz"]) + t
     if poly is None:
-        solid = bd.extrude(_flat_outline(bd, [pts[0], pts[1], pts[2]], w), amount=t / 2,
+        solid = bd.extrude(_flat_outline(bd, [pts[0], pts[1], pts[2]], w), amount=deep,
                            both=True)
-    elif np.max(np.abs(np.asarray(poly)[:, 2])) < 1e-6:
-        solid = bd.extrude(_flat_outline(bd, [tuple(q[:2]) for q in poly], w), amount=t / 2,
+    elif crank is not None or np.max(np.abs(np.asarray(poly)[:, 2])) < 1e-6:
+        solid = bd.extrude(_flat_outline(bd, [tuple(q[:2]) for q in poly], w), amount=deep,
                            both=True)
     else:
         solid = _lofted(bd, poly, w, t, params["hinge_index"])
@@ -124,21 +173,16 @@ def bar_solid(params, label=None, hw=None):
             raise LinkcadError(f"the bent bar's solid has {abs(solid.volume):.0f} mm^3, not "
                                f"{low:.0f}-{high:.0f}", item=label or "bar",
                                fix="report this with the linkage.json")
+    if crank is not None:
+        solid = _cranked(bd, solid, params)
     hole_d = hw.clearance_hole if hw is not None else params.get("hole", 3.4)
-    for (x, y), has in zip(pts, params["holes"]):
+    for k, ((x, y), has) in enumerate(zip(pts, params["holes"])):
         if has:
-            solid = solid - bd.Pos(x, y, 0) * bd.Cylinder(hole_d / 2, t + 2)
+            z = crank["dz"] if crank is not None and k == 2 * crank["arm"] else 0.0
+            solid = solid - bd.Pos(x, y, z) * bd.Cylinder(hole_d / 2, t + 2)
     if label:
-        # on the longer arm's top face, between the hinge hole and the end hole
-        at, ang = (ax / 2, 0.0, 0.0), 0.0
-        if poly is not None:  # half way along the first arm's arc
-            q = np.asarray(poly, float)[:params["hinge_index"] + 1]
-            seg = np.linalg.norm(np.diff(q, axis=0), axis=1)
-            s_half = 0.5 * seg.sum()
-            k = int(np.searchsorted(np.cumsum(seg), s_half))
-            f = (s_half - np.r_[0, np.cumsum(seg)][k]) / max(seg[k], 1e-12)
-            at, d = q[k] + f * (q[k + 1] - q[k]), q[k + 1] - q[k]
-            ang = float(np.degrees(np.arctan2(d[1], d[0])))
+        # on a flat stretch of the top face, between two holes
+        at, ang = _label_place(params, poly)
         place = bd.Location((at[0], at[1], at[2] + t / 2), (0, 0, ang))
         size = min(hw.label_size if hw else 3.0, 0.6 * w)
         solid = _engrave(bd, solid, label, size, hw.label_depth if hw else 0.4, place,

@@ -1,28 +1,37 @@
 """Joints and the layer stacking rule (paper Fig. 11), shared by the optimiser, the bend and the kit.
 
-Every bar is a flat plate parallel to its scissor unit's plane, offset from
-the plane by its *layer* ``z`` along the unit's plane normal. Moving a bar
-along its rotation axis keeps the mechanism exact, so the offsets are free
-to choose; they are chosen so that parts never share a layer where they
-could meet:
+Every bar is a plate parallel to its scissor unit's plane, offset from the
+plane by its *layer* ``z`` along the unit's plane normal. Moving a bar along
+its rotation axis keeps the mechanism exact, so the offsets are free to
+choose; they are chosen so that parts never share a layer where they could
+meet. A bar has two layers: its *hub layer* at its graph-node end and its
+*body layer* everywhere else, joined by a *crank* (:func:`crank_run`): a
+flat pad round the hub pin, a ramp, then the body. The hub layers keep the
+hub's units apart where they all meet the track; the body layers keep the
+bolt stacks at the hinges and mid tracks next to the unit plane, so that
+they do not sweep into the neighbouring units as the linkage folds (with
+the bars straight at their hub layers the sphere folded to 0.79, with
+cranks to 0.41 of its volume).
 
 - Hub rule. At a graph node the units' planes all contain the node's track.
   Looking down the track, every bar that ends on it is offset
   counter-clockwise (towards ``n x m``, ``m`` the unit's direction from the
   track to its hinge; clockwise at nodes of chirality -1, chosen by
-  :func:`node_chirality`): the bar at the side -1 endpoint by ``D_u``, the bar at
-  the side +1 endpoint by ``D_u + pitch``. The two bars of a unit sit on
-  adjacent layers, so the hinge stack is short.
-- Edge rule. The two units of a graph edge are coplanar (the CCD skips their
-  pairs). If their counter-clockwise sides agree, the second unit uses
-  an offset at least ``2 pitch`` away from the first's; otherwise they lie on
-  opposite sides of the plane. Either way the four bars of an edge lie on
-  four distinct layers.
+  :func:`node_chirality`): the bar at the side -1 endpoint by ``D``, the bar at
+  the side +1 endpoint by ``D + pitch`` (:func:`hub_layers`).
+- Body rule. The two units of a graph edge are coplanar (the CCD skips their
+  pairs) and meet at the edge's mid track: the first unit's bodies lie on
+  ``pitch / 2`` and ``3 pitch / 2`` on its hub side, the second's on the
+  other side of the plane, so the four bars of an edge lie on four distinct
+  layers and each unit's two bars on adjacent ones, in the order of their hub
+  layers (:func:`body_layers`).
 - ``pitch = bar thickness + axial gap``. ``D`` (one per node) is the smallest
   offset for which, at the node's hubs, no bar, washer or screw head of one unit comes within
   the clearance of another unit's bar or of the hub's bosses (a 2D check in
   the plane across the track, exact for every alpha because hubs only
-  translate and bars only turn in their planes).
+  translate and bars only turn in their planes; the check takes each bar as
+  a plate on its hub layer all the way out, which contains its pad, and the
+  thick-part CCD checks the ramps and bodies in 3D).
 
 Joints: at a node endpoint whose units are not all coplanar, a printed
 *hub* carries one pin (a screw into a boss) per unit, each along its unit's
@@ -75,7 +84,10 @@ class Stacking:
         Layer offset per node track (the hubs of a node need it; mid tracks unused).
     pitch : float, mm
     bar_z : (B,) float, mm
-        Bar mid-plane offsets along the bar's unit plane normal.
+        Bar body layers: mid-plane offsets along the bar's unit plane normal
+        at its hinge and mid-track end.
+    end_z : (B, 2) float, mm
+        Each bar end's layer: its hub layer at a node track, else ``bar_z``.
     joints : list of Joint
     """
 
@@ -83,6 +95,12 @@ class Stacking:
     pitch: float
     bar_z: np.ndarray
     joints: list
+    end_z: np.ndarray = None
+
+    @property
+    def z_rows(self):
+        """(B, 3) float, mm: the layers of each bar's end 0, end 1 and hinge."""
+        return np.column_stack([self.end_z, self.bar_z])
 
 
 def _unit(v):
@@ -127,18 +145,18 @@ def _agree(linkage, s):
 def node_chirality(linkage):
     """(T,) +-1 per track: which way the node's bars turn off their planes.
 
-    Chosen so that as many edges as possible have both units' bars on one
-    side of their plane (short mid-track stacks): a max-cut by greedy flips,
-    deterministic.
+    Chosen so that as many edges as possible have their two units' hub layers
+    on opposite sides of their plane, where the body rule puts both bodies on
+    their hub sides (short cranks): a max-cut by greedy flips, deterministic.
     """
     chi = np.ones(linkage.n_tracks)
     k = node_track_of_units(linkage)
     for _ in range(4 * linkage.n_tracks):
-        base = np.count_nonzero(_agree(linkage, _sides(linkage, chi)))
+        base = np.count_nonzero(~_agree(linkage, _sides(linkage, chi)))
         best, arg = base, None
         for t in np.unique(k):
             chi[t] *= -1
-            score = np.count_nonzero(_agree(linkage, _sides(linkage, chi)))
+            score = np.count_nonzero(~_agree(linkage, _sides(linkage, chi)))
             chi[t] *= -1
             if score > best:
                 best, arg = score, t
@@ -148,25 +166,52 @@ def node_chirality(linkage):
     return chi
 
 
-def bar_layers(linkage, D, pitch, chirality=None):
-    """Bar mid-plane offsets along their unit's plane normal, (B,) float, mm.
+def hub_layers(linkage, D, pitch, chirality=None):
+    """Each bar's layer at its graph-node end (the hub rule), (B,) float, mm.
 
     ``D`` is the layer offset per node track, (T,) float (or one float for all).
     """
     k = node_track_of_units(linkage)
     chi = np.ones(linkage.n_tracks) if chirality is None else chirality
     s = _sides(linkage, chi)
-    same = _agree(linkage, s)
     D = np.broadcast_to(np.asarray(D, float), (linkage.n_tracks,))
-    Du = D[k].copy()
-    a, b = Du[0::2], Du[1::2]
-    # same side of the plane: the second unit's two layers must clear the first's
-    clash = same & (np.abs(b - a) < 2 * pitch - 1e-9)
-    Du[1::2] = np.where(clash, a + 2 * pitch, b)
     u = linkage.bar_unit
+    return s[u] * (D[k[u]] + np.where(_node_side(linkage) > 0, pitch, 0.0))
+
+
+def body_layers(linkage, pitch, chirality=None):
+    """Each bar's body layer (the body rule), (B,) float, mm: the first unit of an edge
+    on its hub side, the second on the other side of their common plane. A unit's two
+    bars keep their order along its normal from hub layers to bodies (the one further
+    out at the hub is further out at the body), or their cranks would cross."""
+    chi = np.ones(linkage.n_tracks) if chirality is None else chirality
+    s = _sides(linkage, chi)
+    U = linkage.n_units
+    ref = linkage.plane_normal[np.arange(U) & ~1]  # the edge's first unit
+    flip = np.sign(np.sum(linkage.plane_normal * ref, axis=1))  # its normal vs the first's
+    side = np.repeat(s[0::2] * flip[0::2], 2) * np.tile([1.0, -1.0], U // 2) * flip
+    u = linkage.bar_unit
+    outer = (_node_side(linkage) > 0) == (side[u] == s[u])
+    return side[u] * (0.5 * pitch + np.where(outer, pitch, 0.0))
+
+
+def _node_side(linkage):
+    """(B,) the side of each bar's end on its unit's node track."""
+    k = node_track_of_units(linkage)
     ends = linkage.bar_ends
-    at = np.where(ends[:, 0, 0] == k[u], ends[:, 0, 1], ends[:, 1, 1])  # side at the node
-    return s[u] * (Du[u] + np.where(at > 0, pitch, 0.0))
+    return np.where(ends[:, 0, 0] == k[linkage.bar_unit], ends[:, 0, 1], ends[:, 1, 1])
+
+
+def layer_rows(linkage, D, pitch, chirality=None, cranked=True):
+    """(B, 3) float, mm: the layers of each bar's end 0, end 1 and hinge; node ends on
+    their hub layers when ``cranked``, else every row on the body layer."""
+    body = body_layers(linkage, pitch, chirality)
+    z = np.repeat(body[:, None], 3, axis=1)
+    if cranked:
+        hub = hub_layers(linkage, D, pitch, chirality)
+        at_node = linkage.track_node[linkage.bar_ends[:, :, 0]] >= 0
+        z[:, :2] = np.where(at_node, hub[:, None], body[:, None])
+    return z
 
 
 def recorded_layers(linkage):
@@ -199,29 +244,38 @@ def _coplanar(normals, tol=1e-6):
     return np.all(np.linalg.norm(np.cross(normals[0], normals), axis=1) < tol)
 
 
-def classify_joints(linkage, bar_z):
-    """The kit's joints (hubs, stacks, free ends) from bar layers."""
+def classify_joints(linkage, z_rows):
+    """The kit's joints (hubs, stacks, free ends) from the bars' layers, (B, 3) as
+    :attr:`Stacking.z_rows` (or (B,): one layer per bar)."""
     N = linkage.plane_normal[linkage.bar_unit]
+    z_rows = np.asarray(z_rows, float)
+    if z_rows.ndim == 1:
+        z_rows = np.repeat(z_rows[:, None], 3, axis=1)
     joints = []
 
-    def stack(at, bars):
+    def layer(b, t, s):
+        k = 0 if (linkage.bar_ends[b, 0, 0], linkage.bar_ends[b, 0, 1]) == (t, s) else 1
+        return float(z_rows[b, k])
+
+    def stack(at, bars, zs):
         axis = N[bars[0]]
-        z = [float(bar_z[b] * np.sign(N[b] @ axis)) for b in bars]
+        z = [float(zb * np.sign(N[b] @ axis)) for b, zb in zip(bars, zs)]
         return Joint("stack", at, list(bars), axis=axis.copy(), z=z)
 
     for (t, s), bars in sorted(_endpoint_bars(linkage).items()):
         at = ("endpoint", t, s)
+        zs = np.array([layer(b, t, s) for b in bars])
         if len(bars) == 1:
             joints.append(Joint("free", at, bars))
         elif linkage.track_node[t] >= 0 and not _coplanar(N[bars]):
             # a pin points from the joint towards its bar's layer
-            pins = N[bars] * np.sign(bar_z[bars])[:, None]
-            joints.append(Joint("hub", at, bars, z=[float(abs(bar_z[b])) for b in bars],
-                                pins=pins))
+            pins = N[bars] * np.sign(zs)[:, None]
+            joints.append(Joint("hub", at, bars, z=[float(abs(x)) for x in zs], pins=pins))
         else:
-            joints.append(stack(at, bars))
+            joints.append(stack(at, bars, zs))
     for h in range(len(linkage.v)):
-        joints.append(stack(("hinge", h), list(np.flatnonzero(linkage.bar_hinge == h))))
+        bars = list(np.flatnonzero(linkage.bar_hinge == h))
+        joints.append(stack(("hinge", h), bars, z_rows[bars, 2]))
     return joints
 
 
@@ -325,7 +379,7 @@ def stacking(linkage, hw, max_offset=80.0, chirality=None, start=None):
 
     def ok(D, h):
         bars, phis = hubs[h]
-        z = np.abs(bar_layers(linkage, D, pitch, chi)[bars])
+        z = np.abs(hub_layers(linkage, D, pitch, chi)[bars])
         return hub_clearance(phis, z, hw) >= need - 1e-9
 
     def too_close(h):
@@ -339,8 +393,7 @@ def stacking(linkage, hw, max_offset=80.0, chirality=None, start=None):
             source="linkage.json", item=f"node {int(linkage.track_node[t])} (track {t})",
             fix="move the node's neighbours apart in graph.json")
 
-    # one offset per node, each the smallest its own hubs need (a few passes, since
-    # an edge's second unit moves with its first)
+    # one offset per node, each the smallest its own hubs need
     D = np.full(linkage.n_tracks, min_offset(hw, pitch))
     if start is not None:
         D = np.maximum(D, np.asarray(start, float))
@@ -367,5 +420,6 @@ def stacking(linkage, hw, max_offset=80.0, chirality=None, start=None):
             D[h[0]] += 0.25
             if D[h[0]] > max_offset:
                 raise too_close(h)
-    z = bar_layers(linkage, D, pitch, chi)
-    return Stacking(D=D, pitch=pitch, bar_z=z, joints=classify_joints(linkage, z))
+    z = layer_rows(linkage, D, pitch, chi)
+    return Stacking(D=D, pitch=pitch, bar_z=z[:, 2].copy(), joints=classify_joints(linkage, z),
+                    end_z=z[:, :2].copy())
