@@ -167,7 +167,7 @@ def _buildable(link, hw):
     """Whether the hubs of a linkage can be stacked and no unit is blocked by its joints
     at every angle (then a kit folds at some size)."""
     from linkcad.linkage.hubs import hub_min_angle
-    from linkcad.linkage.layers import hub_gaps, node_units
+    from linkcad.linkage.nodes import hub_gaps, node_units
     from linkcad.linkage.mechanics import fits
 
     gaps = np.degrees(hub_gaps(link, node_units(link)))

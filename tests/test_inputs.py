@@ -131,19 +131,24 @@ def test_auto_graph_on_shared_mesh(tmp_path):
     assert data["coplanarity_residual"] <= 1e-9 * 200
 
 
-def test_automatic_graph_that_cannot_fold_here_can_still_be_built():
-    # bob at 400 mm with M3: no node count folds; the 30-node graph had a node 1.3 deg
-    # wide (no hub at any size), so the design must pick one whose hubs stack
+def test_automatic_graph_on_bob_has_hubs_that_stack_and_folds():
+    # bob at 400 mm with M3: the 30-node graph had a node 1.3 deg wide (no hub at any
+    # size), so the design must pick one whose hubs stack; with straight bars none
+    # folded here (from 650 mm), with cranked ones it folds
+    import warnings
+
     import linkcad
     from conftest import shared_mesh
     from linkcad.linkage.hubs import hub_min_angle
-    from linkcad.linkage.layers import hub_gaps, node_units
+    from linkcad.linkage.nodes import hub_gaps, node_units
     from linkcad.presets import load_hardware
 
-    with pytest.warns(UserWarning, match="design at --size"):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no "does not fold" warning
         d = linkcad.design(str(shared_mesh("bob")), size=400, hardware="m3")
     gaps = np.degrees(hub_gaps(d.linkage, node_units(d.linkage)))
     assert gaps.min() >= hub_min_angle(load_hardware("m3"), margin=0.0)
+    assert d.linkage.extra["kit_contraction_ratio"] < 0.9
 
 
 @pytest.mark.parametrize("suffix", [".obj", ".stl", ".ply", ".off", ".glb"])

@@ -14,6 +14,7 @@ from linkcad.deform import model as rods
 from linkcad.errors import LinkcadError
 from linkcad.linkage import hubs
 from linkcad.linkage import layers as joints
+from linkcad.linkage import nodes
 from linkcad.linkage.motion import bar_motion
 from linkcad.optimize import problem as samples
 from linkcad.presets import load_hardware
@@ -230,8 +231,8 @@ def test_a_shifted_layer_moves_the_contact(cube):
 
 def test_hub_gaps_match_the_kits_hub_azimuths():
     lk = builtin_linkage("torus")
-    g = joints.hub_gaps(lk, joints.node_units(lk))
-    hubs = joints.hub_azimuths(lk, np.ones(lk.n_tracks))
+    g = nodes.hub_gaps(lk, nodes.node_units(lk))
+    hubs = nodes.hub_azimuths(lk, np.ones(lk.n_tracks))
     assert hubs
     for (t, _), (_, phis) in hubs.items():
         ang = np.sort(np.mod(phis, 2 * np.pi))
@@ -269,7 +270,7 @@ def test_recorded_layers_are_kept_where_they_clear(cube):
     node = lk2.track_node >= 0
     assert np.allclose(st.D[node], np.asarray(raised["D"])[node])
     off, _ = rods.layer_offsets(lk2, HW)
-    assert np.allclose(off, st.bar_z[:, None] * lk2.plane_normal[lk2.bar_unit])
+    assert np.allclose(off.z, st.z_rows)
     lk2.extra["layers"] = {"chirality": [1] * 3, "D": [1.0] * 3}
     with pytest.raises(LinkcadError, match="layers"):
         joints.first_stacking(lk2, HW)

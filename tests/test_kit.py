@@ -14,7 +14,8 @@ from linkcad.kit.clearance import check
 from linkcad.kit.envelope import theta_grid
 from linkcad.kit.parts import build_model, instance_poses
 from linkcad.linkage.hubs import TOUCH, hub_clearance
-from linkcad.linkage.layers import hub_azimuths, stacking
+from linkcad.linkage.layers import stacking
+from linkcad.linkage.nodes import hub_azimuths
 from linkcad.presets import known_presets, load_hardware
 
 HW = load_hardware("m3")
@@ -89,8 +90,9 @@ def test_bom_counts_match_parts_and_holes_match_preset(cube_build, cube_doc):
     assert int(total["quantity"]) == len(cube_doc["instances"])
     bar = next(p for p in cube_doc["parts"] if p["kind"] == "bar")
     solid = bd.import_step(str(kit / bar["step"])).solids()[0]
-    radii = sorted({round(f.radius, 4) for f in solid.faces()
-                    if f.geom_type == bd.GeomType.CYLINDER and f.radius < HW.bar_width / 2 - 0.1})
+    radii = sorted({round(f.radius, 4) for f in solid.faces()  # (a crank's corners: across)
+                    if f.geom_type == bd.GeomType.CYLINDER and f.radius < HW.bar_width / 2 - 0.1
+                    and abs(abs(f.axis_of_rotation.direction.Z) - 1) < 1e-9})
     assert radii == [round(HW.clearance_hole / 2, 4)]
     holes = [f for f in solid.faces() if f.geom_type == bd.GeomType.CYLINDER
              and abs(f.radius - HW.clearance_hole / 2) < 1e-6]
@@ -137,7 +139,16 @@ def test_stacking_rule(name):
             assert np.all(np.diff(np.sort(j.z)) >= st.pitch - 1e-9)
     chi = np.ones(lk.n_tracks)
     for (t, s), (bars, phis) in hub_azimuths(lk, chi).items():
-        assert hub_clearance(phis, np.abs(st.bar_z[bars]), HW) >= HW.clearance - 1e-9
+        ends = lk.bar_ends[bars]
+        k = np.where((ends[:, 0, 0] == t) & (ends[:, 0, 1] == s), 0, 1)
+        assert hub_clearance(phis, np.abs(st.end_z[bars, k]), HW) >= HW.clearance - 1e-9
+    # a unit's two bars keep their order along its normal from hub layers to bodies (else
+    # their cranks, which leave the track together, would cross)
+    node = lk.track_node[lk.bar_ends[:, :, 0]] >= 0
+    hub = np.where(node[:, 0], st.end_z[:, 0], st.end_z[:, 1])
+    for u in range(lk.n_units):
+        b0, b1 = lk.unit_bars[u]
+        assert np.sign(hub[b0] - hub[b1]) == np.sign(st.bar_z[b0] - st.bar_z[b1]), u
 
 
 @pytest.mark.parametrize("preset", known_presets())

@@ -6,6 +6,7 @@ from conftest import builtin_linkage
 
 from linkcad.deform import energies, solve
 from linkcad.deform import model as rods
+from linkcad.linkage import layers as joints
 from linkcad.linkage.motion import bar_motion
 from linkcad.presets import load_hardware
 
@@ -190,12 +191,21 @@ def test_deform_run_is_collision_free_at_every_step(layers):
     assert off.max() <= HW.axial_gap / 2 + 1e-9
 
 
+def _straight_layers(lk):
+    """Every bar straight on its hub layer (the kit's layers before cranks, where the
+    cube's bend still has work to do)."""
+    st = joints.stacking(lk, HW)
+    node = lk.track_node[lk.bar_ends[:, :, 0]] >= 0
+    hub = np.where(node[:, 0], st.end_z[:, 0], st.end_z[:, 1])
+    return hub[:, None] * lk.plane_normal[lk.bar_unit]
+
+
 def test_bars_bend_round_in_their_planes_not_into_the_next_layer():
     # `build cube --deform` once bent a bar 0.65 mm out of its plane into its unit
     # partner, 0.5 mm away on the next layer (9 mm^3 of interference in the solids). The
     # layer penalty keeps every particle within its room, and the bend gets as far
     lk = builtin_linkage("cube")
-    off = rods.layer_offsets(lk, HW)[0]
+    off = _straight_layers(lk)
     _, free = solve.deform(lk, HW, steps=40, segments=12, max_nfev=30, bar_offset=off,
                            limits=rods.Limits(max_out_of_plane=np.inf))
     ch, res = solve.deform(lk, HW, steps=40, segments=12, max_nfev=30, bar_offset=off)
@@ -223,7 +233,7 @@ def test_a_bend_stopped_early_keeps_the_straight_bars():
     """Contacts bend bars before straight ones would overlap (the radii are inflated
     1.1x); when a limit stops that bend first, the straight bars are the result."""
     lk = builtin_linkage("cube")
-    off = rods.layer_offsets(lk, HW)[0]
+    off = _straight_layers(lk)
     ch, res = solve.deform(lk, HW, steps=400, segments=6, max_nfev=30, bar_offset=off,
                           limits=rods.Limits(1e-6, 1e-6))
     assert "kept straight" in res.stop and "bend limit" in res.stop
@@ -332,17 +342,24 @@ def test_layers_move_bars_along_their_normals_and_polylines_stay_centrelines():
     lk = builtin_linkage("cube")
     off, chi = rods.layer_offsets(lk, HW)
     assert set(np.unique(chi)) <= {-1.0, 1.0}
-    N = lk.plane_normal[lk.bar_unit]
-    assert np.allclose(np.cross(off, N), 0) and np.abs(off).max() > 1
-    flat = rods.make_chains(lk, HW, segments=4)
-    ch = rods.make_chains(lk, HW, segments=4, bar_offset=off)
-    assert np.allclose(ch.X0 - off[ch.arm[:, 2]][:, None], flat.X0)
+    flat = rods.make_chains(lk, HW, segments=12)
+    ch = rods.make_chains(lk, HW, segments=12, bar_offset=off)
+    N = lk.plane_normal[ch.arm[:, 3]]
+    assert np.allclose(np.cross(ch.offset, N[:, None]), 0) and np.abs(ch.offset).max() > 1
+    assert np.allclose(ch.X0 - ch.offset, flat.X0)
+    # the particles follow the kit's layers: the node end on its hub layer, the hinge on
+    # the body layer, the crank between (the layers' rows, along the normal)
+    z = np.einsum("cpk,ck->cp", ch.offset, N)
+    b, k = ch.arm[:, 2], np.arange(len(ch.arm)) % 2
+    assert np.allclose(z[:, 0], off.z[b, k]) and np.allclose(z[:, -1], off.z[b, 2])
+    cranked = [c for c in range(len(b)) if off.cranks.get(int(b[c]), (-1,))[0] == k[c]]
+    assert cranked and all(np.all(np.diff(z[c]) * np.sign(off.cranks[int(b[c])][1]) <= 1e-12)
+                           for c in cranked)
     got, want = rods.polylines(ch, ch.X0), rods.polylines(flat, flat.X0)
     assert all(np.allclose(got[b], want[b]) for b in want)
     # a bar turns about its unit normal: the offset rides along rigidly
     M = bar_motion(lk, ch.alpha_max, 0.8)
-    assert np.allclose(rods.posed(ch, ch.X0, M) - off[ch.arm[:, 2]][:, None],
-                       rods.posed(flat, flat.X0, M))
+    assert np.allclose(rods.posed(ch, ch.X0, M) - ch.offset, rods.posed(flat, flat.X0, M))
 
 
 def test_in_plane_collision_jacobian_matches_finite_differences(small):

@@ -34,8 +34,8 @@ def shapes(meshes):
 
 def narrowest(linkage, graph):
     """The smallest gap between neighbouring units around a node's track, deg (what a
-    flat-plate hub must clear, :func:`linkcad.linkage.layers.hub_gaps`)."""
-    from linkcad.linkage.layers import hub_gaps, node_units
+    flat-plate hub must clear, :func:`linkcad.linkage.nodes.hub_gaps`)."""
+    from linkcad.linkage.nodes import hub_gaps, node_units
 
     g = hub_gaps(linkage, node_units(linkage))
     g = g[np.isfinite(g)]

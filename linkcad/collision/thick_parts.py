@@ -35,7 +35,7 @@ class JointModel:
         each node's offset follows its hubs' gaps as the optimiser reshapes
         the linkage (the stacking itself takes seconds).
     units : (N, valence) int or None
-        :func:`linkcad.linkage.layers.node_units`, with ``table``.
+        :func:`linkcad.linkage.nodes.node_units`, with ``table``.
     bar_radius : float, mm
         Half the bar thickness: a joint closer than ``radius + bar_radius``
         to another bar's centreline meets it (0: joints against joints only).
@@ -66,6 +66,7 @@ class JointModel:
     bar_pairs: bool = True
     stack: tuple = None
     hardware: object = None
+    kit: bool = True
 
     @classmethod
     def of(cls, linkage, hardware, kit=True):
@@ -89,21 +90,22 @@ class JointModel:
         r, rb, e = sizes(hardware, kit)
         return cls(r, np.asarray(chirality, float), float(stacking.pitch),
                    D=np.asarray(stacking.D, float), bar_radius=rb, stack=e,
-                   hardware=hardware if kit else None)
+                   hardware=hardware, kit=kit)
 
     @classmethod
     def following(cls, linkage, hardware, kit=True):
         """Layers whose offsets follow the hub gaps (for an optimiser), counter-clockwise
         or as recorded; on the unit planes if the start's hubs cannot be stacked."""
         from linkcad.linkage.hubs import hub_offset_table
-        from linkcad.linkage.layers import node_units, recorded_layers
+        from linkcad.linkage.layers import recorded_layers
+        from linkcad.linkage.nodes import node_units
 
         rec = recorded_layers(linkage)
         chi = np.ones(linkage.n_tracks) if rec is None else rec[0]
         r, rb, e = sizes(hardware, kit)
         m = cls(r, chi, hardware.bar_thickness + hardware.axial_gap,
                 table=hub_offset_table(hardware), units=node_units(linkage), bar_radius=rb,
-                stack=e, hardware=hardware if kit else None)
+                stack=e, hardware=hardware, kit=kit)
         return m if m.offsets(linkage) is not None else \
             cls(m.radius, bar_radius=m.bar_radius, stack=m.stack)
 
@@ -111,7 +113,7 @@ class JointModel:
         """Layer offset per track, (T,) float, mm; None when a hub cannot be stacked."""
         if self.table is None:
             return self.D
-        from linkcad.linkage.layers import hub_gaps
+        from linkcad.linkage.nodes import hub_gaps
 
         g = np.degrees(hub_gaps(linkage, self.units))
         need = self.table[np.clip(np.floor(g), 0, len(self.table) - 1).astype(int)].max(axis=1)
@@ -138,8 +140,8 @@ class JointModel:
         D = self.offsets(linkage)
         if D is None:
             return None
-        return layer_rows(linkage, D, self.pitch, self.chirality,
-                          cranked=self.hardware is not None)
+        return layer_rows(linkage, D, self.pitch, self.chirality, self.hardware,
+                          cranked=self.kit)
 
     def record(self, linkage):
         """``linkage.extra["layers"]`` (:func:`linkcad.linkage.layers.recorded_layers`), or None."""
@@ -287,7 +289,7 @@ def rows(linkage, model, z=None):
 
     ``z``: :meth:`JointModel.layer_rows` (computed when None). A bar's node arm
     whose end is off its body layer is three segments (pad, ramp, body,
-    :func:`linkcad.linkage.hubs.crank_run`): the pad's corner row carries the
+    :func:`linkcad.linkage.cranks.crank_run`): the pad's corner row carries the
     hub's joint id (the hub's cross-section check covers the pad), the ramp's
     and body's corners a joint id of their own, so that the CCD checks the
     ramp and body against the hub's other units.
@@ -301,7 +303,8 @@ def rows(linkage, model, z=None):
     K = len(edge)
     nb = linkage.n_bars
     if model.bar_radius > 0:
-        cb, ck, (o1, a1, b1), (o2, a2, b2) = crank_rows(linkage, z, model.hardware)
+        cb, ck, (o1, a1, b1), (o2, a2, b2) = crank_rows(
+            linkage, z, model.hardware if model.kit else None)
         crank = np.zeros((nb, 2), bool)
         crank[cb, ck] = True
         sb, sk = np.nonzero(~crank)
@@ -338,42 +341,8 @@ def rows(linkage, model, z=None):
             seg_bar)
 
 
-def cranks(linkage, z, hw):
-    """The bars' cranked ends (:func:`linkcad.linkage.hubs.crank_run`): node ends off their
-    bar's body layer (none without ``hw``).
-
-    Returns
-    -------
-    bars, ends : (n,) int
-    a1, a2 : (n,) float, mm
-        The pad's and the ramp's ends, from the node end along the arm.
-    arm : (n,) float, mm
-        The arm's length, end to hinge.
-    """
-    from linkcad.linkage.hubs import crank_run
-
-    z = np.asarray(z, float)
-    t = linkage.bar_ends[:, :, 0]
-    want = (linkage.track_node[t] >= 0) & (np.abs(z[:, :2] - z[:, 2:]) > 1e-9)
-    if hw is None:
-        want[:] = False
-    cb, ck = np.nonzero(want)
-    tt = t[cb, ck]
-    side = linkage.bar_ends[cb, ck, 1]
-    c = linkage.center
-    Ae, Be = linkage.p[tt] - c, (side * linkage.L[tt])[:, None] * linkage.n[tt]
-    Ah = linkage.v[linkage.bar_hinge[cb]] - c
-    a = float(linkage.alpha_range[1])
-    arm = np.linalg.norm(a * (Ae - Ah) + np.sqrt(max(0.0, 1.0 - a * a)) * Be, axis=1)
-    zh = z[cb, ck]
-    if not len(cb):
-        return cb, ck, np.zeros(0), np.zeros(0), arm
-    a1, a2 = crank_run(zh, z[cb, 2], side, arm, hw)
-    return cb, ck, a1, a2, arm
-
-
 def crank_rows(linkage, z, hw):
-    """The corners of the bars' cranks (:func:`cranks`) as particle rows.
+    """The corners of the bars' cranks (:func:`linkcad.linkage.cranks.cranks`) as particle rows.
 
     Returns
     -------
@@ -382,6 +351,8 @@ def crank_rows(linkage, z, hw):
         O, A, B (:func:`particles`) of the pad's end (= the ramp's start) and of
         the ramp's end.
     """
+    from linkcad.linkage.cranks import cranks
+
     z = np.asarray(z, float)
     cb, ck, a1, a2, arm = cranks(linkage, z, hw)
     tt = linkage.bar_ends[cb, ck, 0]

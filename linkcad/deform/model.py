@@ -67,7 +67,7 @@ class Chains:
     arm: np.ndarray
     edge: np.ndarray
     alpha_max: float
-    offset: np.ndarray = None  # (C, 3) mm: the chain's layer offset (in X0)
+    offset: np.ndarray = None  # (C, m + 1, 3) mm: the particles' layer offsets (in X0)
     normal: np.ndarray = None  # (C, 3): its unit's plane normal (world, fixed)
     unit_reach: float = 0.0  # mm: joint-to-other-bar reach in a unit (0: not counted)
     unit_pairs: np.ndarray = None  # (n, 2) flat particle ids of those pairs
@@ -78,15 +78,39 @@ class Chains:
         return self.X0.shape[0] * (self.X0.shape[1] - 2)
 
 
+@dataclass
+class CrankedLayers:
+    """The kit's layers (:meth:`linkcad.linkage.layers.Stacking.z_rows`) and cranks
+    (:func:`linkcad.linkage.cranks.bar_cranks` form: {bar: (end, dz, a1, a2)})."""
+
+    z: np.ndarray  # (B, 3) mm
+    cranks: dict
+    normal: np.ndarray  # (B, 3)
+
+    def particles(self, X0, starts, hinge, bars):
+        """(C, m + 1, 3) offsets of chain particles X0 (chain 2b + k from bar b's end k)."""
+        d = np.linalg.norm(X0 - starts[:, None], axis=2)  # from the chain's end
+        z = np.repeat(self.z[bars, 2][:, None], X0.shape[1], axis=1)
+        for c, b in enumerate(bars):
+            cr = self.cranks.get(int(b))
+            if cr is None or cr[0] != c % 2:
+                continue
+            end, dz, a1, a2 = cr
+            lift = np.where(d[c] <= a1, 1.0, np.clip((a2 - d[c]) / max(a2 - a1, 1e-12), 0, 1))
+            z[c] = z[c] + dz * lift
+        return z[..., None] * self.normal[bars][:, None]
+
+
 def make_chains(linkage, hw, segments=None, bar_offset=None):
     """Straight chains, ``segments`` per arm (default: particles no further apart than
     their radius along the longest arm, so each chain is a closed tube).
 
     Parameters
     ----------
-    bar_offset : (B, 3) float, mm, or None
-        Each bar's layer offset (along its unit's plane normal); None: all on
-        their unit planes.
+    bar_offset : (B, 3) float, mm, :class:`CrankedLayers` or None
+        Each bar's layer offset (along its unit's plane normal), or the kit's
+        layers with their cranks (:func:`layer_offsets`); None: all on their unit
+        planes.
     """
     a = float(linkage.alpha_range[1])
     pts = linkage.bar_points(a)
@@ -103,8 +127,12 @@ def make_chains(linkage, hw, segments=None, bar_offset=None):
     b = np.repeat(np.arange(linkage.n_bars), 2)
     ends = linkage.bar_ends.reshape(-1, 2)
     arm = np.column_stack([ends, b, linkage.bar_unit[b]])
-    off = np.zeros((len(b), 3)) if bar_offset is None else np.asarray(bar_offset, float)[b]
-    ch = Chains(X0 + off[:, None], radius, arm, arm[:, 3] // 2, a, offset=off,
+    if isinstance(bar_offset, CrankedLayers):
+        off = bar_offset.particles(X0, starts, hinge, b)
+    else:
+        off = np.zeros((len(b), 3)) if bar_offset is None else np.asarray(bar_offset, float)[b]
+        off = np.repeat(off[:, None], X0.shape[1], axis=1)
+    ch = Chains(X0 + off, radius, arm, arm[:, 3] // 2, a, offset=off,
                 normal=linkage.plane_normal[arm[:, 3]],
                 unit_reach=hw.joint_radius + hw.bar_width / 2 + hw.clearance)
     ch.unit_pairs = _unit_pairs(ch)
@@ -187,11 +215,11 @@ def active_chains(ch, X, terms):
 
 
 def layer_offsets(linkage, hw):
-    """Each bar's layer offset from the kit's stacking rule, (B, 3) float, mm.
+    """The bars' layers and cranks from the kit's stacking rule.
 
     Returns
     -------
-    offset : (B, 3) float, mm
+    offset : CrankedLayers
     chirality : (T,) float
         The node chirality used (:func:`linkcad.linkage.layers.first_stacking`: the
         recorded layers, counter-clockwise everywhere, else max-cut).
@@ -202,10 +230,12 @@ def layer_offsets(linkage, hw):
         When the stacking rule cannot clear a node's hubs with either choice
         (the kit could not be built either).
     """
+    from linkcad.linkage.cranks import bar_cranks
     from linkcad.linkage.layers import first_stacking
 
     st, chi = first_stacking(linkage, hw)
-    return st.bar_z[:, None] * linkage.plane_normal[linkage.bar_unit], chi
+    return CrankedLayers(st.z_rows, bar_cranks(linkage, st, hw),
+                         linkage.plane_normal[linkage.bar_unit]), chi
 
 
 def layers_or_planes(linkage, hw):
@@ -242,7 +272,7 @@ def polylines(ch, X):
     """Per bar: end0 ... hinge ... end1 (world at alpha_max), {b: (2m + 1, 3)}."""
     out = {}
     if ch.offset is not None:
-        X = X - ch.offset[:, None]  # centrelines: the kit adds its own layer offsets
+        X = X - ch.offset  # centrelines: the kit adds its own layer offsets
     for b in range(ch.X0.shape[0] // 2):
         out[b] = np.vstack([X[2 * b], X[2 * b + 1][::-1][1:]])
     return out

@@ -12,7 +12,7 @@ from linkcad.kit.clearance import check
 from linkcad.kit.envelope import envelope_range, theta_grid
 from linkcad.kit.parts import build_model, instance_poses
 from linkcad.kit.solids import check_mesh, part_solid
-from linkcad.linkage.layers import node_chirality, recorded_layers, stacking
+from linkcad.linkage.layers import node_chirality, recorded_layers, stacking, straight_units
 
 
 @dataclass
@@ -80,8 +80,11 @@ def best_stacking(linkage, hw, lo):
         choices = ([rec] if same else []) + [(bent, None)]
     else:
         choices = ([rec] if rec is not None else []) + [(np.ones(linkage.n_tracks), None),
-                                                         (node_chirality(linkage), None)]
+                                                         (None, None)]
     for chi, start in choices:
+        if chi is None:  # max-cut, on the straight units of the stackings so far
+            chi = node_chirality(linkage, straight_units(linkage, found[-1][1]) if found
+                                 else None)
         try:
             found.append((chi, stacking(linkage, hw, chirality=chi, start=start)))
         except LinkcadError as e:  # (recorded offsets above a hub's feasible interval)

@@ -11,7 +11,7 @@
   flat bars pinned to one hub, parts of one joint) and the joints at a track's
   two ends (they translate apart along it, nearest at alpha_max) are left to the
   exact check; a bar bent out of its plane loses the hub exemption. A cranked
-  bar (:func:`linkcad.linkage.hubs.crank_run`) keeps it for its pad only: its
+  bar (:func:`linkcad.linkage.cranks.crank_run`) keeps it for its pad only: its
   ramp and body are checked against the hub's other units, as the thick-part
   CCD that design and optimise score does.
 """
@@ -74,7 +74,7 @@ def crank_centreline(q, hinge, end, dz, a1, a2, normal):
 
 def kit_capsules(model, linkage, hw):
     """Capsules that contain every part, with exemption keys per capsule."""
-    from linkcad.kit.parts import bar_cranks
+    from linkcad.linkage.cranks import bar_cranks
 
     st = model.stacking
     N = linkage.plane_normal[linkage.bar_unit]

@@ -188,7 +188,8 @@ def read_parts(path):
     if not isinstance(instances, list):
         raise bad("instances", "must be a list")
     for k, i in enumerate(instances):
-        if not isinstance(i, dict) or i.get("label") not in labels:
+        if not isinstance(i, dict) or not isinstance(i.get("label"), str) or \
+                i["label"] not in labels:
             raise bad(f"instances[{k}]", "names no part of 'parts'")
         T = i.get("placement")
         if not isinstance(T, list) or len(T) != 16 or \

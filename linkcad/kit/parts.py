@@ -115,7 +115,7 @@ def _bar_part(pts, holes, w, t, polyline=None, crank=None):
     ``params["polyline"]`` (end - hinge - end in the frame's arm order).
     ``crank`` ``(end, dz, a1, a2)``: the end (0, 1 of ``pts``) that cranks to the
     layer ``dz`` along ``z_world`` (the unit normal; pad to ``a1``, ramp to ``a2``
-    from the end, :func:`linkcad.linkage.hubs.crank_run`); stored as
+    from the end, :func:`linkcad.linkage.cranks.crank_run`); stored as
     ``params["crank"] = {"arm", "dz", "a1", "a2"}`` in the frame's arm order.
     """
     h = pts[1]
@@ -150,20 +150,6 @@ def _bar_part(pts, holes, w, t, polyline=None, crank=None):
         shape["hinge_index"] = int(np.argmin(np.linalg.norm(local, axis=1)))
         sig = sig + _key(local)
     return frame, shape, sig
-
-
-def bar_cranks(linkage, stacking, hw):
-    """{bar: (end, dz, a1, a2)}: each cranked bar's node end, its hub layer above its body
-    layer along the unit normal, and where its pad and ramp end, mm (the thick-part
-    model's, :func:`linkcad.collision.thick_parts.cranks`)."""
-    from linkcad.collision.thick_parts import cranks
-
-    if stacking.end_z is None:
-        return {}
-    z = stacking.z_rows
-    cb, ck, a1, a2, _ = cranks(linkage, z, hw)
-    return {int(b): (int(k), float(z[b, k] - z[b, 2]), float(x1), float(x2))
-            for b, k, x1, x2 in zip(cb, ck, a1, a2)}
 
 
 def pin_screw(hw):
@@ -235,6 +221,8 @@ def build_model(linkage, stacking, hw):
 
     # bars
     w, t = hw.bar_width, hw.bar_thickness
+    from linkcad.linkage.cranks import bar_cranks
+
     crank = bar_cranks(linkage, stacking, hw)
     for b in range(linkage.n_bars):
         ends = [tuple(int(x) for x in linkage.bar_ends[b, k]) for k in range(2)]

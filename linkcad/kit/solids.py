@@ -144,7 +144,7 @@ def bar_solid(params, label=None, hw=None):
     """A flat angulated bar, z in [-t/2, t/2], holes where ``params['holes']`` says.
 
     With ``params['crank']`` one arm's end lies on ``dz`` instead (its pad), and
-    a ramp joins it to the rest (:func:`linkcad.linkage.hubs.crank_run`).
+    a ramp joins it to the rest (:func:`linkcad.linkage.cranks.crank_run`).
 
     With ``params['polyline']`` (bent bars, paper 5.3) the centreline follows
     the polyline: in the plane it is offset and extruded; out of the plane it

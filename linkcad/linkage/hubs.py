@@ -53,59 +53,6 @@ def capsule_sizes(hw):
             "hub": t / 2 + 2 * g + hw.washer_thickness + TOUCH + hw.head_height}
 
 
-#: The ramp of a bar's crank (:mod:`linkcad.linkage.layers`) rises at this slope, deg.
-CRANK_SLOPE = 60.0
-
-
-def crank_run(z_hub, z_body, side, arm, hw):
-    """Where a bar's crank lies along its node arm, from the node end: the flat pad on the
-    hub layer to ``a1``, the ramp to ``a2``, then the body layer, mm.
-
-    - The other units' pins at the hub reach the node's largest hub layer plus
-      the screw from the track, and one of them may point along this bar (at a
-      valence-4 node with right-angle gaps every bar has such a neighbour): the
-      pad stays on the hub layer over it, and the ramp comes down far enough
-      out that its capsule clears that pin's (:func:`capsule_sizes`).
-    - A unit's two bars leave the track almost together near alpha_max, a
-      pitch apart: the one further out (the side +1 end's) ramps later by
-      ``pitch (1 / cos - 1) / tan`` of the slope, so that the ramps too stay a
-      pitch apart across their faces.
-    - The pad is at least a joint's and a bar's capsule long and the ramp ends
-      that far short of the hinge, so that the thick-part CCD and the kit's
-      envelope need no exemption between a ramp and its own bar's joints. On
-      an arm too short for that the ramp ends there anyway (the capsules then
-      meet, which the CCD reports).
-
-    Parameters
-    ----------
-    z_hub, z_body : float or (n,) float, mm
-        The bar's hub and body layers (signed along its unit's normal).
-    side : int or (n,) int
-        The end's side on its track (-1, +1).
-    arm : float or (n,) float, mm
-        Distance from the node end to the hinge.
-
-    Returns
-    -------
-    (a1, a2) : float or (n,) float, mm
-    """
-    s = capsule_sizes(hw)
-    pitch = hw.bar_thickness + hw.axial_gap
-    R = s["joint"] + s["bar"] + 0.25
-    beta = np.radians(CRANK_SLOPE)
-    z_hub, z_body = np.asarray(z_hub, float), np.asarray(z_body, float)
-    side = np.asarray(side)
-    reach = np.abs(z_hub) + np.where(side < 0, pitch, 0.0) + s["hub"]
-    below = np.where(z_body * z_hub < 0, 1.5 * pitch, 0.0)  # bodies past the plane: nearer
-    stagger = np.where(side > 0, pitch * (1 / np.cos(beta) - 1) / np.tan(beta) + 0.1, 0.0)
-    a2 = reach + (R + below * np.cos(beta)) / np.sin(beta) + stagger
-    a2 = np.minimum(a2, np.asarray(arm, float) - R)
-    a1 = np.maximum(np.minimum(R, a2), a2 - np.abs(z_hub - z_body) / np.tan(beta))
-    if a1.ndim == 0:
-        return float(a1), float(a2)
-    return a1, a2
-
-
 def hub_min_angle(hw, margin=4.0):
     """The narrowest gap between neighbouring units at a node that the hardware's
     flat-plate hubs clear with room, deg: the offset table's first clearable gap plus
@@ -232,6 +179,58 @@ def hub_clearance_reference(phis, offsets, hw, pilot_depth=0.0):
                         continue  # symmetric pair done already
                     best = min(best, poly_distance(elems[i][ki], elems[j][kj]))
     return best
+
+
+def crank_elements(c_hub, c_body, a1, a2, arm, hw):
+    """The capsules of a cranked bar at its hub in the plane across the track (at alpha = 1,
+    where that plane holds the bar), as the thick-part CCD sizes them
+    (:func:`capsule_sizes`): pad, ramp, body (to the hinge) and its pin, (4, 4, 2)
+    polygons (b along the unit's direction, c along its pin; ``c_body`` negative when
+    the body lies across the unit plane). A bar left straight (``a1 >= arm``) is all
+    pad."""
+    s = capsule_sizes(hw)
+    rb, r = s["bar"], s["joint"]
+    a1 = min(a1, arm)
+    pad = _rect(-rb, a1, c_hub - rb, c_hub + rb)
+    d = np.array([a2 - a1, c_body - c_hub])
+    if a1 < arm and np.linalg.norm(d) > 1e-9:
+        nrm = np.array([-d[1], d[0]]) / np.linalg.norm(d) * rb
+        p0, p1 = np.array([a1, c_hub]), np.array([a2, c_body])
+        ramp = np.array([p0 - nrm, p1 - nrm, p1 + nrm, p0 + nrm])
+    else:
+        ramp = pad.copy()
+    body = _rect(a2, max(arm, a2 + 1e-6), c_body - rb, c_body + rb) if a1 < arm else pad.copy()
+    pin = _rect(-r, r, 0.0, c_hub + s["hub"])
+    return np.array([pad, ramp, body, pin])
+
+
+def cranks_clear(phis, units, elements, cranked):
+    """Whether the ramps and bodies of a node's bars clear the other units' capsules (pads,
+    ramps, bodies, pins), in the plane across the track at alpha = 1.
+
+    Parameters
+    ----------
+    phis : (n,) float, rad
+        Each bar's unit azimuth (chirality-mirrored, so that its pin is at +c).
+    units : (n,) int
+        Each bar's unit (a unit's own two bars are not compared).
+    elements : (n, 4, 4, 2) float, mm
+        :func:`crank_elements` of each bar.
+    cranked : (n,) bool
+        The bars whose ramps and bodies are checked (the others are straight: the
+        hub's own check clears them).
+    """
+    placed = np.array([[_place(e, phi) for e in el] for phi, el in zip(phis, elements)])
+    i, j = np.nonzero((np.asarray(units)[:, None] != np.asarray(units)[None])
+                      & np.asarray(cranked, bool)[:, None])
+    if not len(i):
+        return True
+    ki, kj = np.meshgrid(np.arange(4), np.arange(4), indexing="ij")
+    mine = (ki == 1) | (ki == 2)  # this bar's ramp or body against anything of the other's
+    ki, kj = ki[mine], kj[mine]
+    I, J = np.repeat(i, len(ki)), np.repeat(j, len(ki))
+    KI, KJ = np.tile(ki, len(i)), np.tile(kj, len(i))
+    return bool(poly_distances(placed[I, KI], placed[J, KJ]).min() > 0.0)
 
 
 def min_offset(hw, pitch):

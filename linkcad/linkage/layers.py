@@ -5,7 +5,7 @@ plane by its *layer* ``z`` along the unit's plane normal. Moving a bar along
 its rotation axis keeps the mechanism exact, so the offsets are free to
 choose; they are chosen so that parts never share a layer where they could
 meet. A bar has two layers: its *hub layer* at its graph-node end and its
-*body layer* everywhere else, joined by a *crank* (:func:`crank_run`): a
+*body layer* everywhere else, joined by a *crank* (:func:`linkcad.linkage.cranks.crank_run`): a
 flat pad round the hub pin, a ramp, then the body. The hub layers keep the
 hub's units apart where they all meet the track; the body layers keep the
 bolt stacks at the hinges and mid tracks next to the unit plane, so that
@@ -46,6 +46,8 @@ import numpy as np
 
 from linkcad.errors import LinkcadError
 from linkcad.linkage.hubs import TOUCH, hub_clearance, min_offset, smallest_offset  # noqa: F401
+from linkcad.linkage.nodes import (coplanar, endpoint_bars, hub_azimuths, node_arms, node_sides,
+                                   node_track_of_units, node_units, unit_directions)
 
 
 @dataclass
@@ -103,63 +105,46 @@ class Stacking:
         return np.column_stack([self.end_z, self.bar_z])
 
 
-def _unit(v):
-    return v / np.linalg.norm(v, axis=-1, keepdims=True)
-
-
-def node_track_of_units(linkage):
-    """(U,) track index of each unit's graph-node track."""
-    tr = linkage.unit_tracks
-    is_node = linkage.track_node[tr] >= 0
-    if not np.all(is_node.sum(axis=1) == 1):
-        bad = int(np.flatnonzero(is_node.sum(axis=1) != 1)[0])
-        raise LinkcadError("a scissor unit must join one node track and one mid track",
-                           source="linkage.json", item=f"scissor_units[{bad}]")
-    return np.where(is_node[:, 0], tr[:, 0], tr[:, 1])
-
-
-def unit_directions(linkage):
-    """Per unit, the direction m from its node track to its hinge across the track and
-    the counter-clockwise tangent ``tau = n x m`` (both (U, 3) unit)."""
-    k = node_track_of_units(linkage)
-    n = linkage.n[k]
-    d = linkage.v[linkage.unit_hinge] - linkage.p[k]
-    m = _unit(d - np.sum(d * n, axis=1, keepdims=True) * n)
-    return m, np.cross(n, m)
-
-
-def _sides(linkage, chirality):
+def unit_sides(linkage, chirality):
     """Per unit: +-1, the side of its plane (along its normal) its bars are offset to."""
     k = node_track_of_units(linkage)
     _, tau = unit_directions(linkage)
     return np.sign(np.sum(tau * linkage.plane_normal, axis=1)) * chirality[k]
 
 
-def _agree(linkage, s):
+def sides_agree(linkage, s):
     U = linkage.n_units
     ref = linkage.plane_normal[np.arange(U) & ~1]  # the edge's first unit
     side = s * np.sign(np.sum(linkage.plane_normal * ref, axis=1))
     return side[0::2] == side[1::2]
 
 
-def node_chirality(linkage):
+def node_chirality(linkage, straight=None):
     """(T,) +-1 per track: which way the node's bars turn off their planes.
 
     Chosen so that as many edges as possible have their two units' hub layers
     on opposite sides of their plane, where the body rule puts both bodies on
-    their hub sides (short cranks): a max-cut by greedy flips, deterministic.
+    their hub sides (short cranks), or, where both units are straight
+    (``straight``, (U,) bool, from :func:`straight_units`), on one side (short
+    mid-track stacks): a max-cut by greedy flips, deterministic.
     """
     chi = np.ones(linkage.n_tracks)
     k = node_track_of_units(linkage)
+    agree = np.zeros(linkage.n_units // 2, bool) if straight is None else \
+        np.asarray(straight)[0::2] & np.asarray(straight)[1::2]
+
+    def score(chi):
+        return np.count_nonzero(sides_agree(linkage, unit_sides(linkage, chi)) == agree)
+
     for _ in range(4 * linkage.n_tracks):
-        base = np.count_nonzero(~_agree(linkage, _sides(linkage, chi)))
+        base = score(chi)
         best, arg = base, None
         for t in np.unique(k):
             chi[t] *= -1
-            score = np.count_nonzero(~_agree(linkage, _sides(linkage, chi)))
+            score_t = score(chi)
             chi[t] *= -1
-            if score > best:
-                best, arg = score, t
+            if score_t > best:
+                best, arg = score_t, t
         if arg is None:
             break
         chi[arg] *= -1
@@ -173,10 +158,10 @@ def hub_layers(linkage, D, pitch, chirality=None):
     """
     k = node_track_of_units(linkage)
     chi = np.ones(linkage.n_tracks) if chirality is None else chirality
-    s = _sides(linkage, chi)
+    s = unit_sides(linkage, chi)
     D = np.broadcast_to(np.asarray(D, float), (linkage.n_tracks,))
     u = linkage.bar_unit
-    return s[u] * (D[k[u]] + np.where(_node_side(linkage) > 0, pitch, 0.0))
+    return s[u] * (D[k[u]] + np.where(node_sides(linkage) > 0, pitch, 0.0))
 
 
 def body_layers(linkage, pitch, chirality=None):
@@ -185,30 +170,58 @@ def body_layers(linkage, pitch, chirality=None):
     bars keep their order along its normal from hub layers to bodies (the one further
     out at the hub is further out at the body), or their cranks would cross."""
     chi = np.ones(linkage.n_tracks) if chirality is None else chirality
-    s = _sides(linkage, chi)
+    s = unit_sides(linkage, chi)
     U = linkage.n_units
     ref = linkage.plane_normal[np.arange(U) & ~1]  # the edge's first unit
     flip = np.sign(np.sum(linkage.plane_normal * ref, axis=1))  # its normal vs the first's
     side = np.repeat(s[0::2] * flip[0::2], 2) * np.tile([1.0, -1.0], U // 2) * flip
     u = linkage.bar_unit
-    outer = (_node_side(linkage) > 0) == (side[u] == s[u])
+    outer = (node_sides(linkage) > 0) == (side[u] == s[u])
     return side[u] * (0.5 * pitch + np.where(outer, pitch, 0.0))
 
 
-def _node_side(linkage):
-    """(B,) the side of each bar's end on its unit's node track."""
-    k = node_track_of_units(linkage)
-    ends = linkage.bar_ends
-    return np.where(ends[:, 0, 0] == k[linkage.bar_unit], ends[:, 0, 1], ends[:, 1, 1])
+def layer_rows(linkage, D, pitch, chirality=None, hw=None, cranked=True):
+    """(B, 3) float, mm: the layers of each bar's end 0, end 1 and hinge.
 
-
-def layer_rows(linkage, D, pitch, chirality=None, cranked=True):
-    """(B, 3) float, mm: the layers of each bar's end 0, end 1 and hinge; node ends on
-    their hub layers when ``cranked``, else every row on the body layer."""
+    With ``hw`` a unit whose two node arms are long enough for their cranks
+    (:func:`linkcad.linkage.cranks.crank_fits`), and not bent off their plane by
+    more than the bend's default limit (half the axial gap; a cranked bar is cut
+    from a plate), has its node ends on their hub
+    layers and the rest on their body layers; any other unit's bars stay
+    straight on their hub layers, and where both units of an edge do, the
+    second keeps ``2 pitch`` from the first if they are on one side (so that
+    the edge's four bars have four layers). ``cranked=False`` gives every row
+    its bar's hinge layer (the bend's straight bars). Without ``hw`` every bar
+    lies on its body layer.
+    """
     body = body_layers(linkage, pitch, chirality)
+    if hw is None:
+        return np.repeat(body[:, None], 3, axis=1)
+    from linkcad.linkage.cranks import bent_off_plane, crank_clashes, crank_fits
+
+    chi = np.ones(linkage.n_tracks) if chirality is None else chirality
+    hub = hub_layers(linkage, D, pitch, chi)
+    side, arm = node_sides(linkage), node_arms(linkage)
+    fits = crank_fits(hub, body, side, arm, hw)
+    fits &= ~bent_off_plane(linkage, hw.axial_gap / 2 + 1e-6)
+    ub = linkage.unit_bars
+    straight = ~(fits[ub[:, 0]] & fits[ub[:, 1]])
+    straight |= crank_clashes(linkage, chi, hub, body, side, arm, straight, hw)
+    if np.any(straight):
+        s = unit_sides(linkage, chi)
+        both = straight[0::2] & straight[1::2] & sides_agree(linkage, s)
+        Du = np.abs(hub[ub[:, 0]])  # the side -1 bar's: D of the unit's node
+        Du = np.minimum(Du, np.abs(hub[ub[:, 1]]))
+        a, b = Du[0::2], Du[1::2]
+        bump = both & (np.abs(b - a) < 2 * pitch - 1e-9)
+        if np.any(bump):
+            u = np.flatnonzero(bump) * 2 + 1
+            for bar in ub[u].ravel():
+                hub[bar] += np.sign(hub[bar]) * (a[linkage.bar_unit[bar] // 2] + 2 * pitch
+                                                 - Du[linkage.bar_unit[bar]])
+        body = np.where(straight[linkage.bar_unit], hub, body)
     z = np.repeat(body[:, None], 3, axis=1)
     if cranked:
-        hub = hub_layers(linkage, D, pitch, chirality)
         at_node = linkage.track_node[linkage.bar_ends[:, :, 0]] >= 0
         z[:, :2] = np.where(at_node, hub[:, None], body[:, None])
     return z
@@ -232,18 +245,6 @@ def recorded_layers(linkage):
     return chi, D
 
 
-def _endpoint_bars(linkage):
-    at = {}
-    for b in range(linkage.n_bars):
-        for t, s in linkage.bar_ends[b]:
-            at.setdefault((int(t), int(s)), []).append(b)
-    return at
-
-
-def _coplanar(normals, tol=1e-6):
-    return np.all(np.linalg.norm(np.cross(normals[0], normals), axis=1) < tol)
-
-
 def classify_joints(linkage, z_rows):
     """The kit's joints (hubs, stacks, free ends) from the bars' layers, (B, 3) as
     :attr:`Stacking.z_rows` (or (B,): one layer per bar)."""
@@ -262,12 +263,12 @@ def classify_joints(linkage, z_rows):
         z = [float(zb * np.sign(N[b] @ axis)) for b, zb in zip(bars, zs)]
         return Joint("stack", at, list(bars), axis=axis.copy(), z=z)
 
-    for (t, s), bars in sorted(_endpoint_bars(linkage).items()):
+    for (t, s), bars in sorted(endpoint_bars(linkage).items()):
         at = ("endpoint", t, s)
         zs = np.array([layer(b, t, s) for b in bars])
         if len(bars) == 1:
             joints.append(Joint("free", at, bars))
-        elif linkage.track_node[t] >= 0 and not _coplanar(N[bars]):
+        elif linkage.track_node[t] >= 0 and not coplanar(N[bars]):
             # a pin points from the joint towards its bar's layer
             pins = N[bars] * np.sign(zs)[:, None]
             joints.append(Joint("hub", at, bars, z=[float(abs(x)) for x in zs], pins=pins))
@@ -277,6 +278,14 @@ def classify_joints(linkage, z_rows):
         bars = list(np.flatnonzero(linkage.bar_hinge == h))
         joints.append(stack(("hinge", h), bars, z_rows[bars, 2]))
     return joints
+
+
+def straight_units(linkage, stacking):
+    """(U,) bool: the units of a stacking whose bars are not cranked (straight on their
+    hub layers)."""
+    z = stacking.z_rows
+    flat = np.all(np.abs(z - z[:, 2:]) < 1e-9, axis=1)
+    return flat[linkage.unit_bars[:, 0]] & flat[linkage.unit_bars[:, 1]]
 
 
 def first_stacking(linkage, hw):
@@ -302,55 +311,6 @@ def first_stacking(linkage, hw):
         except LinkcadError as e:
             err = e
     raise err
-
-
-def hub_azimuths(linkage, chirality):
-    """Hub endpoints: {(track, side): (bars, azimuths (d,) rad)}, azimuths of the bars'
-    unit directions m around the track, counter-clockwise seen along the track."""
-    m, _ = unit_directions(linkage)
-    out = {}
-    for (t, s), bars in sorted(_endpoint_bars(linkage).items()):
-        units = linkage.bar_unit[bars]
-        if linkage.track_node[t] < 0 or len(bars) < 2 or \
-                _coplanar(linkage.plane_normal[units]):
-            continue
-        n = linkage.n[t]
-        e1 = m[units[0]]
-        e2 = np.cross(n, e1)
-        # a clockwise node is the mirror image of a counter-clockwise one
-        out[(t, s)] = (np.asarray(bars),
-                       chirality[t] * np.arctan2(m[units] @ e2, m[units] @ e1))
-    return out
-
-
-def node_units(linkage):
-    """Units at each graph node, (N, valence) int padded with -1 (topology only)."""
-    k = node_track_of_units(linkage)
-    node = linkage.track_node[k]
-    out = -np.ones((node.max() + 1, np.bincount(node).max()), np.int64)
-    fill = np.zeros(len(out), np.int64)
-    for u, i in enumerate(node):
-        out[i, fill[i]] = u
-        fill[i] += 1
-    return out
-
-
-def hub_gaps(linkage, units):
-    """Azimuth gaps between cyclically adjacent units around each node's track,
-    (N, valence) float, rad (inf where padded); ``units`` from :func:`node_units`."""
-    m, _ = unit_directions(linkage)
-    valid = units >= 0
-    u = np.where(valid, units, 0)
-    t = node_track_of_units(linkage)[u[:, 0]]
-    e1 = m[u[:, 0]]
-    e2 = np.cross(linkage.n[t], e1)
-    az = np.arctan2(np.einsum("nvk,nk->nv", m[u], e2), np.einsum("nvk,nk->nv", m[u], e1))
-    az = np.sort(np.where(valid, np.mod(az, 2 * np.pi), np.inf), axis=1)  # padding last
-    with np.errstate(invalid="ignore"):
-        gaps = np.diff(az, axis=1)  # inf or nan (inf - inf) where padding
-    last = np.max(np.where(valid, az, -np.inf), axis=1)
-    wrap = np.where(valid.sum(axis=1) > 1, az[:, 0] + 2 * np.pi - last, np.inf)
-    return np.column_stack([np.where(np.isfinite(gaps), gaps, np.inf), wrap])
 
 
 def stacking(linkage, hw, max_offset=80.0, chirality=None, start=None):
@@ -379,8 +339,10 @@ def stacking(linkage, hw, max_offset=80.0, chirality=None, start=None):
 
     def ok(D, h):
         bars, phis = hubs[h]
-        z = np.abs(hub_layers(linkage, D, pitch, chi)[bars])
-        return hub_clearance(phis, z, hw) >= need - 1e-9
+        z = layer_rows(linkage, D, pitch, chi, hw)
+        ends = linkage.bar_ends[bars]
+        k = np.where((ends[:, 0, 0] == h[0]) & (ends[:, 0, 1] == h[1]), 0, 1)
+        return hub_clearance(phis, np.abs(z[bars, k]), hw) >= need - 1e-9
 
     def too_close(h):
         bars, phis = hubs[h]
@@ -420,6 +382,6 @@ def stacking(linkage, hw, max_offset=80.0, chirality=None, start=None):
             D[h[0]] += 0.25
             if D[h[0]] > max_offset:
                 raise too_close(h)
-    z = layer_rows(linkage, D, pitch, chi)
+    z = layer_rows(linkage, D, pitch, chi, hw)
     return Stacking(D=D, pitch=pitch, bar_z=z[:, 2].copy(), joints=classify_joints(linkage, z),
                     end_z=z[:, :2].copy())

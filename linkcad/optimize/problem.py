@@ -204,7 +204,7 @@ def evaluate(problem, P, L, n, objective, base=None):
         return None, "surface_distance"
     if len(problem.unit_pairs) and dihedral_min(link, problem.unit_pairs) < problem.min_dihedral:
         return None, "dihedral"
-    z = None if problem.joints is None else problem.joints.bar_z(link)
+    z = None if problem.joints is None else problem.joints.layer_rows(link)
     if problem.joints is not None and z is None:
         return None, "hubs"  # no layer offset clears a hub's units
     if base is not None and base.detector is not None:

@@ -1,0 +1,167 @@
+"""Cranked bars: a bar's node end on its hub layer, the rest on its body layer.
+
+The layer rule (:mod:`linkcad.linkage.layers`) puts every bar's graph-node
+end on a *hub layer* far enough off its unit plane for the hub's units to
+clear each other, and the rest of the bar on a *body layer* next to the
+plane, so that the bolt stacks at its hinge and mid track stay near the
+plane as the linkage folds. A *crank* joins them: a flat pad round the hub
+pin, a ramp, then the body. One definition (:func:`crank_run`) serves the
+thick-part CCD that design and optimise score
+(:mod:`linkcad.collision.thick_parts`), the kit's envelope
+(:mod:`linkcad.kit.envelope`), its parts and solids and the bend's particles.
+"""
+
+import numpy as np
+
+from linkcad.linkage.hubs import capsule_sizes, crank_elements, cranks_clear
+from linkcad.linkage.nodes import node_track_of_units, node_units, unit_directions
+
+#: The ramp of a bar's crank (:mod:`linkcad.linkage.layers`) rises at this slope, deg.
+CRANK_SLOPE = 60.0
+
+
+def crank_run(z_hub, z_body, side, arm, hw):
+    """Where a bar's crank lies along its node arm, from the node end: the flat pad on the
+    hub layer to ``a1``, the ramp to ``a2``, then the body layer, mm.
+
+    - The other units' pins at the hub reach the node's largest hub layer plus
+      the screw from the track, and one of them may point along this bar (at a
+      valence-4 node with right-angle gaps every bar has such a neighbour): the
+      pad stays on the hub layer over it, and the ramp comes down far enough
+      out that its capsule clears that pin's (:func:`linkcad.linkage.hubs.capsule_sizes`).
+    - A unit's two bars leave the track almost together near alpha_max, a
+      pitch apart: the one further out (the side +1 end's) ramps later by
+      ``pitch (1 / cos - 1) / tan`` of the slope, so that the ramps too stay a
+      pitch apart across their faces.
+    - The pad is at least a joint's and a bar's capsule long and the ramp ends
+      that far short of the hinge, so that the thick-part CCD and the kit's
+      envelope need no exemption between a ramp and its own bar's joints. An
+      arm too short for that (:func:`crank_fits`) is not cranked: its unit's
+      bars stay straight on their hub layers (:func:`linkcad.linkage.layers.layer_rows`).
+
+    Parameters
+    ----------
+    z_hub, z_body : float or (n,) float, mm
+        The bar's hub and body layers (signed along its unit's normal).
+    side : int or (n,) int
+        The end's side on its track (-1, +1).
+    arm : float or (n,) float, mm
+        Distance from the node end to the hinge.
+
+    Returns
+    -------
+    (a1, a2) : float or (n,) float, mm
+    """
+    R, a2 = _ramp_end(z_hub, z_body, side, hw)
+    beta = np.radians(CRANK_SLOPE)
+    a2 = np.minimum(a2, np.asarray(arm, float) - R)
+    a1 = np.maximum(np.minimum(R, a2),
+                    a2 - np.abs(np.asarray(z_hub, float) - z_body) / np.tan(beta))
+    if a1.ndim == 0:
+        return float(a1), float(a2)
+    return a1, a2
+
+
+def crank_fits(z_hub, z_body, side, arm, hw):
+    """Whether an arm is long enough for its crank (:func:`crank_run`): bool or (n,) bool."""
+    R, a2 = _ramp_end(z_hub, z_body, side, hw)
+    return a2 <= np.asarray(arm, float) - R
+
+
+def _ramp_end(z_hub, z_body, side, hw):
+    """(capsule reach R, where the ramp must end) for :func:`crank_run`, mm."""
+    s = capsule_sizes(hw)
+    pitch = hw.bar_thickness + hw.axial_gap
+    R = s["joint"] + s["bar"] + 0.25
+    beta = np.radians(CRANK_SLOPE)
+    z_hub, z_body = np.asarray(z_hub, float), np.asarray(z_body, float)
+    side = np.asarray(side)
+    reach = np.abs(z_hub) + np.where(side < 0, pitch, 0.0) + s["hub"]
+    below = np.where(z_body * z_hub < 0, 1.5 * pitch, 0.0)  # bodies past the plane: nearer
+    stagger = np.where(side > 0, pitch * (1 / np.cos(beta) - 1) / np.tan(beta) + 0.1, 0.0)
+    return R, reach + (R + below * np.cos(beta)) / np.sin(beta) + stagger
+
+
+def cranks(linkage, z, hw):
+    """The bars' cranked ends (:func:`crank_run`): node ends off their
+    bar's body layer (none without ``hw``).
+
+    Returns
+    -------
+    bars, ends : (n,) int
+    a1, a2 : (n,) float, mm
+        The pad's and the ramp's ends, from the node end along the arm.
+    arm : (n,) float, mm
+        The arm's length, end to hinge.
+    """
+    z = np.asarray(z, float)
+    t = linkage.bar_ends[:, :, 0]
+    want = (linkage.track_node[t] >= 0) & (np.abs(z[:, :2] - z[:, 2:]) > 1e-9)
+    if hw is None:
+        want[:] = False
+    cb, ck = np.nonzero(want)
+    tt = t[cb, ck]
+    side = linkage.bar_ends[cb, ck, 1]
+    c = linkage.center
+    Ae, Be = linkage.p[tt] - c, (side * linkage.L[tt])[:, None] * linkage.n[tt]
+    Ah = linkage.v[linkage.bar_hinge[cb]] - c
+    a = float(linkage.alpha_range[1])
+    arm = np.linalg.norm(a * (Ae - Ah) + np.sqrt(max(0.0, 1.0 - a * a)) * Be, axis=1)
+    zh = z[cb, ck]
+    if not len(cb):
+        return cb, ck, np.zeros(0), np.zeros(0), arm
+    a1, a2 = crank_run(zh, z[cb, 2], side, arm, hw)
+    return cb, ck, a1, a2, arm
+
+
+def bar_cranks(linkage, stacking, hw):
+    """{bar: (end, dz, a1, a2)}: each cranked bar's node end, its hub layer above its body
+    layer along the unit normal, and where its pad and ramp end, mm (the thick-part
+    model's, :func:`cranks`)."""
+    if stacking.end_z is None:
+        return {}
+    z = stacking.z_rows
+    cb, ck, a1, a2, _ = cranks(linkage, z, hw)
+    return {int(b): (int(k), float(z[b, k] - z[b, 2]), float(x1), float(x2))
+            for b, k, x1, x2 in zip(cb, ck, a1, a2)}
+
+
+def crank_clashes(linkage, chirality, hub, body, side, arm, straight, hw):
+    """(U,) bool: the units at nodes where a candidate crank's ramp or body would meet
+    another unit's capsules expanded (:func:`linkcad.linkage.hubs.cranks_clear`); their
+    bars stay straight."""
+    out = np.zeros(linkage.n_units, bool)
+    if np.all(straight):
+        return out
+    m, _ = unit_directions(linkage)
+    nu = node_units(linkage)
+    k = node_track_of_units(linkage)
+    a1, a2 = crank_run(hub, body, side, arm, hw)
+    for units in nu:
+        units = units[units >= 0]
+        if np.all(straight[units]) or len(units) < 2:
+            continue
+        t = k[units[0]]
+        n, e1 = linkage.n[t], m[units[0]]
+        e2 = np.cross(n, e1)
+        bars = linkage.unit_bars[units].ravel()
+        u = linkage.bar_unit[bars]
+        phis = chirality[t] * np.arctan2(m[u] @ e2, m[u] @ e1)
+        sg = np.sign(hub[bars])
+        el = [crank_elements(abs(hub[b]), body[b] * sg[i],
+                             arm[b] if straight[u[i]] else a1[b], a2[b], arm[b], hw)
+              for i, b in enumerate(bars)]
+        if not cranks_clear(phis, u, np.array(el), ~straight[u]):
+            out[units] = True
+    return out
+
+
+def bent_off_plane(linkage, tol):
+    """(B,) bool: the bars whose bend (``linkage.polylines``) leaves their plane by more
+    than ``tol``, mm."""
+    out = np.zeros(linkage.n_bars, bool)
+    N = linkage.plane_normal[linkage.bar_unit]
+    for b, q in linkage.polylines.items():
+        q = np.asarray(q, float)
+        out[b] = float(np.ptp((q - q[0]) @ N[b])) > tol
+    return out
