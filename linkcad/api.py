@@ -214,13 +214,18 @@ def design_on(mesh, graph, hw, meta, source="graph", max_valence=4, surface_tol=
     """
     from linkcad.collision.thick_parts import JointModel
     from linkcad.linkage.design import design_linkage
-    from linkcad.optimize.objective import evaluate
+    from linkcad.optimize.objective import evaluate, folded
 
     t0 = time.perf_counter() if started is None else started
     linkage, graph = design_linkage(mesh, graph, hw, max_valence=max_valence,
                                     surface_tol=surface_tol, allow_components=allow_components,
                                     source=source)
     evaluate(linkage, joints=None if hw is None else JointModel.following(linkage, hw))
+    if hw is not None:  # straight bars where they fold further than cranked ones
+        straight = replace(linkage, extra={**linkage.extra, "cranks": False})
+        evaluate(straight, joints=JointModel.following(straight, hw))
+        if folded(straight) < folded(linkage) - 1e-9:
+            linkage = straight
     linkage.extra["timings_s"] = {"design": round(time.perf_counter() - t0, 3)}
     check_folds(linkage, hw, meta.get("size"))
     return Design(mesh, graph, linkage, hw, dict(meta))

@@ -337,8 +337,9 @@ def earliest_joint_contact(linkage, model, floor=None, intervals=INTERVALS, bar_
     bars : (int, int) or None
         The two bars (of the joints, the joint's and the one it meets, or the
         two that meet).
-    kind : {"joints", "joint-bar", "bar-bar"} or None
-        A joint's hardware axis counts as the joint.
+    kind : {"joints", "joint-bar", "bar-bar", "crank"} or None
+        A joint's hardware axis counts as the joint; "crank": a unit's lower crank
+        and its partner's far arm (:func:`linkcad.linkage.cranks.partner_limit`).
     """
     lo_a, hi_a = (float(a) for a in linkage.alpha_range)
     if floor is not None:
@@ -350,6 +351,7 @@ def earliest_joint_contact(linkage, model, floor=None, intervals=INTERVALS, bar_
     O, A, B, edge, joint, seg, seg_r, n_arms, K, seg_bar = st
     n = max(1, int(np.ceil(intervals * (p1 - p0) / (np.pi / 2) - 1e-9)))
     grid = np.linspace(p0, p1, n + 1)
+    found = None, None, None
     for u, w in zip(grid[:-1], grid[1:]):
         lo, hi = _boxes(O, A, B, K, seg, seg_r, u, w, model.radius)
         phi, i, j = _sweep(O, A, B, lo, hi, edge, joint, seg, seg_r, n_arms, model.radius,
@@ -358,8 +360,17 @@ def earliest_joint_contact(linkage, model, floor=None, intervals=INTERVALS, bar_
             arm = [k >= K and k - K < n_arms for k in (i, j)]
             kind = "bar-bar" if all(arm) else "joint-bar" if any(arm) else "joints"
             bars = tuple(int(k // 3 if k < K else seg_bar[k - K]) for k in (i, j))
-            return float(np.cos(phi)) if phi > p0 else hi_a, bars, kind
-    return None, None, None
+            found = float(np.cos(phi)) if phi > p0 else hi_a, bars, kind
+            break
+    if model.kit and model.hardware is not None and model.chirality is not None:
+        from linkcad.linkage.cranks import partner_limit
+
+        z = bar_z if bar_z is not None and np.ndim(bar_z) == 2 else model.layer_rows(linkage)
+        a, bars = partner_limit(linkage, z, model.hardware,
+                                lo_a if found[0] is None else found[0], hi_a)
+        if a is not None:
+            return a, bars, "crank"
+    return found
 
 
 def overlap_depth(linkage, model, alpha, bar_z=None):

@@ -67,6 +67,7 @@ class JointModel:
     stack: tuple = None
     hardware: object = None
     kit: bool = True
+    cranks: bool = True
 
     @classmethod
     def of(cls, linkage, hardware, kit=True):
@@ -90,14 +91,14 @@ class JointModel:
         r, rb, e = sizes(hardware, kit)
         return cls(r, np.asarray(chirality, float), float(stacking.pitch),
                    D=np.asarray(stacking.D, float), bar_radius=rb, stack=e,
-                   hardware=hardware, kit=kit)
+                   hardware=hardware, kit=kit, cranks=stacking.cranks)
 
     @classmethod
     def following(cls, linkage, hardware, kit=True):
         """Layers whose offsets follow the hub gaps (for an optimiser), counter-clockwise
         or as recorded; on the unit planes if the start's hubs cannot be stacked."""
         from linkcad.linkage.hubs import hub_offset_table
-        from linkcad.linkage.layers import recorded_layers
+        from linkcad.linkage.layers import cranks_of, recorded_layers
         from linkcad.linkage.nodes import node_units
 
         rec = recorded_layers(linkage)
@@ -105,7 +106,7 @@ class JointModel:
         r, rb, e = sizes(hardware, kit)
         m = cls(r, chi, hardware.bar_thickness + hardware.axial_gap,
                 table=hub_offset_table(hardware), units=node_units(linkage), bar_radius=rb,
-                stack=e, hardware=hardware, kit=kit)
+                stack=e, hardware=hardware, kit=kit, cranks=cranks_of(linkage))
         return m if m.offsets(linkage) is not None else \
             cls(m.radius, bar_radius=m.bar_radius, stack=m.stack)
 
@@ -141,7 +142,7 @@ class JointModel:
         if D is None:
             return None
         return layer_rows(linkage, D, self.pitch, self.chirality, self.hardware,
-                          cranked=self.kit)
+                          cranked=self.kit, cranks=self.cranks)
 
     def record(self, linkage):
         """``linkage.extra["layers"]`` (:func:`linkcad.linkage.layers.recorded_layers`), or None."""

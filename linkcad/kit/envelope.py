@@ -257,8 +257,23 @@ def envelope_range(model, linkage, hw, lo, samples=160, refine=30):
     claim : (2,) float or None
         None when the capsules meet already at alpha_max.
     blocker : dict or None
-        Where the claim stops: ``{"alpha", "capsules": (i, j)}``.
+        Where the claim stops: ``{"alpha", "pair": (i, j)}`` (capsules), or ``{"alpha",
+        "bars"}`` (a unit's crank and its partner, :func:`linkcad.linkage.cranks.partner_limit`).
     """
+    from linkcad.linkage.cranks import partner_limit
+
+    a_p, bars = partner_limit(linkage, model.stacking.z_rows, hw, lo, model.alpha_max)
+    if a_p is not None:  # the capsules leave a unit's two bars out: this pair ends it
+        if a_p >= model.alpha_max:
+            return None, {"alpha": float(a_p), "bars": list(bars)}
+        lo = a_p
+    claim, blocker = _capsule_range(model, linkage, hw, lo, samples, refine)
+    if a_p is not None and claim is not None and claim[0] == lo:
+        return claim, {"alpha": float(a_p), "bars": list(bars)}
+    return claim, blocker
+
+
+def _capsule_range(model, linkage, hw, lo, samples, refine):
     caps = kit_capsules(model, linkage, hw)
     hi = model.alpha_max
     alphas = theta_grid(lo, hi, samples)

@@ -165,3 +165,78 @@ def bent_off_plane(linkage, tol):
         q = np.asarray(q, float)
         out[b] = float(np.ptp((q - q[0]) @ N[b])) > tol
     return out
+
+
+def partner_limit(linkage, z, hw, lo, hi, samples=48, refine=30):
+    """Largest alpha in [lo, hi] where a unit's lower crank meets its partner's other arm.
+
+    A unit's two cranked bars keep their order along its normal, so the lower
+    bar's ramp (from its hub layer, above the partner's body, down to its own
+    body) crosses the partner's body layer. Where the bars are angulated, the
+    partner's far arm swings over that ramp as the scissor opens: the two bars
+    turn about their shared hinge, so it is a question of the angle, in the unit
+    plane, between the lower bar's node arm and the partner's far arm. Contact
+    counts from the angle at which their outlines (half the bar width, and half
+    the clearance on each, at the ramp's inner end) meet; the capsule models
+    leave this pair out (two bars of one unit, a pitch apart elsewhere).
+
+    Parameters
+    ----------
+    z : (B, 3) float, mm
+        The layers (:meth:`linkcad.linkage.layers.Stacking.z_rows`).
+
+    Returns
+    -------
+    alpha : float or None
+    bars : (int, int) or None
+        The lower bar and its partner.
+    """
+    cb, ck, a1, a2, arm = cranks(linkage, z, hw)
+    if not len(cb) or hi < lo:
+        return None, None
+    end = {(int(b), int(k)): i for i, (b, k) in enumerate(zip(cb, ck))}
+    rows = []
+    for u, (b0, b1) in enumerate(linkage.unit_bars):
+        ks = [next((k for k in range(2) if (b, k) in end), None) for b in (b0, b1)]
+        if None in ks:
+            continue
+        sides = [linkage.bar_ends[b, k, 1] for b, k in zip((b0, b1), ks)]
+        (lb, lk), (ub, uk) = ((b0, ks[0]), (b1, ks[1])) if sides[0] < 0 else \
+            ((b1, ks[1]), (b0, ks[0]))
+        i = end[(lb, lk)]
+        rows.append((lb, lk, ub, 1 - uk, arm[i] - a2[i]))
+    if not rows:
+        return None, None
+    lb, lk, ub, uf, rho = (np.array(c) for c in zip(*rows))
+    w, c = hw.bar_width, hw.clearance
+    rho = np.maximum(rho, w)
+    reach = np.arcsin(np.minimum(1.0, (w / 2 + c / 2) / rho)) * 2
+    ends = linkage.bar_ends
+
+    def angles(alpha):
+        e = linkage.endpoints(alpha)
+        h = linkage.hinges(alpha)[linkage.bar_hinge[lb]]
+        p = e[ends[lb, lk, 0], (ends[lb, lk, 1] + 1) // 2] - h
+        q = e[ends[ub, uf, 0], (ends[ub, uf, 1] + 1) // 2] - h
+        far = np.linalg.norm(q, axis=1) + w / 2 + c / 2 >= rho  # the far arm reaches the ramp
+        cos = np.sum(p * q, axis=1) / (np.linalg.norm(p, axis=1) * np.linalg.norm(q, axis=1))
+        ang = np.arccos(np.clip(cos, -1.0, 1.0))
+        return np.where(far, ang - reach, np.inf)
+
+    th = np.linspace(2 * np.arccos(min(hi, 1.0)), 2 * np.arccos(max(lo, 0.0)), samples)
+    grid = np.cos(th / 2)
+    prev = grid[0]
+    for a in grid:
+        g = angles(a)
+        if np.any(g <= 0):
+            if a == grid[0]:
+                k = int(np.argmin(g))
+                return float(a), (int(lb[k]), int(ub[k]))
+            ok, bad = prev, a
+            for _ in range(refine):
+                mid = 0.5 * (ok + bad)
+                ok, bad = (mid, bad) if np.all(angles(mid) > 0) else (ok, mid)
+            k = int(np.argmin(angles(bad)))
+            return float(bad), (int(lb[k]), int(ub[k]))
+        prev = a
+    return None, None

@@ -98,6 +98,7 @@ class Stacking:
     bar_z: np.ndarray
     joints: list
     end_z: np.ndarray = None
+    cranks: bool = True
 
     @property
     def z_rows(self):
@@ -180,7 +181,13 @@ def body_layers(linkage, pitch, chirality=None):
     return side[u] * (0.5 * pitch + np.where(outer, pitch, 0.0))
 
 
-def layer_rows(linkage, D, pitch, chirality=None, hw=None, cranked=True):
+def cranks_of(linkage):
+    """Whether a linkage's units may be cranked (``extra["cranks"]``, default True): design
+    turns them off where straight bars fold further (:func:`linkcad.api.design_on`)."""
+    return bool(linkage.extra.get("cranks", True))
+
+
+def layer_rows(linkage, D, pitch, chirality=None, hw=None, cranked=True, cranks=True):
     """(B, 3) float, mm: the layers of each bar's end 0, end 1 and hinge.
 
     With ``hw`` a unit whose two node arms are long enough for their cranks
@@ -205,7 +212,7 @@ def layer_rows(linkage, D, pitch, chirality=None, hw=None, cranked=True):
     fits = crank_fits(hub, body, side, arm, hw)
     fits &= ~bent_off_plane(linkage, hw.axial_gap / 2 + 1e-6)
     ub = linkage.unit_bars
-    straight = ~(fits[ub[:, 0]] & fits[ub[:, 1]])
+    straight = ~(fits[ub[:, 0]] & fits[ub[:, 1]]) | (not cranks)
     straight |= crank_clashes(linkage, chi, hub, body, side, arm, straight, hw)
     if np.any(straight):
         s = unit_sides(linkage, chi)
@@ -313,7 +320,7 @@ def first_stacking(linkage, hw):
     raise err
 
 
-def stacking(linkage, hw, max_offset=80.0, chirality=None, start=None):
+def stacking(linkage, hw, max_offset=80.0, chirality=None, start=None, cranks=None):
     """The kit's layers and joints (see the module docstring).
 
     Parameters
@@ -325,6 +332,8 @@ def stacking(linkage, hw, max_offset=80.0, chirality=None, start=None):
         Offsets to keep where they clear (raised only where a hub needs it):
         the layers an optimiser scored (:func:`recorded_layers`). Default:
         the smallest offsets.
+    cranks : bool or None
+        Whether units may be cranked (:func:`layer_rows`); None: :func:`cranks_of`.
 
     Raises
     ------
@@ -335,11 +344,12 @@ def stacking(linkage, hw, max_offset=80.0, chirality=None, start=None):
     pitch = hw.bar_thickness + hw.axial_gap
     chi = np.ones(linkage.n_tracks) if chirality is None else np.asarray(chirality, float)
     hubs = hub_azimuths(linkage, chi)
+    cranks = cranks_of(linkage) if cranks is None else bool(cranks)
     need = hw.clearance
 
     def ok(D, h):
         bars, phis = hubs[h]
-        z = layer_rows(linkage, D, pitch, chi, hw)
+        z = layer_rows(linkage, D, pitch, chi, hw, cranks=cranks)
         ends = linkage.bar_ends[bars]
         k = np.where((ends[:, 0, 0] == h[0]) & (ends[:, 0, 1] == h[1]), 0, 1)
         return hub_clearance(phis, np.abs(z[bars, k]), hw) >= need - 1e-9
@@ -382,6 +392,6 @@ def stacking(linkage, hw, max_offset=80.0, chirality=None, start=None):
             D[h[0]] += 0.25
             if D[h[0]] > max_offset:
                 raise too_close(h)
-    z = layer_rows(linkage, D, pitch, chi, hw)
+    z = layer_rows(linkage, D, pitch, chi, hw, cranks=cranks)
     return Stacking(D=D, pitch=pitch, bar_z=z[:, 2].copy(), joints=classify_joints(linkage, z),
-                    end_z=z[:, :2].copy())
+                    end_z=z[:, :2].copy(), cranks=cranks)

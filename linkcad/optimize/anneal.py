@@ -198,6 +198,8 @@ def final_linkage(problem, packed):
                                             model_size=float(problem.mesh.extents.max())))
     joints = None
     if problem.joints is not None:
+        if not problem.joints.cranks:
+            link.extra["cranks"] = False  # as the samples were scored
         _set_layers(link, problem.joints.record(link))  # the offsets the samples were scored on
         joints = JointModel.of(link, problem.hardware)  # the kit's stacking, from those
         _set_layers(link, joints.record(link))

@@ -95,11 +95,15 @@ def folding_scale(linkage, hardware, upper=8.0, step=1.25, start=1.0, refine=6):
             big.alpha_range = np.array(alpha_range(big, hardware, suggest=False))
         except LinkcadError:  # joints block it at this scale
             return False
-        joints = JointModel.following(big, hardware)
-        if joints.chirality is None:  # no layer offset clears a hub: no kit at any size
-            return False
-        evaluate(big, joints=joints)
-        return folded(big) < FOLDS_BELOW
+        for cranks in (True, False):  # cranked bars, else straight ones (as design picks)
+            big.extra["cranks"] = cranks
+            joints = JointModel.following(big, hardware)
+            if joints.chirality is None:  # no layer offset clears a hub: no kit at any size
+                return False
+            evaluate(big, joints=joints)
+            if folded(big) < FOLDS_BELOW:
+                return True
+        return False
 
     k, prev = float(start), None
     while k <= upper * (1 + 1e-9):

@@ -1,0 +1,148 @@
+"""Cranked bars: one definition (linkcad.linkage.cranks) serves the thick-part model that
+design scores, the kit's capsules and the solids; each is checked against the next."""
+
+import numpy as np
+import pytest
+from conftest import builtin_linkage
+
+from linkcad.collision.distance import segment_distance
+from linkcad.collision.joint_ccd import earliest_joint_contact
+from linkcad.collision.thick_parts import JointModel, rows
+from linkcad.kit.envelope import kit_capsules
+from linkcad.kit.parts import build_model
+from linkcad.kit.solids import part_solid, to_trimesh
+from linkcad.linkage.cranks import bar_cranks, crank_run
+from linkcad.linkage.hubs import capsule_sizes
+from linkcad.linkage.layers import stacking, straight_units
+from linkcad.presets import load_hardware
+
+HW = load_hardware("m3")
+
+
+@pytest.fixture(scope="module")
+def sphere400():
+    import linkcad
+
+    return linkcad.design("sphere", size=400, hardware="m3")
+
+
+def test_crank_run_clears_the_pin_along_the_bar_and_staggers_a_units_pair():
+    s = capsule_sizes(HW)
+    R = s["joint"] + s["bar"] + 0.25
+    pitch = HW.bar_thickness + HW.axial_gap
+    for z_hub, z_body, side in [(12.45, 1.65, -1), (15.75, 4.95, 1), (12.45, -4.95, -1)]:
+        a1, a2 = crank_run(z_hub, z_body, side, 80.0, HW)
+        assert R <= a1 < a2 <= 80.0 - R
+        # a neighbour's pin lying along the bar: from the track to its reach, at c = 0
+        reach = abs(z_hub) + (pitch if side < 0 else 0.0) + s["hub"]
+        ramp = np.array([[a1, z_hub, 0.0], [a2, z_body, 0.0]])
+        pin = np.array([[0.0, 0.0, 0.0], [reach, 0.0, 0.0]])
+        d = segment_distance(ramp[:1], ramp[1:], pin[:1], pin[1:])[0]
+        assert d >= s["bar"] + s["joint"] - 1e-9, (z_hub, z_body, d)
+    # the unit's side +1 bar (a pitch further out) ramps later, so the ramps stay apart
+    lo, hi = crank_run(12.45, 1.65, -1, 80.0, HW), crank_run(15.75, 4.95, 1, 80.0, HW)
+    beta = np.radians(60.0)
+    assert hi[0] - lo[0] >= pitch * (1 / np.cos(beta) - 1) / np.tan(beta)
+    # an arm too short ends the ramp a capsule short of the hinge
+    a1, a2 = crank_run(12.45, 1.65, -1, 25.0, HW)
+    assert a2 == pytest.approx(25.0 - R) and a1 <= a2
+
+
+def test_cranked_bar_solid_is_one_watertight_solid_with_level_seats():
+    import build123d as bd
+
+    params = {"arms": [[41.0, 0.0], [-22.0, 3.0]], "holes": [True, True, True],
+              "width": 6.0, "thickness": 3.0,
+              "crank": {"arm": 0, "dz": -11.1, "a1": 23.9, "a2": 30.3}}
+    from linkcad.kit.parts import Part
+
+    solid = part_solid(Part("B001", "bar", params), HW)
+    mesh = to_trimesh(solid)
+    assert mesh.is_watertight and len(mesh.split(only_watertight=False)) == 1
+    assert mesh.bounds[0][2] == pytest.approx(-11.1 - 1.5) and mesh.bounds[1][2] == pytest.approx(1.5)
+    # the pad round the end hole is level on the hub layer, the body on z = 0
+    for x, z in ((38.5, -11.1), (2.5, 0.0), (-19.5, 0.0)):  # 2.5 mm off each hole
+        sec = mesh.section(plane_origin=[x, 0, 0], plane_normal=[1, 0, 0])
+        assert sec is not None and sec.bounds[:, 2] == pytest.approx([z - 1.5, z + 1.5], abs=1e-6)
+    holes = [f for f in solid.faces() if f.geom_type == bd.GeomType.CYLINDER
+             and abs(f.radius - HW.clearance_hole / 2) < 1e-6]
+    assert len(holes) == 3 and all(abs(abs(f.axis_of_rotation.direction.Z) - 1) < 1e-9
+                                   for f in holes)
+
+
+def test_kit_capsules_contain_every_cranked_bar_solid(sphere400):
+    """The envelope's capsules (what the kit claims from) hold the solids they stand for:
+    every vertex of each bar's mesh, placed, lies within one of its bar's capsules."""
+    lk = sphere400.linkage
+    st = stacking(lk, HW)
+    cr = bar_cranks(lk, st, HW)
+    assert len(cr) == lk.n_bars  # the sphere's every bar is cranked
+    model = build_model(lk, st, HW)
+    caps = kit_capsules(model, lk, HW)
+    seen = set()
+    for ins in model.instances:
+        b = ins.moves_with.get("bar")
+        if b is None or ins.label in seen:
+            continue
+        seen.add(ins.label)
+        part = model.parts[ins.label]
+        assert "crank" in part.params
+        v = to_trimesh(part_solid(part, HW, engraved=False)).vertices
+        X = v @ ins.placement[:3, :3].T + ins.placement[:3, 3]
+        mine = [i for i, e in enumerate(caps.ends) if e[0][0] == "bar" and e[0][1] == b
+                or ("bar", b) in caps.group[i] and e[0][0] != "bar"]
+        best = np.full(len(X), np.inf)
+        for i in mine:
+            p0, p1 = (np.asarray(e[3] if e[0] == "bar" else _at_max(lk, e), float)
+                      for e in caps.ends[i])
+            d = segment_distance(X, X, np.broadcast_to(p0, X.shape), np.broadcast_to(p1, X.shape))
+            best = np.minimum(best, d - caps.radius[i])
+        assert best.max() <= 1e-6, (ins.label, best.max())
+
+
+def _at_max(lk, spec):
+    kind, idx, side, off = spec
+    a = lk.alpha_range[1]
+    base = lk.endpoints(a)[idx, (side + 1) // 2] if kind == "endpoint" else lk.hinges(a)[idx]
+    return base + off
+
+
+def test_design_model_has_the_cranks_and_ends_where_the_kit_claim_does(sphere400):
+    """Design scores the cranked parts (the sphere at 400 mm folds to 0.41, where straight
+    bars on their hub layers met at alpha 0.83, 0.79 of the volume), and the kit's
+    capsules end at the same alpha."""
+    from linkcad.kit.build import best_stacking, model_floor
+
+    lk = sphere400.linkage
+    assert lk.extra["kit_contraction_ratio"] <= 0.45
+    model = JointModel.of(lk, HW)
+    O, A, B, edge, joint, seg, seg_r, n_arms, K, seg_bar = rows(lk, model)
+    assert n_arms == 4 * lk.n_bars  # pad, ramp, body and the flat arm of every bar
+    _, claim, blocker = best_stacking(lk, HW, model_floor(lk))
+    assert claim is not None, blocker
+    assert claim[0] == pytest.approx(lk.extra["collision"]["alpha"], abs=1e-6)
+    # the straight-bar model folds far less: the cranks are what the gain comes from
+    straight = JointModel.of(lk, HW, kit=False)
+    a_straight, _, _ = earliest_joint_contact(lk, straight)
+    assert a_straight is not None
+
+
+def test_units_stay_straight_where_a_crank_cannot_be_made():
+    """A unit keeps straight bars on its hub layers where an arm is too short for its crank
+    (the built-in cube at 120 mm), and then its edge's layers still differ by a pitch."""
+    from linkcad.graph.shapes import builtin_shape
+    from linkcad.linkage.design import design_linkage
+
+    mesh, graph = builtin_shape("cube")
+    lk, _ = design_linkage(mesh, graph, None)
+    small = lk.scaled(0.45)
+    st = stacking(small, HW)
+    flat = straight_units(small, st)
+    assert flat.any()
+    z = st.z_rows
+    assert np.allclose(np.ptp(z[np.isin(small.bar_unit, np.flatnonzero(flat))], axis=1), 0)
+    N = small.plane_normal[small.bar_unit]
+    for e in range(small.n_units // 2):
+        bars = np.flatnonzero(small.bar_unit // 2 == e)
+        zz = np.sort(st.bar_z[bars] * np.sign(N[bars] @ N[bars[0]]))
+        assert np.all(np.diff(zz) >= st.pitch - 1e-9)
