@@ -161,6 +161,8 @@ def graph_for(mesh, builtin, graph=None, nodes=None, max_valence=4, hw=None):
 
 #: Node counts an automatic graph tries with hardware, finest first.
 NODE_COUNTS = (30, 24, 19, 15, 12, 10, 8)
+#: How much less an automatic graph may fold than the one that folds furthest, to be finer.
+FOLD_SLACK = 0.03
 
 
 def _buildable(link, hw):
@@ -175,17 +177,17 @@ def _buildable(link, hw):
 
 
 def coarsest_needed(mesh, hw, max_valence=4):
-    """The finest automatic graph (of :data:`NODE_COUNTS` nodes) whose kit folds at the
-    mesh's size with ``hw``; when none does, the finest whose hubs can be stacked and
+    """The automatic graph (of :data:`NODE_COUNTS` nodes) whose kit folds furthest at the
+    mesh's size with ``hw`` (the finest within :data:`FOLD_SLACK` of it); when none does, the finest whose hubs can be stacked and
     whose units the joints do not block (the design then says at which size it
     folds), else the finest that can be made."""
     from linkcad.errors import LinkcadError
     from linkcad.graph.autograph import propose_graph
     from linkcad.linkage.design import design_linkage
     from linkcad.linkage.hubs import hub_min_angle
-    from linkcad.optimize.objective import folding_scale
+    from linkcad.optimize.objective import FOLDS_BELOW, folded_at
 
-    first, buildable, angle = None, None, hub_min_angle(hw)
+    first, buildable, angle, folding = None, None, hub_min_angle(hw), []
     for k in NODE_COUNTS:
         try:
             g = propose_graph(mesh, nodes=min(k, len(mesh.vertices)), max_valence=max_valence,
@@ -197,8 +199,12 @@ def coarsest_needed(mesh, hw, max_valence=4):
         first = first or g
         if buildable is None and _buildable(link, hw):
             buildable = g  # (a kit at some larger size)
-        if folding_scale(link, hw, upper=1.0) is not None:
-            return g
+        r = folded_at(link, hw)
+        if r is not None and r < FOLDS_BELOW:
+            folding.append((r, g))
+    if folding:  # the finest within FOLD_SLACK of the one that folds furthest
+        best = min(r for r, _ in folding)
+        return next(g for r, g in folding if r <= best + FOLD_SLACK)
     first = buildable or first
     if first is None:
         return propose_graph(mesh, max_valence=max_valence, min_angle=angle)

@@ -68,6 +68,21 @@ def test_cranked_bar_solid_is_one_watertight_solid_with_level_seats():
              and abs(f.radius - HW.clearance_hole / 2) < 1e-6]
     assert len(holes) == 3 and all(abs(abs(f.axis_of_rotation.direction.Z) - 1) < 1e-9
                                    for f in holes)
+    # on the plate the body lies on the bed and the pad rises from it (crank below: turned)
+    from linkcad.kit.bom import print_note
+    from linkcad.kit.plates import lay_flat
+
+    flat = lay_flat(mesh, "bar")
+    assert flat.bounds[0][2] == pytest.approx(0.0) and flat.bounds[1][2] == pytest.approx(14.1)
+    bed = flat.triangles_center[:, 2] < 1e-6  # the body's top face (the label is below)
+    top = mesh.triangles_center[:, 2] > 1.5 - 1e-6
+    assert flat.area_faces[bed].sum() == pytest.approx(mesh.area_faces[top].sum(), rel=1e-6)
+    assert not np.any(flat.vertices[:, 2] < -1e-6)
+    # the label faces up once turned: its floor is cut into the body's bottom face
+    floor = (np.abs(mesh.triangles_center[:, 2] - (-1.5 + HW.label_depth)) < 1e-6) & \
+        (mesh.face_normals[:, 2] < -0.99)
+    assert mesh.area_faces[floor].sum() > 1.0
+    assert "support the raised pad" in print_note(Part("B001", "bar", params))
 
 
 def test_kit_capsules_contain_every_cranked_bar_solid(sphere400):

@@ -22,6 +22,17 @@ HARDWARE_NAMES = {
 }
 
 
+def print_note(part):
+    """How a printed part goes on the plate (:func:`linkcad.kit.plates.lay_flat`)."""
+    if part.kind == "bar":
+        c = part.params.get("crank")
+        if c is None:
+            return "flat"
+        return (f"body down; support the raised pad ({c['a1']:.0f} mm long, "
+                f"{abs(c['dz']):.1f} mm up; the 60 deg ramp needs none)")
+    return "with supports" if part.kind == "hub" else "upright"
+
+
 def bom_rows(kit, hw):
     """(printed rows, hardware rows, totals) as lists of dicts."""
     counts = Counter(i.label for i in kit.model.instances)
@@ -36,7 +47,8 @@ def bom_rows(kit, hw):
             printed.append({"label": label, "kind": part.kind, "quantity": counts[label],
                             "volume_cm3": round(vol, 3),
                             "mass_g": round(vol * hw.density, 2),
-                            "size_mm": " x ".join(f"{x:.1f}" for x in size)})
+                            "size_mm": " x ".join(f"{x:.1f}" for x in size),
+                            "print": print_note(part)})
         else:
             hardware.append({"label": label, "kind": part.kind, "quantity": counts[label],
                              "description": f"M{hw.bolt_diameter:g} {HARDWARE_NAMES[part.kind]}"
@@ -54,10 +66,10 @@ def bom_csv(kit, hw):
     buf = io.StringIO()
     w = csv.writer(buf)
     w.writerow(["section", "label", "kind", "quantity", "volume_cm3", "mass_g", "size_mm",
-                "description"])
+                "description", "print"])
     for r in printed:
         w.writerow(["printed", r["label"], r["kind"], r["quantity"], r["volume_cm3"],
-                    r["mass_g"], r["size_mm"], hw.material])
+                    r["mass_g"], r["size_mm"], hw.material, r["print"]])
     for r in hardware:
         w.writerow(["hardware", r["label"], r["kind"], r["quantity"], "", "", "",
                     r["description"]])
@@ -73,10 +85,11 @@ def bom_md(kit, hw):
              f"Printed in {hw.material} ({hw.density:g} g/cm^3): "
              f"{totals['printed_parts']} parts, {totals['mass_g']} g. "
              f"Hardware: {totals['hardware_items']} items.", "",
-             "## Printed parts", "", "| label | kind | qty | volume cm^3 | mass g | size mm |",
-             "|---|---|---|---|---|---|"]
+             "## Printed parts", "",
+             "| label | kind | qty | volume cm^3 | mass g | size mm | print |",
+             "|---|---|---|---|---|---|---|"]
     lines += [f"| {r['label']} | {r['kind']} | {r['quantity']} | {r['volume_cm3']} | "
-              f"{r['mass_g']} | {r['size_mm']} |" for r in printed]
+              f"{r['mass_g']} | {r['size_mm']} | {r['print']} |" for r in printed]
     lines += ["", "## Hardware", "", "| label | qty | description |", "|---|---|---|"]
     lines += [f"| {r['label']} | {r['quantity']} | {r['description']} |" for r in hardware]
     return "\n".join(lines) + "\n"

@@ -183,7 +183,10 @@ def bar_solid(params, label=None, hw=None):
     if label:
         # on a flat stretch of the top face, between two holes
         at, ang = _label_place(params, poly)
-        place = bd.Location((at[0], at[1], at[2] + t / 2), (0, 0, ang))
+        if crank is not None and crank["dz"] < 0:  # it lies turned over: label underneath
+            place = bd.Location((at[0], at[1], at[2] - t / 2), (180, 0, -ang))
+        else:
+            place = bd.Location((at[0], at[1], at[2] + t / 2), (0, 0, ang))
         size = min(hw.label_size if hw else 3.0, 0.6 * w)
         solid = _engrave(bd, solid, label, size, hw.label_depth if hw else 0.4, place,
                          above=0.01 if poly is None else 0.5)

@@ -13,14 +13,14 @@ thick-part CCD that design and optimise score
 
 import numpy as np
 
-from linkcad.linkage.hubs import capsule_sizes, crank_elements, cranks_clear
-from linkcad.linkage.nodes import node_track_of_units, node_units, unit_directions
+from linkcad.linkage.hubs import capsule_sizes, crank_elements, crank_gaps
+from linkcad.linkage.nodes import node_track_of_units, unit_directions
 
 #: The ramp of a bar's crank (:mod:`linkcad.linkage.layers`) rises at this slope, deg.
 CRANK_SLOPE = 60.0
 
 
-def crank_run(z_hub, z_body, side, arm, hw):
+def crank_run(z_hub, z_body, side, arm, hw, along=True):
     """Where a bar's crank lies along its node arm, from the node end: the flat pad on the
     hub layer to ``a1``, the ramp to ``a2``, then the body layer, mm.
 
@@ -47,12 +47,15 @@ def crank_run(z_hub, z_body, side, arm, hw):
         The end's side on its track (-1, +1).
     arm : float or (n,) float, mm
         Distance from the node end to the hinge.
+    along : bool or (n,) bool
+        Whether another unit's pin at the node points along the bar
+        (:func:`pins_along`); else the ramp starts at the pad's least length.
 
     Returns
     -------
     (a1, a2) : float or (n,) float, mm
     """
-    R, a2 = _ramp_end(z_hub, z_body, side, hw)
+    R, a2 = _ramp_end(z_hub, z_body, side, hw, along)
     beta = np.radians(CRANK_SLOPE)
     a2 = np.minimum(a2, np.asarray(arm, float) - R)
     a1 = np.maximum(np.minimum(R, a2),
@@ -62,13 +65,13 @@ def crank_run(z_hub, z_body, side, arm, hw):
     return a1, a2
 
 
-def crank_fits(z_hub, z_body, side, arm, hw):
+def crank_fits(z_hub, z_body, side, arm, hw, along=True):
     """Whether an arm is long enough for its crank (:func:`crank_run`): bool or (n,) bool."""
-    R, a2 = _ramp_end(z_hub, z_body, side, hw)
+    R, a2 = _ramp_end(z_hub, z_body, side, hw, along)
     return a2 <= np.asarray(arm, float) - R
 
 
-def _ramp_end(z_hub, z_body, side, hw):
+def _ramp_end(z_hub, z_body, side, hw, along=True):
     """(capsule reach R, where the ramp must end) for :func:`crank_run`, mm."""
     s = capsule_sizes(hw)
     pitch = hw.bar_thickness + hw.axial_gap
@@ -79,7 +82,27 @@ def _ramp_end(z_hub, z_body, side, hw):
     reach = np.abs(z_hub) + np.where(side < 0, pitch, 0.0) + s["hub"]
     below = np.where(z_body * z_hub < 0, 1.5 * pitch, 0.0)  # bodies past the plane: nearer
     stagger = np.where(side > 0, pitch * (1 / np.cos(beta) - 1) / np.tan(beta) + 0.1, 0.0)
-    return R, reach + (R + below * np.cos(beta)) / np.sin(beta) + stagger
+    over = reach + (R + below * np.cos(beta)) / np.sin(beta)  # past a pin along the bar
+    least = R + np.abs(z_hub - z_body) / np.tan(beta)
+    return R, np.where(along, np.maximum(over, least), least) + stagger
+
+
+#: A pin this close in angle to a bar (deg, across the track) counts as along it.
+PIN_ALONG = 60.0
+
+
+def pins_along(linkage, hub):
+    """(B,) bool: the bars along which another unit's hub pin at their node points (within
+    :data:`PIN_ALONG`), so that their crank must stay up over it.
+
+    ``hub``: (B,) each bar's hub layer (its sign gives its pin's direction).
+    """
+    m, _ = unit_directions(linkage)
+    u = linkage.bar_unit
+    k = node_track_of_units(linkage)[u]
+    pin = linkage.plane_normal[u] * np.sign(np.asarray(hub, float))[:, None]
+    near = (k[:, None] == k[None, :]) & (u[:, None] != u[None, :])
+    return np.any(near & (m[u] @ pin.T > np.cos(np.radians(PIN_ALONG))), axis=1)
 
 
 def cranks(linkage, z, hw):
@@ -110,7 +133,9 @@ def cranks(linkage, z, hw):
     zh = z[cb, ck]
     if not len(cb):
         return cb, ck, np.zeros(0), np.zeros(0), arm
-    a1, a2 = crank_run(zh, z[cb, 2], side, arm, hw)
+    node = linkage.track_node[t[:, 0]] >= 0
+    along = pins_along(linkage, np.where(node, z[:, 0], z[:, 1]))[cb]
+    a1, a2 = crank_run(zh, z[cb, 2], side, arm, hw, along)
     return cb, ck, a1, a2, arm
 
 
@@ -128,31 +153,30 @@ def bar_cranks(linkage, stacking, hw):
 
 def crank_clashes(linkage, chirality, hub, body, side, arm, straight, hw):
     """(U,) bool: the units at nodes where a candidate crank's ramp or body would meet
-    another unit's capsules expanded (:func:`linkcad.linkage.hubs.cranks_clear`); their
+    another unit's capsules expanded (:func:`linkcad.linkage.hubs.crank_gaps`); their
     bars stay straight."""
     out = np.zeros(linkage.n_units, bool)
     if np.all(straight):
         return out
     m, _ = unit_directions(linkage)
-    nu = node_units(linkage)
     k = node_track_of_units(linkage)
-    a1, a2 = crank_run(hub, body, side, arm, hw)
-    for units in nu:
-        units = units[units >= 0]
-        if np.all(straight[units]) or len(units) < 2:
-            continue
-        t = k[units[0]]
-        n, e1 = linkage.n[t], m[units[0]]
-        e2 = np.cross(n, e1)
-        bars = linkage.unit_bars[units].ravel()
-        u = linkage.bar_unit[bars]
-        phis = chirality[t] * np.arctan2(m[u] @ e2, m[u] @ e1)
-        sg = np.sign(hub[bars])
-        el = [crank_elements(abs(hub[b]), body[b] * sg[i],
-                             arm[b] if straight[u[i]] else a1[b], a2[b], arm[b], hw)
-              for i, b in enumerate(bars)]
-        if not cranks_clear(phis, u, np.array(el), ~straight[u]):
-            out[units] = True
+    u = linkage.bar_unit
+    kb = k[u]
+    first = np.full(linkage.n_tracks, -1)
+    first[k[::-1]] = np.arange(linkage.n_units)[::-1]  # a reference unit per node track
+    e1 = m[first[kb]]
+    e2 = np.cross(linkage.n[kb], e1)
+    phis = chirality[kb] * np.arctan2(np.sum(m[u] * e2, 1), np.sum(m[u] * e1, 1))
+    a1, a2 = crank_run(hub, body, side, arm, hw, pins_along(linkage, hub))
+    sg = np.sign(hub)
+    el = crank_elements(np.abs(hub), body * sg, np.where(straight[u], arm, a1), a2, arm, hw)
+    i, j = np.nonzero((kb[:, None] == kb[None, :]) & (u[:, None] != u[None, :])
+                      & ~straight[u][:, None])
+    if not len(i):
+        return out
+    bad = crank_gaps(phis, el, i, j) <= 0.0
+    nodes = np.unique(kb[i[bad]])
+    out[np.isin(k, nodes)] = True
     return out
 
 

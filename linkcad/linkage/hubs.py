@@ -182,55 +182,69 @@ def hub_clearance_reference(phis, offsets, hw, pilot_depth=0.0):
 
 
 def crank_elements(c_hub, c_body, a1, a2, arm, hw):
-    """The capsules of a cranked bar at its hub in the plane across the track (at alpha = 1,
-    where that plane holds the bar), as the thick-part CCD sizes them
-    (:func:`capsule_sizes`): pad, ramp, body (to the hinge) and its pin, (4, 4, 2)
+    """The capsules of cranked bars at their hub in the plane across the track (at
+    alpha = 1, where that plane holds the bar), as the thick-part CCD sizes them
+    (:func:`capsule_sizes`): pad, ramp, body (to the hinge) and pin, (n, 4, 4, 2)
     polygons (b along the unit's direction, c along its pin; ``c_body`` negative when
     the body lies across the unit plane). A bar left straight (``a1 >= arm``) is all
-    pad."""
+    pad.
+
+    Parameters
+    ----------
+    c_hub, c_body, a1, a2, arm : (n,) float, mm
+    """
     s = capsule_sizes(hw)
     rb, r = s["bar"], s["joint"]
-    a1 = min(a1, arm)
-    pad = _rect(-rb, a1, c_hub - rb, c_hub + rb)
-    d = np.array([a2 - a1, c_body - c_hub])
-    if a1 < arm and np.linalg.norm(d) > 1e-9:
-        nrm = np.array([-d[1], d[0]]) / np.linalg.norm(d) * rb
-        p0, p1 = np.array([a1, c_hub]), np.array([a2, c_body])
-        ramp = np.array([p0 - nrm, p1 - nrm, p1 + nrm, p0 + nrm])
-    else:
-        ramp = pad.copy()
-    body = _rect(a2, max(arm, a2 + 1e-6), c_body - rb, c_body + rb) if a1 < arm else pad.copy()
-    pin = _rect(-r, r, 0.0, c_hub + s["hub"])
-    return np.array([pad, ramp, body, pin])
+    c_hub, c_body, a2, arm = (np.asarray(x, float) for x in (c_hub, c_body, a2, arm))
+    a1 = np.minimum(np.asarray(a1, float), arm)
+    straight = a1 >= arm - 1e-9
+
+    def rect(b0, b1, c0, c1):
+        return np.stack([np.stack([b0, c0], -1), np.stack([b1, c0], -1),
+                         np.stack([b1, c1], -1), np.stack([b0, c1], -1)], axis=1)
+
+    pad = rect(np.full_like(a1, -rb), a1, c_hub - rb, c_hub + rb)
+    d = np.stack([a2 - a1, c_body - c_hub], -1)
+    length = np.linalg.norm(d, axis=1, keepdims=True)
+    nrm = np.stack([-d[:, 1], d[:, 0]], -1) / np.maximum(length, 1e-12) * rb
+    p0, p1 = np.stack([a1, c_hub], -1), np.stack([a2, c_body], -1)
+    ramp = np.stack([p0 - nrm, p1 - nrm, p1 + nrm, p0 + nrm], axis=1)
+    body = rect(a2, np.maximum(arm, a2 + 1e-6), c_body - rb, c_body + rb)
+    flat = (straight | (length[:, 0] < 1e-9))[:, None, None]
+    ramp = np.where(flat, pad, ramp)
+    body = np.where(straight[:, None, None], pad, body)
+    pin = rect(np.full_like(a1, -r), np.full_like(a1, r), np.zeros_like(a1), c_hub + s["hub"])
+    return np.stack([pad, ramp, body, pin], axis=1)
 
 
-def cranks_clear(phis, units, elements, cranked):
-    """Whether the ramps and bodies of a node's bars clear the other units' capsules (pads,
-    ramps, bodies, pins), in the plane across the track at alpha = 1.
+def crank_gaps(phis, elements, i, j):
+    """Smallest distance between bar i's ramp and body and bar j's capsules (pad, ramp,
+    body, pin), per pair, in the plane across their node's track at alpha = 1 (<= 0:
+    they meet; inf where their boxes are apart).
 
     Parameters
     ----------
     phis : (n,) float, rad
         Each bar's unit azimuth (chirality-mirrored, so that its pin is at +c).
-    units : (n,) int
-        Each bar's unit (a unit's own two bars are not compared).
     elements : (n, 4, 4, 2) float, mm
-        :func:`crank_elements` of each bar.
-    cranked : (n,) bool
-        The bars whose ramps and bodies are checked (the others are straight: the
-        hub's own check clears them).
+        :func:`crank_elements`.
+    i, j : (P,) int
+        The pairs: bars of two units at one node.
     """
-    placed = np.array([[_place(e, phi) for e in el] for phi, el in zip(phis, elements)])
-    i, j = np.nonzero((np.asarray(units)[:, None] != np.asarray(units)[None])
-                      & np.asarray(cranked, bool)[:, None])
-    if not len(i):
-        return True
-    ki, kj = np.meshgrid(np.arange(4), np.arange(4), indexing="ij")
-    mine = (ki == 1) | (ki == 2)  # this bar's ramp or body against anything of the other's
-    ki, kj = ki[mine], kj[mine]
+    c, s = np.cos(phis), np.sin(phis)
+    m = np.stack([c, s], -1)[:, None, None, :]
+    tau = np.stack([-s, c], -1)[:, None, None, :]
+    placed = elements[..., :1] * m + elements[..., 1:] * tau  # (n, 4, 4, 2)
+    ki, kj = np.meshgrid([1, 2], np.arange(4), indexing="ij")
+    ki, kj = ki.ravel(), kj.ravel()
     I, J = np.repeat(i, len(ki)), np.repeat(j, len(ki))
     KI, KJ = np.tile(ki, len(i)), np.tile(kj, len(i))
-    return bool(poly_distances(placed[I, KI], placed[J, KJ]).min() > 0.0)
+    lo, hi = placed.min(axis=2), placed.max(axis=2)  # (n, 4, 2) boxes
+    near = np.all((lo[I, KI] <= hi[J, KJ]) & (lo[J, KJ] <= hi[I, KI]), axis=1)
+    d = np.full(len(I), np.inf)
+    if np.any(near):
+        d[near] = poly_distances(placed[I[near], KI[near]], placed[J[near], KJ[near]])
+    return d.reshape(len(i), len(ki)).min(axis=1) if len(i) else d
 
 
 def min_offset(hw, pitch):

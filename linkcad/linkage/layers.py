@@ -187,7 +187,8 @@ def cranks_of(linkage):
     return bool(linkage.extra.get("cranks", True))
 
 
-def layer_rows(linkage, D, pitch, chirality=None, hw=None, cranked=True, cranks=True):
+def layer_rows(linkage, D, pitch, chirality=None, hw=None, cranked=True, cranks=True,
+               clashes=True):
     """(B, 3) float, mm: the layers of each bar's end 0, end 1 and hinge.
 
     With ``hw`` a unit whose two node arms are long enough for their cranks
@@ -204,16 +205,17 @@ def layer_rows(linkage, D, pitch, chirality=None, hw=None, cranked=True, cranks=
     body = body_layers(linkage, pitch, chirality)
     if hw is None:
         return np.repeat(body[:, None], 3, axis=1)
-    from linkcad.linkage.cranks import bent_off_plane, crank_clashes, crank_fits
+    from linkcad.linkage.cranks import bent_off_plane, crank_clashes, crank_fits, pins_along
 
     chi = np.ones(linkage.n_tracks) if chirality is None else chirality
     hub = hub_layers(linkage, D, pitch, chi)
     side, arm = node_sides(linkage), node_arms(linkage)
-    fits = crank_fits(hub, body, side, arm, hw)
+    fits = crank_fits(hub, body, side, arm, hw, pins_along(linkage, hub))
     fits &= ~bent_off_plane(linkage, hw.axial_gap / 2 + 1e-6)
     ub = linkage.unit_bars
     straight = ~(fits[ub[:, 0]] & fits[ub[:, 1]]) | (not cranks)
-    straight |= crank_clashes(linkage, chi, hub, body, side, arm, straight, hw)
+    if clashes:
+        straight |= crank_clashes(linkage, chi, hub, body, side, arm, straight, hw)
     if np.any(straight):
         s = unit_sides(linkage, chi)
         both = straight[0::2] & straight[1::2] & sides_agree(linkage, s)
@@ -347,9 +349,9 @@ def stacking(linkage, hw, max_offset=80.0, chirality=None, start=None, cranks=No
     cranks = cranks_of(linkage) if cranks is None else bool(cranks)
     need = hw.clearance
 
-    def ok(D, h):
+    def ok(D, h, clashes=False):
         bars, phis = hubs[h]
-        z = layer_rows(linkage, D, pitch, chi, hw, cranks=cranks)
+        z = layer_rows(linkage, D, pitch, chi, hw, cranks=cranks, clashes=clashes)
         ends = linkage.bar_ends[bars]
         k = np.where((ends[:, 0, 0] == h[0]) & (ends[:, 0, 1] == h[1]), 0, 1)
         return hub_clearance(phis, np.abs(z[bars, k]), hw) >= need - 1e-9
@@ -387,8 +389,8 @@ def stacking(linkage, hw, max_offset=80.0, chirality=None, start=None, cranks=No
             changed = True
         if not changed:
             break
-    for h in hubs:  # non-monotone corner cases
-        while not ok(D, h):
+    for h in hubs:  # non-monotone corner cases, and the final layers (clashes checked)
+        while not ok(D, h, clashes=True):
             D[h[0]] += 0.25
             if D[h[0]] > max_offset:
                 raise too_close(h)

@@ -75,6 +75,33 @@ def scored(linkage, hardware):
     return evaluate(linkage, joints=joints)
 
 
+def folded_at(linkage, hardware, k=1.0):
+    """How far the linkage scaled by ``k`` folds as its kit will (:func:`folded`), with
+    cranked bars or straight ones, whichever folds further (as design picks); None when
+    its joints block a unit or no layer offset clears a hub."""
+    from linkcad.errors import LinkcadError
+    from linkcad.linkage.mechanics import alpha_range
+
+    from linkcad.collision.thick_parts import JointModel
+
+    big = linkage.scaled(k)
+    try:
+        big.alpha_range = np.array(alpha_range(big, hardware, suggest=False))
+    except LinkcadError:  # joints block it at this scale
+        return None
+    best = None
+    for cranks in (True, False):
+        big.extra["cranks"] = cranks
+        joints = JointModel.following(big, hardware)
+        if joints.chirality is None:  # no layer offset clears a hub: no kit at any size
+            return None
+        evaluate(big, joints=joints)
+        best = folded(big) if best is None else min(best, folded(big))
+        if best < FOLDS_BELOW / 2:
+            break
+    return best
+
+
 def folding_scale(linkage, hardware, upper=8.0, step=1.25, start=1.0, refine=6):
     """Smallest scale (>= ``start``, up to ``upper``) at which the linkage, scored with its
     hardware's thick parts, folds below :data:`FOLDS_BELOW` as its kit will; None if no
@@ -85,25 +112,8 @@ def folding_scale(linkage, hardware, upper=8.0, step=1.25, start=1.0, refine=6):
     linkage grows, so layers and joints take less of the motion.
     """
     def folds(k):
-        from linkcad.errors import LinkcadError
-        from linkcad.linkage.mechanics import alpha_range
-
-        from linkcad.collision.thick_parts import JointModel
-
-        big = linkage.scaled(k)
-        try:
-            big.alpha_range = np.array(alpha_range(big, hardware, suggest=False))
-        except LinkcadError:  # joints block it at this scale
-            return False
-        for cranks in (True, False):  # cranked bars, else straight ones (as design picks)
-            big.extra["cranks"] = cranks
-            joints = JointModel.following(big, hardware)
-            if joints.chirality is None:  # no layer offset clears a hub: no kit at any size
-                return False
-            evaluate(big, joints=joints)
-            if folded(big) < FOLDS_BELOW:
-                return True
-        return False
+        r = folded_at(linkage, hardware, k)
+        return r is not None and r < FOLDS_BELOW
 
     k, prev = float(start), None
     while k <= upper * (1 + 1e-9):
