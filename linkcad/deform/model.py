@@ -87,8 +87,10 @@ class CrankedLayers:
     cranks: dict
     normal: np.ndarray  # (B, 3)
 
-    def particles(self, X0, starts, hinge, bars):
+    def particles(self, X0, starts, bars):
         """(C, m + 1, 3) offsets of chain particles X0 (chain 2b + k from bar b's end k)."""
+        from linkcad.linkage.cranks import crank_lift
+
         d = np.linalg.norm(X0 - starts[:, None], axis=2)  # from the chain's end
         z = np.repeat(self.z[bars, 2][:, None], X0.shape[1], axis=1)
         for c, b in enumerate(bars):
@@ -96,8 +98,7 @@ class CrankedLayers:
             if cr is None or cr[0] != c % 2:
                 continue
             end, dz, a1, a2 = cr
-            lift = np.where(d[c] <= a1, 1.0, np.clip((a2 - d[c]) / max(a2 - a1, 1e-12), 0, 1))
-            z[c] = z[c] + dz * lift
+            z[c] = z[c] + dz * crank_lift(d[c], a1, a2)
         return z[..., None] * self.normal[bars][:, None]
 
 
@@ -128,7 +129,7 @@ def make_chains(linkage, hw, segments=None, bar_offset=None):
     ends = linkage.bar_ends.reshape(-1, 2)
     arm = np.column_stack([ends, b, linkage.bar_unit[b]])
     if isinstance(bar_offset, CrankedLayers):
-        off = bar_offset.particles(X0, starts, hinge, b)
+        off = bar_offset.particles(X0, starts, b)
     else:
         off = np.zeros((len(b), 3)) if bar_offset is None else np.asarray(bar_offset, float)[b]
         off = np.repeat(off[:, None], X0.shape[1], axis=1)

@@ -48,6 +48,8 @@ def crank_centreline(q, hinge, end, dz, a1, a2, normal):
     pad : (m - 1,) bool
         The segments on the pad.
     """
+    from linkcad.linkage.cranks import crank_lift
+
     q = np.asarray(q, float)
     if end == 1:
         q, hinge = q[::-1], len(q) - 1 - hinge
@@ -64,8 +66,7 @@ def crank_centreline(q, hinge, end, dz, a1, a2, normal):
         pts.append(q[k])
         us.append(u[k])
     pts, us = np.array(pts), np.array(us)
-    lift = np.where(us <= a1, 1.0, np.clip((a2 - us) / max(a2 - a1, 1e-12), 0.0, 1.0))
-    pts = pts + (dz * lift)[:, None] * normal
+    pts = pts + (dz * crank_lift(us, a1, a2))[:, None] * normal
     pad = (us[:-1] <= a1 + 1e-9) & (us[1:] <= a1 + 1e-9)
     if end == 1:
         pts, pad = pts[::-1], pad[::-1]

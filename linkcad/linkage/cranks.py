@@ -65,6 +65,14 @@ def crank_run(z_hub, z_body, side, arm, hw, along=True):
     return a1, a2
 
 
+def crank_lift(d, a1, a2):
+    """The crank's height above the body layer, as a fraction of the hub layer's, at
+    distance ``d`` (mm, any shape) from the node end along the arm: 1 on the pad, falling
+    linearly along the ramp, 0 on the body."""
+    d = np.asarray(d, float)
+    return np.where(d <= a1, 1.0, np.clip((a2 - d) / max(a2 - a1, 1e-12), 0.0, 1.0))
+
+
 def crank_fits(z_hub, z_body, side, arm, hw, along=True):
     """Whether an arm is long enough for its crank (:func:`crank_run`): bool or (n,) bool."""
     R, a2 = _ramp_end(z_hub, z_body, side, hw, along)
