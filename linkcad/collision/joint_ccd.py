@@ -347,7 +347,8 @@ def earliest_joint_contact(linkage, model, floor=None, intervals=INTERVALS, bar_
     p0, p1 = np.arccos(min(hi_a, 1.0)), np.arccos(max(lo_a, 0.0))
     if not p1 >= p0:
         return None, None, None
-    st = rows(linkage, model, bar_z)
+    z = model.layer_rows(linkage) if bar_z is None else np.asarray(bar_z, float)
+    st = rows(linkage, model, z)
     O, A, B, edge, joint, seg, seg_r, n_arms, K, seg_bar = st
     n = max(1, int(np.ceil(intervals * (p1 - p0) / (np.pi / 2) - 1e-9)))
     grid = np.linspace(p0, p1, n + 1)
@@ -365,7 +366,7 @@ def earliest_joint_contact(linkage, model, floor=None, intervals=INTERVALS, bar_
     if model.kit and model.hardware is not None and model.chirality is not None:
         from linkcad.linkage.cranks import partner_limit
 
-        z = bar_z if bar_z is not None and np.ndim(bar_z) == 2 else model.layer_rows(linkage)
+        z = np.repeat(z[:, None], 3, axis=1) if z.ndim == 1 else z
         a, bars = partner_limit(linkage, z, model.hardware,
                                 lo_a if found[0] is None else found[0], hi_a)
         if a is not None:

@@ -352,15 +352,11 @@ def crank_rows(linkage, z, hw):
         O, A, B (:func:`particles`) of the pad's end (= the ramp's start) and of
         the ramp's end.
     """
-    from linkcad.linkage.cranks import cranks
+    from linkcad.linkage.cranks import arm_rows, cranks
 
     z = np.asarray(z, float)
     cb, ck, a1, a2, arm = cranks(linkage, z, hw)
-    tt = linkage.bar_ends[cb, ck, 0]
-    side = linkage.bar_ends[cb, ck, 1].astype(float)
-    c = linkage.center
-    Ae, Be = linkage.p[tt] - c, (side * linkage.L[tt])[:, None] * linkage.n[tt]
-    Ah = linkage.v[linkage.bar_hinge[cb]] - c
+    Ae, Be, Ah = arm_rows(linkage, cb, ck)
     N = linkage.plane_normal[linkage.bar_unit[cb]]
 
     def at(d, zz):

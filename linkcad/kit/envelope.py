@@ -75,7 +75,7 @@ def crank_centreline(q, hinge, end, dz, a1, a2, normal):
 
 def kit_capsules(model, linkage, hw):
     """Capsules that contain every part, with exemption keys per capsule."""
-    from linkcad.linkage.cranks import bar_cranks
+    from linkcad.linkage.cranks import bar_cranks, in_plane
 
     st = model.stacking
     N = linkage.plane_normal[linkage.bar_unit]
@@ -106,8 +106,7 @@ def kit_capsules(model, linkage, hw):
             end, dz, a1, a2 = crank[b]
             q, hinge, tol = pts[b], 1, 0.0
             if b in linkage.polylines:  # cut from a plate: its bend in the plane (parts.py)
-                q = np.asarray(linkage.polylines[b], float)
-                q = q - np.outer((q - q[0]) @ N[b], N[b])
+                q = in_plane(linkage.polylines[b], N[b])
                 hinge = int(np.argmin(np.linalg.norm(q - pts[b][1], axis=1)))
                 tol = BEND_TOL
             c, pad = crank_centreline(q + off, hinge, end, dz, a1, a2, N[b])

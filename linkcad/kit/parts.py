@@ -221,7 +221,7 @@ def build_model(linkage, stacking, hw):
 
     # bars
     w, t = hw.bar_width, hw.bar_thickness
-    from linkcad.linkage.cranks import bar_cranks
+    from linkcad.linkage.cranks import bar_cranks, in_plane
 
     crank = bar_cranks(linkage, stacking, hw)
     for b in range(linkage.n_bars):
@@ -233,8 +233,7 @@ def build_model(linkage, stacking, hw):
         if poly is not None and b in crank:
             # a cranked bar is cut from a plate: its bend stays in the plane (the exact
             # check verifies what this leaves out, at most the bend's out-of-plane limit)
-            poly = np.asarray(poly, float)
-            poly = poly - np.outer((poly - poly[0]) @ N[b], N[b])
+            poly = in_plane(poly, N[b])
         c = crank.get(b)
         frame, shape, sig = _bar_part(pts[b] + off, holes, w, t,
                                       None if poly is None else np.asarray(poly) + off,

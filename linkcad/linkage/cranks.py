@@ -131,11 +131,8 @@ def cranks(linkage, z, hw):
     if hw is None:
         want[:] = False
     cb, ck = np.nonzero(want)
-    tt = t[cb, ck]
     side = linkage.bar_ends[cb, ck, 1]
-    c = linkage.center
-    Ae, Be = linkage.p[tt] - c, (side * linkage.L[tt])[:, None] * linkage.n[tt]
-    Ah = linkage.v[linkage.bar_hinge[cb]] - c
+    Ae, Be, Ah = arm_rows(linkage, cb, ck)
     a = float(linkage.alpha_range[1])
     arm = np.linalg.norm(a * (Ae - Ah) + np.sqrt(max(0.0, 1.0 - a * a)) * Be, axis=1)
     zh = z[cb, ck]
@@ -145,6 +142,24 @@ def cranks(linkage, z, hw):
     along = pins_along(linkage, np.where(node, z[:, 0], z[:, 1]))[cb]
     a1, a2 = crank_run(zh, z[cb, 2], side, arm, hw, along)
     return cb, ck, a1, a2, arm
+
+
+def arm_rows(linkage, bars, ends):
+    """How the arms from bar ends ``(bars, ends)`` to their hinges move: A, B of the end
+    and A of the hinge, (n, 3) float, mm, as the thick-part particles (a point at
+    ``c + alpha A + sqrt(1 - alpha^2) B``, :func:`linkcad.collision.thick_parts.particles`)."""
+    t = linkage.bar_ends[bars, ends, 0]
+    side = linkage.bar_ends[bars, ends, 1].astype(float)
+    c = linkage.center
+    return (linkage.p[t] - c, (side * linkage.L[t])[:, None] * linkage.n[t],
+            linkage.v[linkage.bar_hinge[bars]] - c)
+
+
+def in_plane(q, normal):
+    """A polyline (k, 3) with its component along ``normal`` (unit) taken out, relative
+    to its first point: a bent bar as a plate cut in its plane bends."""
+    q = np.asarray(q, float)
+    return q - np.outer((q - q[0]) @ normal, normal)
 
 
 def bar_cranks(linkage, stacking, hw):

@@ -217,18 +217,14 @@ def layer_rows(linkage, D, pitch, chirality=None, hw=None, cranked=True, cranks=
     if clashes:
         straight |= crank_clashes(linkage, chi, hub, body, side, arm, straight, hw)
     if np.any(straight):
-        s = unit_sides(linkage, chi)
-        both = straight[0::2] & straight[1::2] & sides_agree(linkage, s)
-        Du = np.abs(hub[ub[:, 0]])  # the side -1 bar's: D of the unit's node
-        Du = np.minimum(Du, np.abs(hub[ub[:, 1]]))
+        both = straight[0::2] & straight[1::2] & sides_agree(linkage, unit_sides(linkage, chi))
+        Du = np.broadcast_to(np.asarray(D, float), (linkage.n_tracks,))[node_track_of_units(linkage)]
         a, b = Du[0::2], Du[1::2]
-        bump = both & (np.abs(b - a) < 2 * pitch - 1e-9)
-        if np.any(bump):
-            u = np.flatnonzero(bump) * 2 + 1
-            for bar in ub[u].ravel():
-                hub[bar] += np.sign(hub[bar]) * (a[linkage.bar_unit[bar] // 2] + 2 * pitch
-                                                 - Du[linkage.bar_unit[bar]])
-        body = np.where(straight[linkage.bar_unit], hub, body)
+        bump = both & (np.abs(b - a) < 2 * pitch - 1e-9)  # the second unit: 2 pitch out
+        u = linkage.bar_unit
+        second = (u % 2 == 1) & bump[u // 2]
+        hub = np.where(second, hub + np.sign(hub) * (a[u // 2] + 2 * pitch - Du[u]), hub)
+        body = np.where(straight[u], hub, body)
     z = np.repeat(body[:, None], 3, axis=1)
     if cranked:
         at_node = linkage.track_node[linkage.bar_ends[:, :, 0]] >= 0
