@@ -137,11 +137,15 @@ def design(shape_or_mesh, graph=None, size=200.0, hardware="m3", nodes=None, max
                      allow_components=allow_components, started=t0)
 
 
-def graph_for(mesh, builtin, graph=None, nodes=None, max_valence=4, hw=None):
+def graph_for(mesh, builtin, graph=None, nodes=None, max_valence=4, hw=None, fallback=True):
     """(graph, where it came from): ``graph`` (a LinkageGraph or a graph.json path), else
     the built-in shape's, else an automatic graph of ``nodes`` nodes; with hardware ``hw``
     the automatic graph keeps the angles between edges at a node its hubs need
-    (:func:`linkcad.linkage.hubs.hub_min_angle`)."""
+    (:func:`linkcad.linkage.hubs.hub_min_angle`).
+
+    With hardware and ``fallback``, a built-in graph whose kit would not fold at the
+    mesh's size gives way to the automatic graph that does (:func:`coarsest_needed`).
+    """
     from linkcad.graph.autograph import propose_graph
     from linkcad.linkage.hubs import hub_min_angle
     from linkcad.graph.model import LinkageGraph, read_graph
@@ -151,12 +155,42 @@ def graph_for(mesh, builtin, graph=None, nodes=None, max_valence=4, hw=None):
     if graph is not None:
         return read_graph(graph), str(graph)
     if builtin is not None:
-        return builtin, "built-in graph"
+        if hw is None or nodes is not None or not fallback:
+            return builtin, "built-in graph"
+        return builtin_or_automatic(mesh, builtin, hw, max_valence)
     if hw is None or nodes is not None:
         return propose_graph(mesh, nodes=nodes, max_valence=max_valence,
                              min_angle=None if hw is None else hub_min_angle(hw)), \
             "automatic graph"
-    return coarsest_needed(mesh, hw, max_valence), "automatic graph"
+    return coarsest_needed(mesh, hw, max_valence)[0], "automatic graph"
+
+
+def builtin_or_automatic(mesh, builtin, hw, max_valence=4):
+    """(graph, source): the built-in graph when its kit folds at the mesh's size with
+    ``hw``, else the automatic graph that folds further (when one folds at all)."""
+    from linkcad.errors import LinkcadError
+    from linkcad.linkage.design import design_linkage
+    from linkcad.optimize.objective import FOLDS_BELOW, folded_at
+
+    try:
+        link, _ = design_linkage(mesh, builtin, None, max_valence=max_valence,
+                                 source="built-in graph")
+        own = folded_at(link, hw)
+    except LinkcadError:
+        own = None
+    if own is not None and own < FOLDS_BELOW:
+        return builtin, "built-in graph"
+    auto, ratio = coarsest_needed(mesh, hw, max_valence)
+    if ratio is None or (own is not None and ratio >= own):
+        return builtin, "built-in graph"
+    from linkcad.errors import warn
+
+    size = float(np.ptp(mesh.vertices, axis=0).max())
+    warn(f"the built-in graph's kit would not fold at {size:.0f} mm with {hw.name} hardware "
+         f"({'its joints block it' if own is None else f'to {own:.3f}'}); using an automatic "
+         f"graph of {len(auto.nodes)} nodes that folds to {ratio:.3f} (--graph or --fit-size "
+         f"keep the built-in one)")
+    return auto, "automatic graph"
 
 
 #: Node counts an automatic graph tries with hardware, finest first.
@@ -177,10 +211,11 @@ def _buildable(link, hw):
 
 
 def coarsest_needed(mesh, hw, max_valence=4):
-    """The automatic graph (of :data:`NODE_COUNTS` nodes) whose kit folds furthest at the
-    mesh's size with ``hw`` (the finest within :data:`FOLD_SLACK` of it); when none does, the finest whose hubs can be stacked and
-    whose units the joints do not block (the design then says at which size it
-    folds), else the finest that can be made."""
+    """(graph, ratio): the automatic graph (of :data:`NODE_COUNTS` nodes) whose kit folds
+    furthest at the mesh's size with ``hw`` (the finest within :data:`FOLD_SLACK` of it)
+    and the ratio it folds to; when none folds, (the finest whose hubs can be stacked and
+    whose units the joints do not block (the design then says at which size it folds),
+    else the finest that can be made, None)."""
     from linkcad.errors import LinkcadError
     from linkcad.graph.autograph import propose_graph
     from linkcad.linkage.design import design_linkage
@@ -204,11 +239,11 @@ def coarsest_needed(mesh, hw, max_valence=4):
             folding.append((r, g))
     if folding:  # the finest within FOLD_SLACK of the one that folds furthest
         best = min(r for r, _ in folding)
-        return next(g for r, g in folding if r <= best + FOLD_SLACK)
+        return next((g, r) for r, g in folding if r <= best + FOLD_SLACK)
     first = buildable or first
     if first is None:
-        return propose_graph(mesh, max_valence=max_valence, min_angle=angle)
-    return first
+        return propose_graph(mesh, max_valence=max_valence, min_angle=angle), None
+    return first, None
 
 
 def design_on(mesh, graph, hw, meta, source="graph", max_valence=4, surface_tol=None,
@@ -311,7 +346,7 @@ def folding_size(shape_or_mesh, hardware="m3", graph=None, base=200.0, nodes=Non
         raise LinkcadError("a kit's size needs real hardware", item="hardware",
                            fix="give a preset, e.g. hardware='m3'")
     mesh, builtin, _ = surface(shape_or_mesh, base)
-    g, source = graph_for(mesh, builtin, graph, nodes, max_valence, hw)
+    g, source = graph_for(mesh, builtin, graph, nodes, max_valence, hw, fallback=False)
     link, _ = design_linkage(mesh, g, None, max_valence=max_valence, source=source)
     k = folding_scale(link, hw, upper=upper)
     if k is None:

@@ -151,6 +151,44 @@ def test_automatic_graph_on_bob_has_hubs_that_stack_and_folds():
     assert d.linkage.extra["kit_contraction_ratio"] < 0.9
 
 
+def test_auto_graph_joins_groups_the_surface_leaves_apart():
+    # bird, 15 nodes: every straight edge from one group of nodes to the rest left the
+    # surface by more than a quarter of its length ("could not connect 15 nodes (2
+    # groups left)"); the pairs that leave it least now join them
+    from conftest import shared_mesh
+
+    from linkcad.graph.autograph import BRIDGE_GAP, graph_with_nodes
+    from linkcad.surface.mesh import load_mesh, prepare_mesh, project
+
+    mesh = prepare_mesh(load_mesh(shared_mesh("bird")), size=400.0)
+    g = graph_with_nodes(mesh, 15, min_angle=26.0)
+    assert len(g.nodes) == 15 and g.components().max() == 0 and g.valence.max() <= 4
+    a, b = g.nodes[g.edges[:, 0]], g.nodes[g.edges[:, 1]]
+    t = np.linspace(0.1, 0.9, 9)
+    seg = a[:, None] + t[None, :, None] * (b - a)[:, None]
+    gap = project(mesh, seg.reshape(-1, 3))[1].reshape(len(a), -1).max(axis=1)
+    ratio = gap / np.linalg.norm(b - a, axis=1)
+    assert (ratio > 0.25).any()  # a bridge was needed (else this test tests nothing)
+    assert ratio.max() <= BRIDGE_GAP * 0.25 + 1e-9
+    assert (ratio > 0.25).sum() < len(g.nodes) // 3  # bridges only, not the graph
+
+
+def test_builtin_graph_that_does_not_fold_at_the_size_gives_way():
+    # the built-in ellipsoid's 30-node graph does not fold at 400 mm with M3 (its arms are
+    # too short); an automatic graph does, and the design says so
+    import linkcad
+    from linkcad.errors import LinkcadWarning
+
+    with pytest.warns(LinkcadWarning, match="built-in graph's kit would not fold at 400 mm"):
+        d = linkcad.design("ellipsoid", size=400, hardware="m3")
+    assert len(d.graph.nodes) < 30
+    assert d.linkage.extra["kit_contraction_ratio"] < 0.75
+    own = linkcad.api.surface("ellipsoid", 400)[1]
+    with pytest.warns(LinkcadWarning, match="design at --size"):  # asked for: kept
+        kept = linkcad.design("ellipsoid", size=400, hardware="m3", graph=own)
+    assert len(kept.graph.nodes) == 30
+
+
 @pytest.mark.parametrize("suffix", [".obj", ".stl", ".ply", ".off", ".glb"])
 def test_every_mesh_format_loads_and_scales(tmp_path, suffix):
     import trimesh

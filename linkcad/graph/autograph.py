@@ -7,7 +7,9 @@
    intrinsic Delaunay dual), so edges follow the surface; a candidate whose
    straight segment leaves the surface by more than ``max_gap`` x its length
    (through the interior, or across a gap) is dropped.
-3. Edges: a valence-limited spanning tree (Kruskal, shortest first), then the
+3. Edges: a valence-limited spanning tree (Kruskal, shortest first; groups it leaves
+   apart are joined by the dropped candidates that leave the surface least, up to
+   ``BRIDGE_GAP`` x ``max_gap``), then the
    shortest remaining candidates while both valences allow, up to
    ``max_edge_ratio`` x nodes edges, so the coplanarity system stays
    underdetermined as in the paper.
@@ -82,6 +84,9 @@ def propose_graph(mesh, nodes=None, max_valence=4, max_edge_ratio=1.8, max_gap=0
     raise last
 
 
+#: A pair whose segment leaves the surface up to this many times ``max_gap`` may join
+#: groups of nodes the other pairs leave apart.
+BRIDGE_GAP = 2.0
 MIN_ANGLE = 15.0  # deg, like the optimiser's smallest dihedral angle
 
 
@@ -161,9 +166,7 @@ def graph_with_nodes(mesh, nodes, max_valence=4, max_edge_ratio=1.8, max_gap=0.2
     t = np.linspace(0.1, 0.9, 9)
     seg = pts[pairs[:, 0], None] + t[None, :, None] * (pts[pairs[:, 1]] - pts[pairs[:, 0]])[:, None]
     gap = project(mesh, seg.reshape(-1, 3))[1].reshape(len(pairs), -1).max(axis=1)
-    ok = gap <= max_gap * length
-    pairs, length = pairs[ok], length[ok]
-    order = np.argsort(length, kind="stable")
+    ratio = gap / np.maximum(length, 1e-300)
     parent = list(range(k))
 
     def root(x):
@@ -174,7 +177,12 @@ def graph_with_nodes(mesh, nodes, max_valence=4, max_edge_ratio=1.8, max_gap=0.2
 
     val = np.zeros(k, int)
     chosen = np.zeros(len(pairs), bool)
-    for idx in order:  # valence-limited Kruskal
+    ok = ratio <= max_gap
+    # valence-limited Kruskal, shortest first; then, to join groups the surface does not
+    # (a limb whose straight edges leave it), the pairs that leave it least
+    bridges = np.flatnonzero(~ok & (ratio <= BRIDGE_GAP * max_gap))
+    for idx in np.r_[np.flatnonzero(ok)[np.argsort(length[ok], kind="stable")],
+                     bridges[np.argsort(ratio[bridges], kind="stable")]].astype(int):
         a, b = pairs[idx]
         if val[a] < max_valence and val[b] < max_valence and root(a) != root(b):
             parent[root(a)] = root(b)
@@ -182,6 +190,7 @@ def graph_with_nodes(mesh, nodes, max_valence=4, max_edge_ratio=1.8, max_gap=0.2
             val[b] += 1
             chosen[idx] = True
     roots = {root(x) for x in range(k)}
+    order = np.flatnonzero(ok)[np.argsort(length[ok], kind="stable")]
     if len(roots) > 1:
         raise LinkcadError(f"could not connect {k} nodes with valence <= {max_valence} "
                            f"({len(roots)} groups left)", item="--nodes",
