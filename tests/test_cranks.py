@@ -161,3 +161,43 @@ def test_units_stay_straight_where_a_crank_cannot_be_made():
         bars = np.flatnonzero(small.bar_unit // 2 == e)
         zz = np.sort(st.bar_z[bars] * np.sign(N[bars] @ N[bars[0]]))
         assert np.all(np.diff(zz) >= st.pitch - 1e-9)
+
+
+def test_partner_limit_closed_form_equals_dense_sampling(sphere400):
+    """The crank-partner contact is solved in closed form (the bars turn rigidly about
+    their hinge); an independent dense sampling of the arms' angle finds the same
+    alpha, on the sphere and on the automatic graphs of two shared meshes."""
+    from conftest import shared_mesh
+
+    import linkcad
+    from linkcad.linkage.cranks import partner_arms, partner_limit
+
+    designs = [sphere400.linkage] + [
+        linkcad.design(str(shared_mesh(n)), size=400, hardware="m3", nodes=k).linkage
+        for n, k in (("beanbag", 12), ("bob", 10))]
+    for lk in designs:
+        lk.extra["cranks"] = True
+        z = JointModel.following(lk, HW).layer_rows(lk)
+        lo, hi = lk.alpha_range
+        got, bars = partner_limit(lk, z, HW, lo, hi)
+        lb, lk_end, ub, uf, rho = partner_arms(lk, z, HW)
+        rho = np.maximum(rho, HW.bar_width)
+        reach = 2 * np.arcsin(np.minimum(1, (HW.bar_width + HW.clearance) / 2 / rho))
+        ends = lk.bar_ends
+
+        def touching(a):
+            e, h = lk.endpoints(a), lk.hinges(a)[lk.bar_hinge[lb]]
+            p = e[ends[lb, lk_end, 0], (ends[lb, lk_end, 1] + 1) // 2] - h
+            q = e[ends[ub, uf, 0], (ends[ub, uf, 1] + 1) // 2] - h
+            cos = np.sum(p * q, 1) / np.linalg.norm(p, axis=1) / np.linalg.norm(q, axis=1)
+            far = np.linalg.norm(q, axis=1) + (HW.bar_width + HW.clearance) / 2 >= rho
+            return far & (np.arccos(np.clip(cos, -1, 1)) <= reach)
+
+        grid = np.cos(np.linspace(2 * np.arccos(hi), 2 * np.arccos(lo), 3001) / 2)
+        hit = next((a for a in grid if touching(a).any()), None)
+        assert (got is None) == (hit is None)
+        if got is not None:  # first sample at or past the contact, within one step
+            step = np.arccos(lo) - np.arccos(hi)
+            assert np.arccos(got) <= np.arccos(hit) + 1e-12
+            assert np.arccos(hit) - np.arccos(got) <= step / 1500
+            assert touching(np.cos(np.arccos(got) + 1e-9)).any() and lb.size

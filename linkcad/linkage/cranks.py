@@ -214,7 +214,7 @@ def bent_off_plane(linkage, tol):
     return out
 
 
-def partner_limit(linkage, z, hw, lo, hi, samples=48, refine=30):
+def partner_limit(linkage, z, hw, lo, hi):
     """Largest alpha in [lo, hi] where a unit's lower crank meets its partner's other arm.
 
     A unit's two cranked bars keep their order along its normal, so the lower
@@ -227,6 +227,10 @@ def partner_limit(linkage, z, hw, lo, hi, samples=48, refine=30):
     the clearance on each, at the ramp's inner end) meet; the capsule models
     leave this pair out (two bars of one unit, a pitch apart elsewhere).
 
+    The bars are rigid and turn by -+theta/2 about the hinge (paper 3.1), so that
+    signed angle moves by exactly theta: each unit's contact is solved in closed
+    form (the tests hold it to dense sampling).
+
     Parameters
     ----------
     z : (B, 3) float, mm
@@ -238,12 +242,40 @@ def partner_limit(linkage, z, hw, lo, hi, samples=48, refine=30):
     bars : (int, int) or None
         The lower bar and its partner.
     """
-    cb, ck, a1, a2, arm = cranks(linkage, z, hw)
-    if not len(cb) or hi < lo:
+    lb, lk, ub, uf, rho = partner_arms(linkage, z, hw)
+    if not len(lb) or hi < lo:
         return None, None
+    w, c = hw.bar_width, hw.clearance
+    rho = np.maximum(rho, w)
+    reach = np.arcsin(np.minimum(1.0, (w / 2 + c / 2) / rho)) * 2
+    th_hi, th_lo = 2 * np.arccos(min(hi, 1.0)), 2 * np.arccos(max(lo, 0.0))
+    psi0, p_len, q_len = _partner_angle(linkage, lb, lk, ub, uf, hi)
+    step = min(0.5, max(th_lo - th_hi, 1e-3))
+    psi1 = _partner_angle(linkage, lb, lk, ub, uf, np.cos((th_hi + step) / 2))[0]
+    sign = np.where(np.angle(np.exp(1j * (psi1 - psi0))) >= 0, 1.0, -1.0)
+    far = q_len + w / 2 + c / 2 >= rho  # the far arm reaches the ramp
+    wrapped = np.angle(np.exp(1j * psi0))
+    # theta past th_hi at which the signed angle enters [-reach, reach] (mod 2 pi)
+    gap = np.where(sign > 0, -reach - wrapped, wrapped - reach) % (2 * np.pi)
+    gap = np.where(np.abs(wrapped) <= reach, 0.0, gap)
+    th = np.where(far & (p_len > 0), th_hi + gap, np.inf)
+    k = int(np.argmin(th))
+    if not th[k] <= th_lo:
+        return None, None
+    return (float(hi) if th[k] == th_hi else float(np.cos(th[k] / 2))), (int(lb[k]), int(ub[k]))
+
+
+def partner_arms(linkage, z, hw):
+    """The pairs :func:`partner_limit` checks: (lower bar, its cranked end, partner bar,
+    the partner's far end, distance of the ramp's inner end from the hinge (mm)), each
+    (P,)."""
+    cb, ck, a1, a2, arm = cranks(linkage, z, hw)
+    empty = np.zeros(0, int)
+    if not len(cb):
+        return empty, empty, empty, empty, np.zeros(0)
     end = {(int(b), int(k)): i for i, (b, k) in enumerate(zip(cb, ck))}
     rows = []
-    for u, (b0, b1) in enumerate(linkage.unit_bars):
+    for b0, b1 in linkage.unit_bars:
         ks = [next((k for k in range(2) if (b, k) in end), None) for b in (b0, b1)]
         if None in ks:
             continue
@@ -253,37 +285,19 @@ def partner_limit(linkage, z, hw, lo, hi, samples=48, refine=30):
         i = end[(lb, lk)]
         rows.append((lb, lk, ub, 1 - uk, arm[i] - a2[i]))
     if not rows:
-        return None, None
-    lb, lk, ub, uf, rho = (np.array(c) for c in zip(*rows))
-    w, c = hw.bar_width, hw.clearance
-    rho = np.maximum(rho, w)
-    reach = np.arcsin(np.minimum(1.0, (w / 2 + c / 2) / rho)) * 2
+        return empty, empty, empty, empty, np.zeros(0)
+    lb, lk, ub, uf, rho = (np.array(col) for col in zip(*rows))
+    return lb, lk, ub, uf, rho.astype(float)
+
+
+def _partner_angle(linkage, lb, lk, ub, uf, alpha):
+    """Signed angle (rad, about the unit normal) from the lower bar's node arm to the
+    partner's far arm at alpha, and the two arms' lengths (mm)."""
     ends = linkage.bar_ends
-
-    def angles(alpha):
-        e = linkage.endpoints(alpha)
-        h = linkage.hinges(alpha)[linkage.bar_hinge[lb]]
-        p = e[ends[lb, lk, 0], (ends[lb, lk, 1] + 1) // 2] - h
-        q = e[ends[ub, uf, 0], (ends[ub, uf, 1] + 1) // 2] - h
-        far = np.linalg.norm(q, axis=1) + w / 2 + c / 2 >= rho  # the far arm reaches the ramp
-        cos = np.sum(p * q, axis=1) / (np.linalg.norm(p, axis=1) * np.linalg.norm(q, axis=1))
-        ang = np.arccos(np.clip(cos, -1.0, 1.0))
-        return np.where(far, ang - reach, np.inf)
-
-    th = np.linspace(2 * np.arccos(min(hi, 1.0)), 2 * np.arccos(max(lo, 0.0)), samples)
-    grid = np.cos(th / 2)
-    prev = grid[0]
-    for a in grid:
-        g = angles(a)
-        if np.any(g <= 0):
-            if a == grid[0]:
-                k = int(np.argmin(g))
-                return float(a), (int(lb[k]), int(ub[k]))
-            ok, bad = prev, a
-            for _ in range(refine):
-                mid = 0.5 * (ok + bad)
-                ok, bad = (mid, bad) if np.all(angles(mid) > 0) else (ok, mid)
-            k = int(np.argmin(angles(bad)))
-            return float(bad), (int(lb[k]), int(ub[k]))
-        prev = a
-    return None, None
+    e = linkage.endpoints(alpha)
+    h = linkage.hinges(alpha)[linkage.bar_hinge[lb]]
+    p = e[ends[lb, lk, 0], (ends[lb, lk, 1] + 1) // 2] - h
+    q = e[ends[ub, uf, 0], (ends[ub, uf, 1] + 1) // 2] - h
+    nrm = linkage.plane_normal[linkage.bar_unit[lb]]
+    psi = np.arctan2(np.einsum("ij,ij->i", np.cross(p, q), nrm), np.einsum("ij,ij->i", p, q))
+    return psi, np.linalg.norm(p, axis=1), np.linalg.norm(q, axis=1)
