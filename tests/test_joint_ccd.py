@@ -483,3 +483,55 @@ def test_kit_model_contact_is_where_the_bunnys_kit_claim_ends():
     _, claim, blocker = best_stacking(lk, d.hardware, model_floor(lk))
     assert claim is not None, blocker
     assert claim[0] == pytest.approx(lk.extra["collision"]["alpha"], abs=1e-6)
+
+
+def _move_sequence(problem, start, steps, seed):
+    """Samples of a random walk of node moves and L changes from ``start`` (each from
+    the last one kept, as a chain walks), each with the sample it was built from."""
+    rng = np.random.default_rng(seed)
+    s, out = start, []
+    N = len(problem.P0)
+    for _ in range(steps):
+        i = int(rng.integers(N))
+        P, L = s.P.copy(), s.L.copy()
+        if rng.random() < 0.7:
+            step = problem.tangent_step(i, rng, 0.15 * problem.radius[i])
+            P[i] = problem.project((P[i] + step)[None])[0]
+        else:
+            L[i] *= np.exp(0.15 * rng.normal())
+        new, _ = samples.evaluate(problem, P, L, s.n, "ratio", base=s)
+        if new is not None:
+            out.append((s, new))
+            if rng.random() < 0.6:
+                s = new
+    return out
+
+
+@pytest.mark.parametrize("name", ["sphere", "cube", "bunny"])
+def test_incremental_joint_contact_equals_the_full_search(name):
+    """Each sample's thick-part search reuses what its base proved for the pairs that did
+    not move; on random move sequences it finds the full search's contact (sphere and
+    cube at 400 mm with cranked bars, the bunny's automatic graph)."""
+    import linkcad
+
+    spec = str(__import__("conftest").shared_mesh("bunny")) if name == "bunny" else name
+    d = linkcad.design(spec, size=400, hardware="m3", **({"nodes": 8} if name == "bunny" else {}))
+    problem = samples.Problem(d.mesh, d.graph, d.linkage, HW)
+    start = samples.initial_sample(problem, "ratio")
+    pairs = _move_sequence(problem, start, 60, seed=3)
+    assert len(pairs) >= 20
+    reused = 0
+    for base, s in pairs:
+        z = problem.joints.layer_rows(s.linkage)
+        floor = s.detector.earliest()[0]
+        full = jc.earliest_joint_contact(s.linkage, problem.joints, floor=floor, bar_z=z)
+        inc = jc.earliest_joint_contact(s.linkage, problem.joints, floor=floor, bar_z=z,
+                                        base=base.contact)
+        assert (full[0] is None) == (inc[0] is None)
+        if full[0] is not None:
+            assert inc[0] == pytest.approx(full[0], abs=1e-9)
+            assert inc[2] == full[2]
+        st = thick_parts.rows(s.linkage, problem.joints, z)
+        moved = base.contact.moved(st)
+        reused += moved is not None and not moved.all()
+    assert reused >= len(pairs) // 2  # the cache was used, not bypassed

@@ -242,7 +242,7 @@ def _exempt(edge, joint, seg, n_arms, K, i, j, kit):
 
 @njit(cache=True)
 def _sweep(O, A, B, lo, hi, edge, joint, seg, seg_r, n_arms, r, bar_pairs, p0, p1, tol, depth,
-           kit):
+           kit, changed):
     """Earliest contact phi in [p0, p1] among pairs whose boxes meet; (phi, i, j).
 
     Boxes 0..K-1 are the joint particles (radius ``r``), K.. the segments
@@ -253,7 +253,8 @@ def _sweep(O, A, B, lo, hi, edge, joint, seg, seg_r, n_arms, r, bar_pairs, p0, p
 
     Pairs that never count (:func:`_exempt`): with ``kit`` those the kit's
     envelope leaves to its exact check, else the rods' (any two parts of one
-    graph edge, or of one joint).
+    graph edge, or of one joint). Only pairs with a box marked ``changed`` (N,) are
+    solved (all ones: every pair).
     """
     K = lo.shape[0] - seg.shape[0]
     N = lo.shape[0]
@@ -272,7 +273,7 @@ def _sweep(O, A, B, lo, hi, edge, joint, seg, seg_r, n_arms, r, bar_pairs, p0, p
                     min(hi[j0, az], hi[i0, az]) < max(lo[j0, az], lo[i0, az]):
                 continue
             i, j = min(i0, j0), max(i0, j0)
-            if _exempt(edge, joint, seg, n_arms, K, i, j, kit):
+            if not (changed[i] or changed[j]) or _exempt(edge, joint, seg, n_arms, K, i, j, kit):
                 continue
             if j < K:
                 reach = 2 * r
@@ -316,7 +317,8 @@ def _boxes(O, A, B, K, seg, seg_r, p0, p1, r_joint):
     return np.concatenate(blo), np.concatenate(bhi)
 
 
-def earliest_joint_contact(linkage, model, floor=None, intervals=INTERVALS, bar_z=None):
+def earliest_joint_contact(linkage, model, floor=None, intervals=INTERVALS, bar_z=None,
+                           base=None, state=False):
     """Largest alpha in [max(alpha_min, floor), alpha_max] where two joints overlap,
     a joint meets another bar, or two thick bars meet on their layers.
 
@@ -329,6 +331,12 @@ def earliest_joint_contact(linkage, model, floor=None, intervals=INTERVALS, bar_
         collision): the search stops there.
     bar_z : (B,) float, mm, or None
         ``model.bar_z(linkage)``, when the caller has it already.
+    base : ContactSearch or None
+        A previous search on a linkage of the same rows (an optimiser's last
+        sample): pairs whose parts did not move are taken as proven clear where
+        it proved them, so only pairs with a moved part are solved there.
+    state : bool
+        Also return this search's :class:`ContactSearch` (for the next ``base``).
 
     Returns
     -------
@@ -340,29 +348,27 @@ def earliest_joint_contact(linkage, model, floor=None, intervals=INTERVALS, bar_
     kind : {"joints", "joint-bar", "bar-bar", "crank"} or None
         A joint's hardware axis counts as the joint; "crank": a unit's lower crank
         and its partner's far arm (:func:`linkcad.linkage.cranks.partner_limit`).
+    search : ContactSearch
+        Only with ``state``.
     """
     lo_a, hi_a = (float(a) for a in linkage.alpha_range)
     if floor is not None:
         lo_a = max(lo_a, float(floor))
     p0, p1 = np.arccos(min(hi_a, 1.0)), np.arccos(max(lo_a, 0.0))
-    if not p1 >= p0:
-        return None, None, None
     z = model.layer_rows(linkage) if bar_z is None else np.asarray(bar_z, float)
+    if not p1 >= p0:
+        return (None, None, None) + ((None,) if state else ())
     st = rows(linkage, model, z)
-    O, A, B, edge, joint, seg, seg_r, n_arms, K, seg_bar = st
-    n = max(1, int(np.ceil(intervals * (p1 - p0) / (np.pi / 2) - 1e-9)))
-    grid = np.linspace(p0, p1, n + 1)
+    K, seg_bar = st[8], st[9]
+    phi, i, j = _search(st, model, p0, p1, intervals, base)
+    search = ContactSearch(st, p0, phi if np.isfinite(phi) else p1, (phi, i, j))
     found = None, None, None
-    for u, w in zip(grid[:-1], grid[1:]):
-        lo, hi = _boxes(O, A, B, K, seg, seg_r, u, w, model.radius)
-        phi, i, j = _sweep(O, A, B, lo, hi, edge, joint, seg, seg_r, n_arms, model.radius,
-                           model.bar_pairs, u, w, PHI_TOL, False, model.stack is not None)
-        if np.isfinite(phi):
-            arm = [k >= K and k - K < n_arms for k in (i, j)]
-            kind = "bar-bar" if all(arm) else "joint-bar" if any(arm) else "joints"
-            bars = tuple(int(k // 3 if k < K else seg_bar[k - K]) for k in (i, j))
-            found = float(np.cos(phi)) if phi > p0 else hi_a, bars, kind
-            break
+    if np.isfinite(phi):
+        n_arms = st[7]
+        arm = [k >= K and k - K < n_arms for k in (i, j)]
+        kind = "bar-bar" if all(arm) else "joint-bar" if any(arm) else "joints"
+        bars = tuple(int(k // 3 if k < K else seg_bar[k - K]) for k in (i, j))
+        found = float(np.cos(phi)) if phi > p0 else hi_a, bars, kind
     if model.kit and model.hardware is not None and model.chirality is not None:
         from linkcad.linkage.cranks import partner_limit
 
@@ -370,8 +376,76 @@ def earliest_joint_contact(linkage, model, floor=None, intervals=INTERVALS, bar_
         a, bars = partner_limit(linkage, z, model.hardware,
                                 lo_a if found[0] is None else found[0], hi_a)
         if a is not None:
-            return a, bars, "crank"
-    return found
+            found = a, bars, "crank"
+    return found + ((search,) if state else ())
+
+
+class ContactSearch:
+    """What one thick-part search proved: every pair clear over phi in [p0, end)
+    (``end`` the contact's phi, or the search's end), and the contact (phi, i, j)."""
+
+    def __init__(self, st, p0, end, hit):
+        self.rows, self.p0, self.end, self.hit = st, p0, end, hit
+
+    def moved(self, st):
+        """(N,) bool per box (particles, then segments) whose part differs in ``st``, or
+        None when the rows do not correspond (another layout: search afresh)."""
+        old = self.rows
+        if len(st[0]) != len(old[0]) or len(st[5]) != len(old[5]) or st[7:9] != old[7:9] \
+                or not (np.array_equal(st[3], old[3]) and np.array_equal(st[4], old[4])
+                        and np.array_equal(st[5], old[5])):
+            return None
+        row = np.any((st[0] != old[0]) | (st[1] != old[1]) | (st[2] != old[2]), axis=1)
+        seg = st[5]
+        K = st[8]
+        box = np.empty(K + len(seg), np.bool_)
+        box[:K] = row[:K]
+        box[K:] = row[seg[:, 0]] | row[seg[:, 1]] | (st[6] != old[6])
+        return box
+
+
+def _search(st, model, p0, p1, intervals, base=None):
+    """Earliest (phi, i, j) over [p0, p1]; with a ``base`` ContactSearch, unmoved pairs
+    are solved only where ``base`` did not prove them clear."""
+    if base is None or (moved := base.moved(st)) is None:
+        return _sweep_range(st, model, p0, p1, intervals, None)
+    best = np.inf, -1, -1
+    if p0 < base.p0:  # a longer range than base's: all pairs there
+        best = _sweep_range(st, model, p0, min(base.p0, p1), intervals, None)
+        if np.isfinite(best[0]):
+            return best
+    a, b = max(p0, base.p0), min(base.end, p1)
+    if b >= a and moved.any():
+        best = _sweep_range(st, model, a, b, intervals, moved)
+    hit_phi, hi_, hj = base.hit
+    if np.isfinite(hit_phi) and p0 <= hit_phi <= p1 and not (moved[hi_] or moved[hj]):
+        if (hit_phi, hi_, hj) < best:
+            best = hit_phi, hi_, hj
+        return best
+    if np.isfinite(best[0]):
+        return best
+    start = max(base.end, p0)
+    if start >= p1 and not (np.isfinite(hit_phi) and hit_phi <= p1):
+        return np.inf, -1, -1  # base searched past p1: nothing
+    return _sweep_range(st, model, start, p1, intervals, None)
+
+
+def _sweep_range(st, model, p0, p1, intervals, changed):
+    """Earliest (phi, i, j) over [p0, p1] by intervals (the first with a contact holds
+    it), solving only pairs with a ``changed`` box (None: all)."""
+    O, A, B, edge, joint, seg, seg_r, n_arms, K, seg_bar = st
+    if changed is None:
+        changed = np.ones(K + len(seg), np.bool_)
+    n = max(1, int(np.ceil(intervals * (p1 - p0) / (np.pi / 2) - 1e-9)))
+    grid = np.linspace(p0, p1, n + 1)
+    for u, w in zip(grid[:-1], grid[1:]):
+        lo, hi = _boxes(O, A, B, K, seg, seg_r, u, w, model.radius)
+        phi, i, j = _sweep(O, A, B, lo, hi, edge, joint, seg, seg_r, n_arms, model.radius,
+                           model.bar_pairs, u, w, PHI_TOL, False, model.stack is not None,
+                           changed)
+        if np.isfinite(phi):
+            return phi, int(i), int(j)
+    return np.inf, -1, -1
 
 
 def overlap_depth(linkage, model, alpha, bar_z=None):
@@ -385,6 +459,7 @@ def overlap_depth(linkage, model, alpha, bar_z=None):
     phi = float(np.arccos(np.clip(alpha, 0.0, 1.0)))
     lo, hi = _boxes(O, A, B, K, seg, seg_r, phi, phi, model.radius)
     return float(_sweep(O, A, B, lo, hi, edge, joint, seg, seg_r, n_arms, model.radius,
-                        model.bar_pairs, phi, phi, PHI_TOL, True, model.stack is not None)[0])
+                        model.bar_pairs, phi, phi, PHI_TOL, True, model.stack is not None,
+                        np.ones(len(lo), np.bool_))[0])
 
 

@@ -165,6 +165,7 @@ class Sample:
     theta: tuple = field(repr=False, default=None)   # per-unit (lo, hi) rad
     frames: np.ndarray = field(repr=False, default=None)
     surface: tuple = field(repr=False, default=None)  # (points, distances) checked
+    contact: object = field(repr=False, default=None)  # the thick parts' ContactSearch
 
 
 def evaluate(problem, P, L, n, objective, base=None):
@@ -213,9 +214,11 @@ def evaluate(problem, P, L, n, objective, base=None):
     else:
         det = CollisionDetector(link)
     alpha, _ = det.earliest()
-    stuck = 0.0  # joints overlapping (joints, bars) at alpha_max: how deep, x a joint's size
+    stuck, contact = 0.0, None  # overlap at alpha_max (x a joint's size); the thick search
     if problem.joints is not None:
-        a_j, _, _ = earliest_joint_contact(link, problem.joints, floor=alpha, bar_z=z)
+        a_j, _, _, contact = earliest_joint_contact(
+            link, problem.joints, floor=alpha, bar_z=z, state=True,
+            base=None if base is None else base.contact)
         if a_j is not None and (alpha is None or a_j > alpha):
             alpha = a_j
             if a_j >= a_hi:
@@ -228,7 +231,7 @@ def evaluate(problem, P, L, n, objective, base=None):
     energy = {"volume": vol / problem.V0, "ratio": ratio, "angle": float(a)}[objective]
     energy *= 1.0 + stuck  # so that the chain can work its way out
     return Sample(P, L, n, energy, alpha, ratio, link, det, (lo_t, hi_t), frames,
-                  (check, dist)), None
+                  (check, dist), contact), None
 
 
 def sampled_alpha_range(frames, hardware, base=None):
