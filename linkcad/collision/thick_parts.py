@@ -11,7 +11,7 @@ kit's claimed range ends, and :func:`parts_ratio` the box its parts fill.
 Every point moves as ``c + O + alpha A + sqrt(1 - alpha^2) B``.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -68,6 +68,7 @@ class JointModel:
     hardware: object = None
     kit: bool = True
     cranks: bool = True
+    memo: dict = field(default_factory=dict, repr=False, compare=False)  # crank clashes
 
     @classmethod
     def of(cls, linkage, hardware, kit=True):
@@ -142,7 +143,7 @@ class JointModel:
         if D is None:
             return None
         return layer_rows(linkage, D, self.pitch, self.chirality, self.hardware,
-                          cranked=self.kit, cranks=self.cranks)
+                          cranked=self.kit, cranks=self.cranks, memo=self.memo)
 
     def record(self, linkage):
         """``linkage.extra["layers"]`` (:func:`linkcad.linkage.layers.recorded_layers`), or None."""
@@ -366,11 +367,12 @@ def crank_rows(linkage, z, hw):
     return cb, ck, at(a1, z[cb, ck]), at(a2, z[cb, 2])
 
 
-def parts_box(linkage, model, alpha, bar_z=None):
+def parts_box(linkage, model, alpha, bar_z=None, st=None):
     """Bounding box of the modelled parts at alpha (joints, bars, hardware axes with their
     radii), ((3,), (3,)) float, mm: the box the kit's parts fill, to within the capsules'
-    margin."""
-    O, A, B, edge, joint, seg, seg_r, n_arms, K, _ = rows(linkage, model, bar_z)
+    margin. ``st``: the :func:`rows`, when the caller has them."""
+    O, A, B, edge, joint, seg, seg_r, n_arms, K, _ = rows(linkage, model, bar_z) \
+        if st is None else st
     s = np.sqrt(max(0.0, 1.0 - alpha * alpha))
     X = linkage.center + O + alpha * A + s * B
     rad = np.full(len(X), float(model.radius))
@@ -380,8 +382,9 @@ def parts_box(linkage, model, alpha, bar_z=None):
     return (X - rad[:, None]).min(axis=0), (X + rad[:, None]).max(axis=0)
 
 
-def parts_ratio(linkage, model, alpha, bar_z=None):
+def parts_ratio(linkage, model, alpha, bar_z=None, st=None):
     """V(parts at alpha) / V(parts at alpha_max) of :func:`parts_box`."""
-    lo, hi = parts_box(linkage, model, alpha, bar_z)
-    lo1, hi1 = parts_box(linkage, model, float(linkage.alpha_range[1]), bar_z)
+    st = rows(linkage, model, bar_z) if st is None else st
+    lo, hi = parts_box(linkage, model, alpha, st=st)
+    lo1, hi1 = parts_box(linkage, model, float(linkage.alpha_range[1]), st=st)
     return float(np.prod(hi - lo) / np.prod(hi1 - lo1))

@@ -132,9 +132,8 @@ def cranks(linkage, z, hw):
         want[:] = False
     cb, ck = np.nonzero(want)
     side = linkage.bar_ends[cb, ck, 1]
-    Ae, Be, Ah = arm_rows(linkage, cb, ck)
-    a = float(linkage.alpha_range[1])
-    arm = np.linalg.norm(a * (Ae - Ah) + np.sqrt(max(0.0, 1.0 - a * a)) * Be, axis=1)
+    Ae, _, Ah = arm_rows(linkage, cb, ck)
+    arm = np.linalg.norm(Ae - Ah, axis=1)  # a rigid arm, taken expanded (node_arms)
     zh = z[cb, ck]
     if not len(cb):
         return cb, ck, np.zeros(0), np.zeros(0), arm
@@ -174,10 +173,14 @@ def bar_cranks(linkage, stacking, hw):
             for b, k, x1, x2 in zip(cb, ck, a1, a2)}
 
 
-def crank_clashes(linkage, chirality, hub, body, side, arm, straight, hw):
+def crank_clashes(linkage, chirality, hub, body, side, arm, straight, hw, memo=None):
     """(U,) bool: the units at nodes where a candidate crank's ramp or body would meet
     another unit's capsules expanded (:func:`linkcad.linkage.hubs.crank_gaps`); their
-    bars stay straight."""
+    bars stay straight.
+
+    ``memo``: a dict kept between calls (an optimiser's samples): a node whose bars'
+    azimuths and crank outlines are those of its last call keeps its answer.
+    """
     out = np.zeros(linkage.n_units, bool)
     if np.all(straight):
         return out
@@ -193,13 +196,24 @@ def crank_clashes(linkage, chirality, hub, body, side, arm, straight, hw):
     a1, a2 = crank_run(hub, body, side, arm, hw, pins_along(linkage, hub))
     sg = np.sign(hub)
     el = crank_elements(np.abs(hub), body * sg, np.where(straight[u], arm, a1), a2, arm, hw)
+    nodes, bad_nodes, keys = np.unique(kb), [], {}
+    if memo is not None:
+        feats = np.column_stack([phis, el.reshape(len(phis), -1), straight[u], u])
+        order = np.argsort(kb, kind="stable")
+        split = np.split(order, np.flatnonzero(np.diff(kb[order])) + 1)
+        keys = {int(kb[g[0]]): feats[g].tobytes() for g in split}
+        known = [t for t in nodes if memo.get(int(t), (None,))[0] == keys[int(t)]]
+        bad_nodes = [t for t in known if memo[int(t)][1]]
+        nodes = np.setdiff1d(nodes, known)
+    todo = np.isin(kb, nodes)
     i, j = np.nonzero((kb[:, None] == kb[None, :]) & (u[:, None] != u[None, :])
-                      & ~straight[u][:, None])
-    if not len(i):
-        return out
-    bad = crank_gaps(phis, el, i, j) <= 0.0
-    nodes = np.unique(kb[i[bad]])
-    out[np.isin(k, nodes)] = True
+                      & ~straight[u][:, None] & todo[:, None])
+    bad = crank_gaps(phis, el, i, j) <= 0.0 if len(i) else np.zeros(0, bool)
+    new_bad = np.unique(kb[i[bad]])
+    if memo is not None:
+        for t in nodes:
+            memo[int(t)] = (keys[int(t)], bool(np.isin(t, new_bad)))
+    out[np.isin(k, np.r_[np.asarray(bad_nodes, int), new_bad])] = True
     return out
 
 

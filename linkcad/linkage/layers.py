@@ -188,7 +188,7 @@ def cranks_of(linkage):
 
 
 def layer_rows(linkage, D, pitch, chirality=None, hw=None, cranked=True, cranks=True,
-               clashes=True):
+               clashes=True, memo=None):
     """(B, 3) float, mm: the layers of each bar's end 0, end 1 and hinge.
 
     With ``hw`` a unit whose two node arms are long enough for their cranks
@@ -215,7 +215,7 @@ def layer_rows(linkage, D, pitch, chirality=None, hw=None, cranked=True, cranks=
     ub = linkage.unit_bars
     straight = ~(fits[ub[:, 0]] & fits[ub[:, 1]]) | (not cranks)
     if clashes:
-        straight |= crank_clashes(linkage, chi, hub, body, side, arm, straight, hw)
+        straight |= crank_clashes(linkage, chi, hub, body, side, arm, straight, hw, memo)
     if np.any(straight):
         both = straight[0::2] & straight[1::2] & sides_agree(linkage, unit_sides(linkage, chi))
         Du = np.broadcast_to(np.asarray(D, float), (linkage.n_tracks,))[node_track_of_units(linkage)]

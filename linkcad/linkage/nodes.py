@@ -43,15 +43,14 @@ def node_sides(linkage):
 
 
 def node_arms(linkage):
-    """(B,) float, mm: each bar's node arm, from its graph-node end to its hinge."""
+    """(B,) float, mm: each bar's node arm, from its graph-node end to its hinge.
+
+    A bar is rigid (paper 3.1: the arm is the same at every alpha), so it is taken
+    expanded, |p - v|: the same bits whatever the alpha range, which lets an
+    optimiser's caches see which bars a sample left alone.
+    """
     k = node_track_of_units(linkage)[linkage.bar_unit]
-    side = node_sides(linkage)
-    a = float(linkage.alpha_range[1])
-    c = linkage.center
-    e = c + a * (linkage.p[k] - c) + (np.sqrt(max(0.0, 1 - a * a)) * side * linkage.L[k])[:, None] \
-        * linkage.n[k]
-    h = c + a * (linkage.v[linkage.bar_hinge] - c)
-    return np.linalg.norm(e - h, axis=1)
+    return np.linalg.norm(linkage.p[k] - linkage.v[linkage.bar_hinge], axis=1)
 
 
 def endpoint_bars(linkage):

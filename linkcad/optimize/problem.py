@@ -2,8 +2,9 @@
 
 Objective E (lower is better), normalised by the original expanded
 bounding-box volume V_0 so that temperatures do not depend on units:
-``volume`` (default, the paper's): V(alpha*) / V_0; ``ratio``:
-V(alpha*) / V(alpha_max) of the sample itself; ``angle``: alpha* (a larger
+``volume`` (the paper's): V(alpha*) / V_0; ``ratio``:
+V(alpha*) / V(alpha_max) of the sample itself (with hardware, of its parts' box:
+the kit's measure, :func:`linkcad.collision.thick_parts.parts_ratio`); ``angle``: alpha* (a larger
 deployment angle theta* = 2 acos alpha* at the first collision is better).
 alpha* is alpha_min when nothing collides. With hardware, alpha* is also
 where thick parts first meet (:mod:`linkcad.collision.joint_ccd`: joints,
@@ -32,7 +33,7 @@ import numpy as np
 
 from linkcad.collision.detector import CollisionDetector
 from linkcad.collision.joint_ccd import earliest_joint_contact, overlap_depth
-from linkcad.collision.thick_parts import JointModel
+from linkcad.collision.thick_parts import JointModel, parts_ratio
 from linkcad.errors import LinkcadError
 from linkcad.graph.symmetry import plane_of, require_mirror_map
 from linkcad.linkage.mechanics import unit_frames, unit_theta_ranges
@@ -228,6 +229,8 @@ def evaluate(problem, P, L, n, objective, base=None):
     a = link.alpha_range[0] if alpha is None else alpha
     vol = float(link.bbox_volume(a))
     ratio = vol / float(link.bbox_volume(a_hi))
+    if contact is not None:  # the kit's measure: its parts' box, as the user reads it
+        ratio = parts_ratio(link, problem.joints, a, st=contact.rows)
     energy = {"volume": vol / problem.V0, "ratio": ratio, "angle": float(a)}[objective]
     energy *= 1.0 + stuck  # so that the chain can work its way out
     return Sample(P, L, n, energy, alpha, ratio, link, det, (lo_t, hi_t), frames,
