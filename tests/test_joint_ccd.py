@@ -535,3 +535,35 @@ def test_incremental_joint_contact_equals_the_full_search(name):
         moved = base.contact.moved(st)
         reused += moved is not None and not moved.all()
     assert reused >= len(pairs) // 2  # the cache was used, not bypassed
+
+
+def test_mechanical_range_ends_where_the_kits_capsules_clear():
+    """Where a unit's own joint-to-bar rule sets alpha_max, the kit's capsules (that
+    design, the optimiser and the kit's claim check) must find that joint clear of the
+    unit's other bar there. With the rule's bare sizes (joint radius, half the bar
+    width) they met at alpha_max: half the sphere's node moves at 400 mm were
+    rejected as "parts overlap expanded"."""
+    import linkcad
+    from linkcad.linkage.model import rebuild_linkage
+    from linkcad.linkage.mechanics import unit_frames
+
+    d = linkcad.design("sphere", size=400, hardware="m3")
+    problem = samples.Problem(d.mesh, d.graph, d.linkage, HW)
+    start = samples.initial_sample(problem, "ratio")
+    rng = np.random.default_rng(0)
+    checked = 0
+    for _ in range(30):
+        i = int(rng.integers(len(problem.P0)))
+        P = start.P.copy()
+        P[i] = problem.project((P[i] + problem.tangent_step(i, rng, 0.3 * problem.radius[i]))[None])[0]
+        link = rebuild_linkage(start.linkage, P, start.n, start.L)
+        rng_ = samples.sampled_alpha_range(unit_frames(link), HW)[2]
+        if rng_ is None:
+            continue
+        link.alpha_range = rng_
+        z = problem.joints.layer_rows(link)
+        a, bars, kind = jc.earliest_joint_contact(link, problem.joints, bar_z=z)
+        checked += 1
+        if a is not None and a >= link.alpha_range[1] and kind == "joint-bar":
+            assert link.bar_unit[bars[0]] != link.bar_unit[bars[1]], (i, bars)
+    assert checked >= 20

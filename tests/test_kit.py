@@ -433,7 +433,10 @@ def test_fit_size_is_the_smallest_at_which_the_kit_folds():
                            surface_tol=None, allow_components=False)
     size = fitted_size(args, HW, 200.0)
     assert 250 < size < 500
-    folded = lambda s: linkcad.design("sphere", size=s).linkage.extra["kit_contraction_ratio"]  # noqa: E731
+    def folded(s):  # on the built-in graph, which --fit-size keeps
+        own = linkcad.api.surface("sphere", s)[1]
+        return linkcad.design("sphere", size=s, graph=own).linkage.extra["kit_contraction_ratio"]
+
     assert folded(size) < 0.9 <= folded(size / 1.05)
     args.shape_or_mesh = "cube"
     assert fitted_size(args, HW, 200.0) == 200.0  # folds as it is

@@ -4,11 +4,15 @@ The rule, per scissor unit, in the unit's plane (hinge at the origin; bar 0
 turns by +theta/2 and bar 1 by -theta/2 from the expanded state, theta =
 2 acos(alpha)):
 
-- every joint is a disc of radius ``r = hardware.joint_radius`` that spans all
-  layers of its stack, so it can hit any bar of its unit;
-- an endpoint joint of one bar must stay ``r + width/2 + clearance`` away from
-  both arms of the other bar (a joint blocking a bar, paper Fig. 10b);
-- two endpoint joints of different bars must stay ``2 r + clearance`` apart.
+- every joint is a disc that spans all layers of its stack, so it can hit any
+  bar of its unit;
+- an endpoint joint of one bar must stay ``r + w`` away from both arms of the
+  other bar (a joint blocking a bar, paper Fig. 10b);
+- two endpoint joints of different bars must stay ``2 r`` apart;
+
+with ``r`` and ``w`` the radii of the kit's joint and bar capsules, each with half the
+clearance (:func:`linkcad.linkage.hubs.capsule_sizes`), so that the thick-part
+model agrees at the range's ends.
 
 At theta = 0 the two endpoints of a track coincide, so the expanded end is
 limited by the first rule (alpha_max < 1); towards theta = pi the joints of one
@@ -76,9 +80,22 @@ def clearance_margin(frames, theta, hardware):
 
 
 def _sizes(hardware):
-    """(joint radius, bar width, clearance), mm: the sizes the rule uses."""
-    return (float(hardware.joint_radius), float(hardware.bar_width),
-            float(hardware.clearance))
+    """(joint radius, bar width, clearance), mm: the sizes the rule uses.
+
+    They are the kit's capsules (:func:`linkcad.linkage.hubs.capsule_sizes`, each with
+    half the clearance), so that at alpha_max a unit's joints clear its other bar in
+    the thick-part model that design, the optimiser and the kit's claim check too.
+    """
+    from linkcad.linkage.hubs import capsule_sizes
+
+    s = capsule_sizes(hardware)
+    bar = 2 * s["bar"] if np.isfinite(hardware.bar_width) else float(hardware.bar_width)
+    return float(s["joint"]) + EXTRA, bar, 0.0
+
+
+#: mm beyond the capsules' reach, so that the thick-part model finds them apart, not
+#: touching, at the range's ends
+EXTRA = 1e-3
 
 
 def clearance_margin_reference(frames, theta, hardware):
