@@ -171,6 +171,12 @@ def test_auto_graph_joins_groups_the_surface_leaves_apart():
     assert (ratio > 0.25).any()  # a bridge was needed (else this test tests nothing)
     assert ratio.max() <= BRIDGE_GAP * 0.25 + 1e-9
     assert (ratio > 0.25).sum() < len(g.nodes) // 3  # bridges only, not the graph
+    from linkcad.graph.autograph import crowded_pairs
+    from linkcad.surface.mesh import surface_normals
+
+    bridge = set(np.flatnonzero(ratio > 0.25).tolist())  # none makes a node too narrow
+    crowded = crowded_pairs(g.nodes, g.edges, surface_normals(mesh, g.nodes), 26.0)
+    assert not any(bridge & set(pair) for pair in crowded)
 
 
 def test_builtin_graph_that_does_not_fold_at_the_size_gives_way():

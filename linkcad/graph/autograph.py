@@ -180,11 +180,15 @@ def graph_with_nodes(mesh, nodes, max_valence=4, max_edge_ratio=1.8, max_gap=0.2
     ok = ratio <= max_gap
     # valence-limited Kruskal, shortest first; then, to join groups the surface does not
     # (a limb whose straight edges leave it), the pairs that leave it least
+    nodes_xyz = project(mesh, pts)[0]
+    normals = surface_normals(mesh, nodes_xyz)
     bridges = np.flatnonzero(~ok & (ratio <= BRIDGE_GAP * max_gap))
     for idx in np.r_[np.flatnonzero(ok)[np.argsort(length[ok], kind="stable")],
                      bridges[np.argsort(ratio[bridges], kind="stable")]].astype(int):
         a, b = pairs[idx]
         if val[a] < max_valence and val[b] < max_valence and root(a) != root(b):
+            if not ok[idx] and _crowds(nodes_xyz, pairs, chosen, idx, normals, min_angle):
+                continue  # a bridge may not make a node narrower than the hubs build
             parent[root(a)] = root(b)
             val[a] += 1
             val[b] += 1
@@ -196,16 +200,12 @@ def graph_with_nodes(mesh, nodes, max_valence=4, max_edge_ratio=1.8, max_gap=0.2
                            f"({len(roots)} groups left)", item="--nodes",
                            fix="try another --nodes or raise --max-valence")
     limit = int(np.floor(max_edge_ratio * k))
-    nodes_xyz = project(mesh, pts)[0]
-    normals = surface_normals(mesh, nodes_xyz)
     for idx in order:
         if chosen.sum() >= limit:
             break
         a, b = pairs[idx]
         if not chosen[idx] and val[a] < max_valence and val[b] < max_valence:
-            trial = pairs[chosen | (np.arange(len(pairs)) == idx)]
-            new = int(np.flatnonzero(np.all(trial == pairs[idx], axis=1))[0])
-            if any(new in p for p in crowded_pairs(nodes_xyz, trial, normals, min_angle)):
+            if _crowds(nodes_xyz, pairs, chosen, idx, normals, min_angle):
                 continue
             val[a] += 1
             val[b] += 1
@@ -224,6 +224,14 @@ def graph_with_nodes(mesh, nodes, max_valence=4, max_edge_ratio=1.8, max_gap=0.2
         edges = rest
     return LinkageGraph(nodes_xyz, edges, meta={"generator": "linkcad.graph.autograph",
                                                 "nodes_requested": k})
+
+
+def _crowds(points, pairs, chosen, idx, normals, min_angle):
+    """Whether adding candidate ``idx`` to the ``chosen`` pairs makes it leave a node
+    within ``min_angle`` of another edge (:func:`crowded_pairs`)."""
+    trial = pairs[chosen | (np.arange(len(pairs)) == idx)]
+    new = int(np.flatnonzero(np.all(trial == pairs[idx], axis=1))[0])
+    return any(new in p for p in crowded_pairs(points, trial, normals, min_angle))
 
 
 def _drop_crowded(points, edges, crowded):
