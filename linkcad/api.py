@@ -139,7 +139,8 @@ def design(shape_or_mesh, graph=None, size=200.0, hardware="m3", nodes=None, max
 
 def graph_for(mesh, builtin, graph=None, nodes=None, max_valence=4, hw=None, fallback=True):
     """(graph, where it came from): ``graph`` (a LinkageGraph or a graph.json path), else
-    the built-in shape's, else an automatic graph of ``nodes`` nodes; with hardware ``hw``
+    an automatic graph of ``nodes`` nodes when asked for (on a built-in shape too), else
+    the built-in shape's, else an automatic graph; with hardware ``hw``
     the automatic graph keeps the angles between edges at a node its hubs need
     (:func:`linkcad.linkage.hubs.hub_min_angle`).
 
@@ -154,8 +155,8 @@ def graph_for(mesh, builtin, graph=None, nodes=None, max_valence=4, hw=None, fal
         return graph, "graph"
     if graph is not None:
         return read_graph(graph), str(graph)
-    if builtin is not None:
-        if hw is None or nodes is not None or not fallback:
+    if builtin is not None and nodes is None:
+        if hw is None or not fallback:
             return builtin, "built-in graph"
         return builtin_or_automatic(mesh, builtin, hw, max_valence)
     if hw is None or nodes is not None:

@@ -189,6 +189,8 @@ def test_builtin_graph_that_does_not_fold_at_the_size_gives_way():
         d = linkcad.design("ellipsoid", size=400, hardware="m3")
     assert len(d.graph.nodes) < 30
     assert d.linkage.extra["kit_contraction_ratio"] < 0.75
+    asked = linkcad.design("ellipsoid", size=400, hardware="m3", nodes=12)
+    assert len(asked.graph.nodes) == 12  # --nodes on a built-in shape: what was asked
     own = linkcad.api.surface("ellipsoid", 400)[1]
     with pytest.warns(LinkcadWarning, match="design at --size"):  # asked for: kept
         kept = linkcad.design("ellipsoid", size=400, hardware="m3", graph=own)
