@@ -567,3 +567,43 @@ def test_mechanical_range_ends_where_the_kits_capsules_clear():
         if a is not None and a >= link.alpha_range[1] and kind == "joint-bar":
             assert link.bar_unit[bars[0]] != link.bar_unit[bars[1]], (i, bars)
     assert checked >= 20
+
+
+def test_design_model_holds_every_bolt_stack_of_the_kit():
+    """One bolt passes through all the bars of a joint off the graph nodes (the two
+    coplanar units of an edge at its mid track, on layers either side of their plane):
+    design's model holds each of the kit's stack capsules, end to end. It had one
+    short segment per unit, so an optimised bob kit's claim ended at alpha 0.731
+    (0.513 of the volume) where design's model said 0.416."""
+    from linkcad.kit.envelope import kit_capsules
+    from linkcad.kit.parts import build_model
+
+    lk = builtin_linkage("cube")
+    lk.extra["cranks"] = False  # straight bars: stacks that span two layers far apart
+    st, chi = joints.first_stacking(lk, HW)
+    model = thick_parts.JointModel.on(st, chi, HW)
+    O, A, B, edge, joint, seg, seg_r, n_arms, K, _ = thick_parts.rows(lk, model, st.z_rows)
+    a = lk.alpha_range[1]
+    X = lk.center + O + a * A + np.sqrt(1 - a * a) * B
+    caps = kit_capsules(build_model(lk, st, HW), lk, HW)
+    checked = 0
+    for k, (e0, e1) in enumerate(caps.ends):
+        if e0[0] != "endpoint" or lk.track_node[e0[1]] >= 0:
+            continue  # a stack at a mid track
+        jid = 2 * e0[1] + (e0[2] > 0)
+        mine = np.flatnonzero(joint[seg[n_arms:, 0]] == jid) + n_arms
+        assert len(mine)
+        base = lk.endpoints(a)[e0[1], (e0[2] + 1) // 2]
+        for t in np.linspace(0, 1, 21):  # along it: the bolt between the bars too
+            p = (base + (1 - t) * e0[3] + t * e1[3])[None]
+            d = min(float(seg_distance(p, p, X[seg[q, 0]][None], X[seg[q, 1]][None])[0]
+                          - (seg_r[q] - caps.radius[k])) for q in mine)
+            assert d <= 1e-6, (k, d)
+        checked += 1
+    assert checked >= 12
+
+
+def seg_distance(p0, p1, q0, q1):
+    from linkcad.collision.distance import segment_distance
+
+    return segment_distance(p0, p1, q0, q1)

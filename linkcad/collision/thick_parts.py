@@ -208,9 +208,10 @@ def sizes(hardware, kit=True):
 def axes(linkage, bar_z, reach, hub_reach):
     """The joints' hardware along their axes, as segments between extra rows.
 
-    Per joint (an endpoint with two or more bars, or a unit's hinge) and unit:
-    from ``reach`` below its lowest bar to ``reach`` above its highest, along
-    the unit's plane normal; at a hub (a node track) from the unit plane to
+    Per bolt stack (an endpoint off the graph nodes with two or more bars: one bolt
+    through all of them, as the kit builds it; a unit's hinge): from ``reach`` below
+    its lowest bar to ``reach`` above its highest, along its (first) unit's plane
+    normal; per hub pin (a node track's endpoint, per unit) from the unit plane to
     ``hub_reach`` past the bar.
 
     Returns
@@ -226,15 +227,18 @@ def axes(linkage, bar_z, reach, hub_reach):
     m = g["members"]
     z = np.asarray(bar_z, float)
     z = np.repeat(z[:, None], 3, axis=1) if z.ndim == 1 else z
-    zz = z.ravel()[np.maximum(g["member_rows"], 0)]
     have = m >= 0
+    nrm = linkage.plane_normal[g["unit"]]
+    # a bolt through the coplanar units of an edge: their layers along the first's normal
+    flip = np.sign(np.einsum("gmk,gk->gm", linkage.plane_normal[linkage.bar_unit[
+        np.maximum(m, 0)]], nrm))
+    zz = z.ravel()[np.maximum(g["member_rows"], 0)] * np.where(flip == 0, 1.0, flip)
     lo = np.where(have, zz, np.inf).min(axis=1) - reach
     hi = np.where(have, zz, -np.inf).max(axis=1) + reach
     far = zz[np.arange(len(m)), np.argmax(np.where(have, np.abs(zz), -1.0), axis=1)]
     hub = g["hub"]
     lo = np.where(hub, np.where(far >= 0, 0.0, far - hub_reach), lo)
     hi = np.where(hub, np.where(far >= 0, far + hub_reach, 0.0), hi)
-    nrm = linkage.plane_normal[g["unit"]]
     c = linkage.center
     end, t, s = g["end"], g["track"], g["side"]
     A = np.where(end[:, None], linkage.p[t] - c, linkage.v[g["hinge"]] - c)
@@ -261,7 +265,9 @@ def axis_groups(linkage):
         u = int(linkage.bar_unit[b])
         for k in range(2):
             t, s = int(ends[b, k, 0]), int(ends[b, k, 1])
-            groups.setdefault((1, t, s, u), []).append((b, 3 * b + k))
+            # a hub's pins, one per unit; elsewhere one bolt through all the joint's bars
+            g = (1, t, s, u if linkage.track_node[t] >= 0 else -1)
+            groups.setdefault(g, []).append((b, 3 * b + k))
             count[(t, s)] = count.get((t, s), 0) + 1
         groups.setdefault((0, int(linkage.bar_hinge[b]), 0, u), []).append((b, 3 * b + 2))
     keep = [(k, v) for k, v in groups.items() if not (k[0] and count[(k[1], k[2])] < 2)]
@@ -276,7 +282,7 @@ def axis_groups(linkage):
     out = {"members": members, "member_rows": member_rows, "end": end,
            "track": np.where(end, idx, 0), "hinge": np.where(end, 0, idx),
            "side": np.array([k[2] for k, _ in keep], float),
-           "unit": np.array([k[3] for k, _ in keep], np.int64),
+           "unit": linkage.bar_unit[members[:, 0]].astype(np.int64),
            "hub": end & (linkage.track_node[np.where(end, idx, 0)] >= 0),
            "row": np.array([v[0][1] for _, v in keep], np.int64)}
     if len(_GROUPS) > 32:
