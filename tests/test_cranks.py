@@ -1,6 +1,8 @@
 """Cranked bars: one definition (linkcad.linkage.cranks) serves the thick-part model that
 design scores, the kit's capsules and the solids; each is checked against the next."""
 
+import copy
+
 import numpy as np
 import pytest
 from conftest import builtin_linkage
@@ -172,7 +174,7 @@ def test_partner_limit_closed_form_equals_dense_sampling(sphere400):
     import linkcad
     from linkcad.linkage.cranks import partner_arms, partner_limit
 
-    designs = [sphere400.linkage] + [
+    designs = [copy.deepcopy(sphere400.linkage)] + [  # (the fixture is shared)
         linkcad.design(str(shared_mesh(n)), size=400, hardware="m3", nodes=k).linkage
         for n, k in (("beanbag", 12), ("bob", 10))]
     for lk in designs:

@@ -578,7 +578,7 @@ def test_design_model_holds_every_bolt_stack_of_the_kit():
     from linkcad.kit.envelope import kit_capsules
     from linkcad.kit.parts import build_model
 
-    lk = builtin_linkage("cube")
+    lk = copy.deepcopy(builtin_linkage("cube"))  # (the cached one is shared)
     lk.extra["cranks"] = False  # straight bars: stacks that span two layers far apart
     st, chi = joints.first_stacking(lk, HW)
     model = thick_parts.JointModel.on(st, chi, HW)
