@@ -355,9 +355,9 @@ def earliest_joint_contact(linkage, model, floor=None, intervals=INTERVALS, bar_
     if floor is not None:
         lo_a = max(lo_a, float(floor))
     p0, p1 = np.arccos(min(hi_a, 1.0)), np.arccos(max(lo_a, 0.0))
-    z = model.layer_rows(linkage) if bar_z is None else np.asarray(bar_z, float)
     if not p1 >= p0:
         return (None, None, None) + ((None,) if state else ())
+    z = model.layer_rows(linkage) if bar_z is None else np.asarray(bar_z, float)
     st = rows(linkage, model, z)
     K, seg_bar = st[8], st[9]
     phi, i, j = _search(st, model, p0, p1, intervals, base)

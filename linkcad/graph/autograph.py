@@ -182,9 +182,9 @@ def graph_with_nodes(mesh, nodes, max_valence=4, max_edge_ratio=1.8, max_gap=0.2
     # (a limb whose straight edges leave it), the pairs that leave it least
     nodes_xyz = project(mesh, pts)[0]
     normals = surface_normals(mesh, nodes_xyz)
+    order = np.flatnonzero(ok)[np.argsort(length[ok], kind="stable")]
     bridges = np.flatnonzero(~ok & (ratio <= BRIDGE_GAP * max_gap))
-    for idx in np.r_[np.flatnonzero(ok)[np.argsort(length[ok], kind="stable")],
-                     bridges[np.argsort(ratio[bridges], kind="stable")]].astype(int):
+    for idx in np.r_[order, bridges[np.argsort(ratio[bridges], kind="stable")]].astype(int):
         a, b = pairs[idx]
         if val[a] < max_valence and val[b] < max_valence and root(a) != root(b):
             if not ok[idx] and _crowds(nodes_xyz, pairs, chosen, idx, normals, min_angle):
@@ -194,7 +194,6 @@ def graph_with_nodes(mesh, nodes, max_valence=4, max_edge_ratio=1.8, max_gap=0.2
             val[b] += 1
             chosen[idx] = True
     roots = {root(x) for x in range(k)}
-    order = np.flatnonzero(ok)[np.argsort(length[ok], kind="stable")]
     if len(roots) > 1:
         raise LinkcadError(f"could not connect {k} nodes with valence <= {max_valence} "
                            f"({len(roots)} groups left)", item="--nodes",

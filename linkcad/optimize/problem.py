@@ -228,9 +228,9 @@ def evaluate(problem, P, L, n, objective, base=None):
                     return None, "joints"
     a = link.alpha_range[0] if alpha is None else alpha
     vol = float(link.bbox_volume(a))
-    ratio = vol / float(link.bbox_volume(a_hi))
-    if contact is not None:  # the kit's measure: its parts' box, as the user reads it
-        ratio = parts_ratio(link, problem.joints, a, st=contact.rows)
+    # with hardware, the kit's measure: its parts' box, as the user reads it
+    ratio = vol / float(link.bbox_volume(a_hi)) if contact is None else \
+        parts_ratio(link, problem.joints, a, st=contact.rows)
     energy = {"volume": vol / problem.V0, "ratio": ratio, "angle": float(a)}[objective]
     energy *= 1.0 + stuck  # so that the chain can work its way out
     return Sample(P, L, n, energy, alpha, ratio, link, det, (lo_t, hi_t), frames,
