@@ -256,6 +256,46 @@ def test_congruent_pairs_checked_once_find_what_every_pair_finds():
     assert len(every.interferences) > 4
 
 
+def _findings(report):
+    return {kind: sorted((f.alpha, f.a, f.b, round(f.volume, 6), round(f.gap, 6))
+                         for f in getattr(report, kind))
+            for kind in ("interferences", "clearance_violations")}
+
+
+def test_prepared_check_asked_again_finds_what_a_fresh_check_finds():
+    # the kit's walk down asks one prepared check alpha after alpha (pairs it proved
+    # clean are not intersected again); each answer is a fresh every-pair check's
+    from linkcad.kit.clearance import Clearance, bodies
+    from linkcad.kit.solids import check_mesh
+
+    lk = builtin_linkage("cube")
+    model = build_model(lk, stacking(lk, HW), HW)
+    meshes = {k: check_mesh(p, HW) for k, p in model.parts.items()}
+    top = float(lk.alpha_range[1])
+    with Clearance(model, lk, meshes, HW.clearance) as exact:
+        skipped = 0
+        for k, a in enumerate((top, 0.42, top, 0.38, 0.42)):
+            got = exact.check([a])
+            ref = check(model, lk, meshes, [a], HW.clearance, congruent=False)
+            assert _findings(got) == _findings(ref), a
+            seen = got.pairs_checked + got.pairs_congruent  # (fixed pairs: the first call)
+            assert seen == ref.pairs_checked if k == 0 else seen < ref.pairs_checked
+            skipped += got.pairs_congruent
+        assert exact.check([top]).pairs_checked == 0  # all proven before
+        assert skipped > 0
+    # parts inside joint bodies, checked once per body shape: a washer too thick for
+    # its place clashes in every body that holds one, and each is named
+    fat = meshes["WASHER-M3"].copy()
+    fat.apply_scale(1.6)
+    meshes = dict(meshes, **{"WASHER-M3": fat})
+    fast = check(model, lk, meshes, [top], HW.clearance)
+    every = check(model, lk, meshes, [top], HW.clearance, congruent=False)
+    assert _findings(fast) == _findings(every)
+    _, of, _ = bodies(model)
+    inner = {int(of[f.a]) for f in fast.interferences if of[f.a] == of[f.b]}
+    assert len(inner) > 8  # the bodies of a shape, each one named
+
+
 def test_failed_kit_leaves_no_directory(tmp_path, monkeypatch):
     from linkcad.cli.kit import write_kit
     from linkcad.kit import export

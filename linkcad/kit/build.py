@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from linkcad.errors import LinkcadError
-from linkcad.kit.clearance import check
+from linkcad.kit.clearance import Clearance
 from linkcad.kit.envelope import envelope_range, theta_grid
 from linkcad.kit.parts import build_model, instance_poses
 from linkcad.kit.solids import check_mesh, part_solid
@@ -150,23 +150,11 @@ def build_kit(linkage, hw, samples=32, workers=2, progress=None, extend=8):
         say("solids", k + 1, len(model.parts))
     messages, notes = [], []
     a_max = model.alpha_max
-    if claim is None:
-        claim, report, msg = _exact_claim(model, linkage, meshes, lo, a_max, samples, hw,
-                                          workers, say)
-        (messages if claim is None else notes).append(msg)
-    else:
-        alphas = theta_grid(claim[0], claim[1], samples)
-        report = check(model, linkage, meshes, alphas, hw.clearance, workers=workers,
-                       progress=lambda d, n: say("clearance", d, n))
+    with Clearance(model, linkage, meshes, hw.clearance, workers) as exact:
+        claim, report, true_range = _verify(exact, claim, lo, samples, extend, say, messages,
+                                            notes)
     flagged = not report.ok or claim is None
-    true_range = None
-    if report.ok and claim is not None:
-        true_range = np.array(claim, float)
-        alphas = report.alphas
-        step = abs(alphas[-2] - alphas[-1]) if len(alphas) > 1 else 0.05
-        true_range[0] = _walk_down(model, linkage, meshes, hw, claim[0], step,
-                                   float(linkage.alpha_range[0]), extend)
-    elif report.interferences or report.clearance_violations:
+    if report.interferences or report.clearance_violations:
         first = max(report.interferences + report.clearance_violations, key=lambda f: f.alpha)
         ia, ib = model.instances[first.a], model.instances[first.b]
         messages.append(
@@ -197,25 +185,42 @@ def build_kit(linkage, hw, samples=32, workers=2, progress=None, extend=8):
     return kit
 
 
-def _walk_down(model, linkage, meshes, hw, a, step, floor, extend, bisect=5):
+def _verify(exact, claim, lo, samples, extend, say, messages, notes):
+    """(claim, report, true_range) of the exact check (a :class:`Clearance`)."""
+    linkage = exact.linkage
+    if claim is None:
+        claim, report, msg = _exact_claim(exact, lo, samples, say)
+        (messages if claim is None else notes).append(msg)
+    else:
+        report = exact.check(theta_grid(claim[0], claim[1], samples),
+                             progress=lambda d, n: say("clearance", d, n))
+    if not (report.ok and claim is not None):
+        return claim, report, None
+    true_range = np.array(claim, float)
+    alphas = report.alphas
+    step = abs(alphas[-2] - alphas[-1]) if len(alphas) > 1 else 0.05
+    true_range[0] = _walk_down(exact, claim[0], step, float(linkage.alpha_range[0]), extend)
+    return claim, report, true_range
+
+
+def _walk_down(exact, a, step, floor, extend, bisect=5):
     """Lowest alpha below ``a`` (in ``step``s, then bisected) where the solids stay clean."""
     for _ in range(extend):
         nxt = max(a - step, floor)
         if nxt >= a - 1e-12:
             break
-        if check(model, linkage, meshes, [nxt], hw.clearance).ok:
+        if exact.check([nxt]).ok:
             a = nxt
             continue
         bad = nxt
         for _ in range(bisect):
             mid = 0.5 * (a + bad)
-            a, bad = (mid, bad) if check(model, linkage, meshes, [mid], hw.clearance).ok \
-                else (a, mid)
+            a, bad = (mid, bad) if exact.check([mid]).ok else (a, mid)
         break
     return a
 
 
-def _exact_claim(model, linkage, meshes, lo, a_max, samples, hw, workers, say, chunk=4):
+def _exact_claim(exact, lo, samples, say, chunk=4):
     """When the capsules meet at alpha_max: claim the run of exact-clean samples from the top.
 
     Samples are checked from alpha_max down, a few at a time, stopping at the
@@ -225,15 +230,16 @@ def _exact_claim(model, linkage, meshes, lo, a_max, samples, hw, workers, say, c
     """
     from linkcad.kit.clearance import Report
 
+    a_max = exact.model.alpha_max
     alphas = theta_grid(lo, a_max, samples)
-    first = check(model, linkage, meshes, alphas[:1], hw.clearance)
+    first = exact.check(alphas[:1])
     if not first.ok:
         return None, first, ("parts meet at alpha_max in the conservative capsule model and "
                              "the exact check of the solids confirms it")
     clean, pairs, secs, bad = [alphas[0]], first.pairs_checked, first.seconds, None
     for s in range(1, len(alphas), chunk):
         part = alphas[s:s + chunk]
-        rep = check(model, linkage, meshes, part, hw.clearance, workers=workers)
+        rep = exact.check(part)
         pairs, secs = pairs + rep.pairs_checked, secs + rep.seconds
         say("clearance", min(s + chunk, len(alphas)), len(alphas))
         failed = {f.alpha for f in rep.interferences + rep.clearance_violations}
@@ -246,7 +252,7 @@ def _exact_claim(model, linkage, meshes, lo, a_max, samples, hw, workers, say, c
             break
     a = clean[-1]
     if bad is not None:
-        a = _walk_down(model, linkage, meshes, hw, a, a - bad, lo, 1)
+        a = _walk_down(exact, a, a - bad, lo, 1)
     kept = Report(np.array(clean), pairs)
     kept.seconds = secs
     msg = (f"the conservative capsule model meets at alpha_max; the claim [{a:.4f}, "

@@ -266,104 +266,160 @@ def _check_pairs(task):
     return out
 
 
-def _self_pairs(model, members, meshes, clearance):
-    """Interference inside joint bodies (their parts never move relative to each other)."""
-    out = []
+def _self_pairs(model, members, meshes, clearance, shape=None):
+    """Interference inside joint bodies (their parts never move relative to each other).
+
+    ``shape`` (n_bodies,) int: bodies of one shape are checked once, through the
+    first of them, unless that one fails (then each is, to name its parts).
+    """
+    out, clean = [], set()
     P = np.array([ins.placement for ins in model.instances])
     box = _boxes(np.array([meshes[ins.label].bounds for ins in model.instances]), P)
-    for idx in members:
+    for b, idx in enumerate(members):
+        if len(idx) < 2 or (shape is not None and int(shape[b]) in clean):
+            continue
+        found = []
         for k, i in enumerate(idx):
             for j in idx[k + 1:]:
                 if np.all(box[i, 0] <= box[j, 1]) and np.all(box[j, 0] <= box[i, 1]):
                     hit = _pair(_W["inst"][i], _W["inst"][j], False, clearance)
                     if hit is not None:
-                        out.append(Finding(float(model.alpha_max), i, j, *map(float, hit)))
+                        found.append(Finding(float(model.alpha_max), i, j, *map(float, hit)))
+        if not found and shape is not None:
+            clean.add(int(shape[b]))
+        out += found
     return out
 
 
-def check(model, linkage, meshes, alphas, clearance, workers=1, progress=None, congruent=True):
-    """Exact interference and clearance check of the kit's solids.
+class Clearance:
+    """The exact check of one kit, prepared once and asked at any alphas.
+
+    What does not depend on alpha (bodies, relations, capsules, the parts
+    inside a joint body, the worker pool) is done once; a pair already proven
+    clean in the same relative pose (a congruent pair, or one repeated by a
+    later call) is not intersected again. Use as a context manager to close
+    the pool.
 
     Parameters
     ----------
     meshes : dict label -> trimesh.Trimesh
         Part meshes in their own frames (watertight), e.g. from
         :func:`linkcad.kit.solids.check_mesh`.
-    alphas : (A,) float
     clearance : float, mm
         Required gap between bodies that do not mate.
     congruent : bool
         Intersect one pair of each congruent set (False: every pair, the oracle).
+    """
 
-    Returns
-    -------
-    Report
+    def __init__(self, model, linkage, meshes, clearance, workers=1, congruent=True):
+        self.model, self.linkage, self.clearance = model, linkage, clearance
+        self.workers, self.congruent = max(1, int(workers)), congruent
+        self.members, self.of, kinds = bodies(model)
+        self.mates, self.fixed = relations(model, kinds)
+        self.geo = _Geometry(model, meshes, self.members)
+        self.placements = np.array([ins.placement for ins in model.instances])
+        self.first = np.array([idx[0] for idx in self.members])
+        self.inv0 = np.linalg.inv(self.placements[self.first])
+        self.moves = [model.instances[i].moves_with for i in self.first]
+        labels = model.instance_labels()
+        arrays = {k: (np.asarray(m.vertices), np.asarray(m.faces)) for k, m in meshes.items()}
+        self.init = (arrays, self.placements, labels, self.members)
+        self.shape = body_shapes(self.placements, labels, self.members)
+        self._here()
+        self.inner = _self_pairs(model, self.members, meshes, clearance,
+                                 self.shape if congruent else None)
+        self.clean, self.done_fixed, self.pool = set(), set(), None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def close(self):
+        if self.pool is not None:
+            self.pool.shutdown()
+            self.pool = None
+
+    def _here(self):
+        # this process's part manifolds are this kit's (another Clearance may have set them)
+        if _W.get("owner") is not self:
+            _init_worker(*self.init)
+            _W["owner"] = self
+
+    def _map(self, tasks):
+        self._here()
+        if self.workers > 1 and len(tasks) > 1:
+            if self.pool is None:
+                self.pool = ProcessPoolExecutor(self.workers, initializer=_init_worker,
+                                                initargs=self.init)
+            return self.pool.map(_check_pairs, tasks)
+        return map(_check_pairs, tasks)
+
+    def check(self, alphas, progress=None):
+        """:class:`Report` of the solids at ``alphas`` (A,) float; the parts inside
+        joint bodies are reported with every call.
+
         ``pairs_checked`` counts body pairs intersected with manifold3d;
         ``pairs_congruent`` those skipped as congruent to one checked (the same
         two body shapes in the same relative pose: a symmetric linkage's copies).
-    """
-    import time
+        """
+        import time
 
-    t0 = time.perf_counter()
-    members, of, kinds = bodies(model)
-    mates, fixed = relations(model, kinds)
-    geo = _Geometry(model, meshes, members)
-    placements = np.array([ins.placement for ins in model.instances])
-    first = np.array([idx[0] for idx in members])
-    inv0 = np.linalg.inv(placements[first])
-    moves = [model.instances[i].moves_with for i in first]
-    labels = model.instance_labels()
-    arrays = {k: (np.asarray(m.vertices), np.asarray(m.faces)) for k, m in meshes.items()}
-    init = (arrays, placements, labels, members)
-    shape = body_shapes(placements, labels, members)
-    tasks, done_fixed, n_pairs, seen, same, n_all, motions = [], set(), 0, {}, {}, 0, []
-    for ai, a in enumerate(alphas):
-        # body motions from alpha_max: one pose per body (its first instance)
-        M = poses(placements[first], moves, linkage, model.alpha_max, a) @ inv0
-        motions.append(M)
-        frame = M @ placements[first]  # each body's frame at alpha
-        keep, need = [], []
-        for x, y in geo.candidates(M, clearance):
-            p = (int(x), int(y))
-            if p in fixed:
-                if p in done_fixed:
+        t0, cl = time.perf_counter(), self.clearance
+        tasks, n_pairs, seen, same, n_all, motions, keys = [], 0, {}, {}, 0, [], {}
+        for ai, a in enumerate(alphas):
+            # body motions from alpha_max: one pose per body (its first instance)
+            M = poses(self.placements[self.first], self.moves, self.linkage,
+                      self.model.alpha_max, a) @ self.inv0
+            motions.append(M)
+            frame = M @ self.placements[self.first]  # each body's frame at alpha
+            keep, need = [], []
+            for x, y in self.geo.candidates(M, cl):
+                p = (int(x), int(y))
+                if p in self.fixed:
+                    if p in self.done_fixed:
+                        continue
+                    self.done_fixed.add(p)
+                n_all += 1
+                key = pair_key(self.shape, frame, p, p not in self.mates)
+                if self.congruent and (key in seen or key in self.clean):
+                    if key in seen:  # congruent to one checked (symmetric linkages)
+                        same.setdefault(seen[key], []).append((ai, p, p not in self.mates))
                     continue
-                done_fixed.add(p)
-            n_all += 1
-            key = pair_key(shape, frame, p, p not in mates)
-            if congruent and key in seen:  # congruent to one checked (symmetric linkages)
-                same.setdefault(seen[key], []).append((ai, p, p not in mates))
-                continue
-            seen[key] = (ai, p)
-            keep.append(p)
-            need.append(p not in mates)
-        n_pairs += len(keep)
-        for s in range(0, len(keep), 300):
-            tasks.append((float(a), M, keep[s:s + 300], need[s:s + 300], clearance))
-    report = Report(np.asarray(alphas), n_pairs, pairs_congruent=n_all - n_pairs)
-    _init_worker(*init)
-    _collect(report, _self_pairs(model, members, meshes, clearance))
-    if workers > 1 and len(tasks) > 1:
-        with ProcessPoolExecutor(workers, initializer=_init_worker, initargs=init) as ex:
-            for k, found in enumerate(ex.map(_check_pairs, tasks)):
-                _collect(report, found)
-                if progress:
-                    progress(k + 1, len(tasks))
-    else:
-        for k, task in enumerate(tasks):
-            _collect(report, _check_pairs(task))
+                seen[key] = (ai, p)
+                keys[(ai, p)] = key
+                keep.append(p)
+                need.append(p not in self.mates)
+            n_pairs += len(keep)
+            size = max(1, min(300, -(-len(keep) // self.workers)))
+            for s in range(0, len(keep), size):
+                tasks.append((float(a), M, keep[s:s + size], need[s:s + size], cl))
+        report = Report(np.asarray(alphas), n_pairs, pairs_congruent=n_all - n_pairs)
+        _collect(report, self.inner)
+        for k, found in enumerate(self._map(tasks)):
+            _collect(report, found)
             if progress:
                 progress(k + 1, len(tasks))
-    # a congruent pair fails with its representative: check those to name their parts
-    index = {float(a): ai for ai, a in enumerate(alphas)}
-    hit = {(index[f.alpha], (int(of[f.a]), int(of[f.b])))
-           for f in report.interferences + report.clearance_violations if f.alpha in index}
-    hit |= {(ai, (y, x)) for ai, (x, y) in hit}
-    for rep in sorted(hit & set(same)):
-        for ai, p, nd in same[rep]:
-            _collect(report, _check_pairs((float(alphas[ai]), motions[ai], [p], [nd], clearance)))
-    report.seconds = time.perf_counter() - t0
-    return report
+        # a congruent pair fails with its representative: check those to name their parts
+        index = {float(a): ai for ai, a in enumerate(alphas)}
+        hit = {(index[f.alpha], (int(self.of[f.a]), int(self.of[f.b])))
+               for f in report.interferences + report.clearance_violations if f.alpha in index}
+        hit |= {(ai, (y, x)) for ai, (x, y) in hit}
+        self.clean |= {k for rep, k in keys.items() if rep not in hit}
+        self._here()
+        for rep in sorted(hit & set(same)):
+            for ai, p, nd in same[rep]:
+                _collect(report, _check_pairs((float(alphas[ai]), motions[ai], [p], [nd], cl)))
+        report.seconds = time.perf_counter() - t0
+        return report
+
+
+def check(model, linkage, meshes, alphas, clearance, workers=1, progress=None, congruent=True):
+    """Exact interference and clearance check of the kit's solids at ``alphas`` (A,) float:
+    one call of :meth:`Clearance.check` (see there)."""
+    with Clearance(model, linkage, meshes, clearance, workers, congruent) as c:
+        return c.check(alphas, progress)
 
 
 def _collect(report, found):
