@@ -75,10 +75,11 @@ def extended(h1, e1, h2, e2):
     return out
 
 
-def brute_force(link, samples=None, chunk=4000):
+def brute_force(link, samples=None, chunk=4000, block=40):
     """Largest colliding alpha in [lo, hi): dense sampling, then bisection on the
     signed tetrahedron volume (crossing pairs) and on the segment distance
-    (in-plane pairs)."""
+    (in-plane pairs). Samples go down from hi in blocks; the first block with a
+    contact holds the largest (every later root lies below its samples)."""
     lo, hi = link.alpha_range
     size, c = link.size, link.center
     tab = arm_table(link)
@@ -91,21 +92,44 @@ def brute_force(link, samples=None, chunk=4000):
     A = len(tab[0])
     H, E = segs(tab, c, np.tile(np.arange(A), S), np.repeat(alphas, A))
     H, E = H.reshape(S, A, 3), E.reshape(S, A, 3)
+    # in-plane pairs: |volume| tiny at every sample. Endpoints are linear in
+    # (cos phi, sin phi), the volume trilinear in them: a trigonometric polynomial of
+    # degree 3 in phi, fixed by 7 values; 25 spread samples stand for all
+    few = np.unique(np.linspace(0, S - 1, 25).round().astype(int))
+    vmax = np.zeros(len(pairs))
+    for k0 in range(0, len(pairs), chunk * 4):
+        pr = pairs[k0:k0 + chunk * 4]
+        h1, e1, h2, e2 = H[few][:, pr[:, 0]], E[few][:, pr[:, 0]], H[few][:, pr[:, 1]], \
+            E[few][:, pr[:, 1]]
+        vmax[k0:k0 + len(pr)] = np.abs(triple(e2 - h1, e1 - h1, h2 - h1)).max(axis=0)
+    planar_all = vmax <= 1e-9 * size ** 3
+    for s0 in range(0, S - 1, block):
+        s1 = min(s0 + block, S - 1)  # samples s0..s1: flips in [s0, s1), touches in (s0, s1]
+        found = _block(tab, c, alphas, H[s0:s1 + 1], E[s0:s1 + 1], s0, pairs, planar_all,
+                       tol, hi, chunk)
+        if found is not None:
+            return found
+    return None
+
+
+def _block(tab, c, alphas, H, E, s0, pairs, planar_all, tol, hi, chunk):
     flips, touches = [], []
     for k0 in range(0, len(pairs), chunk):
         pr = pairs[k0:k0 + chunk]
         a1, b1, a2, b2 = H[:, pr[:, 0]], E[:, pr[:, 0]], H[:, pr[:, 1]], E[:, pr[:, 1]]
         vol = triple(b2 - a1, b1 - a1, a2 - a1)
-        planar = np.abs(vol).max(axis=0) <= 1e-9 * size ** 3
+        planar = planar_all[k0:k0 + chunk]
         sg = np.sign(vol)
         fs, fk = np.nonzero((sg[:-1] * sg[1:] <= 0) & ~planar[None])
-        flips.append(np.column_stack([fk + k0, fs]))
+        flips.append(np.column_stack([fk + k0, fs + s0]))
         if planar.any():
             d = segment_distance(a1[:, planar], b1[:, planar], a2[:, planar], b2[:, planar])
             idx = np.flatnonzero(planar)
             hit = d <= tol
+            if s0 > 0:
+                hit = hit[1:]  # (sample s0 was the last block's)
             for col in np.flatnonzero(hit.any(axis=0)):
-                touches.append((idx[col] + k0, int(np.argmax(hit[:, col]))))
+                touches.append((idx[col] + k0, int(np.argmax(hit[:, col])) + s0 + (s0 > 0)))
     best = {}
     flips = np.vstack(flips) if flips else np.zeros((0, 2), int)
     if len(flips):
@@ -128,11 +152,11 @@ def brute_force(link, samples=None, chunk=4000):
         d = segment_distance(*extended(*vol_at(root)[1]))
         for kk, r in zip(k[d <= tol], root[d <= tol]):
             best[kk] = max(best.get(kk, -1), r)
-    for kk, s0 in touches:
-        if s0 == 0:
+    for kk, s in touches:
+        if s == 0:
             best[kk] = max(best.get(kk, -1), hi)
             continue
-        a_hi, a_lo = alphas[s0 - 1], alphas[s0]
+        a_hi, a_lo = alphas[s - 1], alphas[s]
         for _ in range(60):
             m = 0.5 * (a_hi + a_lo)
             h1, e1 = segs(tab, c, pairs[kk, :1], m)
