@@ -445,12 +445,26 @@ def test_kit_model_contact_matches_dense_sampling():
     keep &= ~both | model.bar_pairs
     i, j = i[keep], j[keep]
     lo, hi = lk.alpha_range
-    found = None
-    for al in np.cos(np.linspace(np.arccos(hi), np.arccos(lo), 3000)):
-        X = lk.center + O + al * A + np.sqrt(1 - al * al) * B
-        d = segment_distance(X[P[i, 0]], X[P[i, 1]], X[P[j, 0]], X[P[j, 1]])
-        if np.any(d < rad[i] + rad[j]):
-            found = al
+    grid = np.cos(np.linspace(np.arccos(hi), np.arccos(lo), 3000))
+
+    def at(al):
+        return lk.center + O + al * A + np.sqrt(1 - al * al) * B
+
+    # 3000 samples; at every 10th, the pairs within what a point moves in 10 steps
+    # (twice, for the arcs) of contact: only those can touch at the next 10
+    move = 2 * max(np.linalg.norm(at(x) - at(y), axis=1).max() for x, y in zip(grid, grid[10:]))
+    found, r = None, rad[i] + rad[j]
+    for k in range(0, len(grid), 10):
+        X = at(grid[k])
+        near = segment_distance(X[P[i, 0]], X[P[i, 1]], X[P[j, 0]], X[P[j, 1]]) < r + move
+        si, sj = i[near], j[near]
+        for al in grid[k:k + 10]:
+            X = at(al)
+            if np.any(segment_distance(X[P[si, 0]], X[P[si, 1]], X[P[sj, 0]], X[P[sj, 1]])
+                      < r[near]):
+                found = al
+                break
+        if found is not None:
             break
     step = np.sin(np.arccos(a)) * (np.arccos(lo) - np.arccos(hi)) / 2999
     assert found == pytest.approx(a, abs=1.5 * step)
