@@ -12,7 +12,8 @@ from linkcad.collision.joint_ccd import earliest_joint_contact
 from linkcad.collision.thick_parts import JointModel, rows
 from linkcad.kit.envelope import kit_capsules
 from linkcad.kit.parts import build_model
-from linkcad.kit.solids import part_solid, to_trimesh
+from linkcad.kit.meshes import to_trimesh
+from linkcad.kit.solids import part_solid
 from linkcad.linkage.cranks import bar_cranks, crank_run
 from linkcad.linkage.hubs import capsule_sizes
 from linkcad.linkage.layers import stacking, straight_units

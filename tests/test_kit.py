@@ -156,7 +156,7 @@ def test_joint_capsules_contain_the_hardware_check_meshes(preset):
     # the capsules that design scores and the kit claims with must contain what the
     # clearance check meshes (circumscribed polygons), else the claim's end has less
     # than the clearance (the bunny's washer and spacer once met 0.48 mm apart)
-    from linkcad.kit.solids import hardware_check_mesh
+    from linkcad.kit.meshes import hardware_check_mesh
     from linkcad.linkage.hubs import capsule_sizes
 
     hw = load_hardware(preset)
@@ -199,7 +199,7 @@ def test_hub_check_sees_units_too_close():
 
 def test_clearance_check_finds_planted_interference():
     from linkcad.kit.build import model_floor
-    from linkcad.kit.solids import check_mesh
+    from linkcad.kit.meshes import check_mesh
 
     lk = builtin_linkage("cube")
     model = build_model(lk, stacking(lk, HW), HW)
@@ -237,7 +237,7 @@ def test_clearance_check_finds_planted_interference():
 def test_congruent_pairs_checked_once_find_what_every_pair_finds():
     # the cube's symmetric copies: below its claim (0.432) the solids collide in many
     # congruent places; checking one of each names every one of them all the same
-    from linkcad.kit.solids import check_mesh
+    from linkcad.kit.meshes import check_mesh
 
     lk = builtin_linkage("cube")
     model = build_model(lk, stacking(lk, HW), HW)
@@ -266,7 +266,7 @@ def test_prepared_check_asked_again_finds_what_a_fresh_check_finds():
     # the kit's walk down asks one prepared check alpha after alpha (pairs it proved
     # clean are not intersected again); each answer is a fresh every-pair check's
     from linkcad.kit.clearance import Clearance, bodies
-    from linkcad.kit.solids import check_mesh
+    from linkcad.kit.meshes import check_mesh
 
     lk = builtin_linkage("cube")
     model = build_model(lk, stacking(lk, HW), HW)
@@ -380,7 +380,8 @@ def test_a_finely_bent_bar_is_one_watertight_engraved_solid():
     # closed solid"), and a label cutter short of the curved face a sealed void
     from copy import deepcopy
 
-    from linkcad.kit.solids import part_solid, to_trimesh
+    from linkcad.kit.meshes import to_trimesh
+    from linkcad.kit.solids import part_solid
 
     lk = deepcopy(builtin_linkage("cube"))
     lk.polylines = {}
@@ -527,7 +528,8 @@ def test_hub_label_stays_on_its_boss_and_off_the_others():
     """The ellipsoid's H03 (pins along -x, +x and +-60 deg): the label's flat went through
     another boss and split the hub. It must land on one boss's side, leave one solid and
     cut nothing within a boss radius of any other boss's axis."""
-    from linkcad.kit.solids import hub_label_place, hub_solid, to_trimesh
+    from linkcad.kit.meshes import to_trimesh
+    from linkcad.kit.solids import hub_label_place, hub_solid
 
     c, s = np.cos(np.radians(60)), np.sin(np.radians(60))
     pins = [[-1, 0, 0], [c, s, 0], [c, -s, 0], [1, 0, 0]]
@@ -633,3 +635,33 @@ def test_plates_hold_every_printed_instance_inside_and_apart():
             for j in range(i):
                 (a0, a1), (b0, b1) = boxes[i], boxes[j]
                 assert np.any(a0 >= b1 + PLATE_GAP - 1e-6) or np.any(b0 >= a1 + PLATE_GAP - 1e-6)
+
+
+def test_parts_made_once_equal_the_parts_built_whole():
+    """The kit builds each printed part once, meshes it for the check and engraves it
+    (kit.make), here and in worker processes: the same solids as building each
+    whole, engraved, and the same check meshes."""
+    from linkcad.kit.make import make_parts
+    from linkcad.kit.meshes import check_mesh
+    from linkcad.kit.solids import part_solid
+
+    lk = builtin_linkage("cube")
+    model = build_model(lk, stacking(lk, HW), HW)
+    kinds = {}
+    for label, part in model.parts.items():
+        kinds.setdefault((part.kind, "crank" in part.params), label)
+    parts = {k: model.parts[k] for k in kinds.values()}
+    assert {"bar", "hub", "washer"} <= {k for k, _ in kinds}
+    here = make_parts(parts, HW)
+    there = make_parts(parts, HW, workers=2)
+    for label, part in parts.items():
+        whole = part_solid(part, HW, engraved=True)
+        for solids, meshes in (here, there):
+            got = solids[label]
+            assert got.label == label
+            assert got.volume == pytest.approx(whole.volume, rel=1e-9)
+            assert np.allclose(tuple(got.bounding_box().min), tuple(whole.bounding_box().min))
+            ref = check_mesh(part, HW)
+            assert meshes[label].volume == pytest.approx(ref.volume, rel=1e-9)
+    bar = next(k for (kind, _), k in kinds.items() if kind == "bar")
+    assert here[0][bar].volume < here[1][bar].volume - 0.1  # engraved, checked unengraved

@@ -34,7 +34,7 @@ def bench_kit(shapes=None, samples=32, workers=2):
     from linkcad.kit.clearance import check
     from linkcad.kit.envelope import envelope_range, theta_grid
     from linkcad.kit.parts import build_model
-    from linkcad.kit.solids import check_mesh
+    from linkcad.kit.meshes import check_mesh
     from linkcad.linkage.layers import stacking
     from linkcad.presets import load_hardware
 

@@ -11,7 +11,7 @@ from linkcad.errors import LinkcadError
 from linkcad.kit.clearance import Clearance
 from linkcad.kit.envelope import envelope_range, theta_grid
 from linkcad.kit.parts import build_model, instance_poses
-from linkcad.kit.solids import check_mesh, part_solid
+from linkcad.kit.make import make_parts
 from linkcad.linkage.layers import node_chirality, recorded_layers, stacking, straight_units
 
 
@@ -143,11 +143,8 @@ def build_kit(linkage, hw, samples=32, workers=2, progress=None, extend=8):
     lo = model_floor(linkage)
     say("layers", 0, 1)
     model, claim, blocker = best_stacking(linkage, hw, lo)
-    solids, meshes = {}, {}
-    for k, (label, part) in enumerate(model.parts.items()):
-        solids[label] = part_solid(part, hw, engraved=True)
-        meshes[label] = check_mesh(part, hw)
-        say("solids", k + 1, len(model.parts))
+    solids, meshes = make_parts(model.parts, hw, workers,
+                                lambda d, n: say("solids", d, n))
     messages, notes = [], []
     a_max = model.alpha_max
     with Clearance(model, linkage, meshes, hw.clearance, workers) as exact:

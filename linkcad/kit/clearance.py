@@ -304,7 +304,7 @@ class Clearance:
     ----------
     meshes : dict label -> trimesh.Trimesh
         Part meshes in their own frames (watertight), e.g. from
-        :func:`linkcad.kit.solids.check_mesh`.
+        :func:`linkcad.kit.meshes.check_mesh`.
     clearance : float, mm
         Required gap between bodies that do not mate.
     congruent : bool

@@ -41,7 +41,7 @@ def write_parts(kit, out):
     """``parts/LABEL.step`` and ``parts/LABEL.stl`` per unique part; returns paths."""
     import build123d as bd
 
-    from linkcad.kit.solids import to_trimesh
+    from linkcad.kit.meshes import to_trimesh
 
     d = out / "parts"
     d.mkdir(parents=True, exist_ok=True)

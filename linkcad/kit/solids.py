@@ -1,12 +1,11 @@
-"""B-rep solids of the kit's parts (build123d on OpenCascade), and their meshes.
+"""B-rep solids of the kit's parts (build123d on OpenCascade).
 
 Each part is built in its own frame (see :mod:`linkcad.kit.parts`) from small
 operations: a flat bar is the 2D offset of its centreline (slots round the
 arms, discs at the joints) extruded by the bar thickness, minus clearance
 holes along the joint axis; a hub is a core sphere plus one boss per pin
-with a pilot hole. Labels are engraved last. The clearance check uses the
-solids without engraving (engraving only removes material, so the check is
-conservative).
+with a pilot hole. Labels are engraved last (:func:`engrave`), into the
+solid the clearance check meshes (:mod:`linkcad.kit.meshes`).
 
 build123d is imported lazily: ``import linkcad`` stays light.
 """
@@ -16,7 +15,6 @@ import os
 import numpy as np
 
 from linkcad.errors import LinkcadError, warn
-from linkcad.linkage.hubs import CHECK_SEGMENTS, round_radius
 
 _WARNED = set()  # threads already warned about (once per process)
 
@@ -181,16 +179,22 @@ def bar_solid(params, label=None, hw=None):
             z = crank["dz"] if crank is not None and k == 2 * crank["arm"] else 0.0
             solid = solid - bd.Pos(x, y, z) * bd.Cylinder(hole_d / 2, t + 2)
     if label:
-        # on a flat stretch of the top face, between two holes
-        at, ang = _label_place(params, poly)
-        if crank is not None and crank["dz"] < 0:  # it lies turned over: label underneath
-            place = bd.Location((at[0], at[1], at[2] - t / 2), (180, 0, -ang))
-        else:
-            place = bd.Location((at[0], at[1], at[2] + t / 2), (0, 0, ang))
-        size = min(hw.label_size if hw else 3.0, 0.6 * w)
-        solid = _engrave(bd, solid, label, size, hw.label_depth if hw else 0.4, place,
-                         above=0.01 if poly is None else 0.5)
+        solid = _bar_label(bd, solid, params, label, hw)
     return _one_solid(solid, label or "bar")
+
+
+def _bar_label(bd, solid, params, label, hw):
+    # on a flat stretch of the top face, between two holes
+    w, t = params["width"], params["thickness"]
+    poly, crank = params.get("polyline"), params.get("crank")
+    at, ang = _label_place(params, poly)
+    if crank is not None and crank["dz"] < 0:  # it lies turned over: label underneath
+        place = bd.Location((at[0], at[1], at[2] - t / 2), (180, 0, -ang))
+    else:
+        place = bd.Location((at[0], at[1], at[2] + t / 2), (0, 0, ang))
+    size = min(hw.label_size if hw else 3.0, 0.6 * w)
+    return _engrave(bd, solid, label, size, hw.label_depth if hw else 0.4, place,
+                    above=0.01 if poly is None else 0.5)
 
 
 def _pin_rotation(pin):
@@ -218,13 +222,20 @@ def hub_solid(params, label=None, hw=None):
                                                         bd.Align.MIN)))
     for h in holes:
         solid = solid - h
-    place = hub_label_place(params, hw) if label else None
-    if place is not None:
-        (cx, cy, cz), xd, zd, length, size = place
-        flat = bd.Plane(origin=(cx, cy, cz), x_dir=xd, z_dir=zd)  # z: out of the flat
-        solid = solid - flat * bd.Pos(0, 0, 5) * bd.Box(length, 2 * r + 2, 10)
-        solid = _engrave(bd, solid, label, size, 0.3, bd.Location(flat))
+    if label:
+        solid = _hub_label(bd, solid, params, label, hw)
     return _one_solid(solid, label or "hub")
+
+
+def _hub_label(bd, solid, params, label, hw):
+    place = hub_label_place(params, hw)
+    if place is None:  # (no room: the label sheet's bag tag carries it)
+        return solid
+    (cx, cy, cz), xd, zd, length, size = place
+    r = params["boss_radius"]
+    flat = bd.Plane(origin=(cx, cy, cz), x_dir=xd, z_dir=zd)  # z: out of the flat
+    solid = solid - flat * bd.Pos(0, 0, 5) * bd.Box(length, 2 * r + 2, 10)
+    return _engrave(bd, solid, label, size, 0.3, bd.Location(flat))
 
 
 def hub_label_place(params, hw, flat=0.5):
@@ -352,6 +363,19 @@ def part_solid(part, hw, engraved=True):
     return solid
 
 
+def engrave(part, solid, hw):
+    """``solid`` (the part's :func:`part_solid` unengraved) with the part's label cut in:
+    equal to ``part_solid(part, hw)``, without building the part twice."""
+    if not (part.printed and _labelable(part)):
+        return solid
+    out = _one_solid(_LABELS[part.kind](_bd(), solid, part.params, part.label, hw), part.label)
+    out.label = part.label
+    return out
+
+
+_LABELS = {"bar": _bar_label, "hub": _hub_label}
+
+
 def _labelable(part):
     # spacers are 7 mm tubes: too small to engrave; the label sheet has bag tags
     return part.kind in ("bar", "hub")
@@ -362,118 +386,3 @@ def engraved(part, hw):
     if part.kind == "hub":
         return hub_label_place(part.params, hw) is not None
     return part.printed and _labelable(part)
-
-
-def _circ(r, n):
-    """Radius of an n-gon that circumscribes a circle of radius r."""
-    return round_radius(2 * r, n)
-
-
-def hardware_check_mesh(part, segments=CHECK_SEGMENTS):
-    """A light watertight mesh that contains a hardware part or spacer (trimesh).
-
-    Outer surfaces are circumscribed polygons, bores inscribed ones, so the
-    mesh contains the true solid: the clearance check stays conservative with
-    ~10x fewer triangles than the tessellated B-rep.
-    """
-    import manifold3d as m3d
-    import trimesh
-
-    P, n = part.params, segments
-    k = part.kind
-
-    def cyl(h, r, z0, sides=n, outer=True):
-        rr = _circ(r, sides) if outer else r
-        return m3d.Manifold.cylinder(h, rr, rr, sides).translate((0, 0, z0))
-
-    if k in ("screw", "bolt"):
-        # a thread-forming screw is checked at its pilot hole (less the tessellation's
-        # deflection): the thread it cuts is designed, a screw too long for its hole is not
-        shank = P["diameter"] / 2 if "pilot_hole" not in P else \
-            P["pilot_hole"] / 2 - 2 * TESSELLATION[0]
-        m = cyl(P["head_height"], P["head_diameter"] / 2, 0.0) + \
-            cyl(P["length"] + 0.01, shank, -P["length"], outer="pilot_hole" not in P)
-    elif k == "rod":
-        m = cyl(P["length"], P["diameter"] / 2, -P["length"])
-    elif k in ("washer", "spacer"):
-        h = P.get("thickness", P.get("length"))
-        m = cyl(h, P["outer"] / 2, 0.0) - cyl(h + 2, P["inner"] / 2, -1.0, outer=False)
-    elif k == "nut":
-        hexagon = m3d.Manifold.cylinder(P["height"], P["width"] / 2 / np.cos(np.pi / 6),
-                                        P["width"] / 2 / np.cos(np.pi / 6), 6)
-        # the thread the bolt engages is designed: bore the check mesh past the bolt's
-        m = hexagon - cyl(P["height"] + 2, _circ(P["hole"] / 2, n) + 0.02, -1.0, outer=False)
-    else:
-        raise ValueError(k)
-    mesh = m.to_mesh()
-    out = trimesh.Trimesh(np.asarray(mesh.vert_properties)[:, :3], np.asarray(mesh.tri_verts),
-                          process=True)
-    if not (out.is_watertight and out.volume > 0):
-        raise LinkcadError(f"the clearance mesh of a {k} is not a closed solid",
-                           item=part.label, fix="report this with the hardware preset")
-    return out
-
-
-def check_mesh(part, hw):
-    """The mesh the clearance check uses: unengraved printed parts, light hardware."""
-    if part.printed:
-        return to_trimesh(part_solid(part, hw, engraved=False))
-    return hardware_check_mesh(part)
-
-
-def to_trimesh(solid, tolerance=TESSELLATION):
-    """Watertight trimesh of a solid, mm: its OCC tessellation made manifold by construction.
-
-    OCC can leave slivers where faces meet (open edges, extra bodies) even on a
-    valid B-rep; manifold3d merges the open edges' vertices within its
-    tolerance and builds a manifold (watertight, oriented). The result must
-    hold the B-rep's volume to :data:`VOLUME_REL` and be one body.
-    """
-    import manifold3d
-    import trimesh
-
-    from OCP.BRepTools import BRepTools
-
-    man, why = None, "no triangulation"
-    for tol in (tolerance, (tolerance[0] / 2, tolerance[1] / 2),
-                (tolerance[0] * 2, tolerance[1] * 2), (tolerance[0] / 5, tolerance[1] / 2)):
-        BRepTools.Clean_s(solid.wrapped)  # a failed or coarser mesh must not be reused
-        try:  # OCC can fail to mesh a face at one deflection, or leave a crack
-            v, f = solid.tessellate(*tol)
-        except (AttributeError, TypeError):
-            continue
-        V = np.array([tuple(p) for p in v], float)
-        F = np.array(f, np.int64).reshape(-1, 3)
-        mesh = manifold3d.Mesh64(vert_properties=np.ascontiguousarray(V),
-                                 tri_verts=np.ascontiguousarray(F, dtype=np.uint64))
-        mesh.merge()
-        cand = manifold3d.Manifold(mesh)
-        bodies = len(cand.decompose()) if cand.num_tri() else 0
-        if cand.status() == manifold3d.Error.NoError and bodies == 1:
-            man = cand
-            break
-        why = f"{cand.status().name}, {bodies} bodies"
-        # trimesh's vertex merge and hole filling close other cracks (a lofted bar's seams)
-        tm = trimesh.Trimesh(V, F, process=True)
-        tm.merge_vertices(digits_vertex=6)
-        trimesh.repair.fill_holes(tm)
-        trimesh.repair.fix_normals(tm)
-        if tm.is_watertight and tm.is_volume and len(tm.split(only_watertight=False)) == 1:
-            man = manifold3d.Manifold(manifold3d.Mesh64(
-                vert_properties=np.ascontiguousarray(tm.vertices, float),
-                tri_verts=np.ascontiguousarray(tm.faces, dtype=np.uint64)))
-            if man.status() == manifold3d.Error.NoError:
-                break
-            man = None
-    if man is None:
-        raise LinkcadError(f"the tessellated part is not one closed solid ({why})",
-                           item=solid.label, fix="report this with the linkage.json")
-    out = man.to_mesh64()
-    result = trimesh.Trimesh(np.asarray(out.vert_properties)[:, :3], np.asarray(out.tri_verts),
-                             process=True)
-    want = float(solid.volume)
-    if not (result.is_watertight and abs(result.volume - want) <= VOLUME_REL * want):
-        raise LinkcadError(f"the part's mesh holds {result.volume:.1f} mm^3, its solid "
-                           f"{want:.1f} mm^3", item=solid.label,
-                           fix="report this with the linkage.json")
-    return result

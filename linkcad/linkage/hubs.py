@@ -18,7 +18,7 @@ import numpy as np
 TOUCH = 0.02
 
 #: Sides of the polygons the clearance check meshes round hardware with
-#: (:func:`linkcad.kit.solids.hardware_check_mesh`); they circumscribe the circle.
+#: (:func:`linkcad.kit.meshes.hardware_check_mesh`); they circumscribe the circle.
 CHECK_SEGMENTS = 24
 
 
