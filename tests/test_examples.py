@@ -36,9 +36,9 @@ def test_cube_example(tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["sphere", "ellipsoid", "torus"])
 def test_slow_examples(name, tmp_path):
-    kw = {"samples": 8, "workers": 2}
+    kw = {"samples": 8, "workers": 1}  # (the suite already runs on every core)
     if name == "ellipsoid":
-        kw = {"samples": 60, "kit_samples": 8, "workers": 2}
+        kw = {"samples": 60, "kit_samples": 8, "workers": 1}
     try:
         d, kit = run_example(name, tmp_path / name, **kw)
     except linkcad.LinkcadError as exc:  # a part larger than the build plate, said so

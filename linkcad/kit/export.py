@@ -62,7 +62,8 @@ def write_assembly(kit, linkage, alpha, path):
     poses = instance_poses(kit.model, linkage, alpha)
     children, count = [], {}
     for ins, T in zip(kit.model.instances, poses):
-        s = kit.solids[ins.label].moved(_location(bd, T))
+        # shares the part's B-rep (moved() copies it whole, per instance)
+        s = bd.Solid(kit.solids[ins.label].wrapped.Moved(_location(bd, T).wrapped))
         count[ins.label] = count.get(ins.label, 0) + 1
         s.label = f"{ins.label}#{count[ins.label]}"
         s.color = bd.Color(COLOURS[kit.model.parts[ins.label].kind])
