@@ -128,8 +128,7 @@ def test_edit_in_browser(app, tmp_path):
         # fold: the slider's thumb, by keyboard
         hi = float(app.fold.value)
         page.get_by_role("slider").first.focus()
-        for _ in range(40):
-            page.keyboard.press("ArrowLeft")
+        page.keyboard.press("Home")  # (to its lowest alpha: one redraw, not one a step)
         wait(lambda: float(app.fold.value) < hi - 1e-3, what="the fold slider")
         # save
         page.get_by_role("button", name="Save").click()
