@@ -2,8 +2,8 @@
 
 Rows: the built-in cube (200 mm) and sphere (400 mm: at 200 mm its bars
 collide with M3 hardware) and the CCD suite's torus 10x5 (190 scissor units,
-500 mm), M3 hardware. The exact check runs over 32 alphas of the claimed
-range (or of the model's range when the capsules claim nothing) on
+700 mm: at 500 mm its parts meet expanded), M3 hardware. The exact check runs
+over 32 alphas of the claimed range (or of the model's range when the capsules claim nothing) on
 ``workers`` processes. "stage s" is the whole kit stage as ``linkcad kit``
 runs it (:func:`linkcad.kit.build.build_kit`: layers, solids, the check over
 32 alphas and the walk below the claim), what a user waits for before the
@@ -12,7 +12,7 @@ files are written.
 
 import time
 
-KIT_SUITE = (("cube", 200.0), ("sphere", 400.0), ("torus 10x5", 500.0))
+KIT_SUITE = (("cube", 200.0), ("sphere", 400.0), ("torus 10x5", 700.0))
 HEADER = (f"{'linkage':12} {'units':>5} {'parts':>6} {'model s':>8} {'solids s':>8} "
           f"{'claim s':>8} {'check s':>8} {'pairs':>7} {'ms/pair':>8} {'ok':>3} "
           f"{'alpha range':>17} {'stage s':>8}")
