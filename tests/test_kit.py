@@ -665,3 +665,29 @@ def test_parts_made_once_equal_the_parts_built_whole():
             assert meshes[label].volume == pytest.approx(ref.volume, rel=1e-9)
     bar = next(k for (kind, _), k in kinds.items() if kind == "bar")
     assert here[0][bar].volume < here[1][bar].volume - 0.1  # engraved, checked unengraved
+
+
+def test_bent_bars_may_be_claimed_below_the_straight_range():
+    """The bend goes on below alpha_min, where a joint blocks its unit's other straight
+    bar, down to where the unit's endpoint joints meet; the kit's claim and walk must
+    be allowed as far, or a bend's gain never reaches the kit (an optimised bunny at
+    400 mm was bent to 0.6293 and its kit stopped at alpha_min, 0.6339)."""
+    from copy import deepcopy
+
+    from linkcad.kit.build import model_floor, range_floor
+    from linkcad.linkage.mechanics import joint_limit
+
+    lk = deepcopy(builtin_linkage("torus"))
+    lk.polylines = {}
+    assert range_floor(lk, HW) == float(lk.alpha_range[0])  # straight bars: alpha_min
+    _bent(lk, [0], 1.0, False)
+    low = joint_limit(lk, HW)
+    assert low < lk.alpha_range[0] - 0.02
+    assert range_floor(lk, HW) == pytest.approx(low)
+    # the bars' own first collision still ends it (the cube's, 0.359, below alpha_min)
+    assert model_floor(lk, HW) == pytest.approx(model_floor(lk))  # (the torus's: 0.7256)
+    cube = deepcopy(builtin_linkage("cube"))
+    cube.polylines = {}
+    _bent(cube, [0], 1.0, False)
+    assert model_floor(cube) == float(cube.alpha_range[0])
+    assert model_floor(cube, HW) < model_floor(cube) - 0.01

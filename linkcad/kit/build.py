@@ -53,12 +53,25 @@ class Kit:
     laid: dict = field(default_factory=dict)  # label -> on the plate (kit.plates), once
 
 
-def model_floor(linkage):
-    """Lowest alpha the zero-thickness model allows: the earliest collision or alpha_min."""
+def range_floor(linkage, hw=None):
+    """Lowest alpha the kit may claim: alpha_min; bent bars pass around the joint that
+    ends a straight bar's range, so theirs goes on to where a unit's two endpoint
+    joints meet, as the bend did (:func:`linkcad.linkage.mechanics.joint_limit`)."""
+    lo = float(linkage.alpha_range[0])
+    if linkage.polylines and hw is not None:
+        from linkcad.linkage.mechanics import joint_limit
+
+        lo = min(lo, joint_limit(linkage, hw))
+    return lo
+
+
+def model_floor(linkage, hw=None):
+    """Lowest alpha the zero-thickness model allows: the earliest collision or
+    :func:`range_floor`."""
     from linkcad.collision.detector import earliest_collision
 
     a_star, _ = earliest_collision(linkage)
-    return max(float(linkage.alpha_range[0]), a_star or 0.0)
+    return max(range_floor(linkage, hw), a_star or 0.0)
 
 
 def best_stacking(linkage, hw, lo):
@@ -140,7 +153,7 @@ def build_kit(linkage, hw, samples=32, workers=2, progress=None, extend=8):
     progress : callable(stage: str, done: int, total: int) or None
     """
     say = progress or (lambda *a: None)
-    lo = model_floor(linkage)
+    lo = model_floor(linkage, hw)
     say("layers", 0, 1)
     model, claim, blocker = best_stacking(linkage, hw, lo)
     solids, meshes = make_parts(model.parts, hw, workers,
@@ -148,8 +161,8 @@ def build_kit(linkage, hw, samples=32, workers=2, progress=None, extend=8):
     messages, notes = [], []
     a_max = model.alpha_max
     with Clearance(model, linkage, meshes, hw.clearance, workers) as exact:
-        claim, report, true_range = _verify(exact, claim, lo, samples, extend, say, messages,
-                                            notes)
+        claim, report, true_range = _verify(exact, claim, lo, range_floor(linkage, hw),
+                                            samples, extend, say, messages, notes)
     flagged = not report.ok or claim is None
     if report.interferences or report.clearance_violations:
         first = max(report.interferences + report.clearance_violations, key=lambda f: f.alpha)
@@ -182,9 +195,9 @@ def build_kit(linkage, hw, samples=32, workers=2, progress=None, extend=8):
     return kit
 
 
-def _verify(exact, claim, lo, samples, extend, say, messages, notes):
-    """(claim, report, true_range) of the exact check (a :class:`Clearance`)."""
-    linkage = exact.linkage
+def _verify(exact, claim, lo, floor, samples, extend, say, messages, notes):
+    """(claim, report, true_range) of the exact check (a :class:`Clearance`); the walk
+    below the claim goes down to ``floor`` at most."""
     if claim is None:
         claim, report, msg = _exact_claim(exact, lo, samples, say)
         (messages if claim is None else notes).append(msg)
@@ -196,7 +209,7 @@ def _verify(exact, claim, lo, samples, extend, say, messages, notes):
     true_range = np.array(claim, float)
     alphas = report.alphas
     step = abs(alphas[-2] - alphas[-1]) if len(alphas) > 1 else 0.05
-    true_range[0] = _walk_down(exact, claim[0], step, float(linkage.alpha_range[0]), extend)
+    true_range[0] = _walk_down(exact, claim[0], step, floor, extend)
     return claim, report, true_range
 
 
