@@ -253,8 +253,11 @@ def test_deform_cli_writes_polylines_and_resumes(tmp_path):
 
     run = tmp_path / "cube"
     assert main(["design", "cube", "-o", str(run)]) == 0
+    straight_kit = json.loads((run / "linkage.json").read_text())["kit_contraction_ratio"]
     assert main(["deform", str(run), "--steps", "30", "--segments", "6"]) == 0
     doc = json.loads((run / "linkage.json").read_text())
+    # what the bent kit answers to: the straight bars' kit by design's model
+    assert doc["straight_kit_contraction_ratio"] == straight_kit
     assert doc["profile"] == {"width": HW.bar_width, "thickness": HW.bar_thickness}
     assert doc["joint_radius"] == HW.joint_radius
     for key in ("thick_collision_alpha", "deformed_contraction_ratio", "deform"):
@@ -269,6 +272,7 @@ def test_deform_cli_writes_polylines_and_resumes(tmp_path):
     gain = 100 * (1 - doc["deformed_contraction_ratio"] / doc["straight_contraction_ratio"])
     assert 'id="bending"' in html and f'<span class="gain">{gain:.1f}%</span>' in html
     assert f'<span class="bent">{len(lk.polylines)}</span>' in html
+    assert f'<span class="straight-kit">{straight_kit:.4f}</span>' in html
     # resume from the checkpoint: same answer, nothing re-solved past the end
     assert main(["deform", str(run), "--steps", "30", "--segments", "6", "--resume"]) == 0
     again = json.loads((run / "linkage.json").read_text())

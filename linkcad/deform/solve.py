@@ -250,6 +250,7 @@ def bent_linkage(linkage, hw, ch, res, steps, offset, chirality, budget, elapsed
     elapsed : float, s
     """
     out = linkage
+    straight_kit = out.extra.get("kit_contraction_ratio")  # design's model, straight bars
     out.polylines = polylines(ch, res.X)
     r_straight, r_bent = contraction_ratios(ch, linkage, res)
     dev = deviation(ch, res.X)  # per chain; a bar's two arms are chains 2b, 2b + 1
@@ -260,6 +261,7 @@ def bent_linkage(linkage, hw, ch, res, steps, offset, chirality, budget, elapsed
         "straight_contraction_ratio": r_straight,
         "deformed_alpha": res.alpha,
         "deformed_contraction_ratio": r_bent,
+        "straight_kit_contraction_ratio": straight_kit,
         "deform": {"steps": steps, "segments": ch.X0.shape[1] - 1, "stop": res.stop,
                    "layers": offset is not None,
                    "chirality": None if chirality is None else [int(c) for c in chirality],

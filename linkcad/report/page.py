@@ -64,7 +64,9 @@ def bending(lk):
     dict or None
         ``straight_alpha``, ``straight_ratio`` (the straight thick bars' end),
         ``bent_alpha``, ``bent_ratio``, ``gain`` (1 - bent / straight ratio),
-        ``bars`` (bent), ``max_deviation_mm`` and the solve's ``stop``.
+        ``bars`` (bent), ``max_deviation_mm``, the solve's ``stop`` and
+        ``straight_kit`` (the straight bars' kit ratio by design's model, which
+        the bent kit's solids answer to).
     """
     d = lk.get("deform")
     if not d or lk.get("straight_contraction_ratio") is None:
@@ -74,7 +76,8 @@ def bending(lk):
     return {"straight_alpha": lk.get("thick_collision_alpha"), "straight_ratio": r0,
             "bent_alpha": lk.get("deformed_alpha"), "bent_ratio": r1,
             "gain": None if r1 is None or not r0 else 1.0 - r1 / r0, "bars": bent,
-            "max_deviation_mm": d.get("max_deviation_mm"), "stop": d.get("stop", "")}
+            "max_deviation_mm": d.get("max_deviation_mm"), "stop": d.get("stop", ""),
+            "straight_kit": lk.get("straight_kit_contraction_ratio")}
 
 
 def _bom_table(path):
