@@ -206,13 +206,15 @@ def test_bars_bend_round_in_their_planes_not_into_the_next_layer():
     # layer penalty keeps every particle within its room, and the bend gets as far
     lk = builtin_linkage("cube")
     off = _straight_layers(lk)
+    # (the bends as they went: on the cube the joints end both where straight bars stop)
     _, free = solve.deform(lk, HW, steps=40, segments=12, max_nfev=30, bar_offset=off,
-                           limits=rods.Limits(max_out_of_plane=np.inf))
-    ch, res = solve.deform(lk, HW, steps=40, segments=12, max_nfev=30, bar_offset=off)
+                           limits=rods.Limits(max_out_of_plane=np.inf), keep_straight=False)
+    ch, res = solve.deform(lk, HW, steps=40, segments=12, max_nfev=30, bar_offset=off,
+                           keep_straight=False)
     moved = np.abs(np.einsum("cpk,ck->cp", free.X - ch.X0, ch.normal)).max()
     assert moved > HW.axial_gap / 2, "the free bend leaves its layer's room (else: no test)"
     assert np.abs(np.einsum("cpk,ck->cp", res.X - ch.X0, ch.normal)).max() <= HW.axial_gap / 2
-    assert res.alpha <= free.alpha + 1e-3 and res.alpha < res.straight_alpha
+    assert res.alpha <= free.alpha + 1e-3
     # the residual is zero on the layers, one per particle, and its Jacobian its derivative
     assert not np.any(energies.layer(ch, ch.X0)[0])
     r0, _ = energies.layer(ch, res.X)
@@ -242,7 +244,11 @@ def test_a_bend_stopped_early_keeps_the_straight_bars():
     from linkcad.linkage.mechanics import joint_limit
 
     alphas = solve.step_alphas(lk, 400, min(joint_limit(lk, HW), lk.alpha_range[0]))
-    assert alphas[res.step] == res.alpha
+    assert alphas[res.step] >= res.alpha > alphas[res.step + 1]
+    # where straight bars stop, to within the bisection: clear there, overlapping just past
+    for a, n in ((res.alpha, 0), (np.cos(np.arccos(res.alpha) + 1e-6), 1)):
+        M = bar_motion(lk, ch.alpha_max, a)
+        assert (len(energies.overlaps(ch, rods.posed(ch, ch.X0, M))) > 0) == n, a
 
 
 def test_deform_cli_writes_polylines_and_resumes(tmp_path):

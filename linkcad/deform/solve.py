@@ -48,13 +48,22 @@ def step_alphas(linkage, steps, floor=None):
     return a[(a <= hi + 1e-15) & (a >= lo - 1e-15)] if np.any(a <= hi) else np.array([hi])
 
 
-def straight_alpha(ch, linkage, alphas):
-    """Lowest step alpha before straight thick bars overlap."""
+def straight_alpha(ch, linkage, alphas, bisect=30):
+    """Lowest alpha before straight thick bars overlap: found on the steps, then bisected
+    (in theta) between the last clear step and the first that overlaps, so that the
+    bend's gain is measured from where straight bars stop, not from the step before."""
+
+    def clear(a):
+        return not len(overlaps(ch, posed(ch, ch.X0, bar_motion(linkage, ch.alpha_max, a))))
+
     last = float(linkage.alpha_range[1])
     for a in alphas:
-        M = bar_motion(linkage, ch.alpha_max, a)
-        if len(overlaps(ch, posed(ch, ch.X0, M))):
-            return last
+        if not clear(a):
+            good, bad = last, float(a)
+            for _ in range(bisect):
+                mid = float(np.cos(0.5 * (np.arccos(good) + np.arccos(bad))))
+                good, bad = (mid, bad) if clear(mid) else (good, mid)
+            return good
         last = float(a)
     return last
 
@@ -101,7 +110,8 @@ def _solve(ch, X, terms, motion, max_nfev, rounds=3, deadline=None):
 
 
 def deform(linkage, hw, steps=90, segments=None, limits=None, progress=None, start=None,
-           max_nfev=60, state=None, refine=5, time_budget=None, bar_offset=None, floor=None):
+           max_nfev=60, state=None, refine=5, time_budget=None, bar_offset=None, floor=None,
+           keep_straight=True):
     """Bend bars step by step as the linkage contracts (paper 5.3).
 
     Parameters
@@ -117,6 +127,9 @@ def deform(linkage, hw, steps=90, segments=None, limits=None, progress=None, sta
     refine : int
         A step whose overlaps the solve cannot remove is split in theta up to
         ``refine`` times, so contacts are met while they are shallow.
+    keep_straight : bool
+        Return the straight bars when they reach at least as far as the bend
+        (default); False: the bend as it went, to study it.
     start : dict or None
         Resume from ``{"X": (C, P, 3), "step": k}`` (the last accepted step).
     progress : callable(step, n_steps, alpha) or None
@@ -139,11 +152,11 @@ def deform(linkage, hw, steps=90, segments=None, limits=None, progress=None, sta
 
     with threadpool_limits(limits=1):
         return _deform(linkage, hw, steps, segments, limits, progress, start, max_nfev, state,
-                       refine, time_budget, bar_offset, floor)
+                       refine, time_budget, bar_offset, floor, keep_straight)
 
 
 def _deform(linkage, hw, steps, segments, limits, progress, start, max_nfev, state, refine,
-            time_budget, bar_offset, floor):
+            time_budget, bar_offset, floor, keep_straight):
     deadline = None if time_budget is None else time.monotonic() + time_budget
     limits = limits or Limits()
     out_of_plane = hw.axial_gap / 2 if limits.max_out_of_plane is None else \
@@ -217,10 +230,10 @@ def _deform(linkage, hw, steps, segments, limits, progress, start, max_nfev, sta
             progress(s + 1, len(alphas), target)
     else:
         best.stop = "reached the end of the mechanical range"
-    if s_alpha < best.alpha and not best.stop.startswith("time budget"):
+    if keep_straight and s_alpha <= best.alpha and not best.stop.startswith("time budget"):
         # the bend stopped (a limit) before straight bars would; (out of time, it resumes)
-        at = np.flatnonzero(alphas == s_alpha)
-        best = Result(ch.X0.copy(), s_alpha, int(at[0]) if len(at) else -1, s_alpha,
+        at = np.flatnonzero(alphas >= s_alpha)  # (the last whole step it passes)
+        best = Result(ch.X0.copy(), s_alpha, int(at[-1]) if len(at) else -1, s_alpha,
                       f"{best.stop}; straight bars reach further: kept straight", best.history)
     best.straight_alpha = s_alpha
     return ch, best
