@@ -464,3 +464,25 @@ def test_bench_deform_optimized_reports_the_pipeline(monkeypatch, tmp_path):
     assert row["repositioned_ends"] == (f"{kind} {a_star:.4f}" if a_star is not None
                                         else f"range {lk.alpha_range[0]:.4f}")
     assert 0 <= row["joint_limit_alpha"] <= lk.alpha_range[0]
+
+
+def test_bend_limits_measure_from_the_rest_arm_with_its_crank():
+    """A cranked arm's rest shape (pad, ramp, body) is not a bend: its deviation and
+    added curvature are zero, so the bend limits do not stop a cranked design at its
+    first step (they did: 4.3 mm 'off its straight arm' at alpha 0.9945 on the cube).
+    A particle moved 0.5 mm off the rest shape reads 0.5 mm, cranked or straight."""
+    lk = builtin_linkage("cube")
+    off, _ = rods.layer_offsets(lk, HW)
+    ch = rods.make_chains(lk, HW, segments=12, bar_offset=off)
+    b, k = ch.arm[:, 2], np.arange(len(ch.arm)) % 2
+    cranked = [c for c in range(len(b)) if off.cranks.get(int(b[c]), (-1,))[0] == k[c]]
+    assert cranked
+    assert np.allclose(energies.deviation(ch, ch.X0), 0, atol=1e-9)
+    assert np.allclose(energies.curvature(ch, ch.X0), 0, atol=1e-9)
+    for c in (cranked[0], next(c for c in range(len(b)) if c not in cranked)):
+        X = ch.X0.copy()
+        seg = X[c, 7] - X[c, 6]
+        side = np.cross(seg, ch.normal[c])
+        X[c, 6] += 0.5 * side / np.linalg.norm(side)  # in the plane, across the arm
+        assert energies.deviation(ch, X)[c] == pytest.approx(0.5, abs=1e-6)
+        assert energies.curvature(ch, X)[c] > 0

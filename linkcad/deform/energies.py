@@ -197,20 +197,28 @@ def residuals(ch, z, terms, active=None, base=None):
 
 # -- checks -----------------------------------------------------------------------
 def deviation(ch, X):
-    """Per chain: largest distance of a particle from its straight arm, mm."""
-    a, b = ch.X0[:, :1], ch.X0[:, -1:]
+    """Per chain: largest distance of a particle from its rest arm (the straight arm,
+    or a cranked arm's pad, ramp and body, ``ch.X0``), mm."""
+    a, b = ch.X0[:, None, :-1], ch.X0[:, None, 1:]  # (C, 1, P-1, 3) rest segments
     ab = b - a
-    t = np.clip(np.sum((X - a) * ab, axis=2) / np.sum(ab * ab, axis=2), 0, 1)
-    return np.linalg.norm(X - a - t[..., None] * ab, axis=2).max(axis=1)
+    q = X[:, :, None]
+    t = np.clip(np.sum((q - a) * ab, axis=3) / np.maximum(np.sum(ab * ab, axis=3), 1e-300),
+                0, 1)
+    d = np.linalg.norm(q - a - t[..., None] * ab, axis=3)  # (C, P, P-1)
+    return d.min(axis=2).max(axis=1)
+
+
+def _bend_vectors(X, l0):
+    e = np.diff(X, axis=1)
+    a, b = e[:, :-1], e[:, 1:]
+    return 2 * np.cross(a, b) / (l0[:, :-1] * l0[:, 1:] + np.sum(a * b, axis=2))[..., None]
 
 
 def curvature(ch, X):
-    """Per chain: largest discrete curvature |kb| / (mean rest segment), 1/mm."""
-    e = np.diff(X, axis=1)
+    """Per chain: largest discrete curvature the bend adds to the rest arm,
+    |kb - kb0| / (mean rest segment), 1/mm (a cranked arm's ramp is its rest shape)."""
     l0 = np.linalg.norm(np.diff(ch.X0, axis=1), axis=2)
-    a, b = e[:, :-1], e[:, 1:]
-    kb = 2 * np.linalg.norm(np.cross(a, b), axis=2) / (l0[:, :-1] * l0[:, 1:] +
-                                                         np.sum(a * b, axis=2))
+    kb = np.linalg.norm(_bend_vectors(X, l0) - _bend_vectors(ch.X0, l0), axis=2)
     return (kb / (0.5 * (l0[:, :-1] + l0[:, 1:]))).max(axis=1)
 
 

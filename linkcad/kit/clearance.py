@@ -407,6 +407,7 @@ class Clearance:
                for f in report.interferences + report.clearance_violations if f.alpha in index}
         hit |= {(ai, (y, x)) for ai, (x, y) in hit}
         self.clean |= {k for rep, k in keys.items() if rep not in hit}
+        self.done_fixed -= {p for _, p in hit}  # (a failing fixed pair is asked again)
         self._here()
         for rep in sorted(hit & set(same)):
             for ai, p, nd in same[rep]:
