@@ -134,7 +134,7 @@ def test_design_model_has_the_cranks_and_ends_where_the_kit_claim_does(sphere400
     lk = sphere400.linkage
     assert lk.extra["kit_contraction_ratio"] <= 0.45
     model = JointModel.of(lk, HW)
-    O, A, B, edge, joint, seg, seg_r, n_arms, K, seg_bar = rows(lk, model)
+    O, A, B, edge, joint, seg, seg_r, n_arms, K, seg_bar, _ = rows(lk, model)
     assert n_arms == 4 * lk.n_bars  # pad, ramp, body and the flat arm of every bar
     _, claim, blocker = best_stacking(lk, HW, model_floor(lk))
     assert claim is not None, blocker

@@ -9,6 +9,7 @@ import pytest
 from conftest import builtin_linkage
 
 from linkcad.collision import joint_ccd as jc
+from linkcad.collision import joint_kernels as jk
 from linkcad.collision import thick_parts
 from linkcad.deform import model as rods
 from linkcad.errors import LinkcadError
@@ -34,7 +35,7 @@ def test_first_negative_matches_dense_sampling():
     for _ in range(300):
         c = rng.normal(size=5)
         c[0] += rng.uniform(0.5, 3.0)  # mostly positive, some brief dips
-        got = jc.first_negative(c, 0.1, 1.5, 1e-11)
+        got = jk.first_negative(c, 0.1, 1.5, 1e-11)
         neg = np.flatnonzero(_g(c, phi) < 0)
         if len(neg) == 0:  # a root the grid misses is narrower than its step
             assert not np.isfinite(got) or _g(c, got) <= 1e-9
@@ -51,9 +52,9 @@ def test_first_negative_finds_a_brief_dip():
     eps = 1e-9
     c = np.array([1 + eps, -np.cos(1.0), -np.sin(1.0), 0.0, 0.0])
     c[0] -= 2 * eps
-    got = jc.first_negative(c, 0.0, 1.5, 1e-12)
+    got = jk.first_negative(c, 0.0, 1.5, 1e-12)
     assert abs(got - (1.0 - np.sqrt(2 * eps))) < 1e-6
-    assert not np.isfinite(jc.first_negative(np.array([1 + 1e-6, *c[1:]]), 0.0, 1.5, 1e-12))
+    assert not np.isfinite(jk.first_negative(np.array([1 + 1e-6, *c[1:]]), 0.0, 1.5, 1e-12))
 
 
 @pytest.mark.parametrize("points", [3, 4])
@@ -69,10 +70,10 @@ def test_first_contact_of_moving_segments_matches_dense_sampling(points):
         reach = rng.uniform(0.3, 3.0)
         if points == 3:
             d = _seg_dist(X[0], X[1], X[2])
-            got = jc.first_touch(O, A, B, 0, 1, 2, reach, 0.2, 1.4, 1e-11)
+            got = jk.first_touch(O, A, B, 0, 1, 2, reach, 0.2, 1.4, 1e-11)
         else:
             d = _seg_seg_dist(X[0], X[1], X[2], X[3])
-            got = jc.first_cross(O, A, B, 0, 1, 2, 3, reach, 0.2, 1.4, 1e-11)
+            got = jk.first_cross(O, A, B, 0, 1, 2, 3, reach, 0.2, 1.4, 1e-11)
         neg = np.flatnonzero(d < reach)
         if len(neg) == 0:  # a contact the grid misses is briefer than its step
             assert not np.isfinite(got) or d.min() < reach + 1e-3
@@ -427,7 +428,7 @@ def test_kit_model_contact_matches_dense_sampling():
     lk = builtin_linkage("cube")
     model = thick_parts.JointModel.of(lk, HW)
     a = jc.earliest_joint_contact(lk, model)[0]
-    O, A, B, edge, joint, seg, seg_r, n_arms, K, _ = thick_parts.rows(lk, model)
+    O, A, B, edge, joint, seg, seg_r, n_arms, K = thick_parts.rows(lk, model)[:9]
     # every piece as a segment (a joint: a degenerate one) with its radius
     P = np.vstack([np.column_stack([np.arange(K), np.arange(K)]), seg])
     rad = np.concatenate([np.full(K, model.radius), seg_r])
@@ -534,7 +535,7 @@ def test_incremental_joint_contact_equals_the_full_search(name):
     start = samples.initial_sample(problem, "ratio")
     pairs = _move_sequence(problem, start, 60, seed=3)
     assert len(pairs) >= 20
-    reused = 0
+    reused = relaid = 0
     for base, s in pairs:
         z = problem.joints.layer_rows(s.linkage)
         floor = s.detector.earliest()[0]
@@ -546,9 +547,12 @@ def test_incremental_joint_contact_equals_the_full_search(name):
             assert inc[0] == pytest.approx(full[0], abs=1e-9)
             assert inc[2] == full[2]
         st = thick_parts.rows(s.linkage, problem.joints, z)
-        moved = base.contact.moved(st)
-        reused += moved is not None and not moved.all()
-    assert reused >= len(pairs) // 2  # the cache was used, not bypassed
+        corr = base.contact.moved(st)
+        reused += corr is not None and not corr[0].all()
+        relaid += len(st[0]) != len(base.contact.rows[0])  # a bar end cranked or straightened
+    assert reused >= 0.9 * len(pairs)  # the cache was used, not bypassed, across layouts too
+    if name == "sphere":
+        assert relaid >= 5
 
 
 def test_mechanical_range_ends_where_the_kits_capsules_clear():
@@ -596,7 +600,7 @@ def test_design_model_holds_every_bolt_stack_of_the_kit():
     lk.extra["cranks"] = False  # straight bars: stacks that span two layers far apart
     st, chi = joints.first_stacking(lk, HW)
     model = thick_parts.JointModel.on(st, chi, HW)
-    O, A, B, edge, joint, seg, seg_r, n_arms, K, _ = thick_parts.rows(lk, model, st.z_rows)
+    O, A, B, edge, joint, seg, seg_r, n_arms, K = thick_parts.rows(lk, model, st.z_rows)[:9]
     a = lk.alpha_range[1]
     X = lk.center + O + a * A + np.sqrt(1 - a * a) * B
     caps = kit_capsules(build_model(lk, st, HW), lk, HW)
@@ -621,3 +625,58 @@ def seg_distance(p0, p1, q0, q1):
     from linkcad.collision.distance import segment_distance
 
     return segment_distance(p0, p1, q0, q1)
+
+
+def test_sweep_of_a_few_changed_boxes_solves_every_pair_they_are_in():
+    """With few boxes changed the sweep enumerates only their pairs (forward and back
+    along the sorted axis). Oracle: every pair of boxes meeting in all three axes with
+    a changed box, found by numpy and solved one by one, on the 400 mm sphere with M3
+    over three of its intervals, for masks of 1-8% of the boxes."""
+    import linkcad
+
+    d = linkcad.design("sphere", size=400, hardware="m3")
+    model = thick_parts.JointModel.following(d.linkage, HW)
+    O, A, B, edge, joint, seg, seg_r, n_arms, K = thick_parts.rows(d.linkage, model)[:9]
+    p_hi, p_lo = (np.arccos(a) for a in d.linkage.alpha_range)
+    rng = np.random.default_rng(5)
+    kit, coef = model.stack is not None, np.empty(5)
+    found = 0
+    for u in np.linspace(p_lo, p_hi, 4)[1:]:
+        w = u + 0.08
+        lo, hi = jk.joint_boxes(O, A, B, K, seg, seg_r, u, w, model.radius)
+        N = len(lo)
+        meet = np.all((lo[:, None] <= hi[None]) & (lo[None] <= hi[:, None]), axis=-1)
+        for frac in (0.01, 0.03, 0.08):
+            ch = rng.random(N) < frac
+            got = jk.sweep(O, A, B, lo, hi, edge, joint, seg, seg_r, n_arms, model.radius,
+                            model.bar_pairs, u, w, jc.PHI_TOL, False, kit, ch, np.empty((0, 3)))[:3]
+            i, j = np.nonzero(np.triu(meet & (ch[:, None] | ch[None]), 1))
+            want = (np.inf, -1, -1)
+            for a, b in zip(i, j):
+                phi = jk.pair_contact(O, A, B, edge, joint, seg, seg_r, n_arms, K, N, model.radius,
+                               model.bar_pairs, a, b, u, w, jc.PHI_TOL, False, kit, 0.0, 0.0,
+                               coef)
+                if (phi, a * N + b) < (want[0], want[1] * N + want[2]):
+                    want = (phi, a, b)
+            if not np.isfinite(want[0]):
+                assert not np.isfinite(got[0])
+                continue
+            # the bisection's end depends on the interval it is given (to PHI_TOL)
+            assert got[0] == pytest.approx(want[0], abs=4 * jc.PHI_TOL) and got[1:] == want[1:]
+            found += np.isfinite(want[0])
+    assert found >= 3  # contacts were there to find
+
+
+def test_compiled_part_boxes_equal_the_numpy_reference():
+    """joint_boxes (numba) holds to swept_part_boxes (numpy) on the 400 mm sphere's
+    parts with M3, over short and long intervals and a single pose."""
+    import linkcad
+
+    d = linkcad.design("sphere", size=400, hardware="m3")
+    model = thick_parts.JointModel.following(d.linkage, HW)
+    O, A, B, edge, joint, seg, seg_r, n_arms, K = thick_parts.rows(d.linkage, model)[:9]
+    for u, w in ((0.2, 0.3), (0.1, 1.4), (0.7, 0.7), (0.0, np.pi / 2)):
+        want = jc.swept_part_boxes(O, A, B, K, seg, seg_r, u, w, model.radius)
+        got = jk.joint_boxes(O, A, B, K, seg, seg_r, u, w, model.radius)
+        for g, x in zip(got, want):
+            np.testing.assert_allclose(g, x, rtol=0, atol=1e-9)

@@ -293,7 +293,8 @@ def axis_groups(linkage):
 
 def rows(linkage, model, z=None):
     """Rows (joint particles, the cranks' corners, then the hardware axes' ends), their
-    edge and joint ids, the segments (arms, then axes), their radii and bars.
+    edge and joint ids, the segments (arms, then axes), their radii and bars, and the
+    keys that name rows and boxes (particles, then segments) across layouts.
 
     ``z``: :meth:`JointModel.layer_rows` (computed when None). A bar's node arm
     whose end is off its body layer is three segments (pad, ramp, body,
@@ -301,6 +302,12 @@ def rows(linkage, model, z=None):
     hub's joint id (the hub's cross-section check covers the pad), the ramp's
     and body's corners a joint id of their own, so that the CCD checks the
     ramp and body against the hub's other units.
+
+    The last item, ``(row_keys, box_keys)`` (int64), names each row and box by what
+    it is (a bar end's particle, a crank's corner, an axis end; a straight arm, a
+    pad, ramp or body, an axis), not by its index: a sample that cranks another
+    bar shifts the indices but keeps the keys of the parts it did not change
+    (:meth:`linkcad.collision.joint_ccd.ContactSearch.moved`).
     """
     z = model.layer_rows(linkage) if z is None else np.asarray(z, float)
     if z is None:
@@ -310,6 +317,7 @@ def rows(linkage, model, z=None):
     O, A, B, edge, joint = particles(linkage, z)
     K = len(edge)
     nb = linkage.n_bars
+    row_keys, box_keys = [np.arange(K)], [np.arange(K)]
     if model.bar_radius > 0:
         cb, ck, (o1, a1, b1), (o2, a2, b2) = crank_rows(
             linkage, z, model.hardware if model.kit else None)
@@ -323,6 +331,9 @@ def rows(linkage, model, z=None):
                          np.column_stack([first + 1, first + 2]),
                          np.column_stack([first + 2, 3 * cb + 2])])
         seg_bar = np.concatenate([sb, cb, cb, cb])
+        end_id = 2 * cb + ck
+        box_keys += [K + 2 * sb + sk] + [K + 2 * nb + 3 * end_id + m for m in range(3)]
+        row_keys.append((K + 3 * end_id[:, None] + np.arange(3)).ravel())
         if n:
             rows3 = lambda x, y: np.stack([x, x, y], axis=1).reshape(-1, 3)  # noqa: E731
             O = np.vstack([O, rows3(o1, o2)])
@@ -345,8 +356,11 @@ def rows(linkage, model, z=None):
         seg = np.vstack([seg, ids]).astype(np.int64)
         seg_r = np.concatenate([seg_r, np.full(S, float(model.radius))])
         seg_bar = np.concatenate([seg_bar, row // 3])
+        row_keys.append(K + 6 * nb + np.arange(2 * S))
+        box_keys.append(K + 8 * nb + np.arange(S))
+    keys = (np.concatenate(row_keys).astype(np.int64), np.concatenate(box_keys).astype(np.int64))
     return (O, A, B, edge, joint, np.ascontiguousarray(seg, np.int64), seg_r, n_arms, K,
-            seg_bar)
+            seg_bar, keys)
 
 
 def crank_rows(linkage, z, hw):
@@ -377,8 +391,8 @@ def parts_box(linkage, model, alpha, bar_z=None, st=None):
     """Bounding box of the modelled parts at alpha (joints, bars, hardware axes with their
     radii), ((3,), (3,)) float, mm: the box the kit's parts fill, to within the capsules'
     margin. ``st``: the :func:`rows`, when the caller has them."""
-    O, A, B, edge, joint, seg, seg_r, n_arms, K, _ = rows(linkage, model, bar_z) \
-        if st is None else st
+    O, A, B, edge, joint, seg, seg_r, n_arms, K = (rows(linkage, model, bar_z)
+                                                   if st is None else st)[:9]
     s = np.sqrt(max(0.0, 1.0 - alpha * alpha))
     X = linkage.center + O + alpha * A + s * B
     rad = np.full(len(X), float(model.radius))
