@@ -199,7 +199,7 @@ def _search(st, model, p0, p1, intervals, base=None):
         return _earliest(hits), ContactSearch(st, p0, end, hits)
     start = p0
     if p0 < base.p0:  # a longer range than base's: all pairs there first
-        end, hits = _sweep_range(st, model, p0, min(base.p0, p1), intervals, None)
+        end, hits = _sweep_range(st, model, p0, min(base.p0, p1), intervals, None, collect=False)
         if len(hits) or base.p0 >= p1:
             return _earliest(hits), ContactSearch(st, p0, end, hits)
         start = base.p0
@@ -218,8 +218,8 @@ def _search(st, model, p0, p1, intervals, base=None):
         known = known[keep]
     b = min(base.end, p1)
     end, hits = b, np.zeros((0, 3))
-    if moved.any():
-        end, hits = _sweep_range(st, model, start, b, intervals, moved)
+    if moved.any():  # (4x longer intervals: few boxes moved, fewer sorts pay)
+        end, hits = _sweep_range(st, model, start, b, max(1, intervals // 4), moved)
         if not len(hits):
             end = b
     hits = np.vstack([hits, known[known[:, 0] <= end]])
@@ -232,7 +232,7 @@ def _search(st, model, p0, p1, intervals, base=None):
 HIT_BUFFER = 4096
 
 
-def _sweep_range(st, model, p0, p1, intervals, changed):
+def _sweep_range(st, model, p0, p1, intervals, changed, collect=True):
     """(end, hits) over [p0, p1] by intervals: the first interval with a contact, its end
     and every contact in it (pairs with a ``changed`` box only; None: all); or (p1, no
     hits). When the buffer overflows, the end is the first contact and it alone is kept."""
@@ -241,14 +241,14 @@ def _sweep_range(st, model, p0, p1, intervals, changed):
         changed = np.ones(K + len(seg), np.bool_)
     n = max(1, int(np.ceil(intervals * (p1 - p0) / (np.pi / 2) - 1e-9)))
     grid = np.linspace(p0, p1, n + 1)
-    buf = np.empty((HIT_BUFFER, 3))
+    buf = np.empty((HIT_BUFFER if collect else 0, 3))
     for u, w in zip(grid[:-1], grid[1:]):
         lo, hi = joint_boxes(O, A, B, K, seg, seg_r, u, w, model.radius)
         phi, i, j, nh = sweep(O, A, B, lo, hi, edge, joint, seg, seg_r, n_arms, model.radius,
                                model.bar_pairs, u, w, PHI_TOL, False, model.stack is not None,
                                changed, buf)
         if np.isfinite(phi):
-            if nh < 0:
+            if nh <= 0:
                 return phi, np.array([[phi, i, j]], float)
             return w, buf[:nh].copy()
     return p1, np.zeros((0, 3))

@@ -14,7 +14,7 @@ thick-part CCD that design and optimise score
 import numpy as np
 
 from linkcad.linkage.hubs import capsule_sizes, crank_elements, crank_gaps
-from linkcad.linkage.nodes import node_track_of_units, unit_directions
+from linkcad.linkage.nodes import memo, node_track_of_units, unit_directions
 
 #: The ramp of a bar's crank (:mod:`linkcad.linkage.layers`) rises at this slope, deg.
 CRANK_SLOPE = 60.0
@@ -107,10 +107,29 @@ def pins_along(linkage, hub):
     """
     m, _ = unit_directions(linkage)
     u = linkage.bar_unit
-    k = node_track_of_units(linkage)[u]
+    g = _node_groups(node_track_of_units(linkage)[u])  # (groups, G): a node's bars
     pin = linkage.plane_normal[u] * np.sign(np.asarray(hub, float))[:, None]
-    near = (k[:, None] == k[None, :]) & (u[:, None] != u[None, :])
-    return np.any(near & (m[u] @ pin.T > np.cos(np.radians(PIN_ALONG))), axis=1)
+    have = g >= 0
+    gb = np.maximum(g, 0)
+    near = have[:, :, None] & have[:, None, :] & (u[gb][:, :, None] != u[gb][:, None, :])
+    along = np.einsum("gai,gbi->gab", m[u[gb]], pin[gb]) > np.cos(np.radians(PIN_ALONG))
+    out = np.zeros(len(u), bool)
+    out[g[have]] = np.any(near & along, axis=2)[have]
+    return out
+
+
+def _node_groups(k):
+    """(groups, G) int: the indices with equal ``k``, one row per value, padded with -1."""
+    return memo("node_groups", (np.asarray(k),), lambda: _groups(np.asarray(k)))
+
+
+def _groups(k):
+    order = np.argsort(k, kind="stable")
+    _, start, count = np.unique(k[order], return_index=True, return_counts=True)
+    g = -np.ones((len(start), count.max(initial=1)), np.int64)
+    col = np.arange(len(k)) - np.repeat(start, count)
+    g[np.repeat(np.arange(len(start)), count), col] = order
+    return g
 
 
 def cranks(linkage, z, hw):
@@ -206,8 +225,14 @@ def crank_clashes(linkage, chirality, hub, body, side, arm, straight, hw, memo=N
         bad_nodes = [t for t in known if memo[int(t)][1]]
         nodes = np.setdiff1d(nodes, known)
     todo = np.isin(kb, nodes)
-    i, j = np.nonzero((kb[:, None] == kb[None, :]) & (u[:, None] != u[None, :])
-                      & ~straight[u][:, None] & todo[:, None])
+    g = _node_groups(kb)  # the pairs of bars of two units at one node, i cranked
+    gi, gj = g[:, :, None], g[:, None, :]
+    ok = (gi >= 0) & (gj >= 0)
+    gi, gj = np.broadcast_to(gi, ok.shape)[ok], np.broadcast_to(gj, ok.shape)[ok]
+    keep = (u[gi] != u[gj]) & ~straight[u][gi] & todo[gi]
+    i, j = gi[keep], gj[keep]
+    o = np.lexsort((j, i))  # the order of the dense form's nonzero
+    i, j = i[o], j[o]
     bad = crank_gaps(phis, el, i, j) <= 0.0 if len(i) else np.zeros(0, bool)
     new_bad = np.unique(kb[i[bad]])
     if memo is not None:
@@ -287,21 +312,18 @@ def partner_arms(linkage, z, hw):
     empty = np.zeros(0, int)
     if not len(cb):
         return empty, empty, empty, empty, np.zeros(0)
-    end = {(int(b), int(k)): i for i, (b, k) in enumerate(zip(cb, ck))}
-    rows = []
-    for b0, b1 in linkage.unit_bars:
-        ks = [next((k for k in range(2) if (b, k) in end), None) for b in (b0, b1)]
-        if None in ks:
-            continue
-        sides = [linkage.bar_ends[b, k, 1] for b, k in zip((b0, b1), ks)]
-        (lb, lk), (ub, uk) = ((b0, ks[0]), (b1, ks[1])) if sides[0] < 0 else \
-            ((b1, ks[1]), (b0, ks[0]))
-        i = end[(lb, lk)]
-        rows.append((lb, lk, ub, 1 - uk, arm[i] - a2[i]))
-    if not rows:
-        return empty, empty, empty, empty, np.zeros(0)
-    lb, lk, ub, uf, rho = (np.array(col) for col in zip(*rows))
-    return lb, lk, ub, uf, rho.astype(float)
+    idx = -np.ones((linkage.n_bars, 2), np.int64)
+    idx[cb, ck] = np.arange(len(cb))
+    first = np.where(idx[:, 0] >= 0, 0, np.where(idx[:, 1] >= 0, 1, -1))  # a cranked end
+    b0, b1 = linkage.unit_bars[:, 0], linkage.unit_bars[:, 1]
+    ok = (first[b0] >= 0) & (first[b1] >= 0)
+    b0, b1 = b0[ok], b1[ok]
+    k0, k1 = first[b0], first[b1]
+    low0 = linkage.bar_ends[b0, k0, 1] < 0  # the lower bar: its cranked end's side
+    lb, lk = np.where(low0, b0, b1), np.where(low0, k0, k1)
+    ub, uk = np.where(low0, b1, b0), np.where(low0, k1, k0)
+    i = idx[lb, lk]
+    return lb, lk, ub, 1 - uk, (arm[i] - a2[i]).astype(float)
 
 
 def _partner_angle(linkage, lb, lk, ub, uf, alpha):

@@ -14,8 +14,31 @@ def unit_vectors(v):
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 
+_MEMO = {}
+
+
+def memo(name, arrays, make):
+    """``make()``, kept (read-only) for the exact bytes of ``arrays``: an optimiser asks
+    the same question of one sample's linkage many times, and of unchanged topology."""
+    key = (name,) + tuple(a.tobytes() for a in arrays)
+    out = _MEMO.get(key)
+    if out is None:
+        if len(_MEMO) > 256:
+            _MEMO.clear()
+        out = make()
+        for a in out if isinstance(out, tuple) else (out,):
+            a.flags.writeable = False
+        _MEMO[key] = out
+    return out
+
+
 def node_track_of_units(linkage):
     """(U,) track index of each unit's graph-node track."""
+    return memo("node_track", (linkage.unit_tracks, linkage.track_node),
+                 lambda: _node_track_of_units(linkage))
+
+
+def _node_track_of_units(linkage):
     tr = linkage.unit_tracks
     is_node = linkage.track_node[tr] >= 0
     if not np.all(is_node.sum(axis=1) == 1):
@@ -28,6 +51,12 @@ def node_track_of_units(linkage):
 def unit_directions(linkage):
     """Per unit, the direction m from its node track to its hinge across the track and
     the counter-clockwise tangent ``tau = n x m`` (both (U, 3) unit)."""
+    return memo("unit_directions", (linkage.unit_tracks, linkage.track_node, linkage.n,
+                                     linkage.v, linkage.p, linkage.unit_hinge),
+                 lambda: _unit_directions(linkage))
+
+
+def _unit_directions(linkage):
     k = node_track_of_units(linkage)
     n = linkage.n[k]
     d = linkage.v[linkage.unit_hinge] - linkage.p[k]
