@@ -80,3 +80,24 @@ def test_shape_descriptions_count_right():
         if m:
             g = builtin_shape(name)[1]
             assert (len(g.nodes), len(g.edges)) == (int(m[1]), int(m[2])), name
+
+
+def test_build_optimises_a_design_that_folds_too_little_first(cube, capsys):
+    """``build``'s default ``--optimize auto``: a design whose kit is predicted to fold
+    less than 20% is annealed (RESCUE_BUDGET s, said on stderr) before its kit; one that
+    folds further, or ``--optimize 0``, is built as designed. (Measured end to end: the
+    bird at 400 mm with M3, designed 0.889, is built at 0.512 by its solids.)"""
+    from linkcad.cli import kit as cli_kit
+    from linkcad.cli.main import build_parser
+
+    link = cube.linkage
+    assert link.extra["kit_contraction_ratio"] <= cli_kit.RESCUE_ABOVE
+    assert cli_kit.rescue_budget(link) == 0.0
+    assert capsys.readouterr().err == ""
+    poor = type(link)(**{**link.__dict__, "extra": {**link.extra, "kit_contraction_ratio": 0.85}})
+    assert cli_kit.rescue_budget(poor) == cli_kit.RESCUE_BUDGET
+    err = capsys.readouterr().err
+    assert "0.850" in err and "--optimize 0" in err
+    args = build_parser().parse_args(["build", "cube"])
+    assert args.optimize == "auto"
+    assert build_parser().parse_args(["build", "cube", "--optimize", "0"]).optimize == 0.0

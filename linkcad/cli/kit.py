@@ -5,7 +5,7 @@ import time
 from pathlib import Path
 
 from linkcad.cli.common import add_design_options, run_hardware
-from linkcad.cli.options import count, duration_or_zero
+from linkcad.cli.options import count, duration_zero_or_auto
 from linkcad.errors import LinkcadError
 
 
@@ -24,8 +24,10 @@ def add_parsers(sub):
 
 def _build_parser(p):
     add_design_options(p)
-    p.add_argument("--optimize", default=0.0, type=duration_or_zero, metavar="DURATION",
-                   help="optimisation budget before the kit, e.g. 2m (default 0: none)")
+    p.add_argument("--optimize", default="auto", type=duration_zero_or_auto, metavar="DURATION",
+                   help="optimisation budget before the kit, e.g. 2m; 0: none; auto (the "
+                        "default): none, unless the design's kit is predicted to fold less "
+                        f"than {round(100 * (1 - RESCUE_ABOVE))}%%, then {RESCUE_BUDGET:.0f} s")
     p.add_argument("--seed", type=count(0), default=0)
     p.add_argument("--deform", action="store_true",
                    help="bend the bars (paper 5.3) before the kit: the kit's bars follow "
@@ -142,6 +144,31 @@ def _stage(module, argv):
     return ns.func(ns)
 
 
+#: ``--optimize auto``: a design whose kit is predicted to fold to more than this ratio
+#: of its volume (less than 20%) is annealed for RESCUE_BUDGET s before its kit
+RESCUE_ABOVE = 0.8
+RESCUE_BUDGET = 90.0
+
+
+def rescue_budget(linkage):
+    """``--optimize auto``: 0 for a design that folds well (its kit's predicted parts
+    ratio at most :data:`RESCUE_ABOVE`), else :data:`RESCUE_BUDGET`, said on stderr.
+
+    On the meshes makers bring, coarse automatic graphs often fold 10-20%: the
+    annealer, scoring the same thick parts, takes the bunny at 400 mm with M3 from
+    0.81 to about 0.46 in 30 s, and it never writes a worse linkage than its start."""
+    from linkcad.optimize.objective import folded
+
+    r = folded(linkage)
+    if r is not None and r <= RESCUE_ABOVE:
+        return 0.0
+    what = "is not predicted to fold" if r is None else f"is predicted to fold to {r:.3f} of " \
+        "its volume"
+    print(f"the design {what}: optimising it for {RESCUE_BUDGET:.0f} s first "
+          f"(--optimize 0 builds it as designed)", file=sys.stderr)
+    return RESCUE_BUDGET
+
+
 def cmd_build(args):
     from linkcad.cli.common import run_design
     from linkcad.linkage.model import read_linkage
@@ -157,6 +184,8 @@ def cmd_build(args):
     out, linkage = run_design(args)
     print(f"design: {out}/linkage.json")
     quiet = ["--no-report"] if args.no_report else []
+    if args.optimize == "auto":
+        args.optimize = rescue_budget(linkage)
     if args.optimize > 0:
         from linkcad.cli import optimize as cli_optimize
 

@@ -69,3 +69,8 @@ def duration(text, allow_zero=False):
 def duration_or_zero(text):
     """A duration that may be 0 (nothing)."""
     return duration(text, allow_zero=True)
+
+
+def duration_zero_or_auto(text):
+    """A duration, 0 (nothing) or ``auto`` (returned as the string)."""
+    return "auto" if str(text).strip() == "auto" else duration(text, allow_zero=True)
