@@ -89,13 +89,14 @@ def test_build_optimises_a_design_that_folds_too_little_first(cube, capsys):
     bird at 400 mm with M3, designed 0.889, is built at 0.512 by its solids.)"""
     from linkcad.cli import kit as cli_kit
     from linkcad.cli.main import build_parser
+    from linkcad.optimize.objective import RESCUE_ABOVE, RESCUE_BUDGET
 
     link = cube.linkage
-    assert link.extra["kit_contraction_ratio"] <= cli_kit.RESCUE_ABOVE
+    assert link.extra["kit_contraction_ratio"] <= RESCUE_ABOVE
     assert cli_kit.rescue_budget(link) == 0.0
     assert capsys.readouterr().err == ""
     poor = type(link)(**{**link.__dict__, "extra": {**link.extra, "kit_contraction_ratio": 0.85}})
-    assert cli_kit.rescue_budget(poor) == cli_kit.RESCUE_BUDGET
+    assert cli_kit.rescue_budget(poor) == RESCUE_BUDGET
     err = capsys.readouterr().err
     assert "0.850" in err and "--optimize 0" in err
     args = build_parser().parse_args(["build", "cube"])

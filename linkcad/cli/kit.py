@@ -23,6 +23,8 @@ def add_parsers(sub):
 
 
 def _build_parser(p):
+    from linkcad.optimize.objective import RESCUE_ABOVE, RESCUE_BUDGET
+
     add_design_options(p)
     p.add_argument("--optimize", default="auto", type=duration_zero_or_auto, metavar="DURATION",
                    help="optimisation budget before the kit, e.g. 2m; 0: none; auto (the "
@@ -144,29 +146,20 @@ def _stage(module, argv):
     return ns.func(ns)
 
 
-#: ``--optimize auto``: a design whose kit is predicted to fold to more than this ratio
-#: of its volume (less than 20%) is annealed for RESCUE_BUDGET s before its kit
-RESCUE_ABOVE = 0.8
-RESCUE_BUDGET = 90.0
-
-
 def rescue_budget(linkage):
-    """``--optimize auto``: 0 for a design that folds well (its kit's predicted parts
-    ratio at most :data:`RESCUE_ABOVE`), else :data:`RESCUE_BUDGET`, said on stderr.
-
-    On the meshes makers bring, coarse automatic graphs often fold 10-20%: the
-    annealer, scoring the same thick parts, takes the bunny at 400 mm with M3 from
-    0.81 to about 0.46 in 30 s, and it never writes a worse linkage than its start."""
+    """``--optimize auto`` (:func:`linkcad.optimize.objective.rescue_budget`), said on stderr
+    when it optimises."""
     from linkcad.optimize.objective import folded
+    from linkcad.optimize.objective import rescue_budget as budget
 
-    r = folded(linkage)
-    if r is not None and r <= RESCUE_ABOVE:
-        return 0.0
-    what = "is not predicted to fold" if r is None else f"is predicted to fold to {r:.3f} of " \
-        "its volume"
-    print(f"the design {what}: optimising it for {RESCUE_BUDGET:.0f} s first "
-          f"(--optimize 0 builds it as designed)", file=sys.stderr)
-    return RESCUE_BUDGET
+    t = budget(linkage)
+    if t > 0:
+        r = folded(linkage)
+        what = "is not predicted to fold" if r is None else \
+            f"is predicted to fold to {r:.3f} of its volume"
+        print(f"the design {what}: optimising it for {t:.0f} s first (--optimize 0 builds it "
+              "as designed)", file=sys.stderr)
+    return t
 
 
 def cmd_build(args):

@@ -61,6 +61,25 @@ def evaluate(linkage, detector=None, joints=None):
 FOLDS_BELOW = 0.9
 
 
+#: ``build --optimize auto``: a design whose kit is predicted to fold to more than this
+#: ratio of its volume (less than 20%) is annealed for RESCUE_BUDGET s before its kit
+RESCUE_ABOVE = 0.8
+RESCUE_BUDGET = 90.0
+
+
+def rescue_budget(linkage):
+    """Seconds of annealing ``build`` gives a design by default: 0 for one that folds
+    well (its kit's predicted ratio at most :data:`RESCUE_ABOVE`), else
+    :data:`RESCUE_BUDGET`.
+
+    On the meshes makers bring, coarse automatic graphs often fold only 10-20%; the
+    annealer, scoring the same thick parts, takes the bunny at 400 mm with M3 from
+    0.81 to about 0.46 in 30 s, and never writes a worse linkage than its start.
+    """
+    r = folded(linkage)
+    return 0.0 if r is not None and r <= RESCUE_ABOVE else RESCUE_BUDGET
+
+
 def folded(linkage):
     """How far a scored linkage folds, as its kit will: the parts' box ratio with hardware
     (``kit_contraction_ratio``), else the joints' (``contraction_ratio``)."""
