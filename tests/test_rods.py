@@ -252,10 +252,15 @@ def test_a_bend_stopped_early_keeps_the_straight_bars():
 
 
 def test_deform_cli_writes_polylines_and_resumes(tmp_path):
+    """The cube's bend gets no further than its straight bars (its joints end both): the
+    run records the bend, writes no polylines (so the kit is the straight design's, its
+    claim from the capsules) and the report says the bars stay straight; resuming gives
+    the same answer. A bend kept as it went writes a polyline per bar that reads back."""
     import json
 
     from linkcad.cli.main import main
-    from linkcad.linkage.model import read_linkage
+    from linkcad.deform.model import layers_or_planes
+    from linkcad.linkage.model import Linkage, read_linkage
 
     run = tmp_path / "cube"
     assert main(["design", "cube", "-o", str(run)]) == 0
@@ -270,20 +275,27 @@ def test_deform_cli_writes_polylines_and_resumes(tmp_path):
         assert key in doc
     assert doc["deform"]["layers"] is True  # bent where the kit puts the bars
     assert set(doc["deform"]["chirality"]) <= {-1, 1}
-    lk = read_linkage(run / "linkage.json")  # validates every polyline against its joints
-    assert len(lk.polylines) == lk.n_bars
+    assert doc["deform"]["kept_straight"] is True and "kept straight" in doc["deform"]["stop"]
+    lk = read_linkage(run / "linkage.json")
+    assert lk.polylines == {}  # the kit builds the straight design
     assert (run / "linkage.straight.json").is_file()
     # the report says what bending gained, from these fields
     html = (run / "report.html").read_text()
     gain = 100 * (1 - doc["deformed_contraction_ratio"] / doc["straight_contraction_ratio"])
     assert 'id="bending"' in html and f'<span class="gain">{gain:.1f}%</span>' in html
-    assert f'<span class="bent">{len(lk.polylines)}</span>' in html
-    assert f'<span class="straight-kit">{straight_kit:.4f}</span>' in html
+    assert '<span class="bent">0</span>' in html and 'class="kept-straight"' in html
     # resume from the checkpoint: same answer, nothing re-solved past the end
     assert main(["deform", str(run), "--steps", "30", "--segments", "6", "--resume"]) == 0
     again = json.loads((run / "linkage.json").read_text())
     assert again["deformed_alpha"] == doc["deformed_alpha"]
-    assert np.allclose(again["bars"][3]["polyline"], doc["bars"][3]["polyline"])
+    # the bend as it went (keep_straight=False): a polyline per bar, valid on read
+    base = read_linkage(run / "linkage.straight.json")
+    off, chi, _ = layers_or_planes(base, HW)
+    ch, res = solve.deform(base, HW, steps=8, segments=6, bar_offset=off, keep_straight=False)
+    assert not res.kept_straight
+    out = solve.bent_linkage(base, HW, ch, res, 8, off, chi, None, 1.0)
+    back = Linkage.from_dict(json.loads(json.dumps(out.to_dict())))
+    assert len(back.polylines) == base.n_bars and back.extra["deform"]["kept_straight"] is False
 
 
 def test_time_budget_stops_early_and_resume_finishes_the_same():

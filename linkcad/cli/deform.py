@@ -103,7 +103,8 @@ def cmd_deform(args):
     print(f"wrote {src}: straight thick bars to alpha {res.straight_alpha:.4f} "
           f"(ratio {out.extra['straight_contraction_ratio']:.3f}); bent to alpha "
           f"{res.alpha:.4f} (ratio {out.extra['deformed_contraction_ratio']:.3f}); "
-          f"stopped: {res.stop}")
+          f"stopped: {res.stop}" + ("; no polylines written, the kit keeps the straight bars"
+                                    if res.kept_straight else ""))
     from linkcad.cli.common import update_report
 
     if not args.no_report:

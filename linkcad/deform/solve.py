@@ -36,6 +36,7 @@ class Result:
     straight_alpha: float
     stop: str
     history: list = field(default_factory=list)
+    kept_straight: bool = False  # the bend got no further than straight bars: X is X0
 
 
 def step_alphas(linkage, steps, floor=None):
@@ -234,7 +235,8 @@ def _deform(linkage, hw, steps, segments, limits, progress, start, max_nfev, sta
         # the bend stopped (a limit) before straight bars would; (out of time, it resumes)
         at = np.flatnonzero(alphas >= s_alpha)  # (the last whole step it passes)
         best = Result(ch.X0.copy(), s_alpha, int(at[-1]) if len(at) else -1, s_alpha,
-                      f"{best.stop}; straight bars reach further: kept straight", best.history)
+                      f"{best.stop}; straight bars reach further: kept straight", best.history,
+                      kept_straight=True)
     best.straight_alpha = s_alpha
     return ch, best
 
@@ -264,7 +266,9 @@ def bent_linkage(linkage, hw, ch, res, steps, offset, chirality, budget, elapsed
     """
     out = linkage
     straight_kit = out.extra.get("kit_contraction_ratio")  # design's model, straight bars
-    out.polylines = polylines(ch, res.X)
+    # kept straight: no polylines, so that the kit is the straight design's (its claim
+    # from the capsules, with the hubs' exemptions), not bent bars that happen to be straight
+    out.polylines = {} if res.kept_straight else polylines(ch, res.X)
     r_straight, r_bent = contraction_ratios(ch, linkage, res)
     dev = deviation(ch, res.X)  # per chain; a bar's two arms are chains 2b, 2b + 1
     out.extra.update({
@@ -276,6 +280,7 @@ def bent_linkage(linkage, hw, ch, res, steps, offset, chirality, budget, elapsed
         "deformed_contraction_ratio": r_bent,
         "straight_kit_contraction_ratio": straight_kit,
         "deform": {"steps": steps, "segments": ch.X0.shape[1] - 1, "stop": res.stop,
+                   "kept_straight": bool(res.kept_straight),
                    "layers": offset is not None,
                    "chirality": None if chirality is None else [int(c) for c in chirality],
                    "time_budget_s": budget,

@@ -66,7 +66,8 @@ def bending(lk):
         ``bent_alpha``, ``bent_ratio``, ``gain`` (1 - bent / straight ratio),
         ``bars`` (bent), ``max_deviation_mm``, the solve's ``stop`` and
         ``straight_kit`` (the straight bars' kit ratio by design's model, which
-        the bent kit's solids answer to).
+        the bent kit's solids answer to) and ``kept_straight`` (the bend got no
+        further than straight bars, which the kit then keeps).
     """
     d = lk.get("deform")
     if not d or lk.get("straight_contraction_ratio") is None:
@@ -77,7 +78,8 @@ def bending(lk):
             "bent_alpha": lk.get("deformed_alpha"), "bent_ratio": r1,
             "gain": None if r1 is None or not r0 else 1.0 - r1 / r0, "bars": bent,
             "max_deviation_mm": d.get("max_deviation_mm"), "stop": d.get("stop", ""),
-            "straight_kit": lk.get("straight_kit_contraction_ratio")}
+            "straight_kit": lk.get("straight_kit_contraction_ratio"),
+            "kept_straight": bool(d.get("kept_straight"))}
 
 
 def _bom_table(path):
