@@ -145,6 +145,13 @@ def cranks(linkage, z, hw):
         The arm's length, end to hinge.
     """
     z = np.asarray(z, float)
+    lk = linkage
+    return memo("cranks", (z, lk.p, lk.n, lk.L, lk.v, lk.bar_ends, lk.bar_hinge, lk.bar_unit,
+                           lk.track_node, lk.unit_tracks, lk.unit_hinge, lk.plane_normal),
+                lambda: _cranks(linkage, z, hw), extra=hw)
+
+
+def _cranks(linkage, z, hw):
     t = linkage.bar_ends[:, :, 0]
     want = (linkage.track_node[t] >= 0) & (np.abs(z[:, :2] - z[:, 2:]) > 1e-9)
     if hw is None:

@@ -17,10 +17,11 @@ def unit_vectors(v):
 _MEMO = {}
 
 
-def memo(name, arrays, make):
-    """``make()``, kept (read-only) for the exact bytes of ``arrays``: an optimiser asks
-    the same question of one sample's linkage many times, and of unchanged topology."""
-    key = (name,) + tuple(a.tobytes() for a in arrays)
+def memo(name, arrays, make, extra=()):
+    """``make()``, kept (read-only) for the exact bytes of ``arrays`` (and the hashable
+    ``extra``): an optimiser asks the same question of one sample's linkage many times,
+    and of unchanged topology."""
+    key = (name, extra) + tuple(np.ascontiguousarray(a).tobytes() for a in arrays)
     out = _MEMO.get(key)
     if out is None:
         if len(_MEMO) > 256:
