@@ -84,7 +84,7 @@ def test_shape_descriptions_count_right():
 
 def test_build_optimises_a_design_that_folds_too_little_first(cube, capsys):
     """``build``'s default ``--optimize auto``: a design whose kit is predicted to fold
-    less than 20% is annealed (RESCUE_BUDGET s, said on stderr) before its kit; one that
+    less than 30% is annealed (RESCUE_BUDGET s, said on stderr) before its kit; one that
     folds further, or ``--optimize 0``, is built as designed. (Measured end to end: the
     bird at 400 mm with M3, designed 0.889, is built at 0.512 by its solids.)"""
     from linkcad.cli import kit as cli_kit

@@ -4,7 +4,7 @@ For every built-in and every mesh in ``../shared/meshes`` at one size (400 mm by
 default), what ``linkcad build MESH --size 400`` gives: nodes, the narrowest
 gap between units around a node's track, the ratio design predicted for the kit's
 parts, the seconds ``build``'s default ``--optimize auto`` anneals a design that
-folds less than 20% (:func:`linkcad.optimize.objective.rescue_budget`), whether a
+folds less than 30% (:func:`linkcad.optimize.objective.rescue_budget`), whether a
 kit was built (or why not), the ratio predicted for the kit that is built and
 the ratio its solids reach, the parts and hardware counts, whether every STL is
 watertight, and the time.

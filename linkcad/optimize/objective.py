@@ -62,8 +62,8 @@ FOLDS_BELOW = 0.9
 
 
 #: ``build --optimize auto``: a design whose kit is predicted to fold to more than this
-#: ratio of its volume (less than 20%) is annealed for RESCUE_BUDGET s before its kit
-RESCUE_ABOVE = 0.8
+#: ratio of its volume (less than 30%) is annealed for RESCUE_BUDGET s before its kit
+RESCUE_ABOVE = 0.7
 RESCUE_BUDGET = 90.0
 
 
@@ -72,7 +72,7 @@ def rescue_budget(linkage):
     well (its kit's predicted ratio at most :data:`RESCUE_ABOVE`), else
     :data:`RESCUE_BUDGET`.
 
-    On the meshes makers bring, coarse automatic graphs often fold only 10-20%; the
+    On the meshes makers bring, coarse automatic graphs often fold only 10-25%; the
     annealer, scoring the same thick parts, takes the bunny at 400 mm with M3 from
     0.81 to about 0.46 in 30 s, and never writes a worse linkage than its start.
     """
