@@ -84,21 +84,24 @@ def test_shape_descriptions_count_right():
 
 def test_build_optimises_a_design_that_folds_too_little_first(cube, capsys):
     """``build``'s default ``--optimize auto``: a design whose kit is predicted to fold
-    less than 30% is annealed (RESCUE_BUDGET s, said on stderr) before its kit; one that
-    folds further, or ``--optimize 0``, is built as designed. (Measured end to end: the
-    bird at 400 mm with M3, designed 0.889, is built at 0.512 by its solids.)"""
+    less than 30% is annealed first, with a fixed sample count (so it repeats with the
+    seed; fewer samples for more units), said on stderr; one that folds further, or
+    ``--optimize 0``, is built as designed. (Measured end to end: the bird at 400 mm
+    with M3, designed 0.889, is built at 0.574 by its solids.)"""
     from linkcad.cli import kit as cli_kit
     from linkcad.cli.main import build_parser
-    from linkcad.optimize.objective import RESCUE_ABOVE, RESCUE_BUDGET
+    from linkcad.optimize.objective import RESCUE_ABOVE, RESCUE_SAMPLES, RESCUE_UNITS
 
     link = cube.linkage
     assert link.extra["kit_contraction_ratio"] <= RESCUE_ABOVE
-    assert cli_kit.rescue_budget(link) == 0.0
+    assert cli_kit.rescue_samples(link) == 0
     assert capsys.readouterr().err == ""
     poor = type(link)(**{**link.__dict__, "extra": {**link.extra, "kit_contraction_ratio": 0.85}})
-    assert cli_kit.rescue_budget(poor) == RESCUE_BUDGET
+    assert link.n_units <= RESCUE_UNITS and cli_kit.rescue_samples(poor) == RESCUE_SAMPLES
     err = capsys.readouterr().err
-    assert "0.850" in err and "--optimize 0" in err
+    assert "0.850" in err and "--optimize 0" in err and str(RESCUE_SAMPLES) in err
+    many = type(link)(**{**poor.__dict__, "unit_tracks": np.repeat(link.unit_tracks, 4, axis=0)})
+    assert cli_kit.rescue_samples(many) == int(RESCUE_SAMPLES * RESCUE_UNITS / many.n_units)
     args = build_parser().parse_args(["build", "cube"])
     assert args.optimize == "auto"
     assert build_parser().parse_args(["build", "cube", "--optimize", "0"]).optimize == 0.0

@@ -582,7 +582,7 @@ def test_bench_kit_meshes_row_of_the_cube():
     row = one("cube", "cube", 200.0, samples=4, workers=1)
     assert row["kit"] and row["watertight"] and not disagreements(row), row
     assert row["nodes"] == 8 and row["min_angle_deg"] == pytest.approx(120.0, abs=1e-6)
-    assert row["optimised_s"] == 0 and row["designed"] == row["predicted"]  # it folds: as designed
+    assert row["annealed_samples"] == 0 and row["designed"] == row["predicted"]  # as designed
 
 
 def test_a_bar_longer_than_the_plate_prints_along_its_diagonal():

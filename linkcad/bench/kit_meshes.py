@@ -3,8 +3,8 @@
 For every built-in and every mesh in ``../shared/meshes`` at one size (400 mm by
 default), what ``linkcad build MESH --size 400`` gives: nodes, the narrowest
 gap between units around a node's track, the ratio design predicted for the kit's
-parts, the seconds ``build``'s default ``--optimize auto`` anneals a design that
-folds less than 30% (:func:`linkcad.optimize.objective.rescue_budget`), whether a
+parts, the samples ``build``'s default ``--optimize auto`` anneals a design that
+folds less than 30% with (:func:`linkcad.optimize.objective.rescue_samples`), whether a
 kit was built (or why not), the ratio predicted for the kit that is built and
 the ratio its solids reach, the parts and hardware counts, whether every STL is
 watertight, and the time.
@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-HEADER = (f"{'shape':10} {'size':>5} {'nodes':>5} {'min deg':>7} {'designed':>8} {'opt s':>5} "
+HEADER = (f"{'shape':10} {'size':>5} {'nodes':>5} {'min deg':>7} {'designed':>8} {'anneal':>6} "
           f"{'kit':>4} {'predicted':>9} {'solids':>7} {'printed':>7} {'hardware':>8} "
           f"{'tight':>5} {'s':>6}  why not")
 TOLERANCE = 0.10  # solids ratio against the predicted one, relative
@@ -52,11 +52,11 @@ def one(name, spec, size, samples, workers):
 
     import linkcad
     from linkcad.errors import LinkcadError
-    from linkcad.optimize.objective import rescue_budget
+    from linkcad.optimize.objective import rescue_samples
 
     t0 = time.perf_counter()
     row = {"shape": name, "size_mm": size, "nodes": None, "min_angle_deg": None, "kit": False,
-           "designed": None, "optimised_s": 0.0, "predicted": None, "solids": None, "printed": None, "hardware": None,
+           "designed": None, "annealed_samples": 0, "predicted": None, "solids": None, "printed": None, "hardware": None,
            "watertight": None, "seconds": None, "why_not": ""}
     try:
         with warnings.catch_warnings():
@@ -65,10 +65,10 @@ def one(name, spec, size, samples, workers):
         row["nodes"] = int(len(d.graph.nodes))
         row["min_angle_deg"] = narrowest(d.linkage, d.graph)
         row["designed"] = row["predicted"] = d.linkage.extra.get("kit_contraction_ratio")
-        budget = rescue_budget(d.linkage)
-        if budget > 0:  # as build's --optimize auto (its --min-dihedral 30 too)
-            d = linkcad.reposition(d, time_budget=budget, seed=0, min_dihedral=30.0)
-            row["optimised_s"] = budget
+        n = rescue_samples(d.linkage)
+        if n > 0:  # as build's --optimize auto (its --min-dihedral 30 too)
+            d = linkcad.reposition(d, samples=n, seed=0, min_dihedral=30.0)
+            row["annealed_samples"] = n
             row["predicted"] = d.linkage.extra.get("kit_contraction_ratio")
         kit = linkcad.build_kit(d, samples=samples, workers=workers)
     except LinkcadError as exc:
@@ -100,7 +100,7 @@ def format_row(r):
     f = lambda v, spec: "-" if v is None else format(v, spec)  # noqa: E731
     return (f"{r['shape']:10} {r['size_mm']:5.0f} {f(r['nodes'], '5d')} "
             f"{f(r['min_angle_deg'], '7.1f')} {f(r['designed'], '8.3f')} "
-            f"{f(r['optimised_s'], '5.0f')} {'yes' if r['kit'] else 'no':>4} "
+            f"{f(r['annealed_samples'], '6d')} {'yes' if r['kit'] else 'no':>4} "
             f"{f(r['predicted'], '9.3f')} {f(r['solids'], '7.3f')} {f(r['printed'], '7d')} "
             f"{f(r['hardware'], '8d')} {f(r['watertight'], '>5')} {f(r['seconds'], '6.0f')}  "
             f"{r['why_not'][:90]}")

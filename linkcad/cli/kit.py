@@ -23,13 +23,14 @@ def add_parsers(sub):
 
 
 def _build_parser(p):
-    from linkcad.optimize.objective import RESCUE_ABOVE, RESCUE_BUDGET
+    from linkcad.optimize.objective import RESCUE_ABOVE
 
     add_design_options(p)
     p.add_argument("--optimize", default="auto", type=duration_zero_or_auto, metavar="DURATION",
                    help="optimisation budget before the kit, e.g. 2m; 0: none; auto (the "
                         "default): none, unless the design's kit is predicted to fold less "
-                        f"than {round(100 * (1 - RESCUE_ABOVE))}%%, then {RESCUE_BUDGET:.0f} s")
+                        f"than {round(100 * (1 - RESCUE_ABOVE))}%%, then a fixed number of "
+                        "samples (about a minute; repeats with --seed)")
     p.add_argument("--seed", type=count(0), default=0)
     p.add_argument("--deform", action="store_true",
                    help="bend the bars (paper 5.3) before the kit: the kit's bars follow "
@@ -146,20 +147,20 @@ def _stage(module, argv):
     return ns.func(ns)
 
 
-def rescue_budget(linkage):
-    """``--optimize auto`` (:func:`linkcad.optimize.objective.rescue_budget`), said on stderr
-    when it optimises."""
+def rescue_samples(linkage):
+    """``--optimize auto`` (:func:`linkcad.optimize.objective.rescue_samples`), said on
+    stderr when it optimises."""
     from linkcad.optimize.objective import folded
-    from linkcad.optimize.objective import rescue_budget as budget
+    from linkcad.optimize.objective import rescue_samples as samples
 
-    t = budget(linkage)
-    if t > 0:
+    n = samples(linkage)
+    if n > 0:
         r = folded(linkage)
         what = "is not predicted to fold" if r is None else \
             f"is predicted to fold to {r:.3f} of its volume"
-        print(f"the design {what}: optimising it for {t:.0f} s first (--optimize 0 builds it "
-              "as designed)", file=sys.stderr)
-    return t
+        print(f"the design {what}: optimising it first ({n} annealing samples, about a "
+              "minute; --optimize 0 builds it as designed)", file=sys.stderr)
+    return n
 
 
 def cmd_build(args):
@@ -177,13 +178,15 @@ def cmd_build(args):
     out, linkage = run_design(args)
     print(f"design: {out}/linkage.json")
     quiet = ["--no-report"] if args.no_report else []
+    samples = 0
     if args.optimize == "auto":
-        args.optimize = rescue_budget(linkage)
-    if args.optimize > 0:
+        samples, args.optimize = rescue_samples(linkage), 0.0
+    if samples or args.optimize > 0:
         from linkcad.cli import optimize as cli_optimize
 
-        code = _stage(cli_optimize, ["optimize", str(out), "--time-budget", str(args.optimize),
-                                     "--seed", str(args.seed), "--min-dihedral", "30"] + quiet)
+        how = ["--samples", str(samples)] if samples else ["--time-budget", str(args.optimize)]
+        code = _stage(cli_optimize, ["optimize", str(out)] + how +
+                      ["--seed", str(args.seed), "--min-dihedral", "30"] + quiet)
         if code:
             return code
     if args.deform:

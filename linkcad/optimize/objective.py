@@ -62,22 +62,28 @@ FOLDS_BELOW = 0.9
 
 
 #: ``build --optimize auto``: a design whose kit is predicted to fold to more than this
-#: ratio of its volume (less than 30%) is annealed for RESCUE_BUDGET s before its kit
+#: ratio of its volume (less than 30%) is annealed before its kit
 RESCUE_ABOVE = 0.7
-RESCUE_BUDGET = 90.0
+#: annealing samples per chain it gets (a fixed count, so that the kit repeats with the
+#: seed): this many up to RESCUE_UNITS scissor units, fewer in proportion above, about a
+#: minute here (2 cores) whatever the size
+RESCUE_SAMPLES = 20000
+RESCUE_UNITS = 40
 
 
-def rescue_budget(linkage):
-    """Seconds of annealing ``build`` gives a design by default: 0 for one that folds
-    well (its kit's predicted ratio at most :data:`RESCUE_ABOVE`), else
-    :data:`RESCUE_BUDGET`.
+def rescue_samples(linkage):
+    """Annealing samples ``build`` gives a design by default: 0 for one that folds well
+    (its kit's predicted ratio at most :data:`RESCUE_ABOVE`), else
+    :data:`RESCUE_SAMPLES` (scaled down above :data:`RESCUE_UNITS` units).
 
     On the meshes makers bring, coarse automatic graphs often fold only 10-25%; the
     annealer, scoring the same thick parts, takes the bunny at 400 mm with M3 from
-    0.81 to about 0.46 in 30 s, and never writes a worse linkage than its start.
+    0.81 to about 0.46 in a minute, and never writes a worse linkage than its start.
     """
     r = folded(linkage)
-    return 0.0 if r is not None and r <= RESCUE_ABOVE else RESCUE_BUDGET
+    if r is not None and r <= RESCUE_ABOVE:
+        return 0
+    return int(RESCUE_SAMPLES * min(1.0, RESCUE_UNITS / max(int(linkage.n_units), 1)))
 
 
 def folded(linkage):
