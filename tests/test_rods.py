@@ -296,6 +296,12 @@ def test_deform_cli_writes_polylines_and_resumes(tmp_path):
     out = solve.bent_linkage(base, HW, ch, res, 8, off, chi, None, 1.0)
     back = Linkage.from_dict(json.loads(json.dumps(out.to_dict())))
     assert len(back.polylines) == base.n_bars and back.extra["deform"]["kept_straight"] is False
+    # its kit is predicted where the bend got to, no longer as the straight design
+    from linkcad.collision.thick_parts import JointModel, parts_ratio
+
+    want = parts_ratio(base, JointModel.following(base, HW), res.alpha)
+    assert back.extra["kit_contraction_ratio"] == pytest.approx(want, rel=1e-12)
+    assert back.extra["straight_kit_contraction_ratio"] == straight_kit != want
 
 
 def test_time_budget_stops_early_and_resume_finishes_the_same():

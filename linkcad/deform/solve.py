@@ -270,6 +270,13 @@ def bent_linkage(linkage, hw, ch, res, steps, offset, chirality, budget, elapsed
     # from the capsules, with the hubs' exemptions), not bent bars that happen to be straight
     out.polylines = {} if res.kept_straight else polylines(ch, res.X)
     r_straight, r_bent = contraction_ratios(ch, linkage, res)
+    if not res.kept_straight and straight_kit is not None:
+        # the bent kit's prediction: the parts' box where the bend got to (a bend moves
+        # bars a few mm, never a joint), not the straight design's
+        from linkcad.collision.thick_parts import JointModel, parts_ratio
+
+        out.extra["kit_contraction_ratio"] = parts_ratio(out, JointModel.following(out, hw),
+                                                         float(res.alpha))
     dev = deviation(ch, res.X)  # per chain; a bar's two arms are chains 2b, 2b + 1
     out.extra.update({
         "profile": {"width": hw.bar_width, "thickness": hw.bar_thickness},
