@@ -211,19 +211,15 @@ def _buildable(link, hw):
     return bool(gaps.min() >= hub_min_angle(hw, margin=0.0) and fits(link, hw))
 
 
-def coarsest_needed(mesh, hw, max_valence=4):
-    """(graph, ratio): the automatic graph (of :data:`NODE_COUNTS` nodes) whose kit folds
-    furthest at the mesh's size with ``hw`` (the finest within :data:`FOLD_SLACK` of it)
-    and the ratio it folds to; when none folds, (the finest whose hubs can be stacked and
-    whose units the joints do not block (the design then says at which size it folds),
-    else the finest that can be made, None)."""
-    from linkcad.errors import LinkcadError
+def automatic_candidates(mesh, hw, max_valence=4):
+    """(graph, zero-thickness linkage) of each automatic graph of :data:`NODE_COUNTS`
+    nodes that can be made on the mesh, finest first, keeping the angle the hubs of
+    ``hw`` need at every node."""
     from linkcad.graph.autograph import propose_graph
     from linkcad.linkage.design import design_linkage
     from linkcad.linkage.hubs import hub_min_angle
-    from linkcad.optimize.objective import FOLDS_BELOW, folded_at
 
-    first, buildable, angle, folding = None, None, hub_min_angle(hw), []
+    angle = hub_min_angle(hw)
     for k in NODE_COUNTS:
         try:
             g = propose_graph(mesh, nodes=min(k, len(mesh.vertices)), max_valence=max_valence,
@@ -232,6 +228,21 @@ def coarsest_needed(mesh, hw, max_valence=4):
                                      source="automatic graph")
         except LinkcadError:
             continue
+        yield g, link
+
+
+def coarsest_needed(mesh, hw, max_valence=4):
+    """(graph, ratio): the automatic graph (of :data:`NODE_COUNTS` nodes) whose kit folds
+    furthest at the mesh's size with ``hw`` (the finest within :data:`FOLD_SLACK` of it)
+    and the ratio it folds to; when none folds, (the finest whose hubs can be stacked and
+    whose units the joints do not block (the design then says at which size it folds),
+    else the finest that can be made, None)."""
+    from linkcad.graph.autograph import propose_graph
+    from linkcad.linkage.hubs import hub_min_angle
+    from linkcad.optimize.objective import FOLDS_BELOW, folded_at
+
+    first, buildable, folding = None, None, []
+    for g, link in automatic_candidates(mesh, hw, max_valence):
         first = first or g
         if buildable is None and _buildable(link, hw):
             buildable = g  # (a kit at some larger size)
@@ -243,7 +254,7 @@ def coarsest_needed(mesh, hw, max_valence=4):
         return next((g, r) for r, g in folding if r <= best + FOLD_SLACK)
     first = buildable or first
     if first is None:
-        return propose_graph(mesh, max_valence=max_valence, min_angle=angle), None
+        return propose_graph(mesh, max_valence=max_valence, min_angle=hub_min_angle(hw)), None
     return first, None
 
 
@@ -347,9 +358,17 @@ def folding_size(shape_or_mesh, hardware="m3", graph=None, base=200.0, nodes=Non
         raise LinkcadError("a kit's size needs real hardware", item="hardware",
                            fix="give a preset, e.g. hardware='m3'")
     mesh, builtin, _ = surface(shape_or_mesh, base)
-    g, source = graph_for(mesh, builtin, graph, nodes, max_valence, hw, fallback=False)
-    link, _ = design_linkage(mesh, g, None, max_valence=max_valence, source=source)
-    k = folding_scale(link, hw, upper=upper)
+    if graph is None and nodes is None and builtin is None:
+        # a mesh's automatic graph is chosen at the size it is built at, so every candidate
+        # counts: a coarser one (longer arms) may fold at a smaller size
+        ks = [folding_scale(link, hw, upper=upper)
+              for _, link in automatic_candidates(mesh, hw, max_valence)]
+        ks = [k for k in ks if k is not None]
+        k = min(ks) if ks else None
+    else:
+        g, source = graph_for(mesh, builtin, graph, nodes, max_valence, hw, fallback=False)
+        link, _ = design_linkage(mesh, g, None, max_valence=max_valence, source=source)
+        k = folding_scale(link, hw, upper=upper)
     if k is None:
         raise LinkcadError(f"no size up to {base * upper:.0f} mm lets the kit's parts fold "
                            f"below {FOLDS_BELOW:g} of their volume with {hw.name} hardware",

@@ -483,6 +483,28 @@ def test_fit_size_is_the_smallest_at_which_the_kit_folds():
     assert fitted_size(args, HW, 200.0) == 200.0  # folds as it is
 
 
+def test_fit_size_of_a_mesh_counts_every_automatic_graph():
+    """A mesh's automatic graph is chosen at the size it is built at, so --fit-size asks
+    every candidate graph: the bunny's finer graph at 200 mm folds only at 576 mm, its
+    8-node one at about 310 mm; the fitted size is the latter, design there folds, and
+    at 0.95 of it no candidate does."""
+    import linkcad
+    from conftest import shared_mesh
+
+    from linkcad.api import automatic_candidates, folding_size, surface
+    from linkcad.optimize.objective import FOLDS_BELOW, folded_at
+
+    path = str(shared_mesh("bunny"))
+    size = folding_size(path, HW)
+    assert size < 400
+    d = linkcad.design(path, size=size, hardware=HW)
+    assert d.linkage.extra["kit_contraction_ratio"] < FOLDS_BELOW
+    mesh = surface(path, 0.95 * size)[0]
+    for _, link in automatic_candidates(mesh, HW):
+        r = folded_at(link, HW)
+        assert r is None or r >= FOLDS_BELOW
+
+
 def test_too_narrow_hub_is_refused_naming_the_node():
     """An automatic graph on the bird has two units 16 deg apart at a node: no flat-plate
     hub clears them, and the error says which node and what to do."""
