@@ -300,8 +300,9 @@ def sweep(O, A, B, lo, hi, edge, joint, seg, seg_r, n_arms, r, bar_pairs, p0, p1
                 i, j = min(i0, j0), max(i0, j0)
                 if not (changed[i] or changed[j]):
                     continue
-                phi = pair_contact(O, A, B, edge, joint, seg, seg_r, n_arms, K, N, r, bar_pairs, i, j,
-                            p0, p1 if collect else min(p1, best), tol, depth, kit, c0, s0, coef)
+                phi = pair_contact(O, A, B, edge, joint, seg, seg_r, n_arms, K, N, r,
+                                   bar_pairs, i, j, p0, p1 if collect else min(p1, best), tol,
+                                   depth, kit, c0, s0, coef)
                 if depth:
                     total += phi
                 else:
@@ -322,8 +323,9 @@ def sweep(O, A, B, lo, hi, edge, joint, seg, seg_r, n_arms, r, bar_pairs, p0, p1
             if not _meet(lo, hi, i0, j0, ay, az):
                 continue
             i, j = min(i0, j0), max(i0, j0)
-            phi = pair_contact(O, A, B, edge, joint, seg, seg_r, n_arms, K, N, r, bar_pairs, i, j,
-                        p0, p1 if collect else min(p1, best), tol, False, kit, c0, s0, coef)
+            phi = pair_contact(O, A, B, edge, joint, seg, seg_r, n_arms, K, N, r, bar_pairs,
+                               i, j, p0, p1 if collect else min(p1, best), tol, False, kit,
+                               c0, s0, coef)
             best, bi, bj, nh = _keep(phi, i, j, N, best, bi, bj, hits, nh)
         for b in range(a - 1, -1, -1):  # back: the unchanged ones reaching this box
             j0 = order[b]
@@ -332,8 +334,9 @@ def sweep(O, A, B, lo, hi, edge, joint, seg, seg_r, n_arms, r, bar_pairs, p0, p1
             if changed[j0] or hi[j0, ax] < lo[i0, ax] or not _meet(lo, hi, i0, j0, ay, az):
                 continue
             i, j = min(i0, j0), max(i0, j0)
-            phi = pair_contact(O, A, B, edge, joint, seg, seg_r, n_arms, K, N, r, bar_pairs, i, j,
-                        p0, p1 if collect else min(p1, best), tol, False, kit, c0, s0, coef)
+            phi = pair_contact(O, A, B, edge, joint, seg, seg_r, n_arms, K, N, r, bar_pairs,
+                               i, j, p0, p1 if collect else min(p1, best), tol, False, kit,
+                               c0, s0, coef)
             best, bi, bj, nh = _keep(phi, i, j, N, best, bi, bj, hits, nh)
     return best, bi, bj, nh
 
