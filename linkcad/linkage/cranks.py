@@ -14,7 +14,8 @@ thick-part CCD that design and optimise score
 import numpy as np
 
 from linkcad.linkage.hubs import capsule_sizes, crank_elements, crank_gaps
-from linkcad.linkage.nodes import memo, node_track_of_units, unit_directions
+from linkcad.linkage.nodes import memo as cached  # (crank_clashes has a "memo" of its own)
+from linkcad.linkage.nodes import node_track_of_units, unit_directions
 
 #: The ramp of a bar's crank (:mod:`linkcad.linkage.layers`) rises at this slope, deg.
 CRANK_SLOPE = 60.0
@@ -120,7 +121,7 @@ def pins_along(linkage, hub):
 
 def _node_groups(k):
     """(groups, G) int: the indices with equal ``k``, one row per value, padded with -1."""
-    return memo("node_groups", (np.asarray(k),), lambda: _groups(np.asarray(k)))
+    return cached("node_groups", (np.asarray(k),), lambda: _groups(np.asarray(k)))
 
 
 def _groups(k):
@@ -146,9 +147,9 @@ def cranks(linkage, z, hw):
     """
     z = np.asarray(z, float)
     lk = linkage
-    return memo("cranks", (z, lk.p, lk.n, lk.L, lk.v, lk.bar_ends, lk.bar_hinge, lk.bar_unit,
-                           lk.track_node, lk.unit_tracks, lk.unit_hinge, lk.plane_normal),
-                lambda: _cranks(linkage, z, hw), extra=hw)
+    return cached("cranks", (z, lk.p, lk.n, lk.L, lk.v, lk.bar_ends, lk.bar_hinge, lk.bar_unit,
+                             lk.track_node, lk.unit_tracks, lk.unit_hinge, lk.plane_normal),
+                  lambda: _cranks(linkage, z, hw), extra=hw)
 
 
 def _cranks(linkage, z, hw):
