@@ -56,7 +56,8 @@ def one(name, spec, size, samples, workers):
 
     t0 = time.perf_counter()
     row = {"shape": name, "size_mm": size, "nodes": None, "min_angle_deg": None, "kit": False,
-           "designed": None, "annealed_samples": 0, "predicted": None, "solids": None, "printed": None, "hardware": None,
+           "designed": None, "annealed_samples": 0, "predicted": None, "solids": None,
+           "printed": None, "hardware": None,
            "watertight": None, "seconds": None, "why_not": ""}
     try:
         with warnings.catch_warnings():
