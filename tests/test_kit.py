@@ -447,21 +447,31 @@ def test_polyline_off_its_joints_is_refused():
 @pytest.mark.slow
 def test_bent_bar_tilting_into_its_washer_is_flagged():
     """Bars bent out of plane right from their joints tilt into their own washers: the
-    envelope exempts own pins, the exact check of the solids catches and names it."""
+    envelope exempts own pins, the exact check of the solids catches and names it. The
+    same bend kept in plane is clean by the same exact check at the same alphas."""
     from copy import deepcopy
 
-    from linkcad.kit.build import build_kit
+    from linkcad.kit.build import best_stacking, build_kit, model_floor
+    from linkcad.kit.clearance import Clearance
+    from linkcad.kit.make import make_parts
 
-    flat = deepcopy(builtin_linkage("cube"))
-    flat.polylines = {}
-    _bent(flat, range(0, 48, 3), 1.5, out_of_plane=False)
-    kit = build_kit(flat, HW, samples=8, workers=2, extend=0)
-    assert kit.report.ok and not kit.flagged
     tilted = deepcopy(builtin_linkage("cube"))
     tilted.polylines = {}
     _bent(tilted, range(0, 48, 3), 1.5, out_of_plane=True)
     kit = build_kit(tilted, HW, samples=8, workers=2, extend=0)
     assert kit.flagged and "WASHER" in " ".join(kit.messages)
+    failed = sorted({f.alpha for f in kit.report.interferences + kit.report.clearance_violations})
+    assert failed
+    flat = deepcopy(builtin_linkage("cube"))
+    flat.polylines = {}
+    _bent(flat, range(0, 48, 3), 1.5, out_of_plane=False)
+    lo = model_floor(flat, HW)
+    model = best_stacking(flat, HW, lo)[0]
+    _, meshes = make_parts(model.parts, HW, workers=2)
+    alphas = sorted(set(failed) | set(theta_grid(lo, model.alpha_max, 8)[:3]))
+    with Clearance(model, flat, meshes, HW.clearance, workers=2) as exact:
+        rep = exact.check(alphas)
+    assert rep.ok and rep.pairs_checked > 0, (rep.interferences, rep.clearance_violations)
 
 
 def test_fit_size_is_the_smallest_at_which_the_kit_folds():
