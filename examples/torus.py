@@ -3,9 +3,10 @@
     python examples/torus.py [OUT]       # default out/examples/torus
 
 The built-in torus's inner ring has narrow gaps between its units: with M3
-hubs its kit folds only at about 1.4 m, which ``folding_size`` finds; the
-kit stage then checks that every printed part fits the build plate (the
-preset's ``[print] plate``) and says which does not.
+hubs its own 6 x 4 grid's kit folds only from about 780 mm, which
+``folding_size`` finds (a design at a smaller size takes the torus's 7 x 3 grid
+instead); the kit stage then checks that every printed part fits the build
+plate (the preset's ``[print] plate``) and says which does not.
 """
 
 import sys

@@ -181,17 +181,45 @@ def builtin_or_automatic(mesh, builtin, hw, max_valence=4):
         own = None
     if own is not None and own < FOLDS_BELOW:
         return builtin, "built-in graph"
-    auto, ratio = coarsest_needed(mesh, hw, max_valence)
-    if ratio is None or (own is not None and ratio >= own):
-        return builtin, "built-in graph"
     from linkcad.errors import warn
 
     size = float(np.ptp(mesh.vertices, axis=0).max())
+    why = "its joints block it" if own is None else f"to {own:.3f}"
+    alt = _best_alternative(mesh, builtin, hw, max_valence, size)
+    if alt is not None:
+        ratio, label, graph = alt
+        warn(f"the built-in graph's kit would not fold at {size:.0f} mm with {hw.name} "
+             f"hardware ({why}); using {label} ({len(graph.nodes)} nodes), whose kit folds "
+             f"to {ratio:.3f} (--graph or --fit-size keep the built-in one)")
+        return graph, "built-in graph"
+    auto, ratio = coarsest_needed(mesh, hw, max_valence)
+    if ratio is None or (own is not None and ratio >= own):
+        return builtin, "built-in graph"
     warn(f"the built-in graph's kit would not fold at {size:.0f} mm with {hw.name} hardware "
-         f"({'its joints block it' if own is None else f'to {own:.3f}'}); using an automatic "
-         f"graph of {len(auto.nodes)} nodes that folds to {ratio:.3f} (--graph or --fit-size "
-         f"keep the built-in one)")
+         f"({why}); using an automatic graph of {len(auto.nodes)} nodes that folds to "
+         f"{ratio:.3f} (--graph or --fit-size keep the built-in one)")
     return auto, "automatic graph"
+
+
+def _best_alternative(mesh, builtin, hw, max_valence, size):
+    """(ratio, label, graph) of the built-in shape's other graph whose kit folds furthest
+    (:func:`linkcad.graph.shapes.builtin_alternatives`), or None when none folds."""
+    from linkcad.errors import LinkcadError
+    from linkcad.graph.shapes import builtin_alternatives
+    from linkcad.linkage.design import design_linkage
+    from linkcad.optimize.objective import FOLDS_BELOW, folded_at
+
+    best = None
+    for label, graph in builtin_alternatives(builtin.meta.get("shape"), size):
+        try:
+            link, graph = design_linkage(mesh, graph, None, max_valence=max_valence,
+                                         source=label)
+            r = folded_at(link, hw)
+        except LinkcadError:
+            continue
+        if r is not None and r < FOLDS_BELOW and (best is None or r < best[0]):
+            best = (r, label, graph)
+    return best
 
 
 #: Node counts an automatic graph tries with hardware, finest first.

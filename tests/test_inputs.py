@@ -197,6 +197,26 @@ def test_builtin_graph_that_does_not_fold_at_the_size_gives_way():
     assert len(kept.graph.nodes) == 30
 
 
+def test_builtin_torus_takes_its_grid_that_folds():
+    # the built-in torus's 6 x 4 grid does not fold at 400 mm with M3 (its parts meet as it
+    # opens); its 7 x 3 grid does: design takes that, on the same surface, and says so
+    import linkcad
+    from linkcad.errors import LinkcadWarning
+    from linkcad.graph.shapes import builtin_alternatives
+    from linkcad.optimize.objective import FOLDS_BELOW
+
+    with pytest.warns(LinkcadWarning, match=r"using the torus's 7 x 3 grid \(21 nodes\)"):
+        d = linkcad.design("torus", size=400, hardware="m3")
+    assert len(d.graph.nodes) == 21 and len(d.graph.edges) == 38
+    assert d.linkage.extra["kit_contraction_ratio"] < FOLDS_BELOW
+    assert d.mesh.nearest.on_surface(d.graph.nodes)[1].max() < 0.5  # mm: on the torus
+    own = linkcad.api.surface("torus", 400)[1]
+    assert len(own.nodes) == 24
+    assert {g.meta["grid"][0] * g.meta["grid"][1] for _, g in builtin_alternatives("torus")} \
+        >= {21, 32}
+    assert builtin_alternatives("sphere") == []
+
+
 @pytest.mark.parametrize("suffix", [".obj", ".stl", ".ply", ".off", ".glb"])
 def test_every_mesh_format_loads_and_scales(tmp_path, suffix):
     import trimesh

@@ -12,6 +12,10 @@ test suite runs end to end.
 - ``torus``: genus 1 like the paper's BOB, a 6 x 4 grid less three edges of
   the inner ring (24 nodes, 45 edges, 90 scissor units); finer grids need a
   model larger than 200 mm for M3 joints on the inner ring.
+
+A shape may have other graphs (:data:`ALTERNATIVES`): the torus's other grids,
+which ``design`` tries when its own graph's kit would not fold at the size asked
+(:func:`linkcad.api.builtin_or_automatic`).
 """
 
 
@@ -106,6 +110,23 @@ DESCRIPTIONS = {
                  "surface normals to stay coplanar",
     "torus": "genus 1, like the paper's BOB: a 6 x 4 grid (24 nodes, 45 edges, 90 units)",
 }
+
+
+#: A built-in shape's other graphs: (around, across the tube) grids of the torus, finest
+#: first. With M3 joints at 400 mm the 6 x 4 grid's parts meet already expanded, the
+#: 7 x 3 grid's kit folds to 0.84 and the 8 x 4 grid's to 0.85.
+ALTERNATIVES = {"torus": [(8, 4), (7, 4), (8, 3), (7, 3), (6, 3), (5, 4)]}
+
+
+def builtin_alternatives(name, size=200.0):
+    """(label, graph) of each of a built-in shape's other graphs (:data:`ALTERNATIVES`),
+    on the same mesh as :func:`builtin_shape` at ``size``, mm."""
+    out = []
+    for nu, nv in ALTERNATIVES.get(name, []):
+        _, graph = prepared(*torus_grid(nu=nu, nv=nv), size=size, source=name)
+        graph.meta.update({"shape": name, "size": float(size), "grid": [nu, nv]})
+        out.append((f"the {name}'s {nu} x {nv} grid", graph))
+    return out
 
 
 def shape_names():
