@@ -15,7 +15,7 @@ test suite runs end to end.
 
 A shape may have other graphs (:data:`ALTERNATIVES`): the torus's other grids,
 which ``design`` tries when its own graph's kit would not fold at the size asked
-(:func:`linkcad.api.builtin_or_automatic`).
+(:func:`linkcad.optimize.graphs.builtin_or_automatic`).
 """
 
 
