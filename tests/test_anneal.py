@@ -162,6 +162,32 @@ def test_rejects_small_dihedral(problem):
     assert anneal.evaluate(p, cur.P, cur.L, cur.n, "volume") == (None, "dihedral")
 
 
+def test_units_on_opposite_sides_of_a_track_are_not_a_narrow_pair():
+    """Paper 5.2's dihedral check keeps units from crowding a hub. Two units on opposite
+    sides of a node's track are coplanar but 180 deg apart: the torus's units around its
+    ring are such pairs (the angle between their planes, 0, used to pin every sample of
+    a torus grid to its start). The smallest dihedral at each node is its narrowest gap
+    around the track, measured independently by sorting azimuths (hub_gaps)."""
+    from linkcad.linkage.model import dihedral_angles, node_unit_pairs
+    from linkcad.linkage.nodes import hub_gaps, node_units
+
+    mesh, graph = builtin_shape("torus")
+    from linkcad.linkage.design import design_linkage
+
+    lk, graph = design_linkage(mesh, graph, None)
+    pairs, node = node_unit_pairs(graph.edges, len(graph.nodes))
+    ang = dihedral_angles(lk, pairs)
+    N = lk.plane_normal
+    planes = np.degrees(np.arccos(np.clip(np.abs(np.sum(N[pairs[:, 0]] * N[pairs[:, 1]], 1)),
+                                          0, 1)))
+    flat = planes < 1.0
+    assert flat.sum() >= len(graph.nodes) // 2 and np.all(ang[flat] > 179.0)
+    gaps = np.degrees(hub_gaps(lk, node_units(lk)))
+    narrowest = np.array([ang[node == k].min() for k in range(len(graph.nodes))])
+    assert narrowest == pytest.approx(gaps.min(axis=1), abs=1e-6)
+    assert samples.Problem(mesh, graph, lk, None).min_dihedral == 15.0  # not relaxed to 0
+
+
 def test_rejects_blocked_mechanism(problem):
     from linkcad.presets import Hardware
 

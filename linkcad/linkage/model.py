@@ -434,10 +434,16 @@ def node_unit_pairs(edges, n_nodes):
 
 
 def dihedral_angles(linkage, pairs):
-    """Angle between the planes of each unit pair, (K,) float, deg."""
-    N = linkage.plane_normal
-    c = np.abs(np.einsum("ij,ij->i", N[pairs[:, 0]], N[pairs[:, 1]]))
-    return np.degrees(np.arccos(np.clip(c, 0, 1)))
+    """Dihedral angle of each pair of units sharing a node's track (paper 5.2), (K,) float,
+    deg: the angle around the track between the two units' half-planes (from the track
+    to each unit's hinge). Units on opposite sides of the track are coplanar but 180 deg
+    apart, which no hub minds; the angle between their planes (0) would call them
+    the narrowest pair."""
+    from linkcad.linkage.nodes import unit_directions
+
+    m, _ = unit_directions(linkage)
+    c = np.einsum("ij,ij->i", m[pairs[:, 0]], m[pairs[:, 1]])
+    return np.degrees(np.arccos(np.clip(c, -1, 1)))
 
 
 def _units(v):

@@ -266,7 +266,7 @@ def sampled_alpha_range(frames, hardware, base=None):
 
 
 def dihedral_min(linkage, unit_pairs):
-    """Smallest angle between the planes of units sharing a node's track, deg."""
+    """Smallest dihedral angle at a node (:func:`dihedral_angles`), deg."""
     return float(dihedral_angles(linkage, unit_pairs).min())
 
 
