@@ -32,8 +32,9 @@ def add_parsers(sub):
                         "(the paper's: may shrink the expanded shape), angle")
     p.add_argument("--min-dihedral", default=15.0,
                    type=number(0.0, 90.0, low_open=False, high_open=True, unit=" deg"),
-                   help="smallest angle between the planes of units at a node, deg (default "
-                        "15; kits need room for their hubs: 30-45)")
+                   help="smallest angle around a node's track between two of its units "
+                        "(paper 5.2's dihedral), deg (default 15; kits need room for their "
+                        "hubs: 30-45)")
     p.add_argument("--ignore-joints", action="store_true",
                    help="with hardware, score the zero-thickness bars only (the paper's "
                         "optimiser); by default thick parts on their layers (joints, joints "
