@@ -148,3 +148,24 @@ def test_rebuild_names_the_bad_edge():
         rebuild_linkage(link, P, n, link.L[:nn])
     assert str(full.value) == str(fast.value)
     assert str(fast.value).startswith("edges[3]: tracks of nodes 1 and 3 are both along")
+
+
+def test_memo_answers_for_the_same_bytes_only_and_read_only():
+    from linkcad.linkage.memo import memo
+
+    calls = []
+
+    def make(x):
+        calls.append(1)
+        return x * 2.0, np.arange(3)
+
+    a = np.array([1.0, 2.0])
+    first = memo("test_memo", (a,), lambda: make(a))
+    again = memo("test_memo", (a.copy(),), lambda: make(a))  # equal bytes: kept
+    assert again is first and len(calls) == 1
+    b = np.array([1.0, 2.0 + 1e-15])
+    other = memo("test_memo", (b,), lambda: make(b))  # one ulp apart: asked again
+    assert other is not first and len(calls) == 2
+    assert memo("test_memo", (a,), lambda: make(a), extra="m4") is not first  # extra counts
+    with pytest.raises(ValueError):
+        first[0][0] = 0.0  # read-only: a caller cannot corrupt the next sample's answer

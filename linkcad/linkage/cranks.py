@@ -14,7 +14,7 @@ thick-part CCD that design and optimise score
 import numpy as np
 
 from linkcad.linkage.hubs import capsule_sizes, crank_elements, crank_gaps
-from linkcad.linkage.nodes import memo as cached  # (crank_clashes has a "memo" of its own)
+from linkcad.linkage.memo import memo as cached  # (crank_clashes has a "memo" of its own)
 from linkcad.linkage.nodes import node_track_of_units, unit_directions
 
 #: The ramp of a bar's crank (:mod:`linkcad.linkage.layers`) rises at this slope, deg.

@@ -8,29 +8,11 @@ Topology and geometry only; the layer rule that uses them is
 import numpy as np
 
 from linkcad.errors import LinkcadError
+from linkcad.linkage.memo import memo
 
 
 def unit_vectors(v):
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
-
-
-_MEMO = {}
-
-
-def memo(name, arrays, make, extra=()):
-    """``make()``, kept (read-only) for the exact bytes of ``arrays`` (and the hashable
-    ``extra``): an optimiser asks the same question of one sample's linkage many times,
-    and of unchanged topology."""
-    key = (name, extra) + tuple(np.ascontiguousarray(a).tobytes() for a in arrays)
-    out = _MEMO.get(key)
-    if out is None:
-        if len(_MEMO) > 256:
-            _MEMO.clear()
-        out = make()
-        for a in out if isinstance(out, tuple) else (out,):
-            a.flags.writeable = False
-        _MEMO[key] = out
-    return out
 
 
 def node_track_of_units(linkage):
