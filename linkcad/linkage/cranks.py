@@ -106,17 +106,10 @@ def pins_along(linkage, hub):
 
     ``hub``: (B,) each bar's hub layer (its sign gives its pin's direction).
     """
-    sign = np.sign(np.asarray(hub, float))  # only the signs matter: callers share it
     m, _ = unit_directions(linkage)
-    return cached("pins_along", (sign, m, linkage.bar_unit, linkage.plane_normal,
-                                 node_track_of_units(linkage)),
-                  lambda: _pins_along(linkage, sign, m))
-
-
-def _pins_along(linkage, sign, m):
     u = linkage.bar_unit
     g = _node_groups(node_track_of_units(linkage)[u])  # (groups, G): a node's bars
-    pin = linkage.plane_normal[u] * sign[:, None]
+    pin = linkage.plane_normal[u] * np.sign(np.asarray(hub, float))[:, None]
     have = g >= 0
     gb = np.maximum(g, 0)
     near = have[:, :, None] & have[:, None, :] & (u[gb][:, :, None] != u[gb][:, None, :])
