@@ -18,6 +18,7 @@ which ``design`` tries when its own graph's kit would not fold at the size asked
 (:func:`linkcad.optimize.graphs.builtin_or_automatic`).
 """
 
+from functools import partial
 
 import numpy as np
 
@@ -115,17 +116,19 @@ DESCRIPTIONS = {
 #: A built-in shape's other graphs: (around, across the tube) grids of the torus, finest
 #: first. With M3 joints at 400 mm the 6 x 4 grid's parts meet already expanded, the
 #: 7 x 3 grid's kit folds to 0.84 and the 8 x 4 grid's to 0.85.
-ALTERNATIVES = {"torus": [(8, 4), (7, 4), (8, 3), (7, 3), (6, 3), (5, 4)]}
+ALTERNATIVES = {"torus": [(f"{nu} x {nv} grid", [nu, nv], partial(torus_grid, nu=nu, nv=nv))
+                          for nu, nv in [(8, 4), (7, 4), (8, 3), (7, 3), (6, 3), (5, 4)]]}
 
 
 def builtin_alternatives(name, size=200.0):
-    """(label, graph) of each of a built-in shape's other graphs (:data:`ALTERNATIVES`),
-    on the same mesh as :func:`builtin_shape` at ``size``, mm."""
+    """(label, graph) of each of a built-in shape's other graphs (:data:`ALTERNATIVES`:
+    label, grid, builder of (mesh, nodes, edges)), on the same mesh as
+    :func:`builtin_shape` at ``size``, mm."""
     out = []
-    for nu, nv in ALTERNATIVES.get(name, []):
-        _, graph = prepared(*torus_grid(nu=nu, nv=nv), size=size, source=name)
-        graph.meta.update({"shape": name, "size": float(size), "grid": [nu, nv]})
-        out.append((f"the {name}'s {nu} x {nv} grid", graph))
+    for label, grid, make in ALTERNATIVES.get(name, []):
+        _, graph = prepared(*make(), size=size, source=name)
+        graph.meta.update({"shape": name, "size": float(size), "grid": grid})
+        out.append((f"the {name}'s {label}", graph))
     return out
 
 
