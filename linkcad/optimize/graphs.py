@@ -22,7 +22,8 @@ def graph_for(mesh, builtin, graph=None, nodes=None, max_valence=4, hw=None, fal
     (:func:`linkcad.linkage.hubs.hub_min_angle`).
 
     With hardware and ``fallback``, a built-in graph whose kit would not fold at the
-    mesh's size gives way to the automatic graph that does (:func:`coarsest_needed`).
+    mesh's size gives way to the shape's other graph or the automatic graph that does
+    (:func:`builtin_or_automatic`).
     """
     from linkcad.graph.autograph import propose_graph
     from linkcad.linkage.hubs import hub_min_angle
@@ -45,7 +46,8 @@ def graph_for(mesh, builtin, graph=None, nodes=None, max_valence=4, hw=None, fal
 
 def builtin_or_automatic(mesh, builtin, hw, max_valence=4):
     """(graph, source): the built-in graph when its kit folds at the mesh's size with
-    ``hw``, else the automatic graph that folds further (when one folds at all)."""
+    ``hw``, else the shape's other graph that folds furthest (:func:`_best_alternative`),
+    else the automatic graph that folds further (when one folds at all)."""
     from linkcad.linkage.design import design_linkage
     from linkcad.optimize.objective import FOLDS_BELOW, folded_at
 
