@@ -258,17 +258,17 @@ def test_preview_scores_the_thick_parts_like_design(tmp_path):
 
 
 def test_an_edit_that_narrows_a_node_below_the_hub_limit_is_refused():
-    # paper 5.2 keeps dihedral angles above a threshold; M3 flat hubs need 26 deg
+    # paper 5.2 keeps dihedral angles above a threshold; M3 hubs need 13 deg staggered
+    # (one offset for all units: 26)
     ed = cube()
-    assert ed.hub_limit == pytest.approx(26.0) and ed.narrow_nodes() == {}
-    ed.add_node([-100, -70, 40])  # on the face x = -100, near edge 0-1
+    assert ed.hub_limit == pytest.approx(13.0) and ed.narrow_nodes() == {}
+    ed.add_node([-100, -80, 40])  # on the face x = -100, near edge 0-1
     k = len(ed.nodes) - 1
     before = ed.edges.copy()
-    refused(ed.add_edge, k, 3, match=r"node 3 would have units 25\.0 deg apart .* need 26 deg")
-    refused(ed.add_edge, k, 0, match=r"node 0 would have units 15\.0 deg apart")
+    refused(ed.add_edge, k, 0, match=r"node 0 would have units 9\.9 deg apart .* need 13 deg")
     assert np.array_equal(ed.edges, before)
-    ed.add_edge(k, 2)  # wide enough at both ends
-    ed.add_edge(k, 1)
+    ed.add_edge(k, 3)  # a node 25 deg wide: staggered hubs build it
+    ed.add_edge(k, 2)
     assert ed.narrow_nodes() == {}
     # ideal joints have no hubs: the same edge is allowed
     free = cube(hardware=None)
@@ -279,14 +279,14 @@ def test_an_edit_that_narrows_a_node_below_the_hub_limit_is_refused():
 
 def test_a_loaded_narrow_node_is_marked_and_may_be_widened():
     mesh, graph = builtin_shape("cube")
-    nodes = np.vstack([graph.nodes, [[-100, -70, 40]]])
+    nodes = np.vstack([graph.nodes, [[-100, -85, 40]]])
     edges = np.vstack([graph.edges, [[8, 0], [8, 2]]])
     ed = GraphEditor(mesh, LinkageGraph(nodes, edges), HW)
     narrow = ed.narrow_nodes()
-    assert set(narrow) == {0} and narrow[0] == pytest.approx(15.0, abs=0.1)
+    assert set(narrow) == {0} and narrow[0] == pytest.approx(7.4, abs=0.1)
     prev = ed.preview()
     assert prev.narrow == narrow
-    assert any("node 0: units 15.0 deg apart" in n and "no kit" in n for n in prev.notes)
-    ed.move_node(8, [-100, -60, 20])  # still narrow but no narrower than it was: allowed
+    assert any("node 0: units 7.3 deg apart" in n and "no kit" in n for n in prev.notes)
+    ed.move_node(8, [-100, -80, 20])  # still narrow but no narrower than it was: allowed
     ed.delete_edge(8, 0)  # widens node 0
     assert ed.narrow_nodes() == {} and ed.preview().narrow == {}

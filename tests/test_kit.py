@@ -515,19 +515,46 @@ def test_fit_size_of_a_mesh_counts_every_automatic_graph():
         assert r is None or r >= FOLDS_BELOW
 
 
-def test_too_narrow_hub_is_refused_naming_the_node():
-    """An automatic graph on the bird has two units 16 deg apart at a node: no flat-plate
-    hub clears them, and the error says which node and what to do."""
+def test_narrow_node_is_staggered_and_the_optimiser_holds_it():
+    """An automatic graph on the bird has two units 16 deg apart at a node: no one offset
+    clears them (the flat-plate hub needs 26 deg), so the kit staggers them: the two
+    hubs of that node clear by the loop oracle on the layers the kit builds, and the
+    optimiser's model holds those layers (the kit's own) while the node stays clear."""
     from conftest import shared_mesh
 
+    from linkcad.collision.thick_parts import JointModel
     from linkcad.graph.autograph import propose_graph
     from linkcad.linkage.design import design_linkage
+    from linkcad.linkage.hubs import hub_clearance_reference
+    from linkcad.linkage.nodes import hub_azimuths, node_track_of_units
     from linkcad.surface.mesh import load_mesh, prepare_mesh
 
     mesh = prepare_mesh(load_mesh(shared_mesh("bird")), size=450.0)
     lk = design_linkage(mesh, propose_graph(mesh), HW)[0]
-    with pytest.raises(LinkcadError, match=r"node \d+ \(track \d+\).*deg apart.*neighbours"):
-        stacking(lk, HW)
+    st = stacking(lk, HW)
+    assert st.stagger is not None
+    k = node_track_of_units(lk)
+    tracks = np.unique(k[st.stagger > 0])
+    narrowest = []
+    for (t, s), (bars, phis) in hub_azimuths(lk, np.ones(lk.n_tracks)).items():
+        if t not in tracks:
+            continue
+        a = np.sort(np.mod(phis, 2 * np.pi))
+        narrowest.append(np.degrees(np.diff(np.r_[a, a[0] + 2 * np.pi]).min()))
+        ends = lk.bar_ends[bars]
+        z = st.z_rows[bars, np.where((ends[:, 0, 0] == t) & (ends[:, 0, 1] == s), 0, 1)]
+        assert hub_clearance_reference(phis, np.abs(z), HW) >= HW.clearance - 1e-9
+    assert min(narrowest) < 20  # the node one offset cannot clear, and wider ones
+    model = JointModel.following(lk, HW)
+    assert model.chirality is not None and np.all(np.isfinite(model.held[tracks]))
+    held = np.isin(lk.bar_unit, np.flatnonzero(np.isin(k, tracks)))
+    assert np.allclose(model.layer_rows(lk)[held], st.z_rows[held])
+    rec = model.record(lk)
+    assert np.allclose(np.asarray(rec["stagger"])[st.stagger > 0], st.stagger[st.stagger > 0])
+    # with offsets up to 25 mm nothing clears the 16 deg node (staggered: 26.5 and 33.5 mm)
+    with pytest.raises(LinkcadError, match=r"node \d+ \(track \d+\).*deg apart.*staggered.*"
+                       r"neighbours"):
+        stacking(lk, HW, max_offset=25.0)
 
 
 def test_bent_bar_capsules_contain_every_particle():

@@ -41,6 +41,14 @@ class JointModel:
         to another bar's centreline meets it (0: joints against joints only).
     bar_pairs : bool
         Whether two bars closer than ``2 bar_radius`` meet too.
+    stagger : (U,) float, mm, or None
+        Per-unit offsets on top of the node's (:attr:`linkcad.linkage.layers.Stacking.stagger`).
+    held : (T,) float, mm, or None
+        With ``table``: the offsets of the nodes the kit staggers
+        (:meth:`staggered`), held with their ``stagger`` as at the start (nan:
+        follow the table); a sample that brings a held node's units within the
+        clearance (:func:`linkcad.linkage.stagger.node_clearance`) cannot be
+        stacked.
     stack : (2,) float, mm, or None
         With it every joint is also its hardware along its axis: a capsule of
         the joint radius per unit at the joint, from ``stack[0]`` below its
@@ -64,6 +72,8 @@ class JointModel:
     units: np.ndarray = None
     bar_radius: float = 0.0
     bar_pairs: bool = True
+    stagger: np.ndarray = None
+    held: np.ndarray = None
     stack: tuple = None
     hardware: object = None
     kit: bool = True
@@ -92,12 +102,15 @@ class JointModel:
         r, rb, e = sizes(hardware, kit)
         return cls(r, np.asarray(chirality, float), float(stacking.pitch),
                    D=np.asarray(stacking.D, float), bar_radius=rb, stack=e,
-                   hardware=hardware, kit=kit, cranks=stacking.cranks)
+                   hardware=hardware, kit=kit, cranks=stacking.cranks,
+                   stagger=stacking.stagger)
 
     @classmethod
     def following(cls, linkage, hardware, kit=True):
         """Layers whose offsets follow the hub gaps (for an optimiser), counter-clockwise
-        or as recorded; on the unit planes if the start's hubs cannot be stacked."""
+        or as recorded; a node the kit staggers (one offset cannot clear it, or
+        only far out) is held as the kit staggers it (:attr:`held`); on the unit
+        planes if the start's hubs cannot be stacked."""
         from linkcad.linkage.hubs import hub_offset_table
         from linkcad.linkage.layers import cranks_of, recorded_layers
         from linkcad.linkage.nodes import node_units
@@ -108,23 +121,81 @@ class JointModel:
         m = cls(r, chi, hardware.bar_thickness + hardware.axial_gap,
                 table=hub_offset_table(hardware), units=node_units(linkage), bar_radius=rb,
                 stack=e, hardware=hardware, kit=kit, cranks=cranks_of(linkage))
-        return m if m.offsets(linkage) is not None else \
-            cls(m.radius, bar_radius=m.bar_radius, stack=m.stack)
+        need = m.table_offsets(linkage)
+        held = m.staggered(linkage, need)
+        if held is None:
+            return cls(m.radius, bar_radius=m.bar_radius, stack=m.stack)
+        if held[0] is not None:
+            m.held, m.stagger = held
+        return m
+
+    def staggered(self, linkage, need):
+        """(held, stagger) for :attr:`held` and :attr:`stagger`: the nodes whose one offset
+        ``need`` (T,) the kit would stagger (:func:`linkcad.linkage.layers.stacking`), as
+        it would ((None, None): none); None when a node clears on neither."""
+        from linkcad.linkage.hubs import min_offset
+        from linkcad.linkage.layers import STAGGER_ABOVE
+        from linkcad.linkage.nodes import unit_azimuths
+        from linkcad.linkage.stagger import staggered_offsets
+
+        lo = min_offset(self.hardware, self.pitch)
+        node = linkage.track_node
+        tracks = np.flatnonzero(node >= 0)
+        tracks = tracks[need[tracks] > lo + STAGGER_ABOVE * self.pitch]
+        if not len(tracks):
+            return None, None
+        rows = self.units[node[tracks]]
+        az = unit_azimuths(linkage, rows, self.chirality)
+        held, E = np.full(linkage.n_tracks, np.nan), np.zeros(linkage.n_units)
+        for t, u, phi in zip(tracks, rows, az):
+            u, phi = u[u >= 0], phi[u >= 0]
+            S = staggered_offsets(phi, self.hardware, lo)
+            if S is not None and S.max() < need[t]:
+                held[t], E[u] = S.min(), S - S.min()
+            elif not np.isfinite(need[t]):
+                return None
+        return (held, E) if np.any(np.isfinite(held)) else (None, None)
+
+    def table_offsets(self, linkage):
+        """The offset table's offset per track, (T,) float, mm (inf at a node that one
+        offset cannot clear; mid tracks: unused)."""
+        from linkcad.linkage.nodes import hub_gaps
+
+        g = np.degrees(hub_gaps(linkage, self.units))
+        need = self.table[np.clip(np.floor(g), 0, len(self.table) - 1).astype(int)].max(axis=1)
+        node = linkage.track_node
+        D = np.full(linkage.n_tracks, self.table[-1])
+        D[node >= 0] = need[node[node >= 0]]
+        return D
 
     def offsets(self, linkage):
         """Layer offset per track, (T,) float, mm; None when a hub cannot be stacked."""
         if self.table is None:
             return self.D
-        from linkcad.linkage.nodes import hub_gaps
+        D = self.table_offsets(linkage)
+        if self.held is not None:
+            hold = np.isfinite(self.held)
+            D[hold] = self.held[hold]
+            if not self.held_clear(linkage):
+                return None
+        return D if np.all(np.isfinite(D)) else None
 
-        g = np.degrees(hub_gaps(linkage, self.units))
-        need = self.table[np.clip(np.floor(g), 0, len(self.table) - 1).astype(int)].max(axis=1)
-        if not np.all(np.isfinite(need)):
-            return None
-        node = linkage.track_node
-        D = np.full(linkage.n_tracks, self.table[-1])  # (mid tracks: unused)
-        D[node >= 0] = need[node[node >= 0]]
-        return D
+    def held_clear(self, linkage):
+        """Whether every held node's units clear on their held offsets."""
+        from linkcad.linkage.nodes import node_track_of_units, unit_azimuths
+        from linkcad.linkage.stagger import node_clearance
+
+        k = node_track_of_units(linkage)
+        units = self.units[np.isfinite(self.held[k[np.maximum(self.units[:, 0], 0)]])]
+        if not len(units):
+            return True
+        az = unit_azimuths(linkage, units, self.chirality)
+        need = self.hardware.clearance - 1e-9
+        for u, phi in zip(units, az):
+            u, phi = u[u >= 0], phi[u >= 0]
+            if node_clearance(phi, self.held[k[u]] + self.stagger[u], self.hardware) < need:
+                return False
+        return True
 
     def bar_z(self, linkage):
         """Each bar's body layer along its unit's plane normal, (B,) float, mm (None: a
@@ -143,14 +214,18 @@ class JointModel:
         if D is None:
             return None
         return layer_rows(linkage, D, self.pitch, self.chirality, self.hardware,
-                          cranked=self.kit, cranks=self.cranks, memo=self.memo)
+                          cranked=self.kit, cranks=self.cranks, memo=self.memo,
+                          stagger=self.stagger)
 
     def record(self, linkage):
         """``linkage.extra["layers"]`` (:func:`linkcad.linkage.layers.recorded_layers`), or None."""
         D = None if self.chirality is None else self.offsets(linkage)
         if D is None:
             return None
-        return {"chirality": self.chirality.tolist(), "D": np.asarray(D).tolist()}
+        out = {"chirality": self.chirality.tolist(), "D": np.asarray(D).tolist()}
+        if self.stagger is not None and np.any(self.stagger):
+            out["stagger"] = np.asarray(self.stagger, float).tolist()
+        return out
 
 
 def particles(linkage, bar_z):

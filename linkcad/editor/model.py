@@ -180,10 +180,11 @@ class GraphEditor:
     @property
     def hub_limit(self):
         """The narrowest angle between units around a node's track that the hardware's
-        hubs build, deg (None without hardware)."""
-        from linkcad.linkage.hubs import hub_min_angle
+        hubs build, staggered (:func:`linkcad.linkage.stagger.staggered_min_angle`), deg
+        (None without hardware)."""
+        from linkcad.linkage.stagger import staggered_min_angle
 
-        return None if self.hardware is None else hub_min_angle(self.hardware, margin=0.0)
+        return None if self.hardware is None else staggered_min_angle(self.hardware)
 
     def narrow_nodes(self, nodes=None, edges=None):
         """Nodes below :attr:`hub_limit`: {node: narrowest angle between its units, deg}.

@@ -82,8 +82,9 @@ def crossing_pairs(points, edges, normals, new):
 def narrow_nodes(points, edges, axes, limit):
     """Nodes whose edges leave within ``limit`` deg of each other around their track.
 
-    A hub there cannot clear its units (:func:`linkcad.linkage.hubs.hub_min_angle`
-    with no margin is the hardware's limit), so no kit has that node.
+    A hub there cannot clear its units, not even staggered
+    (:func:`linkcad.linkage.stagger.staggered_min_angle` is the hardware's limit), so
+    no kit has that node.
 
     Parameters
     ----------

@@ -12,7 +12,8 @@ from linkcad.kit.clearance import Clearance
 from linkcad.kit.envelope import envelope_range, theta_grid
 from linkcad.kit.parts import build_model, instance_poses
 from linkcad.kit.make import make_parts
-from linkcad.linkage.layers import node_chirality, recorded_layers, stacking, straight_units
+from linkcad.linkage.layers import (node_chirality, recorded_layers, recorded_stagger, stacking,
+                                    straight_units)
 
 
 @dataclass
@@ -87,19 +88,22 @@ def best_stacking(linkage, hw, lo):
     err, found = None, []
     bent = linkage.extra.get("deform", {}).get("chirality") if linkage.polylines else None
     rec = recorded_layers(linkage)
+    if rec is not None:
+        rec = rec + (recorded_stagger(linkage),)
     if bent is not None:
         bent = np.asarray(bent, float)
         same = rec is not None and np.array_equal(rec[0], bent)
-        choices = ([rec] if same else []) + [(bent, None)]
+        choices = ([rec] if same else []) + [(bent, None, None)]
     else:
-        choices = ([rec] if rec is not None else []) + [(np.ones(linkage.n_tracks), None),
-                                                         (None, None)]
-    for chi, start in choices:
+        choices = ([rec] if rec is not None else []) + [(np.ones(linkage.n_tracks), None, None),
+                                                         (None, None, None)]
+    for chi, start, stagger in choices:
         if chi is None:  # max-cut, on the straight units of the stackings so far
             chi = node_chirality(linkage, straight_units(linkage, found[-1][1]) if found
                                  else None)
         try:
-            found.append((chi, stacking(linkage, hw, chirality=chi, start=start)))
+            found.append((chi, stacking(linkage, hw, chirality=chi, start=start,
+                                        stagger=stagger)))
         except LinkcadError as e:  # (recorded offsets above a hub's feasible interval)
             err = e
     if not found:

@@ -123,6 +123,8 @@ def parts_json(kit, linkage, paths, linkage_path, plates):
             "flagged": bool(kit.flagged), "messages": kit.messages, "notes": kit.notes,
             "contraction_ratio": {"model": kit.ratio_model, "solids": kit.ratio_solids},
             "stacking": {"D_per_track": [float(x) for x in np.asarray(st.D).ravel()],
+                         "stagger_per_unit": None if st.stagger is None else
+                         [float(x) for x in st.stagger],
                          "pitch": st.pitch,
                          "bar_layers": [float(z) for z in st.bar_z],
                          "end_layers": np.asarray(st.z_rows[:, :2], float).tolist(),

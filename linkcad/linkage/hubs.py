@@ -62,25 +62,40 @@ def hub_min_angle(hw, margin=4.0):
     return float(ok[0]) + margin if len(ok) else 90.0
 
 
-def _rect(b0, b1, c0, c1):
-    return np.array([[b0, c0], [b1, c0], [b1, c1], [b0, c1]], float)
+ELEMENTS = ("plate", "washer", "head", "boss")
+
+
+def unit_rects(D, hw):
+    """Rectangles of one unit at a hub, per offset: the bar plate, washer and screw head
+    (bar side) and the boss (hub side), in the unit's frame (b along its direction m,
+    c along its pin), (n, 4, 4, 2) float, mm, in :data:`ELEMENTS` order.
+
+    Parameters
+    ----------
+    D : (n,) float, mm
+        The unit's layer offset.
+    """
+    D = np.atleast_1d(np.asarray(D, float))
+    t, g = hw.bar_thickness, hw.axial_gap
+    top = D + t / 2
+    rw, rh = round_radius(hw.washer_od), round_radius(hw.head_diameter)
+    w0 = top + g
+    h0 = w0 + hw.washer_thickness + TOUCH
+    one = np.ones_like(D)
+    b = np.array([[-hw.bar_width / 2, 1e4], [-rw, rw], [-rh, rh],
+                  [-hw.joint_radius, hw.joint_radius]])  # (4, 2) b0, b1
+    c = np.stack([np.stack([D - t / 2, top], -1), np.stack([w0, w0 + hw.washer_thickness], -1),
+                  np.stack([h0, h0 + hw.head_height], -1),
+                  np.stack([0.0 * one, D - t / 2 - g], -1)], axis=1)  # (n, 4, 2) c0, c1
+    bb = np.broadcast_to(b, c.shape)
+    return np.stack([np.stack([bb[..., 0], c[..., 0]], -1), np.stack([bb[..., 1], c[..., 0]], -1),
+                     np.stack([bb[..., 1], c[..., 1]], -1), np.stack([bb[..., 0], c[..., 1]], -1)],
+                    axis=2)
 
 
 def _unit_elements(D, hw, pilot_depth):
-    """Rectangles (b along m, c along the pin) of one unit at a hub: the bar plate,
-    washer and screw head (bar side) and the boss (hub side)."""
-    t, g = hw.bar_thickness, hw.axial_gap
-    top = D + t / 2
-    parts = {
-        "plate": _rect(-hw.bar_width / 2, 1e4, D - t / 2, top),
-        "washer": _rect(-round_radius(hw.washer_od), round_radius(hw.washer_od), top + g,
-                        top + g + hw.washer_thickness),
-        "head": _rect(-round_radius(hw.head_diameter), round_radius(hw.head_diameter),
-                      top + g + hw.washer_thickness + TOUCH,
-                      top + g + hw.washer_thickness + TOUCH + hw.head_height),
-        "boss": _rect(-hw.joint_radius, hw.joint_radius, 0.0, D - t / 2 - g),
-    }
-    return parts
+    """:func:`unit_rects` of one offset, by element name."""
+    return dict(zip(ELEMENTS, unit_rects([D], hw)[0]))
 
 
 def _place(rect, phi):

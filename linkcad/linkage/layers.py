@@ -91,6 +91,9 @@ class Stacking:
     end_z : (B, 2) float, mm
         Each bar end's layer: its hub layer at a node track, else ``bar_z``.
     joints : list of Joint
+    stagger : (U,) float, mm, or None
+        Each unit's hub layers further out than its node's ``D``
+        (:mod:`linkcad.linkage.stagger`; None: all 0).
     """
 
     D: float
@@ -99,11 +102,17 @@ class Stacking:
     joints: list
     end_z: np.ndarray = None
     cranks: bool = True
+    stagger: np.ndarray = None
 
     @property
     def z_rows(self):
         """(B, 3) float, mm: the layers of each bar's end 0, end 1 and hinge."""
         return np.column_stack([self.end_z, self.bar_z])
+
+
+#: A node whose one offset for all units is this many pitches above its smallest is
+#: staggered where that is lower (:mod:`linkcad.linkage.stagger`).
+STAGGER_ABOVE = 2.0
 
 
 def unit_sides(linkage, chirality):
@@ -152,17 +161,26 @@ def node_chirality(linkage, straight=None):
     return chi
 
 
-def hub_layers(linkage, D, pitch, chirality=None):
+def unit_offsets(linkage, D, stagger=None):
+    """Each unit's layer offset at its node's side -1 hub, (U,) float, mm: its node's
+    ``D`` (per track, (T,) float, or one float for all) plus its ``stagger`` ((U,) float
+    or None)."""
+    D = np.broadcast_to(np.asarray(D, float), (linkage.n_tracks,))
+    Du = D[node_track_of_units(linkage)]
+    return Du if stagger is None else Du + np.asarray(stagger, float)
+
+
+def hub_layers(linkage, D, pitch, chirality=None, stagger=None):
     """Each bar's layer at its graph-node end (the hub rule), (B,) float, mm.
 
-    ``D`` is the layer offset per node track, (T,) float (or one float for all).
+    ``D`` is the layer offset per node track, (T,) float (or one float for all);
+    ``stagger`` (U,) float or None adds to it per unit (:func:`unit_offsets`).
     """
-    k = node_track_of_units(linkage)
     chi = np.ones(linkage.n_tracks) if chirality is None else chirality
     s = unit_sides(linkage, chi)
-    D = np.broadcast_to(np.asarray(D, float), (linkage.n_tracks,))
     u = linkage.bar_unit
-    return s[u] * (D[k[u]] + np.where(node_sides(linkage) > 0, pitch, 0.0))
+    return s[u] * (unit_offsets(linkage, D, stagger)[u]
+                   + np.where(node_sides(linkage) > 0, pitch, 0.0))
 
 
 def body_layers(linkage, pitch, chirality=None):
@@ -188,7 +206,7 @@ def cranks_of(linkage):
 
 
 def layer_rows(linkage, D, pitch, chirality=None, hw=None, cranked=True, cranks=True,
-               clashes=True, memo=None):
+               clashes=True, memo=None, stagger=None):
     """(B, 3) float, mm: the layers of each bar's end 0, end 1 and hinge.
 
     With ``hw`` a unit whose two node arms are long enough for their cranks
@@ -200,7 +218,8 @@ def layer_rows(linkage, D, pitch, chirality=None, hw=None, cranked=True, cranks=
     second keeps ``2 pitch`` from the first if they are on one side (so that
     the edge's four bars have four layers). ``cranked=False`` gives every row
     its bar's hinge layer (the bend's straight bars). Without ``hw`` every bar
-    lies on its body layer.
+    lies on its body layer. ``stagger``: per-unit offsets added to ``D``
+    (:func:`unit_offsets`).
     """
     body = body_layers(linkage, pitch, chirality)
     if hw is None:
@@ -208,7 +227,7 @@ def layer_rows(linkage, D, pitch, chirality=None, hw=None, cranked=True, cranks=
     from linkcad.linkage.cranks import bent_off_plane, crank_clashes, crank_fits, pins_along
 
     chi = np.ones(linkage.n_tracks) if chirality is None else chirality
-    hub = hub_layers(linkage, D, pitch, chi)
+    hub = hub_layers(linkage, D, pitch, chi, stagger)
     side, arm = node_sides(linkage), node_arms(linkage)
     fits = crank_fits(hub, body, side, arm, hw, pins_along(linkage, hub))
     fits &= ~bent_off_plane(linkage, hw.axial_gap / 2 + 1e-6)
@@ -218,7 +237,7 @@ def layer_rows(linkage, D, pitch, chirality=None, hw=None, cranked=True, cranks=
         straight |= crank_clashes(linkage, chi, hub, body, side, arm, straight, hw, memo)
     if np.any(straight):
         both = straight[0::2] & straight[1::2] & sides_agree(linkage, unit_sides(linkage, chi))
-        Du = np.broadcast_to(np.asarray(D, float), (linkage.n_tracks,))[node_track_of_units(linkage)]
+        Du = unit_offsets(linkage, D, stagger)
         a, b = Du[0::2], Du[1::2]
         bump = both & (np.abs(b - a) < 2 * pitch - 1e-9)  # the second unit: 2 pitch out
         u = linkage.bar_unit
@@ -248,6 +267,24 @@ def recorded_layers(linkage):
                            f"track ({T})", source="linkage.json", item="layers",
                            fix="delete 'layers' (the kit then stacks afresh)")
     return chi, D
+
+
+def recorded_stagger(linkage):
+    """The per-unit offsets a linkage was optimised on (``extra["layers"]["stagger"]``,
+    :attr:`Stacking.stagger`): (U,) float, mm, or None."""
+    rec = linkage.extra.get("layers") or {}
+    if rec.get("stagger") is None:
+        return None
+    try:
+        E = np.asarray(rec["stagger"], float)
+    except (TypeError, ValueError):
+        E = None
+    if E is None or E.shape != (linkage.n_units,) or not np.all(np.isfinite(E)) \
+            or np.any(E < 0):
+        raise LinkcadError(f"'layers' 'stagger' must hold one offset (mm, >= 0) per scissor "
+                           f"unit ({linkage.n_units})", source="linkage.json", item="layers",
+                           fix="delete 'layers' (the kit then stacks afresh)")
+    return E
 
 
 def classify_joints(linkage, z_rows):
@@ -304,21 +341,22 @@ def first_stacking(linkage, hw):
         When none clears (the kit could not be built either).
     """
     rec = recorded_layers(linkage)
-    # (chirality, start offsets); max-cut (None) is computed only when reached
-    choices = ([rec] if rec is not None else []) + [(np.ones(linkage.n_tracks), None),
-                                                     (None, None)]
+    # (chirality, start offsets, stagger); max-cut (None) is computed only when reached
+    choices = ([rec + (recorded_stagger(linkage),)] if rec is not None else []) + \
+        [(np.ones(linkage.n_tracks), None, None), (None, None, None)]
     err = None
-    for chi, start in choices:
+    for chi, start, stagger in choices:
         if chi is None:
             chi = node_chirality(linkage)
         try:
-            return stacking(linkage, hw, chirality=chi, start=start), chi
+            return stacking(linkage, hw, chirality=chi, start=start, stagger=stagger), chi
         except LinkcadError as e:
             err = e
     raise err
 
 
-def stacking(linkage, hw, max_offset=80.0, chirality=None, start=None, cranks=None):
+def stacking(linkage, hw, max_offset=80.0, chirality=None, start=None, cranks=None,
+             stagger=None):
     """The kit's layers and joints (see the module docstring).
 
     Parameters
@@ -330,24 +368,34 @@ def stacking(linkage, hw, max_offset=80.0, chirality=None, start=None, cranks=No
         Offsets to keep where they clear (raised only where a hub needs it):
         the layers an optimiser scored (:func:`recorded_layers`). Default:
         the smallest offsets.
+    stagger : (U,) float, mm, or None
+        Per-unit offsets on top of ``D`` to start from (:attr:`Stacking.stagger`).
+        A node that no one offset clears, or that one offset clears only more than
+        :data:`STAGGER_ABOVE` pitches above its smallest, is staggered where that
+        takes no unit as far out (:func:`linkcad.linkage.stagger.staggered_offsets`).
     cranks : bool or None
         Whether units may be cranked (:func:`layer_rows`); None: :func:`cranks_of`.
 
     Raises
     ------
     LinkcadError
-        When no offset up to ``max_offset`` clears a hub: its units are too
-        close in angle (the node and the angle are named).
+        When no offsets up to ``max_offset`` clear a hub, one for all its units or
+        staggered: its units are too close in angle (the node and the angle are
+        named).
     """
+    from linkcad.linkage.stagger import staggered_offsets
+
     pitch = hw.bar_thickness + hw.axial_gap
     chi = np.ones(linkage.n_tracks) if chirality is None else np.asarray(chirality, float)
     hubs = hub_azimuths(linkage, chi)
     cranks = cranks_of(linkage) if cranks is None else bool(cranks)
     need = hw.clearance
 
+    E = np.zeros(linkage.n_units) if stagger is None else np.array(stagger, float)
+
     def ok(D, h, clashes=False):
         bars, phis = hubs[h]
-        z = layer_rows(linkage, D, pitch, chi, hw, cranks=cranks, clashes=clashes)
+        z = layer_rows(linkage, D, pitch, chi, hw, cranks=cranks, clashes=clashes, stagger=E)
         ends = linkage.bar_ends[bars]
         k = np.where((ends[:, 0, 0] == h[0]) & (ends[:, 0, 1] == h[1]), 0, 1)
         return hub_clearance(phis, np.abs(z[bars, k]), hw) >= need - 1e-9
@@ -359,7 +407,8 @@ def stacking(linkage, hw, max_offset=80.0, chirality=None, start=None, cranks=No
         t = h[0]
         return LinkcadError(
             f"the units at this node are {np.degrees(gaps.min()):.1f} deg apart around "
-            f"its track; no hub layer offset up to {max_offset} mm clears them",
+            f"its track; no hub layer offsets up to {max_offset} mm clear them, one for all "
+            "or staggered",
             source="linkage.json", item=f"node {int(linkage.track_node[t])} (track {t})",
             fix="move the node's neighbours apart in graph.json")
 
@@ -379,9 +428,16 @@ def stacking(linkage, hw, max_offset=80.0, chirality=None, start=None, cranks=No
                 trial[t] = d
                 return ok(trial, h)
 
-            D[t] = smallest_offset(clears, D[t], max_offset)
-            if not np.isfinite(D[t]):
+            d = smallest_offset(clears, D[t], max_offset)
+            # where one offset for all cannot clear the units, or only far out: stagger them
+            S = staggered_offsets(hubs[h][1], hw, D[t], max_offset) \
+                if d > D[t] + STAGGER_ABOVE * pitch else None
+            if S is not None and S.max() < d:
+                E[linkage.bar_unit[hubs[h][0]]] = S - S.min()
+                d = S.min()
+            elif not np.isfinite(d):
                 raise too_close(h)
+            D[t] = d
             changed = True
         if not changed:
             break
@@ -390,6 +446,6 @@ def stacking(linkage, hw, max_offset=80.0, chirality=None, start=None, cranks=No
             D[h[0]] += 0.25
             if D[h[0]] > max_offset:
                 raise too_close(h)
-    z = layer_rows(linkage, D, pitch, chi, hw, cranks=cranks)
+    z = layer_rows(linkage, D, pitch, chi, hw, cranks=cranks, stagger=E)
     return Stacking(D=D, pitch=pitch, bar_z=z[:, 2].copy(), joints=classify_joints(linkage, z),
-                    end_z=z[:, :2].copy(), cranks=cranks)
+                    end_z=z[:, :2].copy(), cranks=cranks, stagger=E if np.any(E) else None)

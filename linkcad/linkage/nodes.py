@@ -108,6 +108,20 @@ def node_units(linkage):
     return out
 
 
+def unit_azimuths(linkage, units, chirality):
+    """Each node's units' azimuths around its track, (N, valence) float, rad (nan where
+    padded), as :func:`hub_azimuths` gives them (mirrored at chirality -1); ``units``
+    from :func:`node_units`."""
+    m, _ = unit_directions(linkage)
+    valid = units >= 0
+    u = np.where(valid, units, 0)
+    t = node_track_of_units(linkage)[u[:, 0]]
+    e1 = m[u[:, 0]]
+    e2 = np.cross(linkage.n[t], e1)
+    az = np.arctan2(np.einsum("nvk,nk->nv", m[u], e2), np.einsum("nvk,nk->nv", m[u], e1))
+    return np.where(valid, np.asarray(chirality, float)[t][:, None] * az, np.nan)
+
+
 def hub_gaps(linkage, units):
     """Azimuth gaps between cyclically adjacent units around each node's track,
     (N, valence) float, rad (inf where padded); ``units`` from :func:`node_units`."""

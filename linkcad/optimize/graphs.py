@@ -108,12 +108,12 @@ FOLD_SLACK = 0.03
 def _buildable(link, hw):
     """Whether the hubs of a linkage can be stacked and no unit is blocked by its joints
     at every angle (then a kit folds at some size)."""
-    from linkcad.linkage.hubs import hub_min_angle
-    from linkcad.linkage.nodes import hub_gaps, node_units
     from linkcad.linkage.mechanics import fits
+    from linkcad.linkage.nodes import hub_gaps, node_units
+    from linkcad.linkage.stagger import staggered_min_angle
 
     gaps = np.degrees(hub_gaps(link, node_units(link)))
-    return bool(gaps.min() >= hub_min_angle(hw, margin=0.0) and fits(link, hw))
+    return bool(gaps.min() >= staggered_min_angle(hw) and fits(link, hw))
 
 
 def automatic_candidates(mesh, hw, max_valence=4):

@@ -1,0 +1,82 @@
+"""Staggered hub layers (linkcad.linkage.stagger): narrow nodes get per-unit offsets."""
+
+import numpy as np
+import pytest
+
+from linkcad.errors import LinkcadError
+from linkcad.linkage.hubs import (hub_clearance, hub_clearance_reference, hub_offset_table,
+                                  min_offset, poly_distances, unit_rects)
+from linkcad.linkage.stagger import node_clearance, pair_clearances, staggered_offsets
+from linkcad.presets import load_hardware
+
+HW = load_hardware("m3")
+PITCH = HW.bar_thickness + HW.axial_gap
+LO = min_offset(HW, PITCH)
+
+
+def both_hubs(phis, D):
+    """The oracle: the loop reference on the node's two hubs (the second a pitch out)."""
+    phis, D = np.radians(phis), np.asarray(D, float)
+    return min(hub_clearance_reference(phis, D, HW), hub_clearance_reference(phis, D + PITCH, HW))
+
+
+def test_compiled_polygon_distances_equal_the_numpy_reference():
+    from linkcad.linkage.hub_kernels import poly_distances as compiled
+
+    rng = np.random.default_rng(3)
+    n = 4000
+    a = rng.uniform(0, 2 * np.pi, (2, n))
+    w = rng.uniform(0.1, 4.0, (2, n, 2))
+    c = rng.normal(0, 3, (2, n, 1, 2))
+    sq = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], float)
+    R = np.stack([np.stack([np.cos(a), -np.sin(a)], -1), np.stack([np.sin(a), np.cos(a)], -1)], -2)
+    P, Q = (np.einsum("nvk,njk->nvj", sq[None] * w[i][:, None], R[i]) + c[i] for i in range(2))
+    ref = poly_distances(P, Q)
+    assert 0.2 < np.mean(ref == 0) < 0.8  # both overlapping and separated pairs
+    assert np.allclose(compiled(P, Q), ref, rtol=0, atol=1e-12)
+    # the hub's own rectangles: a plate 1e4 long against washers and bosses
+    r = unit_rects(np.linspace(LO, 40, 50), HW).reshape(-1, 4, 2)
+    P, Q = r, np.roll(r, 7, axis=0) + [0.5, 1.0]
+    assert np.allclose(compiled(P, Q), poly_distances(P, Q), rtol=0, atol=1e-9)
+
+
+def test_pair_clearances_equal_hub_clearance_on_both_hubs():
+    rng = np.random.default_rng(0)
+    phi = rng.uniform(-np.pi, np.pi, (40, 2))
+    D = rng.uniform(LO, 45, (40, 2))
+    got = pair_clearances(phi[:, 0], D[:, 0], phi[:, 1], D[:, 1], HW)
+    ref = [min(hub_clearance(p, d, HW), hub_clearance(p, d + PITCH, HW)) for p, d in zip(phi, D)]
+    assert np.allclose(got, ref, rtol=0, atol=1e-9)
+    assert np.any(np.array(ref) == 0) and np.any(np.array(ref) > HW.clearance)
+    phis, offs = np.radians([0, 16, 130, 245]), [26.0, 33.0, 10.3, 12.0]
+    assert np.isclose(node_clearance(phis, offs, HW), min(hub_clearance(phis, offs, HW),
+                      hub_clearance(phis, np.add(offs, PITCH), HW)), rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("phis", [[0, 15], [0, 20], [0, 16, 130, 245], [0, 12, 24, 120, 240],
+                                  [0, 15, 180]])
+def test_narrow_nodes_that_one_offset_cannot_clear_are_staggered(phis):
+    """Each is narrower than any one offset clears (the offset table is inf there); the
+    staggered offsets clear by the loop oracle, and every offset is needed: the unit
+    placed last cannot come down a step."""
+    gaps = np.diff(np.r_[phis, phis[0] + 360])
+    assert not np.isfinite(hub_offset_table(HW)[int(np.floor(gaps.min()))])
+    D = staggered_offsets(np.radians(phis), HW, LO)
+    assert D is not None and D.min() >= LO and D.max() < 60
+    assert both_hubs(phis, D) >= HW.clearance - 1e-9
+    top = int(np.argmax(D))
+    lower = D.copy()
+    lower[top] -= 0.25
+    assert both_hubs(phis, lower) < HW.clearance
+
+
+def test_wide_nodes_keep_the_smallest_offset_and_too_narrow_ones_have_none():
+    assert np.array_equal(staggered_offsets(np.radians([0, 90, 180, 270]), HW, LO), [LO] * 4)
+    assert staggered_offsets(np.radians([0, 4]), HW, LO, max_offset=60) is None
+
+
+def test_staggered_pair_is_lower_than_one_offset_where_both_clear():
+    """At 30 deg one offset needs about 60 mm; staggered, no unit is over 25 mm."""
+    one = hub_offset_table(HW)[30]
+    D = staggered_offsets(np.radians([0, 30]), HW, LO)
+    assert 50 < one and D.max() < 25 and both_hubs([0, 30], D) >= HW.clearance - 1e-9
