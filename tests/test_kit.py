@@ -13,7 +13,7 @@ from linkcad.errors import LinkcadError
 from linkcad.kit.clearance import check
 from linkcad.kit.envelope import theta_grid
 from linkcad.kit.parts import build_model, instance_poses
-from linkcad.linkage.hubs import TOUCH, hub_clearance
+from linkcad.linkage.hubs import TOUCH, hub_clearance, hub_offset_table
 from linkcad.linkage.layers import stacking
 from linkcad.linkage.nodes import hub_azimuths
 from linkcad.presets import known_presets, load_hardware
@@ -350,6 +350,33 @@ def test_sphere_kit_passes_over_its_claim():
 
 
 @pytest.mark.slow
+def test_node_narrower_than_one_offset_clears_gets_a_kit_that_folds():
+    """The cube at 400 mm with a ninth node on a face, joined so that node 3's units are
+    25 deg apart (one offset for all clears from 26): its hub is staggered, and the kit
+    is clean, watertight and folds as predicted."""
+    from linkcad.graph.model import LinkageGraph
+    from linkcad.graph.shapes import builtin_shape
+    from linkcad.kit.build import build_kit
+    from linkcad.linkage.design import design_linkage
+    from linkcad.linkage.nodes import hub_gaps, node_track_of_units, node_units
+
+    mesh, graph = builtin_shape("cube", size=400.0)
+    nodes = np.vstack([graph.nodes, [[-200.0, -160.0, 80.0]]])
+    edges = np.vstack([graph.edges, [[8, 3], [8, 2]]])
+    lk = design_linkage(mesh, LinkageGraph(nodes, edges), HW)[0]
+    gaps = np.degrees(hub_gaps(lk, node_units(lk)))
+    assert 24 < gaps[3].min() < 26 and not np.isfinite(hub_offset_table(HW)[int(gaps[3].min())])
+    kit = build_kit(lk, HW, samples=16, workers=2, extend=0)
+    st = kit.model.stacking
+    staggered = lk.track_node[node_track_of_units(lk)[st.stagger > 0]]
+    assert 3 in staggered
+    assert kit.report.ok and not kit.flagged and len(kit.report.alphas) >= 16
+    assert all(m.is_watertight for m in kit.meshes.values())
+    assert kit.ratio_solids < 0.7  # measured 0.642 (model 0.637)
+    assert abs(kit.ratio_solids - kit.ratio_model) < 0.1 * kit.ratio_model
+
+
+@pytest.mark.slow
 def test_sphere_kit_at_200mm_is_flagged_with_parts_named():
     """With M3 hardware the 200 mm sphere's offset bars meet already expanded: said, not hidden."""
     from linkcad.kit.build import build_kit
@@ -551,6 +578,10 @@ def test_narrow_node_is_staggered_and_the_optimiser_holds_it():
     assert np.allclose(model.layer_rows(lk)[held], st.z_rows[held])
     rec = model.record(lk)
     assert np.allclose(np.asarray(rec["stagger"])[st.stagger > 0], st.stagger[st.stagger > 0])
+    flat = model.stagger.copy()
+    model.stagger[:] = 0.0  # the narrow node on one offset: its units meet
+    assert model.offsets(lk) is None and model.layer_rows(lk) is None
+    model.stagger = flat
     # with offsets up to 25 mm nothing clears the 16 deg node (staggered: 26.5 and 33.5 mm)
     with pytest.raises(LinkcadError, match=r"node \d+ \(track \d+\).*deg apart.*staggered.*"
                        r"neighbours"):

@@ -41,9 +41,16 @@ def test_compiled_polygon_distances_equal_the_numpy_reference():
 
 
 def test_pair_clearances_equal_hub_clearance_on_both_hubs():
+    """The compiled pairs equal their numpy reference and the hub check's own loop."""
+    from linkcad.linkage.stagger import pair_clearances_reference
+
     rng = np.random.default_rng(0)
-    phi = rng.uniform(-np.pi, np.pi, (40, 2))
-    D = rng.uniform(LO, 45, (40, 2))
+    phi = rng.uniform(-np.pi, np.pi, (3000, 2))
+    D = rng.uniform(LO, 45, (3000, 2))
+    got = pair_clearances(phi[:, 0], D[:, 0], phi[:, 1], D[:, 1], HW)
+    ref = pair_clearances_reference(phi[:, 0], D[:, 0], phi[:, 1], D[:, 1], HW)
+    assert 0.1 < np.mean(ref == 0) < 0.9 and np.allclose(got, ref, rtol=0, atol=1e-9)
+    phi, D = phi[:40], D[:40]
     got = pair_clearances(phi[:, 0], D[:, 0], phi[:, 1], D[:, 1], HW)
     ref = [min(hub_clearance(p, d, HW), hub_clearance(p, d + PITCH, HW)) for p, d in zip(phi, D)]
     assert np.allclose(got, ref, rtol=0, atol=1e-9)

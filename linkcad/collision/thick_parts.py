@@ -74,6 +74,7 @@ class JointModel:
     bar_pairs: bool = True
     stagger: np.ndarray = None
     held: np.ndarray = None
+    held_pairs: tuple = None  # (nodes (H,), row, unit column i, unit column j)
     stack: tuple = None
     hardware: object = None
     kit: bool = True
@@ -127,6 +128,11 @@ class JointModel:
             return cls(m.radius, bar_radius=m.bar_radius, stack=m.stack)
         if held[0] is not None:
             m.held, m.stagger = held
+            nodes = np.unique(linkage.track_node[np.flatnonzero(np.isfinite(m.held))])
+            pairs = [(r, a, b) for r, row in enumerate(m.units[nodes])
+                     for a in range(len(row)) for b in range(a + 1, len(row))
+                     if row[a] >= 0 and row[b] >= 0]
+            m.held_pairs = (nodes,) + tuple(np.array(x, np.int64) for x in zip(*pairs))
         return m
 
     def staggered(self, linkage, need):
@@ -183,19 +189,16 @@ class JointModel:
     def held_clear(self, linkage):
         """Whether every held node's units clear on their held offsets."""
         from linkcad.linkage.nodes import node_track_of_units, unit_azimuths
-        from linkcad.linkage.stagger import node_clearance
+        from linkcad.linkage.stagger import pair_clearances
 
-        k = node_track_of_units(linkage)
-        units = self.units[np.isfinite(self.held[k[np.maximum(self.units[:, 0], 0)]])]
-        if not len(units):
-            return True
+        nodes, r, a, b = self.held_pairs
+        units = self.units[nodes]
         az = unit_azimuths(linkage, units, self.chirality)
-        need = self.hardware.clearance - 1e-9
-        for u, phi in zip(units, az):
-            u, phi = u[u >= 0], phi[u >= 0]
-            if node_clearance(phi, self.held[k[u]] + self.stagger[u], self.hardware) < need:
-                return False
-        return True
+        ui, uj = units[r, a], units[r, b]
+        k = node_track_of_units(linkage)
+        gap = pair_clearances(az[r, a], self.held[k[ui]] + self.stagger[ui], az[r, b],
+                              self.held[k[uj]] + self.stagger[uj], self.hardware)
+        return bool(gap.min() >= self.hardware.clearance - 1e-9)
 
     def bar_z(self, linkage):
         """Each bar's body layer along its unit's plane normal, (B,) float, mm (None: a

@@ -8,7 +8,8 @@ per unique part: label, kind, quantity, printed, params, volume, bounding
 size, its STEP and STL), ``instances`` (label, ``placement``: the row-major
 4 x 4 part -> assembly transform at ``alpha_max``, ``moves_with``: ``{"bar":
 b}``, ``{"endpoint": [track, side]}`` or ``{"hinge": j}``, and the joint),
-``joints``, ``stacking`` (layer offsets, :mod:`linkcad.linkage.layers`),
+``joints``, ``stacking`` (layer offsets per track, ``stagger_per_unit`` on top of
+them or null, :mod:`linkcad.linkage.layers`),
 ``alpha_range`` (the range the kit claims), ``true_alpha_range``,
 ``contraction_ratio`` (model and solids), ``clearance`` (the alphas checked
 and any findings) and ``plates``. :func:`read_parts` is its one reader.

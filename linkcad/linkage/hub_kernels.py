@@ -49,13 +49,63 @@ def _vertex_edge(A, B):
 
 
 @njit(cache=True)
+def _distance(P, Q):
+    if not _apart(P, Q):
+        return 0.0
+    return min(_vertex_edge(P, Q), _vertex_edge(Q, P))
+
+
+@njit(cache=True)
 def poly_distances(P, Q):
     """Distances between pairs of convex polygons, (n, k, 2) and (n, k, 2) -> (n,), mm; 0
     where a pair overlaps (:func:`linkcad.linkage.hubs.poly_distances`)."""
     out = np.empty(P.shape[0])
     for i in range(P.shape[0]):
-        if _apart(P[i], Q[i]):
-            out[i] = min(_vertex_edge(P[i], Q[i]), _vertex_edge(Q[i], P[i]))
+        out[i] = _distance(P[i], Q[i])
+    return out
+
+
+@njit(cache=True)
+def _unit(out, D, phi, b, c_rel, t, g):
+    """The four rectangles of a unit at offset D, turned to phi, into out (4, 4, 2)."""
+    cs, sn = np.cos(phi), np.sin(phi)
+    top = D + t / 2
+    for e in range(4):
+        if e == 0:
+            c0, c1 = D - t / 2, top
+        elif e == 3:
+            c0, c1 = 0.0, D - t / 2 - g
         else:
-            out[i] = 0.0
+            c0, c1 = top + c_rel[e, 0], top + c_rel[e, 1]
+        for v in range(4):
+            bb = b[e, 0] if v == 0 or v == 3 else b[e, 1]
+            cc = c0 if v < 2 else c1
+            out[e, v, 0] = bb * cs - cc * sn
+            out[e, v, 1] = bb * sn + cc * cs
+
+
+@njit(cache=True)
+def pair_gaps(phi_i, D_i, phi_j, D_j, b, c_rel, t, g, pitch):
+    """:func:`linkcad.linkage.stagger.pair_clearances` compiled: per pair, the smallest
+    distance between unit i's plate, washer, head and unit j's four rectangles, and
+    j's plate, washer, head and i's boss, on both hubs, (n,) float, mm.
+
+    ``b`` (4, 2): each rectangle's extent along the unit's direction; ``c_rel``
+    (4, 2): the washer's and head's (rows 1, 2) along the pin from the plate's top
+    (:func:`linkcad.linkage.hubs.unit_rects`)."""
+    n = phi_i.shape[0]
+    out = np.full(n, np.inf)
+    ei = np.empty((4, 4, 2))
+    ej = np.empty((4, 4, 2))
+    for k in range(n):
+        best = np.inf
+        for h in range(2):
+            extra = pitch * h
+            _unit(ei, D_i[k] + extra, phi_i[k], b, c_rel, t, g)
+            _unit(ej, D_j[k] + extra, phi_j[k], b, c_rel, t, g)
+            for a in range(3):
+                for c in range(4):
+                    best = min(best, _distance(ei[a], ej[c]))
+                best = min(best, _distance(ej[a], ei[3]))
+        out[k] = best
     return out

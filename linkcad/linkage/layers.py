@@ -31,7 +31,9 @@ cranks to 0.41 of its volume).
   the plane across the track, exact for every alpha because hubs only
   translate and bars only turn in their planes; the check takes each bar as
   a plate on its hub layer all the way out, which contains its pad, and the
-  thick-part CCD checks the ramps and bodies in 3D).
+  thick-part CCD checks the ramps and bodies in 3D). Where one ``D`` cannot
+  clear a node, or only far out, its units are *staggered*: each gets its
+  own offset ``D + stagger[u]`` (:mod:`linkcad.linkage.stagger`).
 
 Joints: at a node endpoint whose units are not all coplanar, a printed
 *hub* carries one pin (a screw into a boss) per unit, each along its unit's

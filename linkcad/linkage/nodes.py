@@ -116,8 +116,8 @@ def unit_azimuths(linkage, units, chirality):
     valid = units >= 0
     u = np.where(valid, units, 0)
     t = node_track_of_units(linkage)[u[:, 0]]
-    e1 = m[u[:, 0]]
-    e2 = np.cross(linkage.n[t], e1)
+    e1, n = m[u[:, 0]], linkage.n[t]
+    e2 = n[:, [1, 2, 0]] * e1[:, [2, 0, 1]] - n[:, [2, 0, 1]] * e1[:, [1, 2, 0]]  # n x e1
     az = np.arctan2(np.einsum("nvk,nk->nv", m[u], e2), np.einsum("nvk,nk->nv", m[u], e1))
     return np.where(valid, np.asarray(chirality, float)[t][:, None] * az, np.nan)
 

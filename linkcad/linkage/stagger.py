@@ -20,8 +20,9 @@ import functools
 
 import numpy as np
 
-from linkcad.linkage.hub_kernels import poly_distances
+from linkcad.linkage.hub_kernels import pair_gaps
 from linkcad.linkage.hubs import hub_offset_table, min_offset, unit_rects
+from linkcad.linkage.hubs import poly_distances as poly_distances_reference
 
 #: The longest hub layer offset the angle limits allow, mm (a pin's boss is about as long).
 LIMIT_OFFSET = 40.0
@@ -58,6 +59,25 @@ def pair_clearances(phi_i, D_i, phi_j, D_j, hw):
         Equal to :func:`linkcad.linkage.hubs.hub_clearance` of the two, the smaller of
         the offsets and the offsets plus a pitch.
     """
+    phi_i, D_i, phi_j, D_j = (np.ascontiguousarray(np.ravel(x)) for x in np.broadcast_arrays(
+        *(np.asarray(x, float) for x in (phi_i, D_i, phi_j, D_j))))
+    b, c_rel = _extents(hw)
+    return pair_gaps(phi_i, D_i, phi_j, D_j, b, c_rel, hw.bar_thickness, hw.axial_gap,
+                     hw.bar_thickness + hw.axial_gap)
+
+
+@functools.lru_cache(maxsize=8)
+def _extents(hw):
+    """The rectangles' extents along the unit's direction, and the washer's and head's
+    along the pin from the plate's top (:func:`linkcad.linkage.hub_kernels.pair_gaps`)."""
+    r = unit_rects([0.0], hw)[0]
+    return (np.ascontiguousarray(r[:, [0, 1], 0]),
+            np.ascontiguousarray(r[:, [0, 2], 1] - hw.bar_thickness / 2))
+
+
+def pair_clearances_reference(phi_i, D_i, phi_j, D_j, hw):
+    """:func:`pair_clearances` in numpy (:func:`linkcad.linkage.hubs.poly_distances` on
+    :func:`placed_rects`): the reference the tests hold it equal to."""
     phi_i, D_i, phi_j, D_j = (np.ravel(x) for x in np.broadcast_arrays(
         *(np.asarray(x, float) for x in (phi_i, D_i, phi_j, D_j))))
     pitch = hw.bar_thickness + hw.axial_gap
@@ -68,8 +88,7 @@ def pair_clearances(phi_i, D_i, phi_j, D_j, hw):
         ei, ej = placed_rects(D_i + extra, phi_i, hw), placed_rects(D_j + extra, phi_j, hw)
         P = np.concatenate([ei[:, _PI], ej[:, :3]], axis=1)
         Q = np.concatenate([ej[:, _PJ], ei[:, [3, 3, 3]]], axis=1)
-        d = poly_distances(np.ascontiguousarray(P.reshape(-1, 4, 2)),
-                           np.ascontiguousarray(Q.reshape(-1, 4, 2)))
+        d = poly_distances_reference(P.reshape(-1, 4, 2), Q.reshape(-1, 4, 2))
         out = np.minimum(out, d.reshape(len(D_i), -1).min(axis=1))
     return out
 
