@@ -87,3 +87,19 @@ def test_staggered_pair_is_lower_than_one_offset_where_both_clear():
     one = hub_offset_table(HW)[30]
     D = staggered_offsets(np.radians([0, 30]), HW, LO)
     assert 50 < one and D.max() < 25 and both_hubs([0, 30], D) >= HW.clearance - 1e-9
+
+
+def test_staggered_offsets_do_not_depend_on_where_the_azimuths_start_or_the_unit_order():
+    """The kit (hub_azimuths) and the optimiser (unit_azimuths) list a node's units from
+    different references and in different orders: each unit gets the same offset."""
+    phis, ids = np.radians([0.0, 16.0, 130.0, 245.0]), np.array([7, 3, 9, 1])
+    D = staggered_offsets(phis, HW, LO, ids=ids)
+    for perm, turn in (([2, 0, 3, 1], 1.234), ([3, 2, 1, 0], -2.0)):
+        again = staggered_offsets(phis[perm] + turn, HW, LO, ids=ids[perm])
+        assert np.array_equal(again, D[perm])
+    # equal gaps: the unit with the smallest id starts, wherever the list starts
+    sym, ids = np.radians([0.0, 14.0, 180.0, 194.0]), np.array([4, 2, 6, 0])
+    D = staggered_offsets(sym, HW, LO, ids=ids)
+    assert np.array_equal(staggered_offsets(np.roll(sym, 1) + 0.3, HW, LO, ids=np.roll(ids, 1)),
+                          np.roll(D, 1))
+    assert D[0] < D[1] and D[2] < D[3]  # in each narrow pair the counter-clockwise unit is out

@@ -109,9 +109,9 @@ class JointModel:
     @classmethod
     def following(cls, linkage, hardware, kit=True):
         """Layers whose offsets follow the hub gaps (for an optimiser), counter-clockwise
-        or as recorded; a node the kit staggers (one offset cannot clear it, or
-        only far out) is held as the kit staggers it (:attr:`held`); on the unit
-        planes if the start's hubs cannot be stacked."""
+        or as recorded; a node that no one offset clears is held as the kit
+        staggers it (:attr:`held`); on the unit planes if the start's hubs cannot
+        be stacked."""
         from linkcad.linkage.hubs import hub_offset_table
         from linkcad.linkage.layers import cranks_of, recorded_layers
         from linkcad.linkage.nodes import node_units
@@ -136,18 +136,17 @@ class JointModel:
         return m
 
     def staggered(self, linkage, need):
-        """(held, stagger) for :attr:`held` and :attr:`stagger`: the nodes whose one offset
-        ``need`` (T,) the kit would stagger (:func:`linkcad.linkage.layers.stacking`), as
-        it would ((None, None): none); None when a node clears on neither."""
+        """(held, stagger) for :attr:`held` and :attr:`stagger`: the nodes that no one
+        offset clears (``need`` (T,) inf), staggered as the kit staggers them
+        (:func:`linkcad.linkage.layers.stacking`) ((None, None): none); None when a
+        node clears on neither."""
         from linkcad.linkage.hubs import min_offset
-        from linkcad.linkage.layers import STAGGER_ABOVE
         from linkcad.linkage.nodes import unit_azimuths
         from linkcad.linkage.stagger import staggered_offsets
 
         lo = min_offset(self.hardware, self.pitch)
         node = linkage.track_node
-        tracks = np.flatnonzero(node >= 0)
-        tracks = tracks[need[tracks] > lo + STAGGER_ABOVE * self.pitch]
+        tracks = np.flatnonzero((node >= 0) & ~np.isfinite(need))
         if not len(tracks):
             return None, None
         rows = self.units[node[tracks]]
@@ -155,12 +154,11 @@ class JointModel:
         held, E = np.full(linkage.n_tracks, np.nan), np.zeros(linkage.n_units)
         for t, u, phi in zip(tracks, rows, az):
             u, phi = u[u >= 0], phi[u >= 0]
-            S = staggered_offsets(phi, self.hardware, lo)
-            if S is not None and S.max() < need[t]:
-                held[t], E[u] = S.min(), S - S.min()
-            elif not np.isfinite(need[t]):
+            S = staggered_offsets(phi, self.hardware, lo, ids=u)
+            if S is None:
                 return None
-        return (held, E) if np.any(np.isfinite(held)) else (None, None)
+            held[t], E[u] = S.min(), S - S.min()
+        return held, E
 
     def table_offsets(self, linkage):
         """The offset table's offset per track, (T,) float, mm (inf at a node that one

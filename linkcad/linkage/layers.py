@@ -31,9 +31,9 @@ cranks to 0.41 of its volume).
   the plane across the track, exact for every alpha because hubs only
   translate and bars only turn in their planes; the check takes each bar as
   a plate on its hub layer all the way out, which contains its pad, and the
-  thick-part CCD checks the ramps and bodies in 3D). Where one ``D`` cannot
-  clear a node, or only far out, its units are *staggered*: each gets its
-  own offset ``D + stagger[u]`` (:mod:`linkcad.linkage.stagger`).
+  thick-part CCD checks the ramps and bodies in 3D). Where no one ``D`` clears
+  a node, its units are *staggered*: each gets its own offset
+  ``D + stagger[u]`` (:mod:`linkcad.linkage.stagger`).
 
 Joints: at a node endpoint whose units are not all coplanar, a printed
 *hub* carries one pin (a screw into a boss) per unit, each along its unit's
@@ -110,11 +110,6 @@ class Stacking:
     def z_rows(self):
         """(B, 3) float, mm: the layers of each bar's end 0, end 1 and hinge."""
         return np.column_stack([self.end_z, self.bar_z])
-
-
-#: A node whose one offset for all units is this many pitches above its smallest is
-#: staggered where that is lower (:mod:`linkcad.linkage.stagger`).
-STAGGER_ABOVE = 2.0
 
 
 def unit_sides(linkage, chirality):
@@ -372,9 +367,8 @@ def stacking(linkage, hw, max_offset=80.0, chirality=None, start=None, cranks=No
         the smallest offsets.
     stagger : (U,) float, mm, or None
         Per-unit offsets on top of ``D`` to start from (:attr:`Stacking.stagger`).
-        A node that no one offset clears, or that one offset clears only more than
-        :data:`STAGGER_ABOVE` pitches above its smallest, is staggered where that
-        takes no unit as far out (:func:`linkcad.linkage.stagger.staggered_offsets`).
+        A node that no one offset clears is staggered
+        (:func:`linkcad.linkage.stagger.staggered_offsets`).
     cranks : bool or None
         Whether units may be cranked (:func:`layer_rows`); None: :func:`cranks_of`.
 
@@ -431,14 +425,13 @@ def stacking(linkage, hw, max_offset=80.0, chirality=None, start=None, cranks=No
                 return ok(trial, h)
 
             d = smallest_offset(clears, D[t], max_offset)
-            # where one offset for all cannot clear the units, or only far out: stagger them
-            S = staggered_offsets(hubs[h][1], hw, D[t], max_offset) \
-                if d > D[t] + STAGGER_ABOVE * pitch else None
-            if S is not None and S.max() < d:
-                E[linkage.bar_unit[hubs[h][0]]] = S - S.min()
+            if not np.isfinite(d):  # one offset for all cannot clear them: stagger them
+                units = linkage.bar_unit[hubs[h][0]]
+                S = staggered_offsets(hubs[h][1], hw, D[t], max_offset, ids=units)
+                if S is None:
+                    raise too_close(h)
+                E[units] = S - S.min()
                 d = S.min()
-            elif not np.isfinite(d):
-                raise too_close(h)
             D[t] = d
             changed = True
         if not changed:

@@ -108,13 +108,32 @@ def node_clearance(phis, offsets, hw):
     return float(pair_clearances(phis[i], offsets[i], phis[j], offsets[j], hw).min())
 
 
-def staggered_offsets(phis, hw, lo, max_offset=80.0, step=0.25):
-    """:func:`search_offsets`, kept for the azimuths (to 1e-9 rad) and sizes: a node's
-    units keep their azimuths when a linkage is scaled, so a design scored at several
-    sizes searches each node once. Returns a new array (or None)."""
-    key = tuple(np.round(np.asarray(phis, float), 9))
-    D = _kept(key, hw, float(lo), float(max_offset), float(step))
-    return None if D is None else np.array(D)
+def staggered_offsets(phis, hw, lo, max_offset=80.0, step=0.25, ids=None):
+    """:func:`search_offsets` on the node's azimuths from a canonical unit, kept.
+
+    The search starts from the unit after the widest gap (of equal gaps, to 1e-9
+    rad, the one with the smallest ``ids``: the scissor units' indices), so that
+    its answer per unit does not depend on where the caller's azimuths start or
+    in which order it lists the units; and it is kept for those relative
+    azimuths (to 1e-9 rad) and sizes: a node's units keep their azimuths when a
+    linkage is scaled, so a design scored at several sizes searches each node
+    once. Returns a new (d,) array (or None).
+    """
+    phis = np.mod(np.asarray(phis, float), 2 * np.pi)
+    ids = np.arange(len(phis)) if ids is None else np.asarray(ids)
+    order = np.lexsort((ids, phis))
+    a = phis[order]
+    gaps = np.diff(np.r_[a, a[0] + 2 * np.pi])
+    after = (np.flatnonzero(gaps >= gaps.max() - 1e-9) + 1) % len(a)
+    first = after[np.argmin(ids[order][after])]
+    order = np.roll(order, -first)
+    rel = np.round(np.mod(phis[order] - phis[order[0]], 2 * np.pi), 9)
+    D = _kept(tuple(rel), hw, float(lo), float(max_offset), float(step))
+    if D is None:
+        return None
+    out = np.empty(len(phis))
+    out[order] = D
+    return out
 
 
 @functools.lru_cache(maxsize=4096)
