@@ -3,10 +3,9 @@
 import numpy as np
 import pytest
 
-from linkcad.errors import LinkcadError
 from linkcad.linkage.hubs import (hub_clearance, hub_clearance_reference, hub_offset_table,
                                   min_offset, poly_distances, unit_rects)
-from linkcad.linkage.stagger import node_clearance, pair_clearances, staggered_offsets
+from linkcad.linkage.stagger import pair_clearances, staggered_offsets
 from linkcad.presets import load_hardware
 
 HW = load_hardware("m3")
@@ -55,9 +54,6 @@ def test_pair_clearances_equal_hub_clearance_on_both_hubs():
     ref = [min(hub_clearance(p, d, HW), hub_clearance(p, d + PITCH, HW)) for p, d in zip(phi, D)]
     assert np.allclose(got, ref, rtol=0, atol=1e-9)
     assert np.any(np.array(ref) == 0) and np.any(np.array(ref) > HW.clearance)
-    phis, offs = np.radians([0, 16, 130, 245]), [26.0, 33.0, 10.3, 12.0]
-    assert np.isclose(node_clearance(phis, offs, HW), min(hub_clearance(phis, offs, HW),
-                      hub_clearance(phis, np.add(offs, PITCH), HW)), rtol=0, atol=1e-9)
 
 
 @pytest.mark.parametrize("phis", [[0, 15], [0, 20], [0, 16, 130, 245], [0, 12, 24, 120, 240],

@@ -47,7 +47,7 @@ class JointModel:
         With ``table``: the offsets of the nodes the kit staggers
         (:meth:`staggered`), held with their ``stagger`` as at the start (nan:
         follow the table); a sample that brings a held node's units within the
-        clearance (:func:`linkcad.linkage.stagger.node_clearance`) cannot be
+        clearance (:func:`linkcad.linkage.stagger.pair_clearances`) cannot be
         stacked.
     stack : (2,) float, mm, or None
         With it every joint is also its hardware along its axis: a capsule of

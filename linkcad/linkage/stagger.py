@@ -93,21 +93,6 @@ def pair_clearances_reference(phi_i, D_i, phi_j, D_j, hw):
     return out
 
 
-def node_clearance(phis, offsets, hw):
-    """Smallest clearance between different units' parts on both hubs of a node, mm
-    (:func:`pair_clearances` of every pair; inf for one unit).
-
-    Parameters
-    ----------
-    phis, offsets : (d,) float, rad and mm
-    """
-    i, j = np.triu_indices(len(phis), 1)
-    if not len(i):
-        return np.inf
-    phis, offsets = np.asarray(phis, float), np.asarray(offsets, float)
-    return float(pair_clearances(phis[i], offsets[i], phis[j], offsets[j], hw).min())
-
-
 def staggered_offsets(phis, hw, lo, max_offset=80.0, step=0.25, ids=None):
     """:func:`search_offsets` on the node's azimuths from a canonical unit, kept.
 
