@@ -179,9 +179,8 @@ class GraphEditor:
 
     @property
     def hub_limit(self):
-        """The narrowest angle between units around a node's track that the hardware's
-        hubs build, staggered (:func:`linkcad.linkage.stagger.staggered_min_angle`), deg
-        (None without hardware)."""
+        """The narrowest angle between units around a node's track that the hardware's hubs
+        build, deg (:func:`linkcad.linkage.stagger.staggered_min_angle`; None: no hardware)."""
         from linkcad.linkage.stagger import staggered_min_angle
 
         return None if self.hardware is None else staggered_min_angle(self.hardware)
