@@ -370,6 +370,7 @@ def test_node_narrower_than_one_offset_clears_gets_a_kit_that_folds():
     st = kit.model.stacking
     staggered = lk.track_node[node_track_of_units(lk)[st.stagger > 0]]
     assert 3 in staggered
+    assert any(n.startswith("node 3: ") and "staggered" in n for n in kit.notes)
     assert kit.report.ok and not kit.flagged and len(kit.report.alphas) >= 16
     assert all(m.is_watertight for m in kit.meshes.values())
     assert kit.ratio_solids < 0.7  # measured 0.642 (model 0.637)

@@ -162,7 +162,7 @@ def build_kit(linkage, hw, samples=32, workers=2, progress=None, extend=8):
     model, claim, blocker = best_stacking(linkage, hw, lo)
     solids, meshes = make_parts(model.parts, hw, workers,
                                 lambda d, n: say("solids", d, n))
-    messages, notes = [], []
+    messages, notes = [], staggered_notes(linkage, model.stacking)
     a_max = model.alpha_max
     with Clearance(model, linkage, meshes, hw.clearance, workers) as exact:
         claim, report, true_range = _verify(exact, claim, lo, range_floor(linkage, hw),
@@ -197,6 +197,23 @@ def build_kit(linkage, hw, samples=32, workers=2, progress=None, extend=8):
                             "design it larger (linkcad build without --size finds the size), "
                             "or optimise it")
     return kit
+
+
+def staggered_notes(linkage, stacking):
+    """One line per node whose hub is staggered (:mod:`linkcad.linkage.stagger`): the
+    makers' note that its pins' bosses differ in length."""
+    if stacking.stagger is None:
+        return []
+    from linkcad.linkage.nodes import node_track_of_units
+
+    k = node_track_of_units(linkage)
+    out = []
+    for t in np.unique(k[stacking.stagger > 0]):
+        D = stacking.D[t] + stacking.stagger[k == t]
+        out.append(f"node {int(linkage.track_node[t])}: its units are too close round its "
+                   f"track for one layer offset, so its hubs are staggered (offsets "
+                   f"{D.min():.1f}-{D.max():.1f} mm: each pin's boss has its own length)")
+    return out
 
 
 def _verify(exact, claim, lo, floor, samples, extend, say, messages, notes):
