@@ -129,6 +129,13 @@ def load_hardware(name_or_path="m3"):
                            fix="save the preset as UTF-8 TOML") from None
     except tomllib.TOMLDecodeError as exc:
         raise LinkcadError(f"not valid TOML ({exc})", source=src) from None
+    return from_data(data, src, path.stem)
+
+
+def from_data(data, src, default_name):
+    """A :class:`Hardware` from a preset's TOML tables (``data``: section -> key -> value,
+    as :func:`to_data` writes them), validated as :func:`load_hardware` does; ``src``
+    names it in errors."""
     values = {}
     for key, (section, field) in _KEYS.items():
         try:
@@ -153,9 +160,34 @@ def load_hardware(name_or_path="m3"):
                            item="[bolt] lengths, thread / [print] plate, material",
                            fix="copy templates/hardware/m3.toml and edit it") from None
     consistent(values, lengths, plate, src)
-    name = data.get("name", path.stem)
+    name = data.get("name", default_name)
     return Hardware(name=str(name), bolt_lengths=lengths, plate=plate, thread=thread,
                     material=material, **values)
+
+
+def to_data(hw):
+    """A :class:`Hardware` as its preset's TOML tables (what :func:`from_data` reads):
+    the record a run keeps of the hardware it was designed with
+    (``hardware_spec`` in linkage.json), so that its later stages use that hardware
+    even when it came from a file that has since moved or changed."""
+    data = {"name": hw.name}
+    for key, (section, field) in _KEYS.items():
+        data.setdefault(section, {})[field] = float(getattr(hw, key))
+    data["bolt"].update(lengths=list(hw.bolt_lengths), thread=hw.thread)
+    data["print"].update(plate=list(hw.plate), material=hw.material)
+    return data
+
+
+def recorded_hardware(name, spec=None, source="linkage.json"):
+    """The hardware a run recorded: its ``hardware_spec`` (:func:`to_data`) when it has
+    one, else the preset ``name`` (runs designed before the spec was recorded)."""
+    if spec is None:
+        return load_hardware(name)
+    if not isinstance(spec, dict):
+        raise LinkcadError("'hardware_spec' must be a table of the preset's sections",
+                           source=source, item="hardware_spec",
+                           fix="delete it to use the preset named by 'hardware'")
+    return from_data(spec, f"{source}: hardware_spec", str(name))
 
 
 def consistent(v, lengths, plate, src):

@@ -71,7 +71,7 @@ def load_surface(gpath, base=None):
 
 def load_design(run):
     """(mesh, graph, linkage, hardware) of a run's design, the mesh re-prepared."""
-    from linkcad.presets import load_hardware
+    from linkcad.presets import recorded_hardware
 
     if not (run / "design" / "linkage.json").is_file():  # check before keeping it
         matching(read_graph(run / "graph.json"), read_linkage(run / "linkage.json"),
@@ -82,7 +82,9 @@ def load_design(run):
     matching(graph, linkage, gpath, lpath)
     mesh = load_surface(gpath, base=gpath.parent.parent)
     hw = linkage.extra.get("hardware")
-    return mesh, graph, linkage, (None if hw is None else load_hardware(hw)), raw
+    hw = None if hw is None else recorded_hardware(hw, linkage.extra.get("hardware_spec"),
+                                                   str(lpath))
+    return mesh, graph, linkage, hw, raw
 
 
 def matching(graph, linkage, gpath="graph.json", lpath="linkage.json"):

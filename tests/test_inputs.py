@@ -92,6 +92,32 @@ def test_hardware_too_big_names_the_size(tmp_path, capsys):
     assert not (tmp_path / "t").exists()  # nothing half-written
 
 
+def test_a_run_keeps_the_hardware_file_it_was_designed_with(tmp_path):
+    """A preset from a file, named as no built-in preset is: the run records its sizes,
+    so its later stages (optimise, kit, deform) use them after the file is gone."""
+    from linkcad.cli.common import run_hardware
+    from linkcad.presets import load_hardware, templates_dir
+    from linkcad.runs import load_design
+
+    text = (templates_dir() / "hardware" / "m3.toml").read_text()
+    path = tmp_path / "mine.toml"
+    path.write_text(text.replace('name = "m3"', 'name = "mine"').replace(
+        "width = 6.0 ", "width = 6.6 "))
+    hw = load_hardware(str(path))
+    assert hw.name == "mine" and hw.bar_width == 6.6
+    assert main(["design", "cube", "--hardware", str(path), "--no-report",
+                 "-o", str(tmp_path / "run")]) == 0
+    path.unlink()
+    assert run_hardware(tmp_path / "run") == hw
+    assert load_design(tmp_path / "run")[3] == hw
+    assert run_hardware(tmp_path / "run", "m3") == load_hardware("m3")
+    spec = json.loads((tmp_path / "run" / "linkage.json").read_text())
+    spec["hardware_spec"]["bar"]["width"] = 1.0  # narrower than its hole: refused, named
+    (tmp_path / "run" / "linkage.json").write_text(json.dumps(spec))
+    with pytest.raises(LinkcadError, match=r"hardware_spec.*\[bar\] width"):
+        run_hardware(tmp_path / "run")
+
+
 def test_mesh_errors(tmp_path, capsys):
     assert main(["design", str(tmp_path / "missing.obj")]) == 2
     assert "file not found" in capsys.readouterr().err

@@ -20,7 +20,9 @@ def graph_for(args, mesh, builtin, hw=None):
 
 
 def run_hardware(run, asked=None):
-    """The hardware preset a stage uses on a run: ``--hardware`` or the run's own.
+    """The hardware a stage uses on a run: ``--hardware`` or the run's own (its
+    recorded ``hardware_spec``, else its preset's name), a
+    :class:`~linkcad.presets.Hardware`.
 
     Raises
     ------
@@ -29,16 +31,18 @@ def run_hardware(run, asked=None):
         (the tool does not guess one).
     """
     from linkcad.files import read_json
+    from linkcad.presets import load_hardware, recorded_hardware
 
     if asked not in (None, "none"):
-        return asked
-    name = read_json(Path(run) / "linkage.json").get("hardware")
+        return load_hardware(asked)
+    raw = read_json(Path(run) / "linkage.json")
+    name = raw.get("hardware")
     if name is None or asked == "none":
         raise LinkcadError("the run was designed with ideal joints (--hardware none); parts "
                            "need real hardware", source=str(run), item="--hardware",
-                           fix=f"redesign with a preset (linkcad design ... --hardware m3), or "
-                               f"give --hardware NAME to build this geometry with it")
-    return name
+                           fix="redesign with a preset (linkcad design ... --hardware m3), or "
+                               "give --hardware NAME to build this geometry with it")
+    return recorded_hardware(name, raw.get("hardware_spec"), str(Path(run) / "linkage.json"))
 
 
 def default_out(spec):

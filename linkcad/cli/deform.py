@@ -39,7 +39,6 @@ def cmd_deform(args):
     from linkcad.deform.solve import bent_linkage, deform
     from linkcad.files import json_text, read_json, write_json
     from linkcad.linkage.model import read_linkage
-    from linkcad.presets import load_hardware
     from linkcad.runs import resolve
 
     run = resolve(args.run)
@@ -49,7 +48,7 @@ def cmd_deform(args):
     linkage = read_linkage(base)
     linkage.polylines = {}
     raw = read_json(base)
-    hw = load_hardware(run_hardware(run, args.hardware))
+    hw = run_hardware(run, args.hardware)
     if args.steps < 2:
         raise LinkcadError("need at least 2 steps", item="--steps")
     start = None

@@ -114,12 +114,11 @@ def _summary(out, kit):
 
 def cmd_kit(args):
     from linkcad.linkage.model import read_linkage
-    from linkcad.presets import load_hardware
     from linkcad.runs import resolve
 
     run = resolve(args.run)
     linkage = read_linkage(run / "linkage.json")
-    hw = load_hardware(run_hardware(run, args.hardware))
+    hw = run_hardware(run, args.hardware)
     out, kit = write_kit(run, linkage, hw, args)
     print(_summary(out, kit))
     from linkcad.cli.common import update_report

@@ -9,6 +9,7 @@ from linkcad.graph.model import validate_graph
 from linkcad.graph.tracks import default_lengths, expanding_directions
 from linkcad.linkage.mechanics import alpha_range
 from linkcad.linkage.model import build_linkage
+from linkcad.presets import to_data
 from linkcad.surface.mesh import surface_normals
 
 
@@ -51,6 +52,7 @@ def design_linkage(mesh, graph, hardware, max_valence=4, surface_tol=None,
     graph.L = np.asarray(L, float)
     linkage.extra.update({
         "hardware": hardware.name if hardware is not None else None,
+        "hardware_spec": to_data(hardware) if hardware is not None else None,
         "coplanarity_residual": info["max_residual"],
         "max_normal_angle_deg": info["max_normal_angle_deg"],
         "summary": summary(linkage, graph),
