@@ -209,6 +209,7 @@ def load_design(folder):
     from linkcad.files import read_json
     from linkcad.graph.model import read_graph
     from linkcad.linkage.model import read_linkage
+    from linkcad.presets import recorded_hardware
     from linkcad.runs import load_surface, resolve
 
     run = resolve(folder)
@@ -217,8 +218,10 @@ def load_design(folder):
     meta = {k: raw[k] for k in ("shape", "mesh", "size") if k in raw}
     if "mesh" in meta and not Path(meta["mesh"]).is_absolute():
         meta["mesh"] = str((run / meta["mesh"]).resolve())
-    return Design(load_surface(run / "graph.json"), graph, linkage,
-                  hardware_preset(linkage.extra.get("hardware")), meta)
+    name = linkage.extra.get("hardware")
+    hw = None if name is None else recorded_hardware(
+        name, linkage.extra.get("hardware_spec"), str(run / "linkage.json"))
+    return Design(load_surface(run / "graph.json"), graph, linkage, hw, meta)
 
 
 def folding_size(shape_or_mesh, hardware="m3", graph=None, base=200.0, nodes=None,

@@ -54,6 +54,21 @@ def write_json(path, data):
         raise
 
 
+def write_text(path, text):
+    """Write a text file atomically (temporary file + rename)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        chmod_default(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
 def replaceable(target, owned_if=None, item=None):
     """``target`` as a Path, if it is absent, empty or holds ``owned_if`` (the tool's).
 

@@ -178,6 +178,19 @@ def to_data(hw):
     return data
 
 
+def to_toml(hw):
+    """A :class:`Hardware` as preset TOML text (:func:`to_data`; :func:`load_hardware`
+    reads it back equal), for a stage run in another process."""
+    import json
+
+    data = to_data(hw)
+    out = [f"name = {json.dumps(data.pop('name'))}"]
+    for section, table in data.items():
+        out.append(f"\n[{section}]")
+        out += [f"{k} = {json.dumps(v)}" for k, v in table.items()]
+    return "\n".join(out) + "\n"
+
+
 def recorded_hardware(name, spec=None, source="linkage.json"):
     """The hardware a run recorded: its ``hardware_spec`` (:func:`to_data`) when it has
     one, else the preset ``name`` (runs designed before the spec was recorded)."""

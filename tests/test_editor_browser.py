@@ -160,6 +160,9 @@ def test_optimise_hand_off(app):
     app._guarded(app._optimise)
     wait(lambda: app.load_opt.visible, timeout=240, what="the optimiser to finish")
     assert (app.run_dir / "run" / "history.csv").is_file()
+    from linkcad.cli.common import run_hardware
+
+    assert run_hardware(app.run_dir / "run") == app.model.hardware  # handed over as a file
     before, mark = app.model.nodes.copy(), app.model.mark()
     app._guarded(app._load_optimised)
     assert app.model.mark() == mark + 1  # one undo step

@@ -95,8 +95,9 @@ def test_hardware_too_big_names_the_size(tmp_path, capsys):
 def test_a_run_keeps_the_hardware_file_it_was_designed_with(tmp_path):
     """A preset from a file, named as no built-in preset is: the run records its sizes,
     so its later stages (optimise, kit, deform) use them after the file is gone."""
+    from linkcad.api import load_design as api_load
     from linkcad.cli.common import run_hardware
-    from linkcad.presets import load_hardware, templates_dir
+    from linkcad.presets import load_hardware, templates_dir, to_toml
     from linkcad.runs import load_design
 
     text = (templates_dir() / "hardware" / "m3.toml").read_text()
@@ -105,11 +106,15 @@ def test_a_run_keeps_the_hardware_file_it_was_designed_with(tmp_path):
         "width = 6.0 ", "width = 6.6 "))
     hw = load_hardware(str(path))
     assert hw.name == "mine" and hw.bar_width == 6.6
+    again = tmp_path / "again.toml"  # what the editor hands the optimiser
+    again.write_text(to_toml(hw))
+    assert load_hardware(str(again)) == hw
     assert main(["design", "cube", "--hardware", str(path), "--no-report",
                  "-o", str(tmp_path / "run")]) == 0
     path.unlink()
     assert run_hardware(tmp_path / "run") == hw
     assert load_design(tmp_path / "run")[3] == hw
+    assert api_load(tmp_path / "run").hardware == hw
     assert run_hardware(tmp_path / "run", "m3") == load_hardware("m3")
     spec = json.loads((tmp_path / "run" / "linkage.json").read_text())
     spec["hardware_spec"]["bar"]["width"] = 1.0  # narrower than its hole: refused, named

@@ -291,7 +291,7 @@ class EditorApp:
     def _optimise(self):
         if self.job is not None and self.job.poll() is None:
             raise EditRefused("the optimiser is already running", item="optimise")
-        from linkcad.files import write_json
+        from linkcad.files import write_json, write_text
 
         run = self.run_dir
         run.mkdir(parents=True, exist_ok=True)
@@ -301,7 +301,12 @@ class EditorApp:
         spec = data.get("shape") or data.get("mesh")
         if not spec:
             raise EditRefused("the graph names no mesh or shape to optimise on", item="optimise")
-        hw = self.model.hardware.name if self.model.hardware is not None else "none"
+        hw = "none"
+        if self.model.hardware is not None:  # as a file: a preset from a file has no name to find
+            from linkcad.presets import to_toml
+
+            hw = str(run / "hardware.toml")
+            write_text(hw, to_toml(self.model.hardware))
         design = [sys.executable, "-m", "linkcad", "design", str(spec), "--graph", str(gpath),
                   "-o", str(run / "run"), "--size", str(self.model.size), "--hardware", hw,
                   "--no-report", "--allow-components"]
