@@ -133,7 +133,8 @@ class JointModel:
                      for a in range(len(row)) for b in range(a + 1, len(row))
                      if row[a] >= 0 and row[b] >= 0]
             m.held_pairs = (nodes,) + tuple(np.array(x, np.int64) for x in zip(*pairs))
-        return m
+        return m if m.offsets(linkage) is not None else \
+            cls(m.radius, bar_radius=m.bar_radius, stack=m.stack)
 
     def staggered(self, linkage, need):
         """(held, stagger) for :attr:`held` and :attr:`stagger`: the nodes that no one

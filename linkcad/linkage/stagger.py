@@ -147,7 +147,7 @@ def search_offsets(phis, hw, lo, max_offset=80.0, step=0.25):
     """
     phis = np.asarray(phis, float)
     grid = lo + step * np.arange(int(np.floor((max_offset - lo) / step + 1e-9)) + 1)
-    need = hw.clearance - 1e-9
+    need = hw.clearance + 1e-6  # a micrometre over the exact checks, which see unrounded azimuths
 
     def fits(j, D, placed, values):
         ok = np.ones(len(values), bool)
