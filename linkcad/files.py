@@ -39,19 +39,9 @@ def json_text(data):
 
 
 def write_json(path, data):
-    """Write JSON atomically (temporary file + rename). Floats keep full precision."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as fh:
-            json.dump(data, fh, indent=1, allow_nan=False)
-            fh.write("\n")
-        chmod_default(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    """Write JSON atomically (:func:`write_text` of :func:`json_text`). Floats keep full
+    precision."""
+    write_text(path, json_text(data))
 
 
 def write_text(path, text):
