@@ -218,10 +218,8 @@ def load_design(folder):
     meta = {k: raw[k] for k in ("shape", "mesh", "size") if k in raw}
     if "mesh" in meta and not Path(meta["mesh"]).is_absolute():
         meta["mesh"] = str((run / meta["mesh"]).resolve())
-    name = linkage.extra.get("hardware")
-    hw = None if name is None else recorded_hardware(
-        name, linkage.extra.get("hardware_spec"), str(run / "linkage.json"))
-    return Design(load_surface(run / "graph.json"), graph, linkage, hw, meta)
+    return Design(load_surface(run / "graph.json"), graph, linkage,
+                  recorded_hardware(linkage.extra, str(run / "linkage.json")), meta)
 
 
 def folding_size(shape_or_mesh, hardware="m3", graph=None, base=200.0, nodes=None,

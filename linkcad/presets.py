@@ -191,9 +191,13 @@ def to_toml(hw):
     return "\n".join(out) + "\n"
 
 
-def recorded_hardware(name, spec=None, source="linkage.json"):
-    """The hardware a run recorded: its ``hardware_spec`` (:func:`to_data`) when it has
-    one, else the preset ``name`` (runs designed before the spec was recorded)."""
+def recorded_hardware(record, source="linkage.json"):
+    """The hardware a linkage.json ``record`` names (None: ideal joints): its
+    ``hardware_spec`` (:func:`to_data`) when it has one, else the preset its
+    ``hardware`` names (runs designed before the spec was recorded)."""
+    name, spec = record.get("hardware"), record.get("hardware_spec")
+    if name is None:
+        return None
     if spec is None:
         return load_hardware(name)
     if not isinstance(spec, dict):

@@ -81,10 +81,7 @@ def load_design(run):
     graph, linkage = read_graph(gpath), read_linkage(lpath)
     matching(graph, linkage, gpath, lpath)
     mesh = load_surface(gpath, base=gpath.parent.parent)
-    hw = linkage.extra.get("hardware")
-    hw = None if hw is None else recorded_hardware(hw, linkage.extra.get("hardware_spec"),
-                                                   str(lpath))
-    return mesh, graph, linkage, hw, raw
+    return mesh, graph, linkage, recorded_hardware(linkage.extra, str(lpath)), raw
 
 
 def matching(graph, linkage, gpath="graph.json", lpath="linkage.json"):

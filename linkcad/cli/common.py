@@ -36,13 +36,12 @@ def run_hardware(run, asked=None):
     if asked not in (None, "none"):
         return load_hardware(asked)
     raw = read_json(Path(run) / "linkage.json")
-    name = raw.get("hardware")
-    if name is None or asked == "none":
+    if raw.get("hardware") is None or asked == "none":
         raise LinkcadError("the run was designed with ideal joints (--hardware none); parts "
                            "need real hardware", source=str(run), item="--hardware",
                            fix="redesign with a preset (linkcad design ... --hardware m3), or "
                                "give --hardware NAME to build this geometry with it")
-    return recorded_hardware(name, raw.get("hardware_spec"), str(Path(run) / "linkage.json"))
+    return recorded_hardware(raw, str(Path(run) / "linkage.json"))
 
 
 def default_out(spec):

@@ -116,8 +116,8 @@ def unit_azimuths(linkage, units, chirality):
     valid = units >= 0
     u = np.where(valid, units, 0)
     t = node_track_of_units(linkage)[u[:, 0]]
-    e1, n = m[u[:, 0]], linkage.n[t]
-    e2 = n[:, [1, 2, 0]] * e1[:, [2, 0, 1]] - n[:, [2, 0, 1]] * e1[:, [1, 2, 0]]  # n x e1
+    e1 = m[u[:, 0]]
+    e2 = np.cross(linkage.n[t], e1)
     az = np.arctan2(np.einsum("nvk,nk->nv", m[u], e2), np.einsum("nvk,nk->nv", m[u], e1))
     return np.where(valid, np.asarray(chirality, float)[t][:, None] * az, np.nan)
 
@@ -125,13 +125,8 @@ def unit_azimuths(linkage, units, chirality):
 def hub_gaps(linkage, units):
     """Azimuth gaps between cyclically adjacent units around each node's track,
     (N, valence) float, rad (inf where padded); ``units`` from :func:`node_units`."""
-    m, _ = unit_directions(linkage)
     valid = units >= 0
-    u = np.where(valid, units, 0)
-    t = node_track_of_units(linkage)[u[:, 0]]
-    e1 = m[u[:, 0]]
-    e2 = np.cross(linkage.n[t], e1)
-    az = np.arctan2(np.einsum("nvk,nk->nv", m[u], e2), np.einsum("nvk,nk->nv", m[u], e1))
+    az = unit_azimuths(linkage, units, np.ones(linkage.n_tracks))
     az = np.sort(np.where(valid, np.mod(az, 2 * np.pi), np.inf), axis=1)  # padding last
     with np.errstate(invalid="ignore"):
         gaps = np.diff(az, axis=1)  # inf or nan (inf - inf) where padding
