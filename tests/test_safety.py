@@ -163,6 +163,46 @@ def test_sigterm_is_handled_as_ctrl_c(tmp_path):
     assert json.loads((run / "linkage.json").read_text())["optimize"]["interrupted"] is True
 
 
+def kernel_interrupted():
+    """The SystemError a signal raises when it lands while numba boxes a result."""
+    try:
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as cause:
+            raise SystemError("CPUDispatcher(edge_rows) returned a result with an "
+                              "exception set") from cause
+    except SystemError as exc:
+        return exc
+
+
+def test_a_signal_inside_a_kernel_is_an_interrupt_not_an_internal_error(tmp_path, monkeypatch,
+                                                                       capsys):
+    from linkcad.errors import is_interrupt
+    from linkcad.optimize import runner
+
+    assert is_interrupt(kernel_interrupted()) and not is_interrupt(SystemError("x"))
+    run = tmp_path / "cube"
+    assert main(["design", "cube", "--hardware", "none", "-o", str(run), "--no-report"]) == 0
+    before = (run / "linkage.json").read_text()
+    real = runner.run
+
+    def run_then_signal(problem, state, executor, on_segment=None, **kw):
+        def segment_then_signal(st):  # the signal lands in a kernel after one segment
+            on_segment(st)
+            raise kernel_interrupted()
+        real(problem, state, executor, on_segment=segment_then_signal, **kw)
+
+    monkeypatch.setattr(runner, "run", run_then_signal)
+    code = main(["optimize", str(run), "--samples", "2000", "--segment", "50", "--no-report"])
+    err = capsys.readouterr().err
+    assert code == 130 and "internal error" not in err and "--resume" in err
+    link = json.loads((run / "linkage.json").read_text())
+    assert link["optimize"]["interrupted"] is True and before != json.dumps(link)
+    monkeypatch.setattr(runner, "run", lambda *a, **k: (_ for _ in ()).throw(SystemError("x")))
+    assert main(["optimize", str(run), "--samples", "10", "--no-report"]) == 70
+    assert "internal error: SystemError" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("args, item", [
     (["design", "cube", "--size", "inf"], "--size"),
     (["design", "cube", "--size", "nan"], "--size"),

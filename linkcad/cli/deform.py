@@ -7,7 +7,7 @@ import numpy as np
 
 from linkcad.cli.common import run_hardware
 from linkcad.cli.options import count, duration, number
-from linkcad.errors import LinkcadError, warn
+from linkcad.errors import LinkcadError, interrupts_raised, warn
 
 CHECKPOINT = "deform.checkpoint.json"
 
@@ -78,9 +78,10 @@ def cmd_deform(args):
              "kit cannot build as they are", source=str(base))
     interrupted = False
     try:
-        ch, res = deform(linkage, hw, steps=args.steps, segments=args.segments,
-                        limits=limits, progress=progress, start=start, state=state,
-                        time_budget=budget, bar_offset=offset)
+        with interrupts_raised():
+            ch, res = deform(linkage, hw, steps=args.steps, segments=args.segments,
+                             limits=limits, progress=progress, start=start, state=state,
+                             time_budget=budget, bar_offset=offset)
     except KeyboardInterrupt:
         interrupted = True
         if "best" not in state:

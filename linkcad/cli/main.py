@@ -8,7 +8,7 @@ from contextlib import contextmanager
 
 from linkcad.cli import bench, deform, design, edit, kit, optimize
 from linkcad.cli.options import Parser
-from linkcad.errors import LinkcadError, LinkcadWarning
+from linkcad.errors import LinkcadError, LinkcadWarning, interrupts_raised
 
 
 def build_parser():
@@ -41,7 +41,8 @@ def main(argv=None):
     with warnings.catch_warnings(), terminate_as_interrupt():
         warnings.showwarning = show
         try:
-            return args.func(args)
+            with interrupts_raised():
+                return args.func(args)
         except LinkcadError as exc:
             print(f"linkcad: error: {exc}", file=sys.stderr)
             return 2

@@ -7,7 +7,7 @@ from dataclasses import asdict
 
 from linkcad.cli.common import parse_duration
 from linkcad.cli.options import count, duration, number
-from linkcad.errors import LinkcadError
+from linkcad.errors import LinkcadError, interrupts_raised
 from linkcad.optimize.objective import folded
 
 
@@ -145,8 +145,9 @@ def cmd_optimize(args):
     executor, close = _executor(args)
     interrupted = False
     try:
-        chains.run(problem, state, executor, segment=args.segment, time_budget=budget,
-                   on_segment=on_segment)
+        with interrupts_raised():
+            chains.run(problem, state, executor, segment=args.segment, time_budget=budget,
+                       on_segment=on_segment)
     except KeyboardInterrupt:
         interrupted = True
     finally:
