@@ -204,3 +204,26 @@ def test_partner_limit_closed_form_equals_dense_sampling(sphere400):
             assert np.arccos(got) <= np.arccos(hit) + 1e-12
             assert np.arccos(hit) - np.arccos(got) <= step / 1500
             assert touching(np.cos(np.arccos(got) + 1e-9)).any() and lb.size
+
+
+def test_an_angulated_bars_other_end_stays_flat_beside_the_crank():
+    """The octopus's bar B064 (thickened 18 mm, 400 mm): its mid-track end folds back
+    alongside the cranked node arm's ramp, and cutting the whole plate to the crank's
+    side profile left that end 9 mm deep, through its own bolt stack's washer and nut."""
+    params = {"arms": [[62.36465663828267, 0.0], [5.920332280480373, 27.44117202566027]],
+              "holes": [True, True, True], "width": 6.0, "thickness": 3.0,
+              "crank": {"arm": 1, "dz": -8.65, "a1": 9.639559216605985, "a2": 14.63363904509625}}
+    from linkcad.kit.parts import Part
+
+    mesh = to_trimesh(part_solid(Part("B064", "bar", params), HW, engraved=False))
+    assert mesh.is_watertight and len(mesh.split(only_watertight=False)) == 1
+    v = mesh.vertices
+    far = np.linalg.norm(v[:, :2] - [62.36, 0.0], axis=1) <= 3.0 + 1e-6  # the other end
+    assert far.sum() > 10
+    assert v[far, 2].min() == pytest.approx(-1.5) and v[far, 2].max() == pytest.approx(1.5)
+    pad = np.linalg.norm(v[:, :2] - [5.92, 27.44], axis=1) <= 3.0 + 1e-6  # the cranked end
+    assert v[pad, 2].min() == pytest.approx(-8.65 - 1.5) and v[pad, 2].max() == pytest.approx(-8.65 + 1.5)
+    # the volume is the flat outline's plus the ramp's rise, nothing else
+    flat = to_trimesh(part_solid(Part("F", "bar", {k: v for k, v in params.items()
+                                                     if k != "crank"}), HW, engraved=False))
+    assert abs(mesh.volume - flat.volume) < 0.15 * flat.volume

@@ -97,11 +97,14 @@ def _lofted(bd, poly, w, t, hinge):
 def _cranked(bd, solid, params):
     """Cut a bar's plate (extruded well past its layers) to its crank: the side profile
     along the cranked arm (pad on ``dz``, ramp, body on z = 0, round inner and outer
-    corners), extruded across the arm."""
+    corners), extruded across the arm; the other arm, on its side of the bisector at
+    the hinge, stays on z = 0 (the profile across it would cut its end into the ramp
+    where an angulated bar folds that end back alongside the ramp)."""
     (ax, _), (bx, by) = params["arms"]
     c = params["crank"]
     w, t = params["width"], params["thickness"]
     e = np.array([ax, 0.0]) if c["arm"] == 0 else np.array([bx, by])
+    o = np.array([bx, by]) if c["arm"] == 0 else np.array([ax, 0.0])
     d = -e / np.linalg.norm(e)
     big = 2.0 * (np.hypot(ax, 0.0) + np.hypot(bx, by)) + 2 * w
     dz, a1, a2 = c["dz"], c["a1"], c["a2"]
@@ -115,7 +118,13 @@ def _cranked(bd, solid, params):
         prof = prof + bd.Pos((a1 + a2) / 2, dz / 2) * bd.Rot(0, 0, ang) * bd.Rectangle(run, t)
     prof = prof + bd.Pos(a1, dz) * bd.Circle(t / 2) + bd.Pos(a2, 0.0) * bd.Circle(t / 2)
     side = bd.extrude(plane * prof, amount=big, both=True)
-    return solid & side
+    n = -d - o / np.linalg.norm(o)  # towards the cranked arm, across the bisector
+    n = n / np.linalg.norm(n)
+    turn = bd.Rot(0, 0, float(np.degrees(np.arctan2(n[1], n[0]))))
+    deep = 4 * (abs(c["dz"]) + t)
+    mine = bd.Pos(*(n * big / 2), 0.0) * turn * bd.Box(big, 2 * big, deep)
+    rest = bd.Pos(*(-n * big / 2), 0.0) * turn * bd.Box(big, 2 * big, t)
+    return (solid & side & mine) + (solid & rest)
 
 
 def _label_place(params, poly):
