@@ -88,27 +88,58 @@ def hardware_preset(name):
     return None if name == "none" else load_hardware(name)
 
 
-def surface(shape_or_mesh, size=200.0):
+def surface(shape_or_mesh, size=200.0, thicken=None):
     """(mesh, built-in graph or None, meta) for a built-in shape name or a mesh path.
 
-    The mesh is centred and scaled so its longest bounding-box side is ``size`` mm.
+    The mesh is centred and scaled so its longest bounding-box side is ``size`` mm;
+    ``thicken`` (mm) offsets a mesh outwards by that much at that size
+    (:func:`linkcad.surface.thicken.thickened`; ``meta["thicken"]``).
     """
     from linkcad.graph.shapes import SHAPES, builtin_shape
     from linkcad.surface.mesh import load_mesh, prepare_mesh
 
     spec = str(shape_or_mesh)
     if spec in SHAPES:
+        if thicken:
+            raise LinkcadError("a built-in shape is not thickened", item="--thicken",
+                               fix="leave --thicken out, or give a mesh file")
         mesh, graph = builtin_shape(spec, size=size)
         return mesh, graph, {"shape": spec, "size": float(size)}
     if not Path(spec).exists() and os.sep not in spec and "." not in spec:
         raise LinkcadError(f"{spec!r} is neither a built-in shape nor a file", item="SHAPE_OR_MESH",
                            fix=f"use one of {sorted(SHAPES)} or a mesh path")
     mesh = prepare_mesh(load_mesh(spec), size=size, source=spec)
-    return mesh, None, {"mesh": str(Path(spec).resolve()), "size": float(size)}
+    meta = {"mesh": str(Path(spec).resolve()), "size": float(size)}
+    if thicken:
+        from linkcad.surface.thicken import thickened
+
+        mesh, meta["thicken"] = thickened(mesh, float(thicken), source=spec), float(thicken)
+    return mesh, None, meta
+
+
+def surface_and_graph(shape_or_mesh, size, hw, graph=None, nodes=None, max_valence=4,
+                      thicken="auto"):
+    """(mesh, meta, graph, source): :func:`surface` and :func:`graph_for`.
+
+    ``thicken``: mm, 0 for none, or "auto": a mesh's automatic graph with hardware,
+    when none is near folding at the size, goes on the mesh thickened by the least
+    offset that brings one near (:func:`linkcad.optimize.graphs.thickened_graph`).
+    """
+    from linkcad.optimize.graphs import thickened_graph
+
+    auto = thicken == "auto"
+    mesh, builtin, meta = surface(shape_or_mesh, size, None if auto else thicken)
+    if auto and builtin is None and hw is not None and graph is None and nodes is None:
+        mesh, g, r = thickened_graph(mesh, hw, max_valence, source=str(shape_or_mesh))
+        if r is not None:
+            meta["thicken"] = r
+        return mesh, meta, g, "automatic graph"
+    g, source = graph_for(mesh, builtin, graph, nodes, max_valence, hw)
+    return mesh, meta, g, source
 
 
 def design(shape_or_mesh, graph=None, size=200.0, hardware="m3", nodes=None, max_valence=4,
-           surface_tol=None, allow_components=False):
+           surface_tol=None, allow_components=False, thicken="auto"):
     """Paper 3-4: a graph on the surface -> tracks -> a scored 3D linkage.
 
     Parameters
@@ -123,6 +154,8 @@ def design(shape_or_mesh, graph=None, size=200.0, hardware="m3", nodes=None, max
         Preset name or path; ``"none"`` or None for ideal joints.
     nodes : int or None
         Node count of an automatic graph.
+    thicken : float, mm, or "auto"
+        Offset a mesh outwards first (:func:`surface_and_graph`; 0: never).
 
     Returns
     -------
@@ -131,9 +164,9 @@ def design(shape_or_mesh, graph=None, size=200.0, hardware="m3", nodes=None, max
         (as ``reposition`` scores it).
     """
     t0 = time.perf_counter()
-    mesh, builtin, meta = surface(shape_or_mesh, size)
     hw = hardware_preset(hardware)
-    graph, source = graph_for(mesh, builtin, graph, nodes, max_valence, hw)
+    mesh, meta, graph, source = surface_and_graph(shape_or_mesh, size, hw, graph, nodes,
+                                                  max_valence, thicken)
     return design_on(mesh, graph, hw, meta, source=source,
                      max_valence=max_valence, surface_tol=surface_tol,
                      allow_components=allow_components, started=t0)

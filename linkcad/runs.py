@@ -45,7 +45,8 @@ def design_files(run):
 
 
 def load_surface(gpath, base=None):
-    """The prepared mesh a graph.json names (built-in ``shape`` or ``mesh`` path).
+    """The prepared mesh a graph.json names (built-in ``shape`` or ``mesh`` path), offset
+    by its ``thicken`` (mm) where it has one.
 
     A relative mesh path is resolved against ``base`` (default: the folder of
     graph.json), then as given.
@@ -64,7 +65,12 @@ def load_surface(gpath, base=None):
             path = Path(base or gpath.parent) / raw["mesh"]
         if not path.is_file():
             path = Path(raw["mesh"])
-        return prepare_mesh(load_mesh(str(path)), size=size, source=str(path))
+        mesh = prepare_mesh(load_mesh(str(path)), size=size, source=str(path))
+        if raw.get("thicken"):
+            from linkcad.surface.thicken import thickened
+
+            mesh = thickened(mesh, float(raw["thicken"]), source=str(path))
+        return mesh
     raise LinkcadError("names neither 'shape' nor 'mesh'", source=str(gpath), item="mesh",
                        fix="add the mesh path (relative to graph.json) or rerun design")
 

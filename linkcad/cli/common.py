@@ -55,9 +55,10 @@ def run_design(args):
     t0 = time.perf_counter()
     out = rundir.claim(Path(args.output or default_out(args.shape_or_mesh)),
                        getattr(args, "force", False))
-    mesh, builtin, meta = surface_for(args.shape_or_mesh, args.size)
     hw = hardware_preset(args.hardware)
-    graph, source = graph_for(args, mesh, builtin, hw)
+    mesh, meta, graph, source = api.surface_and_graph(
+        args.shape_or_mesh, args.size, hw, args.graph, getattr(args, "nodes", None),
+        args.max_valence, getattr(args, "thicken", "auto"))
     d = api.design_on(mesh, graph, hw, meta, source=source,
                       max_valence=args.max_valence, surface_tol=args.surface_tol,
                       allow_components=args.allow_components, started=t0)
@@ -95,12 +96,23 @@ def add_design_options(p):
     p.add_argument("--surface-tol", type=number(unit=" mm"), default=None,
                    help="largest node distance from the surface that is projected, mm "
                         "(default 2%% of --size)")
+    p.add_argument("--thicken", type=thicken_option, default="auto",
+                   help="offset a mesh outwards by this many mm before designing (its limbs "
+                        "grow twice that; the size stays); default auto: only when no "
+                        "automatic graph's kit would fold at the size; 0: never")
     p.add_argument("--allow-components", action="store_true",
                    help="accept a disconnected graph (each component folds on its own)")
     p.add_argument("--no-report", action="store_true", help="do not write report.html")
     p.add_argument("--force", action="store_true",
                    help="write into a folder that holds other files (only the run's own "
                         "files are written; none of the folder's is changed)")
+
+
+def thicken_option(text):
+    """``--thicken``: "auto" or a length in mm (0: never)."""
+    if str(text).strip() == "auto":
+        return "auto"
+    return number(low=0.0, low_open=False, unit=" mm")(text)
 
 
 def add_size_options(p):

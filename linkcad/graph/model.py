@@ -9,7 +9,9 @@
      "symmetry": {"point": [..3], "normal": [..3]},   # optional mirror plane
      "mesh": "path/to/mesh.obj",         # optional, relative to graph.json
      "shape": "cube",                    # optional built-in shape instead of mesh
-     "size": 200.0}                      # optional, longest bbox side of the mesh, mm
+     "size": 200.0,                      # optional, longest bbox side of the mesh, mm
+     "thicken": 14.0}                    # optional, the mesh offset outwards, mm
+                                         # (linkcad.surface.thicken)
 
 Coordinates refer to the prepared mesh (bounding-box centre at the origin,
 longest side ``size``), see :func:`linkcad.surface.mesh.prepare_mesh`.

@@ -139,25 +139,90 @@ def automatic_candidates(mesh, hw, max_valence=4):
 def coarsest_needed(mesh, hw, max_valence=4):
     """(graph, ratio): the automatic graph (of :data:`NODE_COUNTS` nodes) whose kit folds
     furthest at the mesh's size with ``hw`` (the finest within :data:`FOLD_SLACK` of it)
-    and the ratio it folds to; when none folds, (the finest whose hubs can be stacked and
-    whose units the joints do not block (the design then says at which size it folds),
-    else the finest that can be made, None)."""
+    and the ratio it folds to; when none folds, (the one closest to folding, None): see
+    :func:`graph_choice`."""
+    graph, ratio, _ = graph_choice(mesh, hw, max_valence)
+    return graph, ratio
+
+
+#: Up to this scale a graph's kit is near enough to folding for ``build``'s annealing to
+#: make it fold (the octopus thickened 18 mm: the 30-node graph folds from 1.35x and
+#: anneals to 0.77 at 1x; its 24-node one from 2.09x and does not fold).
+RESCUE_SCALE = 1.4
+
+
+def graph_choice(mesh, hw, max_valence=4):
+    """(graph, ratio, scale) of the automatic graph a kit at the mesh's size gets.
+
+    The graph whose kit folds furthest (the finest within :data:`FOLD_SLACK` of it),
+    its ratio and scale 1.0; when none folds, the one whose hubs stack and whose units
+    the joints do not block that folds at the smallest scale up to :data:`RESCUE_SCALE`
+    (``build`` anneals it; ratio None), else the finest such one (scale None: the design
+    says at which size it folds), else the finest that can be made, (None, None).
+    """
     from linkcad.graph.autograph import propose_graph
     from linkcad.linkage.hubs import hub_min_angle
-    from linkcad.optimize.objective import FOLDS_BELOW, folded_at
+    from linkcad.optimize.objective import FOLDS_BELOW, folded_at, folding_scale
 
-    first, buildable, folding = None, None, []
+    first, buildable, folding = None, [], []
     for g, link in automatic_candidates(mesh, hw, max_valence):
         first = first or g
-        if buildable is None and _buildable(link, hw):
-            buildable = g  # (a kit at some larger size)
+        if _buildable(link, hw):
+            buildable.append((g, link))  # (a kit at some larger size)
         r = folded_at(link, hw)
         if r is not None and r < FOLDS_BELOW:
             folding.append((r, g))
     if folding:  # the finest within FOLD_SLACK of the one that folds furthest
         best = min(r for r, _ in folding)
-        return next((g, r) for r, g in folding if r <= best + FOLD_SLACK)
-    first = buildable or first
+        return next((g, r, 1.0) for r, g in folding if r <= best + FOLD_SLACK)
+    near = None
+    for g, link in buildable:
+        k = folding_scale(link, hw, upper=RESCUE_SCALE, refine=3)
+        if k is not None and (near is None or k < near[1]):
+            near = (g, k)
+    if near is not None:
+        return near[0], None, near[1]
+    if buildable:
+        return buildable[0][0], None, None
     if first is None:
-        return propose_graph(mesh, max_valence=max_valence, min_angle=hub_min_angle(hw)), None
-    return first, None
+        return propose_graph(mesh, max_valence=max_valence, min_angle=hub_min_angle(hw)), \
+            None, None
+    return first, None, None
+
+
+def thicken_steps(hw):
+    """The offsets (mm) a mesh whose graphs do not fold is thickened by in turn: 1-4 joint
+    diameters (7-28 mm with M3)."""
+    return tuple(2.0 * hw.joint_radius * k for k in (1, 2, 3, 4))
+
+
+def thickened_graph(mesh, hw, max_valence=4, source="mesh"):
+    """(mesh, graph, thicken): the automatic graph for a mesh, on the mesh thickened
+    (:func:`linkcad.surface.thicken.thickened`) by the least of :func:`thicken_steps`
+    where the mesh's own graphs are not within :data:`RESCUE_SCALE` of folding and the
+    thickened one's are (thicken None: the mesh as it is)."""
+    from linkcad.errors import warn
+    from linkcad.surface.thicken import thickened
+
+    graph, ratio, scale = graph_choice(mesh, hw, max_valence)
+    if scale is not None:
+        return mesh, graph, None
+    size = float(np.ptp(mesh.vertices, axis=0).max())
+    for r in thicken_steps(hw):
+        if not r < size / 8:
+            break
+        try:
+            fat = thickened(mesh, r, source=source)
+        except LinkcadError:
+            return mesh, graph, None  # an open surface: the design says which size folds
+        g, ratio, k = graph_choice(fat, hw, max_valence)
+        if k is not None:
+            how = f"folds to {ratio:.3f}" if ratio is not None else \
+                f"folds from {k:.2f}x this size (build anneals it to fold here)"
+            warn(f"no automatic graph's kit folds at {size:.0f} mm with {hw.name} hardware "
+                 f"(its limbs are too thin for the joints); designing on the surface offset "
+                 f"outwards by {r:g} mm, whose {len(g.nodes)}-node graph {how} "
+                 f"(--thicken 0 keeps the surface; --size larger keeps its limbs)",
+                 source=source)
+            return fat, g, r
+    return mesh, graph, None

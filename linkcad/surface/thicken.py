@@ -1,0 +1,99 @@
+"""Thickening a surface whose limbs are thinner than the hardware can fold.
+
+A track runs through the shape's thickness (paper 4.2), so a limb a few
+joints across gives scissor units whose arms the joints block, or that
+barely fold: the octopus's 15 mm arms at 400 mm need a 1,000 mm kit with M3.
+Offsetting the surface outwards by ``r`` (the Minkowski sum with a ball,
+manifold3d: the morphological dilation, watertight by construction) keeps
+the shape's outline and gives every limb ``2 r`` more, so the kit at the size
+the user asked for resembles the shape with fuller limbs.
+
+The offset is taken on the mesh scaled to ``size - 2 r`` and the result is
+prepared at ``size`` (:func:`linkcad.surface.mesh.prepare_mesh`), so the kit
+keeps the asked size and the limbs gain close to ``2 r``. ``graph.json``
+records ``thicken`` (mm) so that later stages rebuild the same surface.
+"""
+
+import warnings
+
+import numpy as np
+
+from linkcad.errors import LinkcadError, LinkcadWarning
+
+#: The input's faces are reduced to this many before the offset: the Minkowski sum of
+#: a non-convex mesh costs in proportion to its face count (1,758 faces: about 7 s).
+MAX_FACES = 2000
+#: Segments round the ball's diameter.
+SEGMENTS = 24
+
+
+def offset_surface(mesh, radius, max_faces=MAX_FACES, segments=SEGMENTS, source="mesh"):
+    """The surface offset outwards by ``radius``: the Minkowski sum with a ball.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+        Closed (watertight) surface, mm.
+    radius : float, mm
+    max_faces : int
+        Quadric decimation to this many faces first (the offset smooths what it
+        removes: detail under ``radius`` disappears anyway).
+
+    Returns
+    -------
+    trimesh.Trimesh
+        Watertight, mm.
+
+    Raises
+    ------
+    LinkcadError
+        When the surface is not closed (an open surface has no inside to offset).
+    """
+    import manifold3d as m3
+    import trimesh
+
+    if not radius > 0:
+        raise LinkcadError(f"the offset must be positive, got {radius}", item="--thicken")
+    m = mesh
+    if len(m.faces) > max_faces:
+        m = m.simplify_quadric_decimation(face_count=max_faces)
+    solid = m3.Manifold(m3.Mesh64(np.ascontiguousarray(m.vertices, dtype=np.float64),
+                                  np.ascontiguousarray(m.faces, dtype=np.uint64)))
+    if solid.status() != m3.Error.NoError or solid.is_empty():
+        raise LinkcadError(f"cannot thicken an open or self-intersecting surface "
+                           f"({solid.status().name})", source=source, item="--thicken",
+                           fix="close the mesh (e.g. MeshLab's Close Holes), or --thicken 0")
+    out = solid.minkowski_sum(m3.Manifold.sphere(float(radius), segments)).to_mesh64()
+    return trimesh.Trimesh(np.asarray(out.vert_properties)[:, :3],
+                           np.asarray(out.tri_verts, dtype=np.int64), process=False)
+
+
+def thickened(mesh, radius, source="mesh"):
+    """A prepared mesh (centred, longest side ``size``) with its limbs ``2 radius`` fuller
+    and the same size: scaled to ``size - 2 radius``, offset by ``radius`` and prepared
+    again at ``size``.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+        Prepared (:func:`linkcad.surface.mesh.prepare_mesh`).
+    radius : float, mm
+        Below half the size.
+    """
+    from linkcad.surface.mesh import prepare_mesh
+
+    size = float(np.ptp(mesh.vertices, axis=0).max())
+    if not 0 < radius < size / 4:
+        raise LinkcadError(f"the offset must be positive and under a quarter of the size "
+                           f"({size / 4:.0f} mm), got {radius}", item="--thicken")
+    small = mesh.copy()
+    small.apply_scale((size - 2 * radius) / size)
+    out = offset_surface(small, radius, source=source)
+    with warnings.catch_warnings():  # the offset's slivers are ours to mend, not the user's
+        warnings.simplefilter("ignore", LinkcadWarning)
+        out = prepare_mesh(out, size=size, source=f"{source} (thickened {radius:g} mm)")
+    if not out.is_watertight:
+        raise LinkcadError(f"the surface offset by {radius:g} mm is not closed",
+                           source=source, item="--thicken",
+                           fix="report this with the mesh, or give --thicken 0")
+    return out
