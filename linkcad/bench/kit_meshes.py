@@ -58,12 +58,13 @@ def one(name, spec, size, samples, workers):
     row = {"shape": name, "size_mm": size, "nodes": None, "min_angle_deg": None, "kit": False,
            "designed": None, "annealed_samples": 0, "predicted": None, "solids": None,
            "printed": None, "hardware": None,
-           "watertight": None, "seconds": None, "why_not": ""}
+           "watertight": None, "seconds": None, "why_not": "", "thicken_mm": None}
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             d = linkcad.design(spec, size=size, hardware="m3")
         row["nodes"] = int(len(d.graph.nodes))
+        row["thicken_mm"] = d.meta.get("thicken")  # limbs too thin: designed offset outwards
         row["min_angle_deg"] = narrowest(d.linkage, d.graph)
         row["designed"] = row["predicted"] = d.linkage.extra.get("kit_contraction_ratio")
         n = rescue_samples(d.linkage)
@@ -104,7 +105,8 @@ def format_row(r):
             f"{f(r['annealed_samples'], '6d')} {'yes' if r['kit'] else 'no':>4} "
             f"{f(r['predicted'], '9.3f')} {f(r['solids'], '7.3f')} {f(r['printed'], '7d')} "
             f"{f(r['hardware'], '8d')} {f(r['watertight'], '>5')} {f(r['seconds'], '6.0f')}  "
-            f"{r['why_not'][:90]}")
+            + (f"thickened {r['thicken_mm']:g} mm; " if r.get("thicken_mm") else "")
+            + f"{r['why_not'][:90]}")
 
 
 def bench_kit_meshes(size=400.0, meshes="../shared/meshes", only=None, samples=32, workers=2):
