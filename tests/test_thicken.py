@@ -119,3 +119,30 @@ def test_the_octopus_at_400_mm_is_designed_on_a_thickened_surface(tmp_path, caps
                  "--no-report"]) == 0
     assert "offset outwards by 14 mm" in capsys.readouterr().err
     assert json.loads((run / "graph.json").read_text())["thicken"] == 14.0
+
+
+def boxes(extents_list, path):
+    """Separate closed boxes (centred) in one file, as a modeller exports overlapping
+    shells."""
+    parts = [trimesh.creation.box(e) for e in extents_list]
+    trimesh.util.concatenate(parts).export(path)
+    return path
+
+
+def test_overlapping_closed_shells_are_joined_into_their_union(tmp_path, capsys):
+    """Three bars through one another, exported as three shells (a character's limbs
+    through its body): prepared as their union, whose volume inclusion-exclusion gives,
+    w^2 (L1 + L2 + L3) - 2 w^3; shells apart are still refused."""
+    from linkcad.surface.mesh import load_mesh
+
+    L, w = (200.0, 120.0, 120.0), 30.0
+    path = boxes([(L[0], w, w), (w, L[1], w), (w, w, L[2])], tmp_path / "jack.stl")
+    with pytest.warns(UserWarning, match="joined 3 overlapping closed surfaces into 1"):
+        mesh = prepare_mesh(load_mesh(path), size=200.0)
+    assert mesh.is_watertight and len(mesh.split(only_watertight=False)) == 1
+    assert mesh.volume == pytest.approx(w ** 2 * sum(L) - 2 * w ** 3, rel=1e-9)
+    apart = trimesh.util.concatenate([trimesh.creation.box((10, 10, 10)),
+                                      trimesh.creation.box((10, 10, 10)).apply_translation(
+                                          [30, 0, 0])])
+    with pytest.raises(LinkcadError, match="not one connected surface: 2 parts"):
+        prepare_mesh(apart, size=200.0)

@@ -86,6 +86,8 @@ def prepare_mesh(mesh, size=200.0, source="mesh", max_faces=None):
     if len(mesh.faces) == 0:
         raise LinkcadError(f"all {n0} faces are degenerate", source=source)
     parts = mesh.split(only_watertight=False)
+    if len(parts) > 1 and all(p.is_watertight for p in parts):
+        mesh, parts = _joined(mesh, parts, source)
     if len(parts) > 1:
         areas = np.array([p.area for p in parts])
         big = int(areas.argmax())
@@ -118,6 +120,38 @@ def prepare_mesh(mesh, size=200.0, source="mesh", max_faces=None):
     # x_prepared = (x_input + offset) * scale, for points given in input units
     mesh.metadata["linkcad_transform"] = {"offset": offset.tolist(), "scale": float(scale)}
     return mesh
+
+
+def _joined(mesh, parts, source):
+    """(mesh, parts): closed surfaces that overlap or touch (a character's limbs modelled
+    as shells through its body) replaced by their union (manifold3d), with a word; the
+    mesh as it was where no two meet."""
+    import manifold3d as m3
+    import trimesh
+
+    solids = []
+    for p in parts:
+        p = p.copy()
+        if p.volume < 0:
+            p.invert()
+        s = m3.Manifold(m3.Mesh64(np.ascontiguousarray(p.vertices, dtype=np.float64),
+                                  np.ascontiguousarray(p.faces, dtype=np.uint64)))
+        if s.status() != m3.Error.NoError or s.is_empty():
+            return mesh, parts  # not a clean closed shell: say so below as before
+        solids.append(s)
+    union = m3.Manifold.batch_boolean(solids, m3.OpType.Add)
+    pieces = union.decompose()
+    if len(pieces) == len(parts):
+        return mesh, parts
+    out = union.to_mesh64()
+    joined = trimesh.Trimesh(np.asarray(out.vert_properties)[:, :3],
+                             np.asarray(out.tri_verts, dtype=np.int64), process=False)
+    joined.merge_vertices()
+    joined.update_faces(joined.nondegenerate_faces(height=1e-12 * max(joined.scale, 1e-300)))
+    joined.remove_unreferenced_vertices()
+    warn(f"joined {len(parts)} overlapping closed surfaces into {len(pieces)} (their union)",
+         source)
+    return joined, joined.split(only_watertight=False)
 
 
 def orient(mesh, source="mesh"):
