@@ -387,6 +387,9 @@ def test_sphere_kit_at_200mm_is_flagged_with_parts_named():
     assert kit.report.interferences
     text = " ".join(kit.messages)
     assert "alpha" in text and "B0" in text
+    # the model's parts meet there too: not reported as a miss of the model
+    assert "already expanded, as the model's parts do" in text
+    assert "where the model said they would not" not in text
 
 
 def _bent(lk, bars, bulge, out_of_plane, points=7):

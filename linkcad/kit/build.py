@@ -171,12 +171,14 @@ def build_kit(linkage, hw, samples=32, workers=2, progress=None, extend=8):
     if report.interferences or report.clearance_violations:
         first = max(report.interferences + report.clearance_violations, key=lambda f: f.alpha)
         ia, ib = model.instances[first.a], model.instances[first.b]
-        messages.append(
-            f"solids collide where the model said they would not: {ia.label} "
-            f"({_where(ia)}) and {ib.label} ({_where(ib)}) at alpha = {first.alpha:.4f} "
-            f"(volume {first.volume:.3f} mm^3, gap {first.gap:.3f} mm)"
-            + ("; the hub layer offsets are too large for this size: try a larger --size "
-               "(the built-in sphere kit passes at 400 mm with M3)" if claim is None else ""))
+        what = (f"{ia.label} ({_where(ia)}) and {ib.label} ({_where(ib)}) at alpha = "
+                f"{first.alpha:.4f} (volume {first.volume:.3f} mm^3, gap {first.gap:.3f} mm)")
+        if claim is None:  # the capsules met at alpha_max and the solids confirm it
+            messages.append(f"the solids meet already expanded, as the model's parts do: "
+                            f"{what}; the hub layer offsets are too large for this size: try "
+                            "a larger --size (the built-in sphere kit passes at 400 mm with M3)")
+        else:
+            messages.append(f"solids collide where the model said they would not: {what}")
     hulls = {k: np.asarray(m.convex_hull.vertices) for k, m in meshes.items()}
     v_max = solids_bbox_volume(model, hulls, linkage, a_max)
     kit = Kit(model, solids, meshes, claim, report, true_range, flagged, blocker,
