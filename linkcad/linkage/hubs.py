@@ -176,7 +176,10 @@ def hub_clearance(phis, offsets, hw, pilot_depth=0.0):
     idx = _unit_pairs(len(elems))
     if not len(idx):
         return np.inf
-    return float(poly_distances(elems[idx[:, 0], idx[:, 1]], elems[idx[:, 2], idx[:, 3]]).min())
+    from linkcad.linkage.hub_kernels import poly_distances as compiled
+
+    return float(compiled(np.ascontiguousarray(elems[idx[:, 0], idx[:, 1]], dtype=float),
+                          np.ascontiguousarray(elems[idx[:, 2], idx[:, 3]], dtype=float)).min())
 
 
 def hub_clearance_reference(phis, offsets, hw, pilot_depth=0.0):
@@ -258,7 +261,10 @@ def crank_gaps(phis, elements, i, j):
     near = np.all((lo[I, KI] <= hi[J, KJ]) & (lo[J, KJ] <= hi[I, KI]), axis=1)
     d = np.full(len(I), np.inf)
     if np.any(near):
-        d[near] = poly_distances(placed[I[near], KI[near]], placed[J[near], KJ[near]])
+        from linkcad.linkage.hub_kernels import poly_distances as compiled
+
+        d[near] = compiled(np.ascontiguousarray(placed[I[near], KI[near]]),
+                           np.ascontiguousarray(placed[J[near], KJ[near]]))
     return d.reshape(len(i), len(ki)).min(axis=1) if len(i) else d
 
 
