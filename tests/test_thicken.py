@@ -81,6 +81,16 @@ def test_explicit_thicken_is_recorded_and_rebuilt(tmp_path, capsys):
     # the nodes lie on the thickened surface, not the thin one
     d = np.abs(trimesh.proximity.signed_distance(again, np.asarray(g["nodes"])))
     assert d.max() < 1e-3 * 400
+    # the editor opens it on the same surface and saves the offset with the graph
+    from linkcad.cli.edit import open_editor
+
+    class Args:
+        target, graph, output, hardware, size, max_valence, nodes = str(run), None, None, \
+            "none", 400.0, 4, None
+
+    ed, save = open_editor(Args)
+    assert ed.graph().meta["thicken"] == 10.0
+    assert ed.mesh.volume == pytest.approx(again.volume, rel=1e-9)
     assert main(["design", "cube", "--thicken", "5", "-o", str(tmp_path / "c")]) == 2
     assert "--thicken: a built-in shape is not thickened" in capsys.readouterr().err
 

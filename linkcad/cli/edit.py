@@ -42,7 +42,7 @@ def open_editor(args):
         raw = read_json(gpath)
         mesh = load_surface(gpath)
         graph = read_graph(gpath)
-        meta = {k: raw[k] for k in ("shape", "size") if k in raw}
+        meta = {k: raw[k] for k in ("shape", "size", "thicken") if k in raw}
         if raw.get("mesh"):
             mp = Path(raw["mesh"])
             meta["mesh"] = str((gpath.parent / mp).resolve() if not mp.is_absolute() else mp)
