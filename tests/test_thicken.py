@@ -91,6 +91,10 @@ def test_explicit_thicken_is_recorded_and_rebuilt(tmp_path, capsys):
     ed, save = open_editor(Args)
     assert ed.graph().meta["thicken"] == 10.0
     assert ed.mesh.volume == pytest.approx(again.volume, rel=1e-9)
+    from linkcad.report.page import write_report
+
+    page = write_report(run)[0].read_text()
+    assert "offset outwards by 10 mm" in page
     assert main(["design", "cube", "--thicken", "5", "-o", str(tmp_path / "c")]) == 2
     assert "--thicken: a built-in shape is not thickened" in capsys.readouterr().err
 

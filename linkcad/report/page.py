@@ -155,6 +155,7 @@ def write_report(run, progress=None):
         run=run.name, row=row, images=images, extra=extra, kit=kit,
         bending=bending(read_json(run / "linkage.json")),
         linkage=link.extra, alpha_range=[float(lo), float(hi)], glb="report/linkage.glb",
+        thicken=read_json(run / "graph.json").get("thicken"),
         generated=time.strftime("%Y-%m-%d %H:%M"))
     tmp = run / ".report.html.tmp"
     tmp.write_text(html)
