@@ -103,26 +103,24 @@ def test_explicit_thicken_is_recorded_and_rebuilt(tmp_path, capsys):
 def test_a_mesh_with_limbs_too_thin_for_the_joints_is_designed_thickened(tmp_path, capsys):
     """A jack of 16 mm bars at 400 mm: no automatic graph's kit comes near folding with M3
     on it; the design goes on the surface offset by the least step that brings one within
-    RESCUE_SCALE, and says so. ``--thicken 0`` keeps the thin surface."""
+    RESCUE_SCALE, and says so. ``thicken=0`` keeps the thin surface."""
     from linkcad.api import hardware_preset, surface, surface_and_graph
     from linkcad.optimize.graphs import RESCUE_SCALE, graph_choice, thicken_steps
 
     hw = hardware_preset("m3")
     path = jack(tmp_path / "jack.obj")
-    thin = surface(path, 400)[0]
-    assert graph_choice(thin, hw)[2] is None
-    with pytest.warns(UserWarning, match="offset outwards by"):
+    with pytest.warns(UserWarning, match="offset outwards by"):  # (only when the thin fails)
         fat, meta, graph, _ = surface_and_graph(path, 400, hw)
     r = meta["thicken"]
     assert r in thicken_steps(hw)
     assert np.ptp(fat.vertices, axis=0).max() == pytest.approx(400.0)
     assert graph_choice(fat, hw)[2] <= RESCUE_SCALE
+    thin = surface(path, 400)[0]
     assert all(graph_choice(thickened(thin, s), hw)[2] is None
                for s in thicken_steps(hw) if s < r)  # the least step that does
-    main(["design", str(path), "--size", "400", "--thicken", "0", "-o", str(tmp_path / "thin"),
-          "--no-report"])
-    assert "offset outwards" not in capsys.readouterr().err
-    assert "thicken" not in json.loads((tmp_path / "thin" / "graph.json").read_text())
+    # --thicken 0 keeps the surface: nothing offset, nothing recorded
+    mesh, _, meta = surface(path, 400, thicken=0)
+    assert "thicken" not in meta and mesh.volume == pytest.approx(thin.volume)
 
 
 @pytest.mark.slow
@@ -160,3 +158,15 @@ def test_overlapping_closed_shells_are_joined_into_their_union(tmp_path, capsys)
                                           [30, 0, 0])])
     with pytest.raises(LinkcadError, match="not one connected surface: 2 parts"):
         prepare_mesh(apart, size=200.0)
+
+
+def test_thicken_option_takes_auto_a_length_or_zero():
+    import argparse
+
+    from linkcad.cli.common import thicken_option
+
+    assert thicken_option("auto") == "auto" and thicken_option("0") == 0.0
+    assert thicken_option("12.5") == 12.5
+    for bad in ("-1", "nan", "x"):
+        with pytest.raises(argparse.ArgumentTypeError):
+            thicken_option(bad)
