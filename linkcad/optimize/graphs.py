@@ -146,8 +146,9 @@ def coarsest_needed(mesh, hw, max_valence=4):
 
 
 #: Up to this scale a graph's kit is near enough to folding for ``build``'s annealing to
-#: make it fold (the octopus thickened 18 mm: the 30-node graph folds from 1.35x and
-#: anneals to 0.77 at 1x; its 24-node one from 2.09x and does not fold).
+#: make it fold (the octopus thickened 12 mm: its 19-node graph folds from 1.34x and
+#: anneals to 0.835, its 24-node one from 2.09x and anneals to nothing; thickened 18 mm,
+#: its 30-node graph from 1.35x anneals to 0.77).
 RESCUE_SCALE = 1.4
 
 
