@@ -127,15 +127,13 @@ def _joined(mesh, parts, source):
     as shells through its body) replaced by their union (manifold3d), with a word; the
     mesh as it was where no two meet."""
     import manifold3d as m3
-    import trimesh
 
     solids = []
     for p in parts:
         p = p.copy()
         if p.volume < 0:
             p.invert()
-        s = m3.Manifold(m3.Mesh64(np.ascontiguousarray(p.vertices, dtype=np.float64),
-                                  np.ascontiguousarray(p.faces, dtype=np.uint64)))
+        s = manifold_of(p)
         if s.status() != m3.Error.NoError or s.is_empty():
             return mesh, parts  # not a clean closed shell: say so below as before
         solids.append(s)
@@ -143,15 +141,30 @@ def _joined(mesh, parts, source):
     pieces = union.decompose()
     if len(pieces) == len(parts):
         return mesh, parts
-    out = union.to_mesh64()
-    joined = trimesh.Trimesh(np.asarray(out.vert_properties)[:, :3],
-                             np.asarray(out.tri_verts, dtype=np.int64), process=False)
+    joined = trimesh_of(union)
     joined.merge_vertices()
     joined.update_faces(joined.nondegenerate_faces(height=1e-12 * max(joined.scale, 1e-300)))
     joined.remove_unreferenced_vertices()
     warn(f"joined {len(parts)} overlapping closed surfaces into {len(pieces)} (their union)",
          source)
     return joined, joined.split(only_watertight=False)
+
+
+def manifold_of(mesh):
+    """A :class:`manifold3d.Manifold` of a trimesh (float64; check its ``status()``)."""
+    import manifold3d as m3
+
+    return m3.Manifold(m3.Mesh64(np.ascontiguousarray(mesh.vertices, dtype=np.float64),
+                                 np.ascontiguousarray(mesh.faces, dtype=np.uint64)))
+
+
+def trimesh_of(manifold):
+    """The :class:`trimesh.Trimesh` of a manifold, mm, unprocessed."""
+    import trimesh
+
+    out = manifold.to_mesh64()
+    return trimesh.Trimesh(np.asarray(out.vert_properties)[:, :3],
+                           np.asarray(out.tri_verts, dtype=np.int64), process=False)
 
 
 def orient(mesh, source="mesh"):

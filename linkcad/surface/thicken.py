@@ -50,22 +50,20 @@ def offset_surface(mesh, radius, max_faces=MAX_FACES, segments=SEGMENTS, source=
         When the surface is not closed (an open surface has no inside to offset).
     """
     import manifold3d as m3
-    import trimesh
+
+    from linkcad.surface.mesh import manifold_of, trimesh_of
 
     if not radius > 0:
         raise LinkcadError(f"the offset must be positive, got {radius}", item="--thicken")
     m = mesh
     if len(m.faces) > max_faces:
         m = m.simplify_quadric_decimation(face_count=max_faces)
-    solid = m3.Manifold(m3.Mesh64(np.ascontiguousarray(m.vertices, dtype=np.float64),
-                                  np.ascontiguousarray(m.faces, dtype=np.uint64)))
+    solid = manifold_of(m)
     if solid.status() != m3.Error.NoError or solid.is_empty():
         raise LinkcadError(f"cannot thicken an open or self-intersecting surface "
                            f"({solid.status().name})", source=source, item="--thicken",
                            fix="close the mesh (e.g. MeshLab's Close Holes), or --thicken 0")
-    out = solid.minkowski_sum(m3.Manifold.sphere(float(radius), segments)).to_mesh64()
-    return trimesh.Trimesh(np.asarray(out.vert_properties)[:, :3],
-                           np.asarray(out.tri_verts, dtype=np.int64), process=False)
+    return trimesh_of(solid.minkowski_sum(m3.Manifold.sphere(float(radius), segments)))
 
 
 def thickened(mesh, radius, source="mesh"):
