@@ -15,6 +15,20 @@ from linkcad.presets import load_hardware
 SHARED_MESHES = Path(__file__).resolve().parents[2] / "shared" / "meshes"
 
 
+def pytest_configure(config):
+    """With xdist, compile the numba kernels once before the workers start (each would
+    compile them itself, at the same time: about a minute on a fresh checkout)."""
+    if hasattr(config, "workerinput") or not config.getoption("numprocesses", None):
+        return
+    from warm_kernels import stale, warm
+
+    if stale():
+        print("compiling the numba kernels once for the workers (about 40 s here)", flush=True)
+    for why in warm():
+        config.issue_config_time_warning(pytest.PytestWarning(
+            f"warming the kernel caches failed ({why}): the tests compile them"), stacklevel=2)
+
+
 def shared_mesh(name):
     """Path of a mesh in ../shared/meshes, or skip the test with the reason."""
     path = SHARED_MESHES / f"{name}.obj"

@@ -47,6 +47,31 @@ def test_thickened_keeps_the_size_and_fills_a_thin_limb():
         thickened(rod, 150.0)
 
 
+def test_one_process_offsets_a_surface_once(monkeypatch):
+    """``build`` loads the thickened surface once per stage: the second load is the first
+    offset's copy (a copy: changing it changes nothing kept), another radius or another
+    mesh is offset afresh."""
+    from linkcad.surface import thicken
+
+    calls = []
+    real = thicken.offset_surface
+    monkeypatch.setattr(thicken, "offset_surface", lambda m, r, **kw: calls.append(r) or
+                        real(m, r, **kw))
+    monkeypatch.setattr(thicken, "_KEPT", {})
+    rod = prepare_mesh(trimesh.creation.box((400.0, 16.0, 16.0)), size=400)
+    a = thickened(rod, 12.0)
+    a.apply_translation([5.0, 0.0, 0.0])
+    b = thickened(rod.copy(), 12.0)
+    assert calls == [12.0]
+    assert np.ptp(b.vertices, axis=0).max() == pytest.approx(400.0)
+    assert b.bounds[0, 0] == pytest.approx(a.bounds[0, 0] - 5.0)
+    thickened(rod, 10.0)
+    other = rod.copy()
+    other.apply_scale([1.0, 1.2, 1.0])
+    thickened(other, 12.0)
+    assert calls == [12.0, 10.0, 12.0]
+
+
 def test_an_open_surface_is_refused_with_its_fix():
     box = trimesh.creation.box((10.0, 10.0, 10.0))
     box.update_faces(np.arange(len(box.faces)) != 0)

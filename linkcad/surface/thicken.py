@@ -25,6 +25,9 @@ from linkcad.errors import LinkcadError, LinkcadWarning
 MAX_FACES = 2000
 #: Segments round the ball's diameter.
 SEGMENTS = 24
+#: Offsets kept per process (``build`` loads the surface once per stage; each is 7-12 s).
+KEPT = 4
+_KEPT = {}
 
 
 def offset_surface(mesh, radius, max_faces=MAX_FACES, segments=SEGMENTS, source="mesh"):
@@ -84,6 +87,9 @@ def thickened(mesh, radius, source="mesh"):
     if not 0 < radius < size / 4:
         raise LinkcadError(f"the offset must be positive and under a quarter of the size "
                            f"({size / 4:.0f} mm), got {radius}", item="--thicken")
+    key = _key(mesh, radius)
+    if key in _KEPT:
+        return _KEPT[key].copy()
     small = mesh.copy()
     small.apply_scale((size - 2 * radius) / size)
     out = offset_surface(small, radius, source=source)
@@ -94,4 +100,16 @@ def thickened(mesh, radius, source="mesh"):
         raise LinkcadError(f"the surface offset by {radius:g} mm is not closed",
                            source=source, item="--thicken",
                            fix="report this with the mesh, or give --thicken 0")
+    while len(_KEPT) >= KEPT:
+        _KEPT.pop(next(iter(_KEPT)))
+    _KEPT[key] = out.copy()
     return out
+
+
+def _key(mesh, radius):
+    """What an offset depends on: the mesh's arrays, exactly, and the radius."""
+    import hashlib
+
+    h = hashlib.sha1(np.ascontiguousarray(mesh.vertices, float).tobytes())
+    h.update(np.ascontiguousarray(mesh.faces, np.int64).tobytes())
+    return h.hexdigest(), float(radius)
