@@ -381,7 +381,6 @@ def build_kit(d, samples=32, workers=None, progress=None):
         Without hardware, or when a part cannot be printed.
     """
     from linkcad.kit.build import build_kit as build
-    from linkcad.kit.plates import require_printable
 
     if d.hardware is None:
         raise LinkcadError("a kit needs real hardware", item="hardware",
@@ -392,9 +391,7 @@ def build_kit(d, samples=32, workers=None, progress=None):
         from linkcad.kit.clearance import cores
 
         workers = cores()
-    kit = build(d.linkage, d.hardware, samples=int(samples), workers=workers, progress=progress)
-    require_printable(kit, d.hardware)
-    return kit
+    return build(d.linkage, d.hardware, samples=int(samples), workers=workers, progress=progress)
 
 
 def write_kit(kit, d, folder, linkage_path=None):

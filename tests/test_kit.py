@@ -732,6 +732,24 @@ def test_plates_hold_every_printed_instance_inside_and_apart():
                 assert np.any(a0 >= b1 + PLATE_GAP - 1e-6) or np.any(b0 >= a1 + PLATE_GAP - 1e-6)
 
 
+def test_a_part_no_plate_holds_fails_the_kit_before_its_clearance_proof(monkeypatch):
+    """The cube's bars on an 80 x 80 mm plate: the kit stops, naming the part and the plate,
+    as soon as its parts are made; the proof (minutes on a large kit) does not run."""
+    from dataclasses import replace
+
+    from linkcad.kit import build
+    from linkcad.kit.clearance import Clearance
+
+    def no_proof(*a, **k):
+        raise AssertionError("the clearance proof ran for a kit that cannot be printed")
+
+    monkeypatch.setattr(Clearance, "__init__", no_proof)
+    small = replace(HW, plate=(80.0, 80.0))
+    with pytest.raises(LinkcadError, match=r"fits the 80 x 80 mm build plate at no turn") as e:
+        build.build_kit(builtin_linkage("cube"), small, samples=4, workers=1, extend=0)
+    assert e.value.item.startswith("B")
+
+
 def test_parts_made_once_equal_the_parts_built_whole():
     """The kit builds each printed part once, meshes it for the check and engraves it
     (kit.make), here and in worker processes: the same solids as building each

@@ -71,7 +71,6 @@ def write_kit(run, linkage, hw, args):
     from linkcad.files import replaceable
     from linkcad.kit import export
     from linkcad.kit.build import build_kit
-    from linkcad.kit.plates import require_printable
 
     if args.samples < 2:
         raise LinkcadError("need at least 2 alphas", item="--samples")
@@ -82,7 +81,6 @@ def write_kit(run, linkage, hw, args):
 
     kit = build_kit(linkage, hw, samples=args.samples, workers=args.workers or cores(),
                     progress=_progress())
-    require_printable(kit, hw)
     export.write_kit(kit, linkage, hw, out, run / "linkage.json" if run is not None else None,
                      started=t0)
     if run is not None and out.resolve() == (run / "kit").resolve():

@@ -12,6 +12,7 @@ from linkcad.kit.clearance import Clearance
 from linkcad.kit.envelope import envelope_range, theta_grid
 from linkcad.kit.parts import build_model, instance_poses
 from linkcad.kit.make import make_parts
+from linkcad.kit.plates import require_printable
 from linkcad.linkage.layers import (node_chirality, recorded_layers, recorded_stagger, stacking,
                                     straight_units)
 
@@ -155,6 +156,12 @@ def build_kit(linkage, hw, samples=32, workers=2, progress=None, extend=8):
     extend : int
         Extra exact checks below the claim to locate the solids' true limit.
     progress : callable(stage: str, done: int, total: int) or None
+
+    Raises
+    ------
+    LinkcadError
+        When a printed part fits the build plate at no turn (``hw.plate``), as soon as
+        the parts are made.
     """
     say = progress or (lambda *a: None)
     lo = model_floor(linkage, hw)
@@ -162,6 +169,9 @@ def build_kit(linkage, hw, samples=32, workers=2, progress=None, extend=8):
     model, claim, blocker = best_stacking(linkage, hw, lo)
     solids, meshes = make_parts(model.parts, hw, workers,
                                 lambda d, n: say("solids", d, n))
+    # a part no plate holds fails the kit: before the proof, not after it
+    kit = Kit(model, solids, meshes, None, None, None, True, blocker)
+    require_printable(kit, hw)
     messages, notes = [], staggered_notes(linkage, model.stacking)
     a_max = model.alpha_max
     with Clearance(model, linkage, meshes, hw.clearance, workers) as exact:
@@ -182,7 +192,7 @@ def build_kit(linkage, hw, samples=32, workers=2, progress=None, extend=8):
     hulls = {k: np.asarray(m.convex_hull.vertices) for k, m in meshes.items()}
     v_max = solids_bbox_volume(model, hulls, linkage, a_max)
     kit = Kit(model, solids, meshes, claim, report, true_range, flagged, blocker,
-              messages=messages, notes=notes)
+              messages=messages, notes=notes, laid=kit.laid)
     if claim is not None:
         from linkcad.optimize.objective import contraction
 

@@ -96,7 +96,9 @@ def laid_out(kit, label, hw):
 
 
 def require_printable(kit, hw):
-    """Raise when a printed part fits the build plate at no turn."""
+    """Raise when a printed part fits the build plate at no turn (``kit``: a
+    :class:`linkcad.kit.build.Kit`, or anything with its ``model``, ``meshes`` and
+    ``laid``: the kit stage asks before its clearance proof)."""
     W, H = hw.plate
     for label, mesh in kit.meshes.items():
         part = kit.model.parts[label]
