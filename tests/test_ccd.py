@@ -75,11 +75,28 @@ def extended(h1, e1, h2, e2):
     return out
 
 
-def brute_force(link, samples=None, chunk=4000, block=40):
+def near(tab, c, H, E, alphas, hi, pairs, tol):
+    """(P,) bool: the pairs whose arms come within ``tol`` anywhere in the sampled range,
+    by boxes: each arm's box over the samples (and hi), grown by how far a point of it
+    can move between two samples. A point moves as c + cos(phi) a + sin(phi) b, at most
+    |a| + |b| per radian; the samples are at most ``dphi`` apart."""
+    v, p, n, L, side = tab
+    speed = np.maximum(np.linalg.norm(v - c, axis=1), np.linalg.norm(p - c, axis=1) + L)
+    phi = np.arccos(np.clip(np.r_[hi, alphas], -1, 1))
+    grow = speed * np.diff(phi).max() / 2 + tol
+    h0, e0 = segs(tab, c, np.arange(len(v)), np.full(len(v), hi))
+    lo = np.minimum(np.minimum(H, E).min(axis=0), np.minimum(h0, e0)) - grow[:, None]
+    up = np.maximum(np.maximum(H, E).max(axis=0), np.maximum(h0, e0)) + grow[:, None]
+    i, j = pairs[:, 0], pairs[:, 1]
+    return np.all((lo[i] <= up[j]) & (lo[j] <= up[i]), axis=1)
+
+
+def brute_force(link, samples=None, chunk=4000, block=40, far=True):
     """Largest colliding alpha in [lo, hi): dense sampling, then bisection on the
     signed tetrahedron volume (crossing pairs) and on the segment distance
     (in-plane pairs). Samples go down from hi in blocks; the first block with a
-    contact holds the largest (every later root lies below its samples)."""
+    contact holds the largest (every later root lies below its samples). Pairs whose
+    boxes stay apart (:func:`near`) are left out (``far=False``: every pair is solved)."""
     lo, hi = link.alpha_range
     size, c = link.size, link.center
     tab = arm_table(link)
@@ -92,6 +109,8 @@ def brute_force(link, samples=None, chunk=4000, block=40):
     A = len(tab[0])
     H, E = segs(tab, c, np.tile(np.arange(A), S), np.repeat(alphas, A))
     H, E = H.reshape(S, A, 3), E.reshape(S, A, 3)
+    if far:
+        pairs = pairs[near(tab, c, H, E, alphas, hi, pairs, tol)]
     # in-plane pairs: |volume| tiny at every sample. Endpoints are linear in
     # (cos phi, sin phi), the volume trilinear in them: a trigonometric polynomial of
     # degree 3 in phi, fixed by 7 values; 25 spread samples stand for all
@@ -188,6 +207,25 @@ def assert_agrees(link):
     # (two roots of one pair closer than the brute force's samples: a grazing end)
     assert abs(alpha - bf[0]) <= max(1e-7 * max(bf[0], 1e-3), ccd.MEET_FLOOR / size), \
         (alpha, pair, bf)
+
+
+@pytest.mark.parametrize("which", ["torus", 3])
+def test_the_brute_forces_box_filter_keeps_its_answer(which):
+    """The oracle leaves out pairs whose boxes stay apart (:func:`near`): it must give what
+    it gives solving every pair (held on all 200 random seeds, the built-ins and the
+    bench's tori when it was written; here on a few)."""
+    link = builtin_linkage(which) if isinstance(which, str) else random_linkage(which)
+    assert brute_force(link) == brute_force(link, far=False)
+    if not isinstance(which, str):  # (ideal joints fold to the centre: every box meets)
+        return
+    tab, lo, hi = arm_table(link), *link.alpha_range
+    pairs = counting_pairs(link)
+    alphas = np.linspace(hi, lo, 400)[1:]
+    A = len(tab[0])
+    H, E = segs(tab, link.center, np.tile(np.arange(A), len(alphas)), np.repeat(alphas, A))
+    keep = near(tab, link.center, H.reshape(len(alphas), A, 3), E.reshape(len(alphas), A, 3),
+                alphas, hi, pairs, 1e-8 * link.size)
+    assert 0 < keep.sum() < 0.5 * len(pairs)  # it leaves most out (M3's range), keeps some
 
 
 @pytest.mark.parametrize("name", BUILTINS)
