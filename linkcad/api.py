@@ -74,7 +74,7 @@ class Design:
 
         folder = rundir.claim(folder, force)
         retired = rundir.commit(folder, "design", stage_files(self.graph, self.linkage,
-                                                               self.meta, folder),
+                                                               self.meta, folder, self.mesh),
                                 retire=rundir.later_outputs(folder, "design"))
         return folder, retired
 
@@ -223,8 +223,10 @@ def check_folds(linkage, hw, size=None):
          f"hardware: {what} ({fix})")
 
 
-def stage_files(graph, linkage, meta, folder):
-    """The design stage's files: {"graph.json": text, "linkage.json": text}.
+def stage_files(graph, linkage, meta, folder, mesh=None):
+    """The design stage's files: {"graph.json": text, "linkage.json": text}, and the
+    thickened surface (``thickened.npz``: :func:`linkcad.surface.thicken.write_kept`)
+    when ``meta`` has ``thicken`` and the surface ``mesh`` is given.
 
     ``graph.json`` carries ``meta``, a mesh path relative to ``folder``.
     """
@@ -232,9 +234,16 @@ def stage_files(graph, linkage, meta, folder):
 
     gdict = graph.to_dict()
     gdict.update({k: v for k, v in meta.items() if k not in gdict})
+    files = {}
+    if meta.get("thicken") and meta.get("mesh") and mesh is not None:
+        from linkcad.surface.thicken import KEPT_FILE, surface_key, write_kept
+
+        key = surface_key(meta["mesh"], meta["size"], meta["thicken"])
+        files[KEPT_FILE] = lambda path: write_kept(path, mesh, key)
     if "mesh" in gdict and Path(gdict["mesh"]).is_absolute():
         gdict["mesh"] = os.path.relpath(gdict["mesh"], Path(folder).resolve())
-    return {"graph.json": json_text(gdict), "linkage.json": json_text(linkage.to_dict())}
+    return {"graph.json": json_text(gdict), "linkage.json": json_text(linkage.to_dict()),
+            **files}
 
 
 def load_design(folder):
@@ -248,7 +257,7 @@ def load_design(folder):
     run = resolve(folder)
     raw = read_json(run / "graph.json")
     graph, linkage = read_graph(run / "graph.json"), read_linkage(run / "linkage.json")
-    meta = {k: raw[k] for k in ("shape", "mesh", "size") if k in raw}
+    meta = {k: raw[k] for k in ("shape", "mesh", "size", "thicken") if k in raw}
     if "mesh" in meta and not Path(meta["mesh"]).is_absolute():
         meta["mesh"] = str((run / meta["mesh"]).resolve())
     return Design(load_surface(run / "graph.json"), graph, linkage,

@@ -32,7 +32,7 @@ PREVIOUS = "previous"
 
 #: What each stage writes in a run folder (files and folders), in pipeline order.
 STAGE_OUTPUTS = {
-    "design": ("graph.json", "linkage.json"),
+    "design": ("graph.json", "linkage.json", "thickened.npz"),
     "optimize": ("design", "history.csv", "history.png", "anneal.checkpoint.json"),
     "deform": ("linkage.straight.json", "deform.checkpoint.json"),
     "kit": ("kit",),

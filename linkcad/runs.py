@@ -46,7 +46,8 @@ def design_files(run):
 
 def load_surface(gpath, base=None):
     """The prepared mesh a graph.json names (built-in ``shape`` or ``mesh`` path), offset
-    by its ``thicken`` (mm) where it has one.
+    by its ``thicken`` (mm) where it has one (the one the run kept beside graph.json,
+    :data:`linkcad.surface.thicken.KEPT_FILE`, when it is that surface).
 
     A relative mesh path is resolved against ``base`` (default: the folder of
     graph.json), then as given.
@@ -65,12 +66,16 @@ def load_surface(gpath, base=None):
             path = Path(base or gpath.parent) / raw["mesh"]
         if not path.is_file():
             path = Path(raw["mesh"])
-        mesh = prepare_mesh(load_mesh(str(path)), size=size, source=str(path))
-        if raw.get("thicken"):
-            from linkcad.surface.thicken import thickened
+        if raw.get("thicken"):  # the surface the design stage kept, else offset again
+            from linkcad.surface.thicken import read_kept, surface_key, thickened
 
-            mesh = thickened(mesh, float(raw["thicken"]), source=str(path))
-        return mesh
+            r = float(raw["thicken"])
+            kept = read_kept(gpath.parent, surface_key(path, size, r))
+            if kept is not None:
+                return kept
+            return thickened(prepare_mesh(load_mesh(str(path)), size=size, source=str(path)), r,
+                             source=str(path))
+        return prepare_mesh(load_mesh(str(path)), size=size, source=str(path))
     raise LinkcadError("names neither 'shape' nor 'mesh'", source=str(gpath), item="mesh",
                        fix="add the mesh path (relative to graph.json) or rerun design")
 

@@ -124,6 +124,49 @@ def test_explicit_thicken_is_recorded_and_rebuilt(tmp_path, capsys):
     assert "--thicken: a built-in shape is not thickened" in capsys.readouterr().err
 
 
+def test_a_run_keeps_its_thickened_surface_for_later_commands(tmp_path, monkeypatch):
+    """The design stage writes the offset surface beside graph.json (thickened.npz): a
+    later command (a new process: nothing kept in memory) reads it instead of offsetting
+    again, and the same surface comes back, exactly. Another offset, another mesh file
+    or a damaged file is not that surface: it is offset afresh."""
+    import linkcad
+    from linkcad.runs import load_surface
+    from linkcad.surface import thicken
+
+    path = jack(tmp_path / "jack.obj", arm=40.0)
+    run = tmp_path / "run"
+    assert main(["design", str(path), "--size", "400", "--thicken", "10", "--hardware", "none",
+                 "--nodes", "12", "-o", str(run), "--no-report"]) == 0
+    assert (run / thicken.KEPT_FILE).is_file()
+    designed = load_surface(run / "graph.json")
+    calls = []
+    real = thicken.offset_surface
+    monkeypatch.setattr(thicken, "offset_surface", lambda m, r, **kw: calls.append(r) or
+                        real(m, r, **kw))
+    monkeypatch.setattr(thicken, "_KEPT", {})  # (a new process)
+    again = load_surface(run / "graph.json")
+    assert calls == []
+    assert np.array_equal(again.vertices, designed.vertices)
+    assert np.array_equal(again.faces, designed.faces) and again.is_watertight
+    d = linkcad.load_design(run)  # the API's design keeps the offset when saved again
+    d.save(tmp_path / "copy")
+    assert json.loads((tmp_path / "copy" / "graph.json").read_text())["thicken"] == 10.0
+    assert load_surface(tmp_path / "copy" / "graph.json").volume == pytest.approx(again.volume)
+    assert calls == []
+    g = json.loads((run / "graph.json").read_text())
+    g["thicken"] = 12.0
+    (run / "graph.json").write_text(json.dumps(g))
+    assert np.ptp(load_surface(run / "graph.json").vertices, axis=0).max() == \
+        pytest.approx(400.0)
+    assert calls == [12.0]
+    g["thicken"] = 10.0
+    (run / "graph.json").write_text(json.dumps(g))
+    (run / thicken.KEPT_FILE).write_bytes(b"not an npz")
+    monkeypatch.setattr(thicken, "_KEPT", {})
+    assert load_surface(run / "graph.json").volume == pytest.approx(again.volume, rel=1e-9)
+    assert calls == [12.0, 10.0]
+
+
 @pytest.mark.slow
 def test_a_mesh_with_limbs_too_thin_for_the_joints_is_designed_thickened(tmp_path, capsys):
     """A jack of 16 mm bars at 400 mm: no automatic graph's kit comes near folding with M3

@@ -11,7 +11,8 @@
      "shape": "cube",                    # optional built-in shape instead of mesh
      "size": 200.0,                      # optional, longest bbox side of the mesh, mm
      "thicken": 14.0}                    # optional, the mesh offset outwards, mm
-                                         # (linkcad.surface.thicken)
+                                         # (linkcad.surface.thicken; the design
+                                         # keeps it beside as thickened.npz)
 
 Coordinates refer to the prepared mesh (bounding-box centre at the origin,
 longest side ``size``), see :func:`linkcad.surface.mesh.prepare_mesh`.

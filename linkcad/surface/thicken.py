@@ -11,7 +11,9 @@ the user asked for resembles the shape with fuller limbs.
 The offset is taken on the mesh scaled to ``size - 2 r`` and the result is
 prepared at ``size`` (:func:`linkcad.surface.mesh.prepare_mesh`), so the kit
 keeps the asked size and the limbs gain close to ``2 r``. ``graph.json``
-records ``thicken`` (mm) so that later stages rebuild the same surface.
+records ``thicken`` (mm) so that later stages rebuild the same surface, and the
+design stage keeps the surface beside it (``RUN/thickened.npz``, :data:`KEPT_FILE`)
+so that a later command reads it instead of offsetting again (7-12 s).
 """
 
 import warnings
@@ -104,6 +106,56 @@ def thickened(mesh, radius, source="mesh"):
         _KEPT.pop(next(iter(_KEPT)))
     _KEPT[key] = out.copy()
     return out
+
+
+#: The offset surface a run keeps beside its graph.json: numpy's npz of ``vertices`` (n, 3)
+#: float mm, ``faces`` (m, 3) int and ``key`` (:func:`surface_key`); any other key is
+#: another surface, and the file may be deleted (the surface is then offset again).
+KEPT_FILE = "thickened.npz"
+
+
+def surface_key(path, size, radius):
+    """What a run's offset surface depends on: the mesh file's bytes, the size and the
+    offset (mm), and the linkcad that offset it; a hex string."""
+    import hashlib
+    from pathlib import Path
+
+    from linkcad import __version__
+
+    h = hashlib.sha1(Path(path).read_bytes())
+    h.update(f"|{float(size)!r}|{float(radius)!r}|{__version__}".encode())
+    return h.hexdigest()
+
+
+def write_kept(path, mesh, key):
+    """Write :data:`KEPT_FILE` (the exact arrays: float64) to ``path``."""
+    with open(path, "wb") as fh:  # (a file object: np.savez adds no suffix to it)
+        np.savez(fh, vertices=np.asarray(mesh.vertices, float),
+                 faces=np.asarray(mesh.faces, np.int64), key=np.array(key))
+
+
+def read_kept(folder, key):
+    """The surface a run kept (:data:`KEPT_FILE` in ``folder``) when it has ``key``, else
+    None (absent, unreadable or another surface's)."""
+    import trimesh
+
+    from pathlib import Path
+
+    path = Path(folder) / KEPT_FILE
+    if not path.is_file():
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if str(z["key"]) != key:
+                return None
+            v, f = np.asarray(z["vertices"], float), np.asarray(z["faces"], np.int64)
+    except (OSError, ValueError, KeyError):
+        return None
+    if v.ndim != 2 or v.shape[1:] != (3,) or f.ndim != 2 or f.shape[1:] != (3,) or \
+            not len(f) or f.min() < 0 or f.max() >= len(v):
+        return None
+    mesh = trimesh.Trimesh(v, f, process=False)
+    return mesh if mesh.is_watertight else None
 
 
 def _key(mesh, radius):
