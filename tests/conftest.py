@@ -18,7 +18,10 @@ SHARED_MESHES = Path(__file__).resolve().parents[2] / "shared" / "meshes"
 def pytest_configure(config):
     """With xdist, compile the numba kernels once before the workers start (each would
     compile them itself, at the same time: about a minute on a fresh checkout)."""
-    if hasattr(config, "workerinput") or not config.getoption("numprocesses", None):
+    import os
+
+    if hasattr(config, "workerinput") or not config.getoption("numprocesses", None) or \
+            os.environ.get("NUMBA_DISABLE_JIT", "0") != "0":
         return
     from warm_kernels import stale, warm
 
