@@ -57,7 +57,7 @@ def test_one_process_offsets_a_surface_once(monkeypatch):
     real = thicken.offset_surface
     monkeypatch.setattr(thicken, "offset_surface", lambda m, r, **kw: calls.append(r) or
                         real(m, r, **kw))
-    monkeypatch.setattr(thicken, "_KEPT", {})
+    monkeypatch.setattr(thicken, "_OFFSETS", {})
     rod = prepare_mesh(trimesh.creation.box((400.0, 16.0, 16.0)), size=400)
     a = thickened(rod, 12.0)
     a.apply_translation([5.0, 0.0, 0.0])
@@ -143,7 +143,7 @@ def test_a_run_keeps_its_thickened_surface_for_later_commands(tmp_path, monkeypa
     real = thicken.offset_surface
     monkeypatch.setattr(thicken, "offset_surface", lambda m, r, **kw: calls.append(r) or
                         real(m, r, **kw))
-    monkeypatch.setattr(thicken, "_KEPT", {})  # (a new process)
+    monkeypatch.setattr(thicken, "_OFFSETS", {})  # (a new process)
     again = load_surface(run / "graph.json")
     assert calls == []
     assert np.array_equal(again.vertices, designed.vertices)
@@ -162,7 +162,7 @@ def test_a_run_keeps_its_thickened_surface_for_later_commands(tmp_path, monkeypa
     g["thicken"] = 10.0
     (run / "graph.json").write_text(json.dumps(g))
     (run / thicken.KEPT_FILE).write_bytes(b"not an npz")
-    monkeypatch.setattr(thicken, "_KEPT", {})
+    monkeypatch.setattr(thicken, "_OFFSETS", {})
     assert load_surface(run / "graph.json").volume == pytest.approx(again.volume, rel=1e-9)
     assert calls == [12.0, 10.0]
 

@@ -16,7 +16,9 @@ design stage keeps the surface beside it (``RUN/thickened.npz``, :data:`KEPT_FIL
 so that a later command reads it instead of offsetting again (7-12 s).
 """
 
+import hashlib
 import warnings
+from pathlib import Path
 
 import numpy as np
 
@@ -27,9 +29,10 @@ from linkcad.errors import LinkcadError, LinkcadWarning
 MAX_FACES = 2000
 #: Segments round the ball's diameter.
 SEGMENTS = 24
-#: Offsets kept per process (``build`` loads the surface once per stage; each is 7-12 s).
-KEPT = 4
-_KEPT = {}
+#: Offsets remembered per process (``build`` loads the surface once per stage; each is
+#: 7-12 s to offset).
+REMEMBERED = 4
+_OFFSETS = {}
 
 
 def offset_surface(mesh, radius, max_faces=MAX_FACES, segments=SEGMENTS, source="mesh"):
@@ -90,8 +93,8 @@ def thickened(mesh, radius, source="mesh"):
         raise LinkcadError(f"the offset must be positive and under a quarter of the size "
                            f"({size / 4:.0f} mm), got {radius}", item="--thicken")
     key = _key(mesh, radius)
-    if key in _KEPT:
-        return _KEPT[key].copy()
+    if key in _OFFSETS:
+        return _OFFSETS[key].copy()
     small = mesh.copy()
     small.apply_scale((size - 2 * radius) / size)
     out = offset_surface(small, radius, source=source)
@@ -102,9 +105,9 @@ def thickened(mesh, radius, source="mesh"):
         raise LinkcadError(f"the surface offset by {radius:g} mm is not closed",
                            source=source, item="--thicken",
                            fix="report this with the mesh, or give --thicken 0")
-    while len(_KEPT) >= KEPT:
-        _KEPT.pop(next(iter(_KEPT)))
-    _KEPT[key] = out.copy()
+    while len(_OFFSETS) >= REMEMBERED:
+        _OFFSETS.pop(next(iter(_OFFSETS)))
+    _OFFSETS[key] = out.copy()
     return out
 
 
@@ -117,9 +120,6 @@ KEPT_FILE = "thickened.npz"
 def surface_key(path, size, radius):
     """What a run's offset surface depends on: the mesh file's bytes, the size and the
     offset (mm), and the linkcad that offset it; a hex string."""
-    import hashlib
-    from pathlib import Path
-
     from linkcad import __version__
 
     h = hashlib.sha1(Path(path).read_bytes())
@@ -138,8 +138,6 @@ def read_kept(folder, key):
     """The surface a run kept (:data:`KEPT_FILE` in ``folder``) when it has ``key``, else
     None (absent, unreadable or another surface's)."""
     import trimesh
-
-    from pathlib import Path
 
     path = Path(folder) / KEPT_FILE
     if not path.is_file():
@@ -160,8 +158,6 @@ def read_kept(folder, key):
 
 def _key(mesh, radius):
     """What an offset depends on: the mesh's arrays, exactly, and the radius."""
-    import hashlib
-
     h = hashlib.sha1(np.ascontiguousarray(mesh.vertices, float).tobytes())
     h.update(np.ascontiguousarray(mesh.faces, np.int64).tobytes())
     return h.hexdigest(), float(radius)
