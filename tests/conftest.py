@@ -25,8 +25,9 @@ def pytest_configure(config):
         return
     from warm_kernels import stale, warm
 
-    if stale():
-        print("compiling the numba kernels once for the workers (about 40 s here)", flush=True)
+    if not stale():
+        return
+    print("compiling the numba kernels once for the workers (about 40 s here)", flush=True)
     for why in warm():
         config.issue_config_time_warning(pytest.PytestWarning(
             f"warming the kernel caches failed ({why}): the tests compile them"), stacklevel=2)

@@ -3,7 +3,7 @@
 Each pytest-xdist worker (and each ``linkcad`` subprocess a test starts) would
 otherwise compile the kernels it meets for itself, the same ones at the same
 time, about a minute of both cores on a fresh checkout. ``conftest.py`` runs the
-two parts below side by side, once, when the caches are missing; a kernel
+two parts below side by side, once, when a kernel module's cache is stale; a kernel
 neither part reaches compiles in the first test that calls it, as before.
 
     python tests/warm_kernels.py joints|bars
@@ -15,30 +15,27 @@ import warnings
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-#: the modules with numba kernels (``cache=True``), relative to the checkout
-KERNEL_MODULES = ("linkcad/collision/ccd_kernels.py", "linkcad/collision/joint_kernels.py",
-                  "linkcad/collision/sweep_kernels.py", "linkcad/linkage/hub_kernels.py",
-                  "linkcad/linkage/kernels.py", "linkcad/linkage/mechanics_kernels.py",
-                  "linkcad/surface/proximity.py")
+
+
+def kernel_modules(root=ROOT):
+    """The package's modules with numba kernels (``@njit``, all ``cache=True``)."""
+    return sorted(p for p in (root / "linkcad").rglob("*.py") if "@njit" in p.read_text())
 
 
 def stale(root=ROOT):
     """The kernel modules with no cache index newer than their source (numba keeps one
     ``MODULE.FUNCTION-LINE.py3X.nbi`` per kernel in ``__pycache__``)."""
     out = []
-    for rel in KERNEL_MODULES:
-        src = root / rel
+    for src in kernel_modules(root):
         idx = list((src.parent / "__pycache__").glob(f"{src.stem}.*.nbi"))
         if not any(i.stat().st_mtime >= src.stat().st_mtime for i in idx):
-            out.append(rel)
+            out.append(src)
     return out
 
 
 def warm(timeout=600):
-    """Run both parts side by side when a kernel module's cache is stale; the parts that
-    failed, [] when none did (a failure only costs the tests their compile time)."""
-    if not stale():
-        return []
+    """Run both parts side by side; the parts that failed, [] when none did (a failure
+    only costs the tests their compile time)."""
     procs = {part: subprocess.Popen([sys.executable, __file__, part], cwd=ROOT,
                                     stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
              for part in ("joints", "bars")}
@@ -52,6 +49,10 @@ def warm(timeout=600):
             err = b"timed out"
         if proc.returncode:
             failed.append(f"{part}: {err.decode(errors='replace').strip()[-300:]}")
+    if not failed:  # numba checks a source's contents, not its time: a touched file
+        for src in kernel_modules():  # (a checkout) would look stale ever after
+            for i in (src.parent / "__pycache__").glob(f"{src.stem}.*.nbi"):
+                i.touch()
     return failed
 
 
