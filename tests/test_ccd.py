@@ -76,14 +76,15 @@ def extended(h1, e1, h2, e2):
 
 
 def near(tab, c, H, E, alphas, hi, pairs, tol):
-    """(P,) bool: the pairs whose arms come within ``tol`` anywhere in the sampled range,
-    by boxes: each arm's box over the samples (and hi), grown by how far a point of it
-    can move between two samples. A point moves as c + cos(phi) a + sin(phi) b, at most
-    |a| + |b| per radian; the samples are at most ``dphi`` apart."""
+    """(P,) bool: the pairs whose arms (lengthened by the floor, as :func:`extended`) come
+    within ``tol`` anywhere in the sampled range, by boxes: each arm's box over the
+    samples (and hi), grown by how far a point of it can move between two samples. A
+    point moves as c + cos(phi) a + sin(phi) b, at most |a| + |b| per radian, and any
+    point between two samples lies within half their phi step of one of them."""
     v, p, n, L, side = tab
     speed = np.maximum(np.linalg.norm(v - c, axis=1), np.linalg.norm(p - c, axis=1) + L)
     phi = np.arccos(np.clip(np.r_[hi, alphas], -1, 1))
-    grow = speed * np.diff(phi).max() / 2 + tol
+    grow = speed * np.abs(np.diff(phi)).max() / 2 + tol + ccd.MEET_FLOOR
     h0, e0 = segs(tab, c, np.arange(len(v)), np.full(len(v), hi))
     lo = np.minimum(np.minimum(H, E).min(axis=0), np.minimum(h0, e0)) - grow[:, None]
     up = np.maximum(np.maximum(H, E).max(axis=0), np.maximum(h0, e0)) + grow[:, None]
