@@ -97,7 +97,8 @@ def brute_force(link, samples=None, chunk=4000, block=40, far=True):
     signed tetrahedron volume (crossing pairs) and on the segment distance
     (in-plane pairs). Samples go down from hi in blocks; the first block with a
     contact holds the largest (every later root lies below its samples). Pairs whose
-    boxes stay apart (:func:`near`) are left out (``far=False``: every pair is solved)."""
+    boxes stay apart (:func:`near`) over the whole range, then over a block's samples,
+    are left out of it (``far=False``: every pair is solved)."""
     lo, hi = link.alpha_range
     size, c = link.size, link.center
     tab = arm_table(link)
@@ -125,8 +126,11 @@ def brute_force(link, samples=None, chunk=4000, block=40, far=True):
     planar_all = vmax <= 1e-9 * size ** 3
     for s0 in range(0, S - 1, block):
         s1 = min(s0 + block, S - 1)  # samples s0..s1: flips in [s0, s1), touches in (s0, s1]
-        found = _block(tab, c, alphas, H[s0:s1 + 1], E[s0:s1 + 1], s0, pairs, planar_all,
-                       tol, hi, chunk)
+        b = slice(s0, s1 + 1)
+        keep = near(tab, c, H[b], E[b], alphas[b], hi if s0 == 0 else alphas[s0], pairs, tol) \
+            if far else np.ones(len(pairs), bool)  # (what the block's own samples can reach)
+        found = _block(tab, c, alphas, H[b], E[b], s0, pairs[keep], planar_all[keep], tol, hi,
+                       chunk)
         if found is not None:
             return found
     return None
