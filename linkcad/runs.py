@@ -66,16 +66,19 @@ def load_surface(gpath, base=None):
             path = Path(base or gpath.parent) / raw["mesh"]
         if not path.is_file():
             path = Path(raw["mesh"])
-        if raw.get("thicken"):  # the surface the design stage kept, else offset again
-            from linkcad.surface.thicken import read_kept, surface_key, thickened
+        r = float(raw.get("thicken") or 0.0)
+        if r:  # the surface the design stage kept, else offset again
+            from linkcad.surface.thicken import read_kept, surface_key
 
-            r = float(raw["thicken"])
             kept = read_kept(gpath.parent, surface_key(path, size, r))
             if kept is not None:
                 return kept
-            return thickened(prepare_mesh(load_mesh(str(path)), size=size, source=str(path)), r,
-                             source=str(path))
-        return prepare_mesh(load_mesh(str(path)), size=size, source=str(path))
+        mesh = prepare_mesh(load_mesh(str(path)), size=size, source=str(path))
+        if r:
+            from linkcad.surface.thicken import thickened
+
+            mesh = thickened(mesh, r, source=str(path))
+        return mesh
     raise LinkcadError("names neither 'shape' nor 'mesh'", source=str(gpath), item="mesh",
                        fix="add the mesh path (relative to graph.json) or rerun design")
 
