@@ -397,7 +397,7 @@ def build_kit(d, samples=32, workers=None, progress=None):
     if int(samples) != samples or samples < 2:
         raise LinkcadError("need at least 2 alphas", item="samples")
     if workers is None:
-        from linkcad.kit.clearance import cores
+        from linkcad.machine import cores
 
         workers = cores()
     return build(d.linkage, d.hardware, samples=int(samples), workers=workers, progress=progress)

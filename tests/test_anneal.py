@@ -438,3 +438,37 @@ def test_the_written_result_is_the_best_rescored_state():
     got = out.linkage.extra["kit_contraction_ratio"]
     assert got <= d.linkage.extra["kit_contraction_ratio"] + 1e-12
     assert got == pytest.approx(rec["best_found"] if not rec["kept_start"] else got)
+
+
+@pytest.mark.parametrize("argv, want", [
+    ([], (4, 4)),                                   # a time budget: one chain per core
+    (["--time-budget", "1m"], (4, 4)),
+    (["--samples", "100"], (1, 1)),                 # repeats on any machine
+    (["--samples", "100", "--chains", "3"], (3, 3)),
+    (["--samples", "100", "--chains", "9"], (4, 9)),  # workers up to the cores
+    (["--workers", "2"], (2, 2)),
+    (["--workers", "2", "--chains", "5"], (2, 5)),
+])
+def test_chains_and_workers_follow_the_budget(argv, want, monkeypatch):
+    from linkcad import machine
+    from linkcad.cli.main import build_parser
+    from linkcad.cli.optimize import chain_count
+
+    monkeypatch.setattr(machine, "cores", lambda: 4)
+    args = build_parser().parse_args(["optimize", "RUN"] + argv)
+    assert chain_count(args) == want
+
+
+def test_a_time_budgeted_run_anneals_one_chain_per_core(tmp_path, monkeypatch):
+    """``build --optimize 5m`` used one core of the machine: its chains are the cores."""
+    from linkcad import machine
+    from linkcad.cli.main import main
+    from linkcad.runs import read_checkpoint
+
+    run = tmp_path / "cube"
+    assert main(["design", "cube", "--hardware", "none", "--no-report", "-o", str(run)]) == 0
+    monkeypatch.setattr(machine, "cores", lambda: 2)
+    assert main(["optimize", str(run), "--time-budget", "2s", "--no-report"]) == 0
+    state = read_checkpoint(run)
+    assert len(state["chains"]) == 2 and all(c["samples"] > 0 for c in state["chains"])
+    assert json.loads((run / "linkage.json").read_text())["optimize"]["chains"] == 2

@@ -8,7 +8,7 @@ import pytest
 PKG = Path(__file__).resolve().parents[1] / "linkcad"
 
 # the pipeline, lowest first: a module may import from its own layer or a lower one
-LAYERS = ["errors", "rundir", "files", "presets", "surface", "graph", "linkage", "collision", "optimize",
+LAYERS = ["errors", "machine", "rundir", "files", "presets", "surface", "graph", "linkage", "collision", "optimize",
           "deform", "kit", "runs", "api", "report", "editor", "bench", "cli"]
 
 

@@ -77,7 +77,7 @@ def write_kit(run, linkage, hw, args):
     t0 = time.perf_counter()
     out = replaceable(Path(args.kit_dir) if args.kit_dir else run / "kit", "parts.json",
                       item="--kit-dir")
-    from linkcad.kit.clearance import cores
+    from linkcad.machine import cores
 
     kit = build_kit(linkage, hw, samples=args.samples, workers=args.workers or cores(),
                     progress=_progress())

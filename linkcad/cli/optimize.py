@@ -21,9 +21,11 @@ def add_parsers(sub):
                    help="length samples per chain: fixes the schedule, so runs repeat bit "
                         "for bit given --seed")
     p.add_argument("--seed", type=count(0), default=0)
-    p.add_argument("--chains", type=count(1), default=None, help="independent chains "
-                   "(default: --workers)")
-    p.add_argument("--workers", type=count(1), default=1, help="local worker processes")
+    p.add_argument("--chains", type=count(1), default=None, help="independent chains, the "
+                   "best kept (default: --workers, else one per core for a time budget and 1 "
+                   "with --samples, so that such a run repeats on any machine)")
+    p.add_argument("--workers", type=count(1), default=None,
+                   help="local worker processes (default: one per chain, up to the cores)")
     p.add_argument("--dask", metavar="SCHEDULER_ADDRESS", default=None,
                    help="run the chains on a Dask cluster (pip install 'linkcad[dask]')")
     p.add_argument("--resume", action="store_true", help="continue from the checkpoint")
@@ -44,6 +46,19 @@ def add_parsers(sub):
     p.add_argument("--segment", type=count(1), default=200,
                    help="samples per chain between checkpoints")
     p.set_defaults(func=cmd_optimize)
+
+
+def chain_count(args):
+    """(workers, chains) of an optimisation. Chains: ``--chains``, else ``--workers``, else
+    one per core for a time budget (the machine decides how far a budget goes anyway)
+    and one for a sample budget, so that it repeats bit for bit on any machine. Workers:
+    ``--workers``, else one per chain up to the cores (chains are independent: the
+    workers change the time, not the result)."""
+    from linkcad.machine import cores
+
+    fixed = args.samples is not None and args.time_budget is None
+    chains = args.chains or args.workers or (1 if fixed else cores())
+    return args.workers or min(chains, cores()), chains
 
 
 def _executor(args):
@@ -109,7 +124,7 @@ def cmd_optimize(args):
 
     run = resolve(args.run)
     mesh, graph, linkage, hw, graph_raw = load_design(run)
-    n_chains = args.chains or max(args.workers, 1)
+    args.workers, n_chains = chain_count(args)
     if args.resume:
         state = read_checkpoint(run)
         limits = Limits(**{k: (tuple(v) if isinstance(v, list) else v)

@@ -29,16 +29,6 @@ from linkcad.collision.distance import point_segment_distance, segment_distance
 from linkcad.kit.parts import poses
 
 
-def cores():
-    """The CPUs this process may run on (the clearance check's default workers)."""
-    import os
-
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # (not Linux)
-        return max(1, os.cpu_count() or 1)
-
-
 #: An interference below this volume is numerical noise, mm^3.
 VOLUME_TOL = 1e-3
 
