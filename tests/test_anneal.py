@@ -102,6 +102,32 @@ def test_dask_local_cluster_matches_in_process(problem):
     assert [c["best"] for c in remote["chains"]] == [c["best"] for c in local["chains"]]
 
 
+
+def test_a_slow_chain_does_not_hold_the_others_back(problem, monkeypatch):
+    """With workers, each chain's next segment starts as soon as its last is back (no
+    barrier per segment), and the chains end where they end in one process."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    local = _run(problem, 400, seed=2, n_chains=2)
+    real = chains.run_chain
+    slow = local["chains"][0]["seed"]
+
+    def run_chain(problem, state, schedule, samples):
+        if state["seed"] == slow:
+            time.sleep(0.4)
+        return real(problem, state, schedule, samples)
+
+    monkeypatch.setattr(chains, "run_chain", run_chain)
+    ahead = []
+    sch = anneal.Schedule(samples=400)
+    st = chains.new_run(problem, sch, 2, 2)
+    with ThreadPoolExecutor(max_workers=2) as ex:
+        st = chains.run(problem, st, ex, segment=100, on_segment=lambda s: ahead.append(
+            s["chains"][1]["samples"] - s["chains"][0]["samples"]))
+    assert max(ahead) >= 200  # the fast chain ran on while the slow one slept
+    assert [c["best"] for c in st["chains"]] == [c["best"] for c in local["chains"]]
+    assert [c["current"] for c in st["chains"]] == [c["current"] for c in local["chains"]]
+
 # --- every constraint rejects a sample that breaks it --------------------------
 
 def _stats():

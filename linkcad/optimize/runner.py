@@ -4,12 +4,15 @@ A run is a JSON-serialisable state (``linkcad.anneal/1``): the schedule, and
 per chain its RNG state, current and best configuration and history. Chains
 advance in segments of a fixed number of samples, so a run split by
 checkpoints (or Ctrl-C and ``--resume``) follows exactly the same sample
-sequence as one uninterrupted run with the same seed and budget. The
+sequence as one uninterrupted run with the same seed and budget. With an
+executor each chain's next segment is submitted as soon as its last one is
+back, so that a chain whose samples cost more does not idle the other workers. The
 executor may be local processes or a Dask cluster's
 (``distributed.Client(address).get_executor()``); ``None`` runs in-process.
 """
 
 import time
+from concurrent.futures import FIRST_COMPLETED, wait
 from dataclasses import asdict
 
 import numpy as np
@@ -66,24 +69,45 @@ def run(problem, state, executor=None, segment=500, time_budget=None, on_segment
     state.setdefault("segment", segment)
     segment = state["segment"]
     start = time.monotonic() - state["elapsed_s"]
-    while not finished(state):
-        if time_budget is not None and time.monotonic() - start >= time_budget:
-            break
-        schedule = schedule_of(state)  # a re-fit may have moved it
-        todo = [k for k, c in enumerate(state["chains"]) if c["samples"] < schedule.samples]
-        if executor is None:
-            results = [run_chain(problem, state["chains"][k], schedule, segment) for k in todo]
-        else:
-            futures = [executor.submit(run_chain, problem, state["chains"][k], schedule, segment)
-                       for k in todo]
-            results = [f.result() for f in futures]
-        for k, r in zip(todo, results):
-            state["chains"][k] = r
+
+    def more(k):  # whether chain k gets another segment
+        out_of_time = time_budget is not None and time.monotonic() - start >= time_budget
+        return not out_of_time and state["chains"][k]["samples"] < state["schedule"]["samples"]
+
+    def finish_segment():
         state["elapsed_s"] = time.monotonic() - start
         if time_budget is not None:
             refit(state, time_budget)
         if on_segment is not None:
             on_segment(state)
+
+    if executor is None:
+        while True:
+            todo = [k for k in range(len(state["chains"])) if more(k)]
+            if not todo:
+                return state
+            for k in todo:
+                state["chains"][k] = run_chain(problem, state["chains"][k], schedule_of(state),
+                                               segment)
+            finish_segment()
+    # each chain goes on as soon as its segment is back: no chain waits for the slowest
+    # (a chain's samples do not depend on when its segments run)
+    pending = {executor.submit(run_chain, problem, state["chains"][k], schedule_of(state),
+                               segment): k for k in range(len(state["chains"])) if more(k)}
+    try:
+        while pending:
+            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            back = {pending.pop(f): f for f in done}
+            for k in sorted(back):
+                state["chains"][k] = back[k].result()
+            finish_segment()
+            for k in sorted(back):
+                if more(k):
+                    pending[executor.submit(run_chain, problem, state["chains"][k],
+                                            schedule_of(state), segment)] = k
+    finally:
+        for f in pending:
+            f.cancel()
     return state
 
 
