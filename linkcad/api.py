@@ -302,7 +302,7 @@ def folding_size(shape_or_mesh, hardware="m3", graph=None, base=200.0, nodes=Non
 
 
 def reposition(d, samples=None, time_budget=None, seed=0, chains=1, objective="ratio",
-               min_dihedral=15.0, joint_contacts=True, progress=None):
+               min_dihedral=15.0, joint_contacts=True, progress=None, workers=1):
     """Paper 5.2: move nodes and track lengths by simulated annealing; a new :class:`Design`.
 
     Parameters
@@ -313,8 +313,7 @@ def reposition(d, samples=None, time_budget=None, seed=0, chains=1, objective="r
         None: as many as fit ``time_budget`` (default 60 s).
     time_budget : float or None, s
     chains : int
-        Independent chains, run one after the other here (the CLI runs them
-        in parallel); the best counts.
+        Independent chains; the best counts.
     objective : {"ratio", "volume", "angle"}
         What the chains minimise (default the contraction ratio; "volume", the
         paper's, may shrink the expanded shape). The written result is
@@ -325,6 +324,9 @@ def reposition(d, samples=None, time_budget=None, seed=0, chains=1, objective="r
         With hardware, score the thick parts on their layers (default).
     progress : callable(state) or None
         Called after every segment with the run state.
+    workers : int
+        Processes the chains run in (1: one after the other in this one); the
+        result does not depend on it.
     """
     from linkcad.graph.model import LinkageGraph
     from linkcad.optimize import runner
@@ -338,10 +340,19 @@ def reposition(d, samples=None, time_budget=None, seed=0, chains=1, objective="r
                       Limits(min_dihedral_deg=min_dihedral, joint_contacts=joint_contacts))
     schedule = Schedule(objective=objective)
     budget = None if samples else float(time_budget or 60.0)
+    if int(workers) != workers or workers < 1:
+        raise LinkcadError("must be a whole number >= 1", item="workers")
+    workers = min(int(workers), int(chains))
     schedule.samples = int(samples) if samples else \
-        runner.calibrate_samples(problem, schedule, budget, chains, 1)
+        runner.calibrate_samples(problem, schedule, budget, chains, workers)
     state = runner.new_run(problem, schedule, seed, chains, calibrated=not samples)
-    runner.run(problem, state, None, time_budget=budget, on_segment=progress)
+    if workers > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(max_workers=workers, initializer=runner.worker_init) as ex:
+            runner.run(problem, state, ex, time_budget=budget, on_segment=progress)
+    else:
+        runner.run(problem, state, None, time_budget=budget, on_segment=progress)
     raw = dict(d.graph.to_dict(), **d.meta)
     link, _, gdict = repositioned(problem, state, d.linkage, d.graph, raw)
     return Design(d.mesh, LinkageGraph.from_dict(gdict, source="reposition"), link,

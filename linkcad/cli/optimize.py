@@ -1,6 +1,5 @@
 """``linkcad optimize``: compose the annealer with run files, checkpoints and progress."""
 
-import signal
 import sys
 import time
 from dataclasses import asdict
@@ -73,13 +72,11 @@ def _executor(args):
     if args.workers > 1:
         from concurrent.futures import ProcessPoolExecutor
 
-        ex = ProcessPoolExecutor(max_workers=args.workers, initializer=_ignore_sigint)
+        from linkcad.optimize.runner import worker_init
+
+        ex = ProcessPoolExecutor(max_workers=args.workers, initializer=worker_init)
         return ex, lambda: ex.shutdown(cancel_futures=True)
     return None, lambda: None
-
-
-def _ignore_sigint():
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C
 
 
 class Progress:

@@ -34,6 +34,14 @@ def new_run(problem, schedule, seed=0, chains=1, calibrated=False):
             "refit": list(REFIT_AT) if calibrated else []}
 
 
+def worker_init():
+    """A chain worker process's initializer: it ignores SIGINT, which the parent handles
+    (Ctrl-C keeps the best state of the segments back so far)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def schedule_of(state):
     return Schedule(**state["schedule"])
 
