@@ -105,3 +105,30 @@ def test_build_optimises_a_design_that_folds_too_little_first(cube, capsys):
     args = build_parser().parse_args(["build", "cube"])
     assert args.optimize == "auto"
     assert build_parser().parse_args(["build", "cube", "--optimize", "0"]).optimize == 0.0
+
+
+def test_build_anneals_a_poor_design_in_two_chains(cube, monkeypatch, tmp_path):
+    """``--optimize auto`` runs RESCUE_CHAINS chains of its fixed samples (the best kept,
+    one per core: the same minute on two cores), whatever the machine's cores."""
+    import argparse
+
+    from linkcad import machine
+    from linkcad.cli import common
+    from linkcad.cli import kit as cli_kit
+    from linkcad.cli import optimize as cli_optimize
+    from linkcad.optimize.objective import RESCUE_CHAINS, RESCUE_SAMPLES
+
+    link = cube.linkage
+    poor = type(link)(**{**link.__dict__, "extra": {**link.extra, "kit_contraction_ratio": 0.85}})
+    monkeypatch.setattr(common, "run_design", lambda args: (tmp_path, poor))
+    seen = []
+    monkeypatch.setattr(cli_kit, "_stage", lambda module, argv: seen.append((module, argv)) or 4)
+    assert main(["build", "cube", "--size", "400", "--no-report"]) == 4  # stops after it
+    module, argv = seen[0]
+    assert module is cli_optimize and argv[:2] == ["optimize", str(tmp_path)]
+    parser = argparse.ArgumentParser()
+    cli_optimize.add_parsers(parser.add_subparsers())
+    assert parser.parse_args(argv).samples == RESCUE_SAMPLES and RESCUE_CHAINS == 2
+    for n in (1, 2, 8):  # the same chains on any machine, one worker each up to the cores
+        monkeypatch.setattr(machine, "cores", lambda: n)
+        assert cli_optimize.chain_count(parser.parse_args(argv)) == (min(n, 2), 2)

@@ -52,7 +52,7 @@ def one(name, spec, size, samples, workers):
 
     import linkcad
     from linkcad.errors import LinkcadError
-    from linkcad.optimize.objective import rescue_samples
+    from linkcad.optimize.objective import RESCUE_CHAINS, rescue_samples
 
     t0 = time.perf_counter()
     row = {"shape": name, "size_mm": size, "nodes": None, "min_angle_deg": None, "kit": False,
@@ -69,7 +69,8 @@ def one(name, spec, size, samples, workers):
         row["designed"] = row["predicted"] = d.linkage.extra.get("kit_contraction_ratio")
         n = rescue_samples(d.linkage)
         if n > 0:  # as build's --optimize auto (its --min-dihedral 30 too)
-            d = linkcad.reposition(d, samples=n, seed=0, min_dihedral=30.0)
+            d = linkcad.reposition(d, samples=n, seed=0, min_dihedral=30.0,
+                                   chains=RESCUE_CHAINS, workers=workers)
             row["annealed_samples"] = n
             row["predicted"] = d.linkage.extra.get("kit_contraction_ratio")
         kit = linkcad.build_kit(d, samples=samples, workers=workers)

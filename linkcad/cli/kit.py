@@ -147,7 +147,7 @@ def _stage(module, argv):
 def rescue_samples(linkage):
     """``--optimize auto`` (:func:`linkcad.optimize.objective.rescue_samples`), said on
     stderr when it optimises."""
-    from linkcad.optimize.objective import folded
+    from linkcad.optimize.objective import RESCUE_CHAINS, folded
     from linkcad.optimize.objective import rescue_samples as samples
 
     n = samples(linkage)
@@ -155,8 +155,9 @@ def rescue_samples(linkage):
         r = folded(linkage)
         what = "is not predicted to fold" if r is None else \
             f"is predicted to fold to {r:.3f} of its volume"
-        print(f"the design {what}: optimising it first ({n} annealing samples, about a "
-              "minute; --optimize 0 builds it as designed)", file=sys.stderr)
+        print(f"the design {what}: optimising it first ({RESCUE_CHAINS} chains of {n} "
+              "annealing samples, about a minute; --optimize 0 builds it as designed)",
+              file=sys.stderr)
     return n
 
 
@@ -181,7 +182,10 @@ def cmd_build(args):
     if samples or args.optimize > 0:
         from linkcad.cli import optimize as cli_optimize
 
-        how = ["--samples", str(samples)] if samples else ["--time-budget", str(args.optimize)]
+        from linkcad.optimize.objective import RESCUE_CHAINS
+
+        how = ["--samples", str(samples), "--chains", str(RESCUE_CHAINS)] if samples else \
+            ["--time-budget", str(args.optimize)]
         code = _stage(cli_optimize, ["optimize", str(out)] + how +
                       ["--seed", str(args.seed), "--min-dihedral", "30"] + quiet)
         if code:

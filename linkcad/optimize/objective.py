@@ -69,6 +69,9 @@ RESCUE_ABOVE = 0.7
 #: minute here (2 cores) whatever the size
 RESCUE_SAMPLES = 20000
 RESCUE_UNITS = 40
+#: independent chains it gets, the best kept (a fixed count, so that the kit repeats on any
+#: machine; one per core here, so in the same time as one)
+RESCUE_CHAINS = 2
 
 
 def rescue_samples(linkage):
