@@ -92,27 +92,6 @@ def test_resume_equals_uninterrupted(problem):
     assert st["chains"][0]["current"] == whole["chains"][0]["current"]
 
 
-
-def test_adapted_steps_shrink_when_refused_and_resume_exactly(problem):
-    """With a target acceptance the steps shrink while most samples are refused, and the
-    scale travels in the checkpoint, so that a resumed run is the uninterrupted one."""
-    sch = anneal.Schedule(samples=600, target_acceptance=0.9)  # above what the chain gets
-    whole = chains.run(problem, chains.new_run(problem, sch, 7, 1), None, segment=100)
-    c = whole["chains"][0]
-    assert anneal.Schedule().min_scale <= c["scale"] < 0.5
-    st = chains.new_run(problem, sch, 7, 1)
-    st["segment"] = 100
-    for _ in range(3):  # three segments, each through the checkpoint's JSON
-        st["chains"][0] = anneal.run_chain(problem, st["chains"][0], sch, 100)
-        st = json.loads(json.dumps(st))
-    st = chains.run(problem, st, None)
-    assert st["chains"][0]["best"] == c["best"] and st["chains"][0]["current"] == c["current"]
-    # the scale is what moves the steps: fixed ones (the default) end at 1
-    fixed = _run(problem, 600, seed=7)["chains"][0]
-    assert fixed["scale"] == 1.0 and fixed["current"] != c["current"]
-    assert anneal.adapted(sch, 0.06, [0, 50]) == sch.min_scale
-    assert anneal.adapted(sch, 1.0, [50, 50]) == 1.0
-
 def test_dask_local_cluster_matches_in_process(problem):
     distributed = pytest.importorskip("distributed", reason="pip install 'linkcad[dask]'")
     local = _run(problem, 100, seed=2, n_chains=2)

@@ -39,12 +39,6 @@ class Schedule:
     t_end: float = 1e-3         # final / initial temperature
     objective: str = "volume"
     history_every: int = 50
-    # > 0: every ``history_every`` samples the step sizes shrink (or grow back, up to the
-    # ones above) by ``adapt_factor`` towards this acceptance of the scored samples; 0:
-    # fixed steps, the paper's (late in a cooled chain nearly every full step is refused)
-    target_acceptance: float = 0.0
-    adapt_factor: float = 1.2
-    min_scale: float = 0.05
     # (sample, fraction): the schedule's fraction at that sample, after which it
     # runs linearly to 1 at ``samples`` (a run re-fitted to its time budget
     # moves ``samples`` without a jump in temperature)
@@ -62,13 +56,12 @@ def temperature(schedule, t0, done):
     return t0 * schedule.t_end ** schedule_fraction(schedule, done)
 
 
-def propose_node(problem, cur, rng, schedule, stats, scale=1.0):
-    """Sample node positions (Algorithm 1 lines 2-4); (P, n, moved nodes) or None.
-    ``scale``: of the node step (:attr:`Schedule.target_acceptance`)."""
+def propose_node(problem, cur, rng, schedule, stats):
+    """Sample node positions (Algorithm 1 lines 2-4); (P, n, moved nodes) or None."""
     i = int(rng.integers(len(cur.P)))
     P = cur.P.copy()
     moved = [i]
-    step = problem.tangent_step(i, rng, scale * schedule.step * problem.radius[i])
+    step = problem.tangent_step(i, rng, schedule.step * problem.radius[i])
     P[i] = problem.project((cur.P[i] + step)[None])[0]
     m = problem.mirror
     if m is not None:
@@ -133,10 +126,9 @@ def _run_chain(problem, state, schedule, samples):
     done = state["samples"]
     end = min(total, done + samples)
     window = state.setdefault("window", [0, 0])
-    scale = state.get("scale", 1.0)
     while done < end:
         T = temperature(schedule, t0, done)
-        prop = propose_node(problem, cur, rng, schedule, stats, scale)
+        prop = propose_node(problem, cur, rng, schedule, stats)
         k_len = min(schedule.n_lengths, end - done)
         if prop is None:  # a rejected node sample counts as one sample
             done += 1
@@ -149,7 +141,7 @@ def _run_chain(problem, state, schedule, samples):
             done += 1
             stats["samples"] += 1
             L = cur.L.copy()
-            f = np.exp(rng.normal() * schedule.length_step * scale)
+            f = np.exp(rng.normal() * schedule.length_step)
             L[moved] = L[moved] * f
             if np.any(L[moved] < lo[moved]) or np.any(L[moved] > hi[moved]):
                 stats["length_bounds"] += 1
@@ -172,24 +164,11 @@ def _run_chain(problem, state, schedule, samples):
         if done >= state.get("next_history", 0):
             state["history"].append([done, T, cur.energy, best_e, window[0] / max(window[1], 1)])
             state["next_history"] = done + schedule.history_every
-            scale = adapted(schedule, scale, window)
             window[:] = [0, 0]
     state["current"] = _pack(cur)
     state["samples"] = done
-    state["scale"] = scale
     state["rng"] = rng.bit_generator.state
     return state
-
-
-def adapted(schedule, scale, window):
-    """The step scale after a window of (accepted, scored) samples: x ``adapt_factor``
-    above the target acceptance, / it below, within [``min_scale``, 1]; unchanged without
-    a target or with fewer than 10 scored."""
-    if schedule.target_acceptance <= 0 or window[1] < 10:
-        return scale
-    f = schedule.adapt_factor if window[0] / window[1] > schedule.target_acceptance else \
-        1 / schedule.adapt_factor
-    return float(min(1.0, max(schedule.min_scale, scale * f)))
 
 
 def _pack(s):
