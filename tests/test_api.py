@@ -43,6 +43,15 @@ def test_reposition_is_reproducible_and_keeps_the_start(cube):
     assert cube.linkage.extra.get("optimize") is None  # the input is not changed
 
 
+def test_reposition_in_worker_processes_equals_one_process(cube):
+    one = linkcad.reposition(cube, samples=60, seed=5, chains=2)
+    two = linkcad.reposition(cube, samples=60, seed=5, chains=2, workers=2)
+    assert np.array_equal(one.graph.nodes, two.graph.nodes)
+    assert one.linkage.extra["kit_contraction_ratio"] == two.linkage.extra["kit_contraction_ratio"]
+    with pytest.raises(linkcad.LinkcadError, match="workers"):
+        linkcad.reposition(cube, samples=60, workers=0)
+
+
 def test_bad_arguments_are_named(cube):
     with pytest.raises(linkcad.LinkcadError, match="samples"):
         linkcad.reposition(cube, samples=0)
