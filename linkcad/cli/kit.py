@@ -181,7 +181,6 @@ def cmd_build(args):
         samples, args.optimize = rescue_samples(linkage), 0.0
     if samples or args.optimize > 0:
         from linkcad.cli import optimize as cli_optimize
-
         from linkcad.optimize.objective import RESCUE_CHAINS
 
         how = ["--samples", str(samples), "--chains", str(RESCUE_CHAINS)] if samples else \
