@@ -347,9 +347,7 @@ def reposition(d, samples=None, time_budget=None, seed=0, chains=1, objective="r
         runner.calibrate_samples(problem, schedule, budget, chains, workers)
     state = runner.new_run(problem, schedule, seed, chains, calibrated=not samples)
     if workers > 1:
-        from concurrent.futures import ProcessPoolExecutor
-
-        with ProcessPoolExecutor(max_workers=workers, initializer=runner.worker_init) as ex:
+        with runner.worker_pool(workers) as ex:
             runner.run(problem, state, ex, time_budget=budget, on_segment=progress)
     else:
         runner.run(problem, state, None, time_budget=budget, on_segment=progress)

@@ -70,11 +70,9 @@ def _executor(args):
         client = Client(args.dask)
         return client.get_executor(), client.close
     if args.workers > 1:
-        from concurrent.futures import ProcessPoolExecutor
+        from linkcad.optimize.runner import worker_pool
 
-        from linkcad.optimize.runner import worker_init
-
-        ex = ProcessPoolExecutor(max_workers=args.workers, initializer=worker_init)
+        ex = worker_pool(args.workers)
         return ex, lambda: ex.shutdown(cancel_futures=True)
     return None, lambda: None
 

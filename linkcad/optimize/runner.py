@@ -34,9 +34,15 @@ def new_run(problem, schedule, seed=0, chains=1, calibrated=False):
             "refit": list(REFIT_AT) if calibrated else []}
 
 
-def worker_init():
-    """A chain worker process's initializer: it ignores SIGINT, which the parent handles
-    (Ctrl-C keeps the best state of the segments back so far)."""
+def worker_pool(workers):
+    """A pool of ``workers`` local processes for the chains; they ignore SIGINT, which the
+    parent handles (Ctrl-C keeps the best state of the segments back so far)."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    return ProcessPoolExecutor(max_workers=workers, initializer=_ignore_sigint)
+
+
+def _ignore_sigint():
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
