@@ -73,9 +73,8 @@ def clearance_margin(frames, theta, hardware):
     """
     from linkcad.linkage.mechanics_kernels import margin
 
-    frames = np.ascontiguousarray(frames, dtype=float)
-    theta = np.ascontiguousarray(np.broadcast_to(theta, (len(frames), np.shape(theta)[-1])),
-                                 dtype=float)
+    frames = np.require(frames, float, "CW")
+    theta = np.require(np.broadcast_to(theta, (len(frames), np.shape(theta)[-1])), float, "CW")
     return margin(frames, theta, *_sizes(hardware))
 
 

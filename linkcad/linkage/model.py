@@ -396,7 +396,9 @@ def _edge_rows(points, edges, normals, L, rows):
 
     size = float(np.ptp(points, axis=0).max())
     pk, nk, Lk, hinge, plane, bar_ends, unit_tracks, status = edge_rows(
-        points, edges, normals, L, np.asarray(rows, np.int64), size)
+        *(np.require(x, t, "CW") for x, t in ((points, float), (edges, np.int64),
+                                               (normals, float), (L, float))),
+        np.require(rows, np.int64, "CW"), size)
     bad = np.flatnonzero(status)
     if len(bad):
         k = int(bad[0])

@@ -28,7 +28,7 @@ class SurfaceIndex:
     def __init__(self, mesh):
         from scipy.spatial import cKDTree
 
-        self.triangles = np.ascontiguousarray(mesh.triangles, dtype=float)  # (F, 3, 3) mm
+        self.triangles = np.require(mesh.triangles, float, "CW")  # (F, 3, 3) mm
         centroid = self.triangles.mean(axis=1)
         self.reach = float(np.linalg.norm(self.triangles - centroid[:, None], axis=2).max())
         self._tree = cKDTree(centroid)
