@@ -645,6 +645,36 @@ def test_hub_label_stays_on_its_boss_and_off_the_others():
             assert np.linalg.norm(pts - t[:, None] * q, axis=1).min() >= r - 1e-6
 
 
+def test_triangulation_is_occs_own_as_build123d_reads_it():
+    """``triangulation`` (OCC's STL writer) against build123d's ``tessellate`` (each node
+    read through Python) on an engraved labelled hub: the same triangles, to float32."""
+    from OCP.BRepTools import BRepTools
+
+    from linkcad.kit.meshes import triangulation
+    from linkcad.kit.solids import hub_solid
+
+    c, s = np.cos(np.radians(60)), np.sin(np.radians(60))
+    params = {"pins": [[-1, 0, 0], [c, s, 0], [c, -s, 0], [1, 0, 0]], "boss_lengths": [12.0] * 4,
+              "boss_radius": HW.joint_radius, "pilot_hole": HW.pilot_hole, "pilot_depth": 6.5}
+    hub = hub_solid(params, "H03", HW)
+    V, F = triangulation(hub, (0.05, 0.2))
+    BRepTools.Clean_s(hub.wrapped)
+    v, f = hub.tessellate(0.05, 0.2)
+    ref = np.array([tuple(p) for p in v])[np.array(f)]  # (m, 3, 3), float64
+    assert len(F) == len(ref) > 1000
+    # each triangle's corners, in order, within float32 rounding of the reference's
+    from scipy.spatial import cKDTree
+
+    d, k = cKDTree(V[F].mean(axis=1)).query(ref.mean(axis=1))
+    assert d.max() < 1e-4 and len(np.unique(k)) == len(F)
+    for m, t in zip(V[F][k], ref):
+        m = np.roll(m, -int(np.argmin(np.linalg.norm(m - t[0], axis=1))), axis=0)
+        assert np.allclose(m, t, atol=1e-4)
+    # outward: the enclosed volume is the solid's
+    vol = np.einsum("ij,ij->i", V[F[:, 0]], np.cross(V[F[:, 1]], V[F[:, 2]])).sum() / 6
+    assert vol == pytest.approx(hub.volume, rel=2e-3)
+
+
 def test_a_hub_with_no_room_gets_a_bag_tag():
     from linkcad.kit.solids import hub_label_place
 

@@ -70,6 +70,44 @@ def check_mesh(part, hw):
     return hardware_check_mesh(part)
 
 
+#: A binary STL triangle record: normal, three vertices (float32), attribute.
+STL_RECORD = np.dtype([("normal", "<f4", 3), ("vertices", "<f4", (3, 3)), ("attr", "<u2")])
+
+
+def triangulation(solid, tolerance=TESSELLATION):
+    """OCC's triangulation of a solid at (linear, angular) deflection, mm / rad.
+
+    OCC writes it as a binary STL (C++, about 5x faster than reading its nodes one by
+    one through Python), whose coinciding vertices are then shared; the coordinates are
+    float32, as the STL files and the manifold3d clearance check keep them.
+
+    Returns
+    -------
+    vertices : (n, 3) float, mm
+    faces : (m, 3) int
+        Outward-oriented; none with a repeated vertex. Empty when OCC meshed nothing.
+    """
+    import os
+    import tempfile
+
+    from OCP.StlAPI import StlAPI_Writer
+
+    solid.mesh(*tolerance)
+    writer = StlAPI_Writer()
+    writer.ASCIIMode = False
+    with tempfile.TemporaryDirectory(prefix="linkcad-") as tmp:
+        path = os.path.join(tmp, "part.stl")
+        ok = writer.Write(solid.wrapped, path)
+        rec = np.fromfile(path, dtype=STL_RECORD, offset=84) if ok else np.zeros(0, STL_RECORD)
+    corners = rec["vertices"].reshape(-1, 3)
+    if not len(corners):
+        return np.zeros((0, 3)), np.zeros((0, 3), np.int64)
+    V, inv = np.unique(corners, axis=0, return_inverse=True)
+    F = inv.reshape(-1, 3).astype(np.int64)
+    F = F[(F[:, 0] != F[:, 1]) & (F[:, 1] != F[:, 2]) & (F[:, 0] != F[:, 2])]
+    return V.astype(float), F
+
+
 def to_trimesh(solid, tolerance=TESSELLATION):
     """Watertight trimesh of a solid, mm: its OCC tessellation made manifold by construction.
 
@@ -87,12 +125,9 @@ def to_trimesh(solid, tolerance=TESSELLATION):
     for tol in (tolerance, (tolerance[0] / 2, tolerance[1] / 2),
                 (tolerance[0] * 2, tolerance[1] * 2), (tolerance[0] / 5, tolerance[1] / 2)):
         BRepTools.Clean_s(solid.wrapped)  # a failed or coarser mesh must not be reused
-        try:  # OCC can fail to mesh a face at one deflection, or leave a crack
-            v, f = solid.tessellate(*tol)
-        except (AttributeError, TypeError):
+        V, F = triangulation(solid, tol)  # OCC can fail to mesh a face, or leave a crack
+        if not len(F):
             continue
-        V = np.array([tuple(p) for p in v], float)
-        F = np.array(f, np.int64).reshape(-1, 3)
         mesh = manifold3d.Mesh64(vert_properties=np.ascontiguousarray(V),
                                  tri_verts=np.ascontiguousarray(F, dtype=np.uint64))
         mesh.merge()
