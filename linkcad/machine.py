@@ -1,6 +1,10 @@
-"""What the machine offers a run: the CPUs this process may use."""
+"""What the machine offers a run: the CPUs this process may use, and child processes for
+long calls that Python cannot interrupt."""
 
 import os
+import signal
+import sys
+from contextlib import contextmanager
 
 
 def cores():
@@ -10,3 +14,53 @@ def cores():
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # (not Linux)
         return max(1, os.cpu_count() or 1)
+
+
+@contextmanager
+def main_hidden():
+    """Child processes that do not import the caller's script: they only run our modules,
+    and a script without an ``if __name__ == '__main__'`` guard would run again in each."""
+    main = sys.modules.get("__main__")
+    saved = {k: getattr(main, k) for k in ("__file__", "__spec__") if hasattr(main, k)}
+    try:
+        if "__file__" in saved:
+            del main.__file__
+        main.__spec__ = None
+        yield
+    finally:
+        for k, v in saved.items():
+            setattr(main, k, v)
+        if "__spec__" not in saved:
+            del main.__spec__
+
+
+def ignore_sigint():
+    """A worker's initializer: Ctrl-C reaches the whole process group, and the parent,
+    not its workers, decides what an interrupt keeps."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def in_child(fn, *args, poll=0.05):
+    """``fn(*args)`` run in a fresh (spawned) child process; its result or its exception.
+
+    For a long C++ call that holds the GIL (manifold3d's Minkowski sum takes 5-12 s on a
+    shared mesh): Python runs signal handlers only between bytecodes, so Ctrl-C or SIGTERM
+    would wait for the call to end. Here the parent waits instead, and an interrupt ends
+    the child at once. ``fn`` and its arguments must be picklable (a module's function,
+    arrays).
+    """
+    import multiprocessing as mp
+
+    ctx = mp.get_context("spawn")  # (a fork would inherit the parent's thread pools)
+    with main_hidden():
+        pool = ctx.Pool(1, initializer=ignore_sigint)
+    try:
+        job = pool.apply_async(fn, args)
+        while True:
+            try:
+                return job.get(poll)
+            except mp.TimeoutError:
+                continue
+    finally:
+        pool.terminate()
+        pool.join()

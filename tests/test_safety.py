@@ -353,3 +353,56 @@ def test_unknown_thread_is_warned_not_hidden():
                                     "head_diameter": 11.0, "head_height": 7.0})
     with pytest.warns(UserWarning, match="M7-0.9"):
         part_solid(part, hw)
+
+
+def test_a_call_in_a_child_returns_raises_and_is_ended_by_an_interrupt():
+    """``machine.in_child`` runs a call that holds the GIL (as manifold3d's Minkowski sum
+    does) where a signal can still end it: the parent raises at once, the child is gone."""
+    import threading
+
+    from linkcad.machine import in_child
+
+    assert in_child(sum, range(1000)) == 499500
+    with pytest.raises(ZeroDivisionError):
+        in_child(divmod, 1, 0)
+    before = {p.pid for p in __import__("multiprocessing").active_children()}
+    threading.Timer(1.5, os.kill, (os.getpid(), signal.SIGINT)).start()
+    t0 = time.monotonic()
+    with pytest.raises(KeyboardInterrupt):
+        in_child(sum, range(10 ** 12))  # about an hour in C, GIL held
+    assert time.monotonic() - t0 < 5
+    assert {p.pid for p in __import__("multiprocessing").active_children()} <= before
+
+
+def test_sigterm_during_the_surface_offset_exits_at_once(tmp_path):
+    """``design --thicken`` on a mesh: a SIGTERM while manifold3d offsets the surface ends
+    the run within seconds, with the interrupt's exit status and nothing written."""
+    from test_thicken import jack
+
+    path = jack(tmp_path / "jack.obj", arm=40.0)
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT),
+                                                      os.environ.get("PYTHONPATH", "")]))
+    run = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "linkcad.cli", "design", str(path),
+                             "--size", "400", "--thicken", "30", "--no-report", "-o", str(run)],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 60  # until the offset's child process is running
+    while time.time() < deadline and not _children_of(proc.pid):
+        time.sleep(0.05)
+    assert _children_of(proc.pid), "the offset did not start in a child process"
+    time.sleep(0.5)
+    t0 = time.monotonic()
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=60)
+    assert time.monotonic() - t0 < 5, err
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err
+    assert not run.exists() or not any(run.iterdir())
+
+
+def _children_of(pid):
+    try:
+        return [int(c) for c in
+                Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
+    except OSError:
+        return []

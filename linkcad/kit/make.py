@@ -7,8 +7,6 @@ build123d pickles shapes), a mesh as its arrays.
 """
 
 import multiprocessing
-import sys
-from contextlib import contextmanager
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 
@@ -17,6 +15,7 @@ import numpy as np
 from linkcad.errors import LinkcadError, warn
 from linkcad.kit.meshes import hardware_check_mesh, to_trimesh
 from linkcad.kit.solids import engrave, part_solid
+from linkcad.machine import main_hidden
 
 
 def make_part(part, hw):
@@ -72,7 +71,7 @@ def make_parts(parts, hw, workers=1, progress=None):
     jobs.sort(key=lambda j: -_weight(j[1]))
     try:
         with ProcessPoolExecutor(min(workers, len(jobs)), mp_context=_context()) as ex:
-            with _main_hidden():  # (the workers start here, on the first submissions)
+            with main_hidden():  # (the workers start here, on the first submissions)
                 done = ex.map(_make, jobs)
             for n, (label, brep, v, f) in enumerate(done):
                 if isinstance(brep, tuple):
@@ -95,24 +94,6 @@ def _context():
     ctx = multiprocessing.get_context("forkserver")
     ctx.set_forkserver_preload(["build123d", "linkcad.kit.make"])
     return ctx
-
-
-@contextmanager
-def _main_hidden():
-    """Workers that do not import the caller's script: they only run this module, and a
-    script without an ``if __name__ == '__main__'`` guard would run again in each."""
-    main = sys.modules.get("__main__")
-    saved = {k: getattr(main, k) for k in ("__file__", "__spec__") if hasattr(main, k)}
-    try:
-        if "__file__" in saved:
-            del main.__file__
-        main.__spec__ = None
-        yield
-    finally:
-        for k, v in saved.items():
-            setattr(main, k, v)
-        if "__spec__" not in saved:
-            del main.__spec__
 
 
 def _weight(part):

@@ -39,13 +39,9 @@ def worker_pool(workers):
     parent handles (Ctrl-C keeps the best state of the segments back so far)."""
     from concurrent.futures import ProcessPoolExecutor
 
-    return ProcessPoolExecutor(max_workers=workers, initializer=_ignore_sigint)
+    from linkcad.machine import ignore_sigint
 
-
-def _ignore_sigint():
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    return ProcessPoolExecutor(max_workers=workers, initializer=ignore_sigint)
 
 
 def schedule_of(state):

@@ -58,8 +58,9 @@ def offset_surface(mesh, radius, max_faces=MAX_FACES, segments=SEGMENTS, source=
         When the surface is not closed (an open surface has no inside to offset).
     """
     import manifold3d as m3
+    import trimesh
 
-    from linkcad.surface.mesh import manifold_of, trimesh_of
+    from linkcad.surface.mesh import manifold_of
 
     if not radius > 0:
         raise LinkcadError(f"the offset must be positive, got {radius}", item="--thicken")
@@ -71,7 +72,25 @@ def offset_surface(mesh, radius, max_faces=MAX_FACES, segments=SEGMENTS, source=
         raise LinkcadError(f"cannot thicken an open or self-intersecting surface "
                            f"({solid.status().name})", source=source, item="--thicken",
                            fix="close the mesh (e.g. MeshLab's Close Holes), or --thicken 0")
-    return trimesh_of(solid.minkowski_sum(m3.Manifold.sphere(float(radius), segments)))
+    from linkcad.machine import in_child
+
+    v, f = in_child(minkowski, np.asarray(m.vertices, float), np.asarray(m.faces, np.int64),
+                    float(radius), int(segments))
+    return trimesh.Trimesh(v, f, process=False)
+
+
+def minkowski(vertices, faces, radius, segments):
+    """The closed mesh's Minkowski sum with a ball of ``radius`` (``segments`` around),
+    as arrays: what :func:`offset_surface` runs in a child process, which an interrupt
+    can end (manifold3d holds the GIL for the whole sum)."""
+    import manifold3d as m3
+    import trimesh
+
+    from linkcad.surface.mesh import manifold_of, trimesh_of
+
+    mesh = trimesh.Trimesh(vertices, faces, process=False)
+    out = trimesh_of(manifold_of(mesh).minkowski_sum(m3.Manifold.sphere(radius, segments)))
+    return np.asarray(out.vertices, float), np.asarray(out.faces, np.int64)
 
 
 def thickened(mesh, radius, source="mesh"):
