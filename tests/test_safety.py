@@ -358,6 +358,7 @@ def test_unknown_thread_is_warned_not_hidden():
 def test_a_call_in_a_child_returns_raises_and_is_ended_by_an_interrupt():
     """``machine.in_child`` runs a call that holds the GIL (as manifold3d's Minkowski sum
     does) where a signal can still end it: the parent raises at once, the child is gone."""
+    import multiprocessing
     import threading
 
     from linkcad.machine import in_child
@@ -365,13 +366,13 @@ def test_a_call_in_a_child_returns_raises_and_is_ended_by_an_interrupt():
     assert in_child(sum, range(1000)) == 499500
     with pytest.raises(ZeroDivisionError):
         in_child(divmod, 1, 0)
-    before = {p.pid for p in __import__("multiprocessing").active_children()}
+    before = {p.pid for p in multiprocessing.active_children()}
     threading.Timer(1.5, os.kill, (os.getpid(), signal.SIGINT)).start()
     t0 = time.monotonic()
     with pytest.raises(KeyboardInterrupt):
         in_child(sum, range(10 ** 12))  # about an hour in C, GIL held
     assert time.monotonic() - t0 < 5
-    assert {p.pid for p in __import__("multiprocessing").active_children()} <= before
+    assert {p.pid for p in multiprocessing.active_children()} <= before
 
 
 def test_sigterm_during_the_surface_offset_exits_at_once(tmp_path):

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from linkcad.errors import LinkcadError, LinkcadWarning
+from linkcad.machine import in_child
 
 #: The input's faces are reduced to this many before the offset: the Minkowski sum of
 #: a non-convex mesh costs in proportion to its face count (1,758 faces: about 7 s).
@@ -72,8 +73,6 @@ def offset_surface(mesh, radius, max_faces=MAX_FACES, segments=SEGMENTS, source=
         raise LinkcadError(f"cannot thicken an open or self-intersecting surface "
                            f"({solid.status().name})", source=source, item="--thicken",
                            fix="close the mesh (e.g. MeshLab's Close Holes), or --thicken 0")
-    from linkcad.machine import in_child
-
     v, f = in_child(minkowski, np.asarray(m.vertices, float), np.asarray(m.faces, np.int64),
                     float(radius), int(segments))
     return trimesh.Trimesh(v, f, process=False)
