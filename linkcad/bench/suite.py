@@ -99,9 +99,7 @@ def reposition(mesh, graph, link, hw, time_budget, seed, workers, limits=None,
     state = chains.new_run(problem, schedule, seed, workers, calibrated=True)
     t = time.perf_counter()
     if workers > 1:
-        from concurrent.futures import ProcessPoolExecutor
-
-        with ProcessPoolExecutor(max_workers=workers) as ex:
+        with chains.worker_pool(workers) as ex:
             chains.run(problem, state, ex, segment=500, time_budget=time_budget)
     else:
         chains.run(problem, state, None, segment=500, time_budget=time_budget)
