@@ -346,11 +346,7 @@ def reposition(d, samples=None, time_budget=None, seed=0, chains=1, objective="r
     schedule.samples = int(samples) if samples else \
         runner.calibrate_samples(problem, schedule, budget, chains, workers)
     state = runner.new_run(problem, schedule, seed, chains, calibrated=not samples)
-    if workers > 1:
-        with runner.worker_pool(workers) as ex:
-            runner.run(problem, state, ex, time_budget=budget, on_segment=progress)
-    else:
-        runner.run(problem, state, None, time_budget=budget, on_segment=progress)
+    runner.run_local(problem, state, workers, time_budget=budget, on_segment=progress)
     raw = dict(d.graph.to_dict(), **d.meta)
     link, _, gdict = repositioned(problem, state, d.linkage, d.graph, raw)
     return Design(d.mesh, LinkageGraph.from_dict(gdict, source="reposition"), link,

@@ -98,9 +98,5 @@ def reposition(mesh, graph, link, hw, time_budget, seed, workers, limits=None,
     schedule.samples = chains.calibrate_samples(problem, schedule, time_budget, workers, workers)
     state = chains.new_run(problem, schedule, seed, workers, calibrated=True)
     t = time.perf_counter()
-    if workers > 1:
-        with chains.worker_pool(workers) as ex:
-            chains.run(problem, state, ex, segment=500, time_budget=time_budget)
-    else:
-        chains.run(problem, state, None, segment=500, time_budget=time_budget)
+    chains.run_local(problem, state, workers, segment=500, time_budget=time_budget)
     return problem, state, time.perf_counter() - t

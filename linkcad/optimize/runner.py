@@ -121,6 +121,15 @@ def run(problem, state, executor=None, segment=500, time_budget=None, on_segment
     return state
 
 
+def run_local(problem, state, workers=1, **kw):
+    """:func:`run` with the chains in ``workers`` local processes (:func:`worker_pool`;
+    1: here, one after the other); the result does not depend on ``workers``."""
+    if workers > 1:
+        with worker_pool(workers) as ex:
+            return run(problem, state, ex, **kw)
+    return run(problem, state, None, **kw)
+
+
 # fractions of the time budget at which a calibrated run re-fits its length
 REFIT_AT = (0.1, 0.3, 0.6, 0.85)
 
