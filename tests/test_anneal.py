@@ -498,3 +498,25 @@ def test_a_time_budgeted_run_anneals_one_chain_per_core(tmp_path, monkeypatch):
     state = read_checkpoint(run)
     assert len(state["chains"]) == 2 and all(c["samples"] > 0 for c in state["chains"])
     assert json.loads((run / "linkage.json").read_text())["optimize"]["chains"] == 2
+
+
+def test_a_small_dense_graph_gets_its_hop_counts():
+    # scipy takes Floyd-Warshall for graphs this dense, which refuses COO input
+    from linkcad.graph.autograph import propose_graph
+    from linkcad.linkage.design import design_linkage
+
+    mesh, _ = builtin_shape("sphere")
+    link, graph = design_linkage(mesh, propose_graph(mesh, nodes=6), None)
+    assert len(graph.edges) >= len(graph.nodes) ** 2 / 4  # dense: scipy's "auto" picks FW
+    p = samples.Problem(mesh, graph, link, None)
+    adj = {i: set() for i in range(len(graph.nodes))}
+    for a, b in graph.edges:
+        adj[int(a)].add(int(b))
+        adj[int(b)].add(int(a))
+    for s in adj:  # breadth-first hop counts, by hand
+        seen, ring, h = {s: 0}, [s], 0
+        while ring:
+            h += 1
+            ring = [v for u in ring for v in adj[u] if v not in seen]
+            seen.update({v: h for v in ring})
+        assert [seen[v] for v in range(len(adj))] == list(p.hops[s])

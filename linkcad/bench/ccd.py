@@ -32,7 +32,7 @@ def node_move(graph, link, node, step, rings=(1, 2, 3, 4, 6, None)):
     P = graph.nodes.copy()
     P[node] += step
     E, N = graph.edges, len(P)
-    adj = coo_matrix((np.ones(len(E)), (E[:, 0], E[:, 1])), shape=(N, N))
+    adj = coo_matrix((np.ones(len(E)), (E[:, 0], E[:, 1])), shape=(N, N)).tocsr()
     hops = shortest_path(adj, unweighted=True, directed=False, indices=node)
     n, r, _ = resolve_near(P, E, link.n[:N], hops, 1e-10 * link.size, rings)
     new = build_linkage(P, E, n, link.L[:N], center=link.center)

@@ -97,7 +97,7 @@ class Problem:
         self.radius = lim.move_radius * mean_inc * (1 - lim.saliency_weight * self.saliency)
         self.min_distance = lim.min_node_distance * length.min()
         self.surface_limit = lim.surface_distance * length.mean()
-        adj = coo_matrix((np.ones(len(self.E)), (self.E[:, 0], self.E[:, 1])), shape=(N, N))
+        adj = coo_matrix((np.ones(len(self.E)), (self.E[:, 0], self.E[:, 1])), shape=(N, N)).tocsr()
         self.hops = shortest_path(adj, unweighted=True, directed=False)
         self.plane = plane_of(graph.symmetry)
         self.mirror = require_mirror_map(self.P0, self.plane, float(mesh.extents.max()))
