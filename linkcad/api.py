@@ -353,6 +353,57 @@ def reposition(d, samples=None, time_budget=None, seed=0, chains=1, objective="r
                   d.hardware, dict(d.meta))
 
 
+def screen_graphs(mesh, meta, graphs, hw, seconds, seed=0, workers=1, max_valence=4,
+                  min_dihedral=30.0):
+    """Anneal each graph's design briefly and say how far its kit folds (paper 5.2).
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+        The prepared surface the graphs are on.
+    graphs : list of LinkageGraph
+    seconds : float, s
+        Each graph's budget: one chain, as :func:`reposition`.
+    workers : int
+        Processes the graphs are annealed in at once (1: here, one after the other).
+
+    Returns
+    -------
+    list of float or None
+        Per graph, the kit's parts' ratio its annealed design folds to (the measure
+        the written result is chosen by); None where it cannot be designed or folds
+        not at all.
+    """
+    from linkcad.machine import map_in_children
+
+    # the mesh travels as arrays: its rtree cache does not survive pickling
+    arrays = (np.asarray(mesh.vertices), np.asarray(mesh.faces))
+    tasks = [(arrays, g, hw, meta, seconds, seed, max_valence, min_dihedral) for g in graphs]
+    if workers > 1 and len(tasks) > 1:
+        return map_in_children(_screened, tasks, workers)
+    return [_screened(t) for t in tasks]
+
+
+def _screened(task):
+    import warnings
+
+    from linkcad.optimize.objective import folded
+
+    import trimesh
+
+    (v, f), g, hw, meta, seconds, seed, max_valence, min_dihedral = task
+    mesh = trimesh.Trimesh(v, f, process=False)
+    try:
+        with warnings.catch_warnings():  # (a design that barely folds says so; the ratio does)
+            warnings.simplefilter("ignore")
+            d = design_on(mesh, g, hw, meta, source="automatic graph", max_valence=max_valence)
+            r = reposition(d, time_budget=seconds, seed=seed, min_dihedral=min_dihedral)
+    except LinkcadError:
+        return None
+    ratio = folded(r.linkage)
+    return None if ratio is None or ratio >= 1.0 else float(ratio)
+
+
 def bend(d, steps=90, time_budget=None, progress=None):
     """Paper 5.3: bend the bars (on the kit's layers) so the linkage contracts further.
 

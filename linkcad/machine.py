@@ -64,3 +64,28 @@ def in_child(fn, *args, poll=0.05):
     finally:
         pool.terminate()
         pool.join()
+
+
+def map_in_children(fn, items, workers, poll=0.05):
+    """``[fn(x) for x in items]`` in up to ``workers`` spawned child processes, in order.
+
+    As :func:`in_child`: the children ignore SIGINT and the parent waits, so Ctrl-C
+    or SIGTERM ends them all at once (a pool whose shutdown waits for its tasks would
+    hold an interrupt for as long as the longest runs).
+    """
+    import multiprocessing as mp
+
+    items = list(items)
+    ctx = mp.get_context("spawn")
+    with main_hidden():
+        pool = ctx.Pool(max(1, min(int(workers), len(items))), initializer=ignore_sigint)
+    try:
+        job = pool.map_async(fn, items, chunksize=1)
+        while True:
+            try:
+                return job.get(poll)
+            except mp.TimeoutError:
+                continue
+    finally:
+        pool.terminate()
+        pool.join()

@@ -141,3 +141,78 @@ def test_build_anneals_a_poor_design_in_two_chains(cube, monkeypatch, tmp_path):
     for n in (1, 2, 8):  # the same chains on any machine, one worker each up to the cores
         monkeypatch.setattr(machine, "cores", lambda: n)
         assert cli_optimize.chain_count(parser.parse_args(argv)) == (min(n, 2), 2)
+
+
+def test_build_with_a_budget_anneals_coarser_graphs_and_optimises_the_best(monkeypatch, tmp_path,
+                                                                          capsys):
+    """``build MESH --optimize 5m``: the automatic graph and the coarser ones whose kits can
+    be built are annealed for a share of the budget (two cores: the two at once), the one
+    whose kit folds furthest is designed and optimised for the rest, and the run records
+    why; an explicit ``--nodes``, a graph of the user's or a short budget is not screened."""
+    import trimesh
+
+    from linkcad import api
+    from linkcad.cli import kit as cli_kit
+    from linkcad.graph.autograph import propose_graph
+    from linkcad.optimize import graphs
+    from linkcad.optimize.graphs import SCREEN_MIN_BUDGET
+
+    path = tmp_path / "egg.obj"
+    trimesh.creation.icosphere(3).apply_scale((1.0, 0.8, 0.65)).export(path)
+    asked = []
+
+    def coarser(mesh, hw, graph, max_valence=4):
+        return [propose_graph(mesh, nodes=len(graph.nodes) - 2, max_valence=max_valence)]
+
+    def screen(mesh, meta, gs, hw, seconds, seed, workers, max_valence):
+        asked.append(([len(g.nodes) for g in gs], seconds, workers))
+        return [0.61, 0.47]  # the coarser folds further
+
+    monkeypatch.setattr(graphs, "coarser_graphs", coarser)
+    monkeypatch.setattr(api, "screen_graphs", screen)
+    monkeypatch.setattr("linkcad.machine.cores", lambda: 2)
+    stages = []
+    monkeypatch.setattr(cli_kit, "_stage", lambda module, argv: stages.append(argv) or 4)
+    run = tmp_path / "run"
+    assert main(["build", str(path), "--size", "400", "--optimize", "5m", "--seed", "3",
+                 "-o", str(run), "--no-report"]) == 4  # (stops after the optimise stage)
+    (counts, seconds, workers), = asked
+    assert counts[1] == counts[0] - 2 and workers == 2
+    assert seconds == pytest.approx(0.35 * 300)  # two graphs on two cores: one round
+    graph = json.loads((run / "graph.json").read_text())
+    assert len(graph["nodes"]) == counts[1]
+    rec = json.loads((run / "linkage.json").read_text())["graph_screen"]
+    assert rec["chosen"] == counts[1] and rec["seed"] == 3
+    assert [g["annealed_ratio"] for g in rec["graphs"]] == [0.61, 0.47]
+    budget = float(stages[0][stages[0].index("--time-budget") + 1])
+    assert 0.5 * 300 <= budget < 300  # what the screen took comes off the budget
+    err = capsys.readouterr().err
+    assert f"optimising the {counts[1]}-node graph" in err and "0.470" in err
+    for extra in (["--nodes", "12"], ["--optimize", f"{SCREEN_MIN_BUDGET - 1:.0f}"]):
+        asked.clear()
+        argv = ["build", str(path), "--size", "400", "--optimize", "5m", "-o",
+                str(tmp_path / "again"), "--no-report", "--force"] + extra
+        assert main(argv) == 4 and not asked
+
+
+def test_screened_graphs_are_annealed_in_child_processes_in_order(tmp_path):
+    """``api.screen_graphs`` on two cores: each graph's design annealed in a spawned child
+    (the mesh goes as arrays: a pickled mesh's rtree cache breaks its closest points),
+    the ratios in the graphs' order, None for a graph that cannot be designed."""
+    import trimesh
+
+    from linkcad import api
+    from linkcad.graph.autograph import propose_graph
+    from linkcad.graph.model import LinkageGraph
+    from linkcad.presets import load_hardware
+
+    path = tmp_path / "egg.obj"
+    trimesh.creation.icosphere(3).apply_scale((1.0, 0.8, 0.65)).export(path)
+    hw = load_hardware("m3")
+    mesh, _, meta = api.surface(str(path), 400.0)
+    good = propose_graph(mesh, nodes=8)
+    far = LinkageGraph(good.nodes * 3.0, good.edges)  # nodes far off the surface
+    ratios = api.screen_graphs(mesh, meta, [good, far], hw, 3.0, seed=0, workers=2)
+    assert len(ratios) == 2 and ratios[1] is None
+    alone = api.screen_graphs(mesh, meta, [good], hw, 3.0, seed=0, workers=1)
+    assert ratios[0] is not None and 0 < ratios[0] < 1 and 0 < alone[0] < 1

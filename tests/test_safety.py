@@ -375,6 +375,27 @@ def test_a_call_in_a_child_returns_raises_and_is_ended_by_an_interrupt():
     assert {p.pid for p in multiprocessing.active_children()} <= before
 
 
+def test_calls_in_children_come_back_in_order_and_an_interrupt_ends_them_all():
+    """``machine.map_in_children`` (the graph screen of ``build --optimize``): results in
+    the items' order, a child's exception raised in the parent, and Ctrl-C ends every
+    child at once (a process pool's shutdown would wait for its tasks)."""
+    import multiprocessing
+    import threading
+
+    from linkcad.machine import map_in_children
+
+    assert map_in_children(sum, [range(n) for n in (10, 1000, 3)], 2) == [45, 499500, 3]
+    with pytest.raises(ValueError):
+        map_in_children(float, ["1.5", "one"], 2)
+    before = {p.pid for p in multiprocessing.active_children()}
+    threading.Timer(2.0, os.kill, (os.getpid(), signal.SIGINT)).start()
+    t0 = time.monotonic()
+    with pytest.raises(KeyboardInterrupt):
+        map_in_children(sum, [range(10 ** 12)] * 3, 2)  # hours in C, GIL held
+    assert time.monotonic() - t0 < 6
+    assert {p.pid for p in multiprocessing.active_children()} <= before
+
+
 def test_sigterm_during_the_surface_offset_exits_at_once(tmp_path):
     """``design --thicken`` on a mesh: a SIGTERM while manifold3d offsets the surface ends
     the run within seconds, with the interrupt's exit status and nothing written."""

@@ -59,14 +59,52 @@ def run_design(args):
     mesh, meta, graph, source = api.surface_and_graph(
         args.shape_or_mesh, args.size, hw, args.graph, getattr(args, "nodes", None),
         args.max_valence, getattr(args, "thicken", "auto"))
+    screen = None
+    if getattr(args, "screen_budget", None) and source == "automatic graph" and hw is not None:
+        graph, screen = screened_graph(mesh, meta, graph, hw, args)
     d = api.design_on(mesh, graph, hw, meta, source=source,
                       max_valence=args.max_valence, surface_tol=args.surface_tol,
                       allow_components=args.allow_components, started=t0)
+    if screen:
+        d.linkage.extra["graph_screen"] = screen
     _, retired = d.save(out, force=getattr(args, "force", False))
     if retired:
         print(f"moved what later stages wrote ({', '.join(retired)}) to {out / 'previous'}/",
               file=sys.stderr)
     return out, d.linkage
+
+
+def screened_graph(mesh, meta, graph, hw, args):
+    """(graph, record): with an annealing budget (``args.screen_budget``, s), the automatic
+    graph or a coarser one (:func:`linkcad.optimize.graphs.coarser_graphs`), whichever a
+    share of the budget anneals furthest (:func:`linkcad.api.screen_graphs`); record
+    None when there is nothing to choose. Said on stderr; ``args.screen_spent`` is the
+    time it took."""
+    import math
+
+    from linkcad.machine import cores
+    from linkcad.optimize.graphs import SCREEN_SHARE, coarser_graphs
+
+    t0 = time.perf_counter()
+    graphs = [graph] + coarser_graphs(mesh, hw, graph, args.max_valence)
+    if len(graphs) == 1:
+        return graph, None
+    workers = min(cores(), len(graphs))
+    seconds = max(10.0, SCREEN_SHARE * args.screen_budget / math.ceil(len(graphs) / workers))
+    counts = [len(g.nodes) for g in graphs]
+    print(f"graph: annealing the automatic graphs of {', '.join(map(str, counts))} nodes "
+          f"for {seconds:.0f} s each, to optimise the one that folds furthest "
+          "(--nodes N takes one)", file=sys.stderr)
+    ratios = api.screen_graphs(mesh, meta, graphs, hw, seconds, args.seed, workers,
+                               args.max_valence)
+    found = [(r, k) for k, r in enumerate(ratios) if r is not None]
+    pick = min(found)[1] if found else 0  # (ties: the finer)
+    said = ", ".join(f"{n} nodes {'-' if r is None else f'{r:.3f}'}" for n, r in zip(counts, ratios))
+    print(f"graph: {said}: optimising the {counts[pick]}-node graph", file=sys.stderr)
+    args.screen_spent = time.perf_counter() - t0
+    return graphs[pick], {"seconds_each": round(seconds, 1), "seed": int(args.seed),
+                          "graphs": [{"nodes": n, "annealed_ratio": r}
+                                     for n, r in zip(counts, ratios)], "chosen": counts[pick]}
 
 
 def update_report(run, quiet=False):

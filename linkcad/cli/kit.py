@@ -163,6 +163,7 @@ def rescue_samples(linkage):
 
 def cmd_build(args):
     from linkcad.cli.common import run_design
+    from linkcad.optimize.graphs import SCREEN_MIN_BUDGET, SCREEN_SHARE
     from linkcad.linkage.model import read_linkage
     from linkcad.presets import load_hardware
 
@@ -173,8 +174,14 @@ def cmd_build(args):
         args.size = fitted_size(args, load_hardware(args.hardware), base)
         print(f"size: {args.size:.0f} mm, the smallest from {base:.0f} mm at which the kit's "
               f"parts fold below 0.9 of their volume (--size chooses one)", file=sys.stderr)
+    if isinstance(args.optimize, float) and args.optimize >= SCREEN_MIN_BUDGET \
+            and args.graph is None and args.nodes is None:
+        args.screen_budget = args.optimize  # a coarser graph may anneal further: screened
     out, linkage = run_design(args)
     print(f"design: {out}/linkage.json")
+    spent = getattr(args, "screen_spent", 0.0)
+    if spent:  # the rest of the budget, for the graph chosen
+        args.optimize = max(args.optimize - spent, (1 - SCREEN_SHARE) * args.optimize / 2)
     quiet = ["--no-report"] if args.no_report else []
     samples = 0
     if args.optimize == "auto":

@@ -116,16 +116,16 @@ def _buildable(link, hw):
     return bool(gaps.min() >= staggered_min_angle(hw) and fits(link, hw))
 
 
-def automatic_candidates(mesh, hw, max_valence=4):
-    """(graph, zero-thickness linkage) of each automatic graph of :data:`NODE_COUNTS`
-    nodes that can be made on the mesh, finest first, keeping the angle the hubs of
-    ``hw`` need at every node."""
+def automatic_candidates(mesh, hw, max_valence=4, counts=NODE_COUNTS):
+    """(graph, zero-thickness linkage) of each automatic graph of ``counts`` nodes
+    (default :data:`NODE_COUNTS`) that can be made on the mesh, in that order, keeping
+    the angle the hubs of ``hw`` need at every node."""
     from linkcad.graph.autograph import propose_graph
     from linkcad.linkage.design import design_linkage
     from linkcad.linkage.hubs import hub_min_angle
 
     angle = hub_min_angle(hw)
-    for k in NODE_COUNTS:
+    for k in counts:
         try:
             g = propose_graph(mesh, nodes=min(k, len(mesh.vertices)), max_valence=max_valence,
                               min_angle=angle)
@@ -134,6 +134,32 @@ def automatic_candidates(mesh, hw, max_valence=4):
         except LinkcadError:
             continue
         yield g, link
+
+
+#: Coarser automatic graphs than the design's that ``build --optimize`` anneals beside it,
+#: from a budget of this many seconds, for this share of it (then the chosen one the rest).
+SCREEN_COARSER = 2
+SCREEN_MIN_BUDGET = 120.0
+SCREEN_SHARE = 0.35
+
+
+def coarser_graphs(mesh, hw, graph, max_valence=4, n=SCREEN_COARSER):
+    """Up to ``n`` automatic graphs of fewer nodes than ``graph`` (of :data:`NODE_COUNTS`)
+    whose kits can be built at some size, finest first.
+
+    The annealer, not the designed ratio, tells which of them folds furthest: at
+    400 mm with M3, spot's 8-node graph designs to 0.831 and its 10-node one to
+    0.771, but 45 s of annealing take them to 0.474 and 0.581 (seed 1; 0.415 and
+    0.578 with seed 2): fewer units with longer arms leave the nodes more room.
+    """
+    counts = tuple(k for k in NODE_COUNTS if k < len(graph.nodes))
+    out = []
+    for g, link in automatic_candidates(mesh, hw, max_valence, counts):
+        if len(g.nodes) < len(graph.nodes) and _buildable(link, hw):
+            out.append(g)
+            if len(out) == n:
+                break
+    return out
 
 
 def coarsest_needed(mesh, hw, max_valence=4):
