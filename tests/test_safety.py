@@ -422,9 +422,46 @@ def test_sigterm_during_the_surface_offset_exits_at_once(tmp_path):
     assert not run.exists() or not any(run.iterdir())
 
 
+def _cmdline(pid):
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:
+        return b""
+
+
 def _children_of(pid):
     try:
         return [int(c) for c in
                 Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
     except OSError:
         return []
+
+
+def test_ctrl_c_while_build_screens_its_graphs_ends_the_children_and_writes_nothing(tmp_path):
+    """``build MESH --optimize 5m`` anneals its candidate graphs in child processes first:
+    Ctrl-C then ends the run within seconds, with the interrupt's status, no child left
+    running and no run folder."""
+    import trimesh
+
+    path = tmp_path / "egg.obj"
+    trimesh.creation.icosphere(3).apply_scale((1.0, 0.8, 0.65)).export(path)
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT),
+                                                      os.environ.get("PYTHONPATH", "")]))
+    run = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "linkcad.cli", "build", str(path),
+                             "--size", "400", "--optimize", "5m", "--no-report", "-o", str(run)],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120  # until the screen's children are running
+    kids = []
+    while time.time() < deadline and len(kids) < 2:
+        time.sleep(0.05)
+        kids = [k for k in _children_of(proc.pid) if b"spawn_main" in _cmdline(k)]
+    assert len(kids) == 2, "the graphs were not annealed in child processes"
+    time.sleep(1.0)
+    t0 = time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert time.monotonic() - t0 < 5, err
+    assert proc.returncode == 130, err
+    assert "annealing the automatic graphs" in err and not run.exists()
+    assert not any(Path(f"/proc/{k}").exists() for k in kids)
