@@ -153,6 +153,7 @@ def test_build_with_a_budget_anneals_coarser_graphs_and_optimises_the_best(monke
 
     from linkcad import api
     from linkcad.cli import kit as cli_kit
+    from linkcad.cli.main import build_parser
     from linkcad.graph.autograph import propose_graph
     from linkcad.optimize import graphs
     from linkcad.optimize.graphs import SCREEN_MIN_BUDGET
@@ -172,7 +173,15 @@ def test_build_with_a_budget_anneals_coarser_graphs_and_optimises_the_best(monke
     monkeypatch.setattr(api, "screen_graphs", screen)
     monkeypatch.setattr("linkcad.machine.cores", lambda: 2)
     stages = []
-    monkeypatch.setattr(cli_kit, "_stage", lambda module, argv: stages.append(argv) or 4)
+
+    def stage(module, argv):  # the optimise stage, briefly; then stop before the kit
+        stages.append(argv)
+        if len(stages) == 1:
+            assert module.cmd_optimize(build_parser().parse_args(
+                argv[:2] + ["--samples", "20", "--no-report"])) == 0
+        return 4
+
+    monkeypatch.setattr(cli_kit, "_stage", stage)
     run = tmp_path / "run"
     assert main(["build", str(path), "--size", "400", "--optimize", "5m", "--seed", "3",
                  "-o", str(run), "--no-report"]) == 4  # (stops after the optimise stage)
@@ -181,7 +190,8 @@ def test_build_with_a_budget_anneals_coarser_graphs_and_optimises_the_best(monke
     assert seconds == pytest.approx(0.35 * 300)  # two graphs on two cores: one round
     graph = json.loads((run / "graph.json").read_text())
     assert len(graph["nodes"]) == counts[1]
-    rec = json.loads((run / "linkage.json").read_text())["graph_screen"]
+    rec = json.loads((run / "linkage.json").read_text())["graph_screen"]  # kept by optimize
+    assert rec == json.loads((run / "design" / "linkage.json").read_text())["graph_screen"]
     assert rec["chosen"] == counts[1] and rec["seed"] == 3
     assert [g["annealed_ratio"] for g in rec["graphs"]] == [0.61, 0.47]
     budget = float(stages[0][stages[0].index("--time-budget") + 1])

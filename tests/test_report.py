@@ -80,6 +80,15 @@ def test_report_explains_its_numbers_and_marks_a_stale_kit(cube_build, tmp_path)
     shutil.copytree(cube_build[0], run)
     lk = json.loads((run / "linkage.json").read_text())
     lk["tracks"][0]["L"] *= 1.01
+    lk["graph_screen"] = {"seconds_each": 105.0, "seed": 1, "chosen": 8,
+                          "graphs": [{"nodes": 10, "annealed_ratio": 0.519},
+                                     {"nodes": 8, "annealed_ratio": 0.469},
+                                     {"nodes": 6, "annealed_ratio": None}]}
     (run / "linkage.json").write_text(json.dumps(lk))
     write_report(run)
-    assert "Out of date" in (run / "report.html").read_text()
+    html = (run / "report.html").read_text()
+    assert "Out of date" in html
+    said = re.sub(r"\s+", " ", html[html.index('<p id="graph-screen">'):].split("</p>")[0])
+    assert "10 nodes (0.519), 8 nodes (0.469), 6 nodes (no kit)" in said
+    assert "annealed for 105 s; the 8-node graph" in said
+    assert 'id="graph-screen"' not in (cube_build[0] / "report.html").read_text()

@@ -48,7 +48,7 @@ def repositioned(problem, state, linkage, graph, graph_raw, interrupted=False):
         link, packed = final_linkage(problem, best["original"]), best["original"]
     tot = runner.totals(state)
     link.extra.update({k: v for k, v in linkage.extra.items()
-                       if k in ("hardware", "summary")})
+                       if k in ("hardware", "summary", "graph_screen")})
     link.extra["summary"] = dict(linkage.extra.get("summary", {}),
                                  alpha_range=[float(a) for a in link.alpha_range])
     link.extra.update({
