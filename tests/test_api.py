@@ -155,6 +155,7 @@ def test_build_with_a_budget_anneals_coarser_graphs_and_optimises_the_best(monke
     from linkcad.cli import kit as cli_kit
     from linkcad.cli.main import build_parser
     from linkcad.graph.autograph import propose_graph
+    from linkcad.graph.model import LinkageGraph
     from linkcad.optimize import graphs
     from linkcad.optimize.graphs import SCREEN_MIN_BUDGET
 
@@ -163,7 +164,8 @@ def test_build_with_a_budget_anneals_coarser_graphs_and_optimises_the_best(monke
     asked = []
 
     def coarser(mesh, hw, graph, max_valence=4):
-        return [propose_graph(mesh, nodes=len(graph.nodes) - 2, max_valence=max_valence)]
+        g = propose_graph(mesh, nodes=len(graph.nodes) - 2, max_valence=max_valence)
+        return [g, LinkageGraph(g.nodes * 3.0, g.edges)]  # the second cannot be designed
 
     def screen(mesh, meta, gs, hw, seconds, seed, workers, max_valence):
         asked.append(([len(g.nodes) for g in gs], seconds, workers))
@@ -185,8 +187,8 @@ def test_build_with_a_budget_anneals_coarser_graphs_and_optimises_the_best(monke
     run = tmp_path / "run"
     assert main(["build", str(path), "--size", "400", "--optimize", "5m", "--seed", "3",
                  "-o", str(run), "--no-report"]) == 4  # (stops after the optimise stage)
-    (counts, seconds, workers), = asked
-    assert counts[1] == counts[0] - 2 and workers == 2
+    (counts, seconds, workers), = asked  # (the one that cannot be designed is left out)
+    assert len(counts) == 2 and counts[1] == counts[0] - 2 and workers == 2
     assert seconds == pytest.approx(0.35 * 300)  # two graphs on two cores: one round
     graph = json.loads((run / "graph.json").read_text())
     assert len(graph["nodes"]) == counts[1]

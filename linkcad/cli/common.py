@@ -86,7 +86,8 @@ def screened_graph(mesh, meta, graph, hw, args):
     from linkcad.optimize.graphs import SCREEN_SHARE, coarser_graphs
 
     t0 = time.perf_counter()
-    graphs = [graph] + coarser_graphs(mesh, hw, graph, args.max_valence)
+    graphs = [graph] + [g for g in coarser_graphs(mesh, hw, graph, args.max_valence)
+                        if designs(mesh, g, hw, meta, args.max_valence)]
     if len(graphs) == 1:
         return graph, None
     workers = min(cores(), len(graphs))
@@ -105,6 +106,21 @@ def screened_graph(mesh, meta, graph, hw, args):
     return graphs[pick], {"seconds_each": round(seconds, 1), "seed": int(args.seed),
                           "graphs": [{"nodes": n, "annealed_ratio": r}
                                      for n, r in zip(counts, ratios)], "chosen": counts[pick]}
+
+
+def designs(mesh, graph, hw, meta, max_valence=4):
+    """Whether ``graph`` can be designed with ``hw`` (a candidate that cannot is not
+    worth a share of the budget; a few seconds)."""
+    import warnings
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            api.design_on(mesh, graph, hw, meta, source="automatic graph",
+                          max_valence=max_valence)
+    except LinkcadError:
+        return False
+    return True
 
 
 def update_report(run, quiet=False):

@@ -98,6 +98,7 @@ def best_stacking(linkage, hw, lo):
     else:
         choices = ([rec] if rec is not None else []) + [(np.ones(linkage.n_tracks), None, None),
                                                          (None, None, None)]
+    contact = []
     for chi, start, stagger in choices:
         if chi is None:  # max-cut, on the straight units of the stackings so far
             chi = node_chirality(linkage, straight_units(linkage, found[-1][1]) if found
@@ -107,10 +108,14 @@ def best_stacking(linkage, hw, lo):
                                         stagger=stagger)))
         except LinkcadError as e:  # (recorded offsets above a hub's feasible interval)
             err = e
+            continue
+        if not linkage.polylines and len(choices) > 1:
+            contact.append(_thick_contact(linkage, hw, *found[-1], lo))
+            if contact[-1] <= lo:  # clear down to lo: none after it can do better
+                break
     if not found:
         raise err
-    if not linkage.polylines and len(found) > 1:
-        contact = [_thick_contact(linkage, hw, chi, st, lo) for chi, st in found]
+    if contact and len(found) > 1:
         found = [found[int(np.argmin(contact))]]  # the first of equals: design's choice
     best = None
     for chi, st in found:
