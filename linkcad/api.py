@@ -369,10 +369,11 @@ def screen_graphs(mesh, meta, graphs, hw, seconds, seed=0, workers=1, max_valenc
 
     Returns
     -------
-    list of float or None
+    list of (float, dict) or (None, None)
         Per graph, the kit's parts' ratio its annealed design folds to (the measure
-        the written result is chosen by); None where it cannot be designed or folds
-        not at all.
+        the written result is chosen by) and that state, ``{"P": (n, 3) mm, "L": (n,)
+        mm, "n": (n, 3)}`` (:func:`linkcad.optimize.anneal.start_from` goes on from it);
+        (None, None) where it cannot be designed or folds not at all.
     """
     from linkcad.machine import map_in_children
 
@@ -399,9 +400,14 @@ def _screened(task):
             d = design_on(mesh, g, hw, meta, source="automatic graph", max_valence=max_valence)
             r = reposition(d, time_budget=seconds, seed=seed, min_dihedral=min_dihedral)
     except LinkcadError:
-        return None
+        return None, None
     ratio = folded(r.linkage)
-    return None if ratio is None or ratio >= 1.0 else float(ratio)
+    if ratio is None or ratio >= 1.0:
+        return None, None
+    N = len(r.graph.nodes)
+    return float(ratio), {"P": np.asarray(r.graph.nodes, float).tolist(),
+                          "L": np.asarray(r.linkage.L[:N], float).tolist(),
+                          "n": np.asarray(r.linkage.n[:N], float).tolist()}
 
 
 def bend(d, steps=90, time_budget=None, progress=None):

@@ -169,8 +169,13 @@ def test_build_with_a_budget_anneals_coarser_graphs_and_optimises_the_best(monke
 
     def screen(mesh, meta, gs, hw, seconds, seed, workers, max_valence):
         asked.append(([len(g.nodes) for g in gs], seconds, workers))
-        return [0.61, 0.47]  # the coarser folds further
+        d = real_design(mesh, gs[1], hw, meta, source="automatic graph")  # as a start
+        n = len(gs[1].nodes)
+        start = {"P": d.graph.nodes.tolist(), "L": d.linkage.L[:n].tolist(),
+                 "n": d.linkage.n[:n].tolist()}
+        return [(0.61, None), (0.47, start)]  # the coarser folds further
 
+    real_design = api.design_on
     monkeypatch.setattr(graphs, "coarser_graphs", coarser)
     monkeypatch.setattr(api, "screen_graphs", screen)
     monkeypatch.setattr("linkcad.machine.cores", lambda: 2)
@@ -200,6 +205,7 @@ def test_build_with_a_budget_anneals_coarser_graphs_and_optimises_the_best(monke
     assert 0.5 * 300 <= budget < 300  # what the screen took comes off the budget
     err = capsys.readouterr().err
     assert f"optimising the {counts[1]}-node graph" in err and "0.470" in err
+    assert "the chains go on from the graph screen's best" in err
     for extra in (["--nodes", "12"], ["--optimize", f"{SCREEN_MIN_BUDGET - 1:.0f}"]):
         asked.clear()
         argv = ["build", str(path), "--size", "400", "--optimize", "5m", "-o",
@@ -224,7 +230,23 @@ def test_screened_graphs_are_annealed_in_child_processes_in_order(tmp_path):
     mesh, _, meta = api.surface(str(path), 400.0)
     good = propose_graph(mesh, nodes=8)
     far = LinkageGraph(good.nodes * 3.0, good.edges)  # nodes far off the surface
-    ratios = api.screen_graphs(mesh, meta, [good, far], hw, 3.0, seed=0, workers=2)
-    assert len(ratios) == 2 and ratios[1] is None
-    alone = api.screen_graphs(mesh, meta, [good], hw, 3.0, seed=0, workers=1)
-    assert ratios[0] is not None and 0 < ratios[0] < 1 and 0 < alone[0] < 1
+    (ratio, start), gone = api.screen_graphs(mesh, meta, [good, far], hw, 3.0, seed=0,
+                                             workers=2)
+    assert gone == (None, None) and 0 < ratio < 1
+    assert 0 < api.screen_graphs(mesh, meta, [good], hw, 3.0, seed=0, workers=1)[0][0] < 1
+    # the optimiser goes on from that state; the design stays its start
+    from linkcad.optimize import anneal, runner
+    from linkcad.optimize.problem import Limits, Problem
+
+    d = api.design_on(mesh, good, hw, meta, source="automatic graph")
+    problem = Problem(d.mesh, d.graph, d.linkage, hw, Limits(min_dihedral_deg=30.0))
+    schedule = anneal.Schedule(samples=10)
+    state = runner.new_run(problem, schedule, 0, 1)
+    chain = state["chains"][0]
+    design_ratio = chain["original"]["ratio"]
+    assert anneal.start_from(problem, chain, schedule, start["P"], start["L"], start["n"])
+    assert chain["original"]["ratio"] == design_ratio
+    assert chain["best"]["ratio"] == pytest.approx(ratio, rel=0.05)
+    assert chain["best"]["ratio"] <= design_ratio
+    assert not anneal.start_from(problem, chain, schedule, start["P"][1:], start["L"][1:],
+                                 start["n"][1:])

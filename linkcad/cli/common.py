@@ -96,8 +96,9 @@ def screened_graph(mesh, meta, graph, hw, args):
     print(f"graph: annealing the automatic graphs of {', '.join(map(str, counts))} nodes "
           f"for {seconds:.0f} s each, to optimise the one that folds furthest "
           "(--nodes N takes one)", file=sys.stderr)
-    ratios = api.screen_graphs(mesh, meta, graphs, hw, seconds, args.seed, workers,
-                               args.max_valence)
+    screened = api.screen_graphs(mesh, meta, graphs, hw, seconds, args.seed, workers,
+                                 args.max_valence)
+    ratios = [r for r, _ in screened]
     found = [(r, k) for k, r in enumerate(ratios) if r is not None]
     pick = min(found)[1] if found else 0  # (ties: the finer)
     said = ", ".join(f"{n} nodes {'-' if r is None else f'{r:.3f}'}" for n, r in zip(counts, ratios))
@@ -105,7 +106,8 @@ def screened_graph(mesh, meta, graph, hw, args):
     args.screen_spent = time.perf_counter() - t0
     return graphs[pick], {"seconds_each": round(seconds, 1), "seed": int(args.seed),
                           "graphs": [{"nodes": n, "annealed_ratio": r}
-                                     for n, r in zip(counts, ratios)], "chosen": counts[pick]}
+                                     for n, r in zip(counts, ratios)], "chosen": counts[pick],
+                          "start": screened[pick][1]}  # where the optimiser goes on from
 
 
 def designs(mesh, graph, hw, meta, max_valence=4):

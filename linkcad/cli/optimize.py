@@ -142,6 +142,15 @@ def cmd_optimize(args):
                   file=sys.stderr)
         state = chains.new_run(problem, schedule, args.seed, n_chains,
                                calibrated=not args.samples)
+        start = (linkage.extra.get("graph_screen") or {}).get("start")
+        if start:  # build's graph screen annealed this design already: on from its best
+            from linkcad.optimize.anneal import start_from
+
+            went = [start_from(problem, c, schedule, start["P"], start["L"], start["n"])
+                    for c in state["chains"]]
+            if all(went):
+                print(f"linkcad: the chains go on from the graph screen's best "
+                      f"({state['chains'][0]['best']['ratio']:.4f})", file=sys.stderr)
         state["limits"] = asdict(problem.limits)
         state["time_budget_s"] = budget
     budget = state.get("time_budget_s")

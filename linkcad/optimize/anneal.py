@@ -186,6 +186,24 @@ def new_chain(problem, schedule, seed):
             "history": [], "seed": seed}
 
 
+def start_from(problem, chain, schedule, P, L, n):
+    """Start a new chain (:func:`new_chain`) at another configuration of the same graph
+    (an earlier run's best: ``build``'s graph screen); the design stays its ``original``
+    and its temperature. False, and the chain unchanged, when the configuration fails
+    this problem's checks."""
+    from linkcad.errors import LinkcadError
+
+    P, L, n = (np.asarray(x, float) for x in (P, L, n))
+    if P.shape != problem.P0.shape or L.shape != problem.L0.shape or n.shape != problem.n0.shape:
+        return False
+    try:
+        s = initial_sample(problem, schedule.objective, P, L, n)
+    except LinkcadError:
+        return False
+    chain["current"] = chain["best"] = _pack(s)
+    return True
+
+
 def final_linkage(problem, packed):
     """Rebuild a packed configuration at design precision (full range sampling)."""
     from linkcad.graph.tracks import coplanarity_residuals
