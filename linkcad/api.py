@@ -372,7 +372,7 @@ def screen_graphs(mesh, meta, graphs, hw, seconds, seed=0, workers=1, max_valenc
     list of (float, dict) or (None, None)
         Per graph, the kit's parts' ratio its annealed design folds to (the measure
         the written result is chosen by) and that state, ``{"P": (n, 3) mm, "L": (n,)
-        mm, "n": (n, 3)}`` (:func:`linkcad.optimize.anneal.start_from` goes on from it);
+        mm, "n": (n, 3)}`` (:func:`linkcad.optimize.anneal.best_to_beat` keeps it);
         (None, None) where it cannot be designed or folds not at all.
     """
     from linkcad.machine import map_in_children

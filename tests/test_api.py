@@ -205,7 +205,7 @@ def test_build_with_a_budget_anneals_coarser_graphs_and_optimises_the_best(monke
     assert 0.5 * 300 <= budget < 300  # what the screen took comes off the budget
     err = capsys.readouterr().err
     assert f"optimising the {counts[1]}-node graph" in err and "0.470" in err
-    assert "the chains go on from the graph screen's best" in err
+    assert "the graph screen's best" in err and "is the one to beat" in err
     for extra in (["--nodes", "12"], ["--optimize", f"{SCREEN_MIN_BUDGET - 1:.0f}"]):
         asked.clear()
         argv = ["build", str(path), "--size", "400", "--optimize", "5m", "-o",
@@ -234,7 +234,7 @@ def test_screened_graphs_are_annealed_in_child_processes_in_order(tmp_path):
                                              workers=2)
     assert gone == (None, None) and 0 < ratio < 1
     assert 0 < api.screen_graphs(mesh, meta, [good], hw, 3.0, seed=0, workers=1)[0][0] < 1
-    # the optimiser goes on from that state; the design stays its start
+    # that state is the optimiser's best to beat; the design stays its start
     from linkcad.optimize import anneal, runner
     from linkcad.optimize.problem import Limits, Problem
 
@@ -244,9 +244,12 @@ def test_screened_graphs_are_annealed_in_child_processes_in_order(tmp_path):
     state = runner.new_run(problem, schedule, 0, 1)
     chain = state["chains"][0]
     design_ratio = chain["original"]["ratio"]
-    assert anneal.start_from(problem, chain, schedule, start["P"], start["L"], start["n"])
-    assert chain["original"]["ratio"] == design_ratio
+    assert anneal.best_to_beat(problem, chain, schedule, start["P"], start["L"], start["n"])
+    assert chain["original"]["ratio"] == chain["current"]["ratio"] == design_ratio
     assert chain["best"]["ratio"] == pytest.approx(ratio, rel=0.05)
     assert chain["best"]["ratio"] <= design_ratio
-    assert not anneal.start_from(problem, chain, schedule, start["P"][1:], start["L"][1:],
-                                 start["n"][1:])
+    assert not anneal.best_to_beat(problem, chain, schedule, start["P"][1:], start["L"][1:],
+                                   start["n"][1:])
+    best = chain["best"]
+    state = runner.run(problem, state)  # the chain runs on; its best is never worse
+    assert state["chains"][0]["best"]["energy"] <= best["energy"]

@@ -143,14 +143,14 @@ def cmd_optimize(args):
         state = chains.new_run(problem, schedule, args.seed, n_chains,
                                calibrated=not args.samples)
         start = (linkage.extra.get("graph_screen") or {}).get("start")
-        if start:  # build's graph screen annealed this design already: on from its best
-            from linkcad.optimize.anneal import start_from
+        if start:  # build's graph screen annealed this design already: its best counts
+            from linkcad.optimize.anneal import best_to_beat
 
-            went = [start_from(problem, c, schedule, start["P"], start["L"], start["n"])
-                    for c in state["chains"]]
-            if all(went):
-                print(f"linkcad: the chains go on from the graph screen's best "
-                      f"({state['chains'][0]['best']['ratio']:.4f})", file=sys.stderr)
+            if all([best_to_beat(problem, c, schedule, start["P"], start["L"], start["n"])
+                    for c in state["chains"]]):
+                print(f"linkcad: the chains start from the design; the graph screen's best "
+                      f"({state['chains'][0]['best']['ratio']:.4f}) is the one to beat",
+                      file=sys.stderr)
         state["limits"] = asdict(problem.limits)
         state["time_budget_s"] = budget
     budget = state.get("time_budget_s")

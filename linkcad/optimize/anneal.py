@@ -186,11 +186,13 @@ def new_chain(problem, schedule, seed):
             "history": [], "seed": seed}
 
 
-def start_from(problem, chain, schedule, P, L, n):
-    """Start a new chain (:func:`new_chain`) at another configuration of the same graph
-    (an earlier run's best: ``build``'s graph screen); the design stays its ``original``
-    and its temperature. False, and the chain unchanged, when the configuration fails
-    this problem's checks."""
+def best_to_beat(problem, chain, schedule, P, L, n):
+    """Give a new chain (:func:`new_chain`) another configuration of the same graph as its
+    best so far (an earlier run's best: ``build``'s graph screen). The chain still
+    starts from the design, hot: started from that best instead, chains wandered off
+    it and found nothing better (spot, bob, beanbag: 190 s each), while fresh ones
+    are independent tries. False, and the chain unchanged, when the configuration
+    fails this problem's checks."""
     from linkcad.errors import LinkcadError
 
     P, L, n = (np.asarray(x, float) for x in (P, L, n))
@@ -200,7 +202,8 @@ def start_from(problem, chain, schedule, P, L, n):
         s = initial_sample(problem, schedule.objective, P, L, n)
     except LinkcadError:
         return False
-    chain["current"] = chain["best"] = _pack(s)
+    if s.energy < chain["best"]["energy"]:
+        chain["best"] = _pack(s)
     return True
 
 
