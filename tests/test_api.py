@@ -220,15 +220,15 @@ def test_screened_graphs_are_annealed_in_child_processes_in_order(tmp_path):
     import trimesh
 
     from linkcad import api
-    from linkcad.graph.autograph import propose_graph
     from linkcad.graph.model import LinkageGraph
     from linkcad.presets import load_hardware
 
     path = tmp_path / "egg.obj"
     trimesh.creation.icosphere(3).apply_scale((1.0, 0.8, 0.65)).export(path)
     hw = load_hardware("m3")
-    mesh, _, meta = api.surface(str(path), 400.0)
-    good = propose_graph(mesh, nodes=8)
+    # its automatic graph folds as designed (0.749), so the screen's ratio is below 1
+    # however far 3 s of annealing get on a loaded machine
+    mesh, meta, good, _ = api.surface_and_graph(str(path), 400.0, hw)
     far = LinkageGraph(good.nodes * 3.0, good.edges)  # nodes far off the surface
     (ratio, start), gone = api.screen_graphs(mesh, meta, [good, far], hw, 3.0, seed=0,
                                              workers=2)
