@@ -49,21 +49,12 @@ def in_child(fn, *args, poll=0.05):
     the child at once. ``fn`` and its arguments must be picklable (a module's function,
     arrays).
     """
-    import multiprocessing as mp
+    return map_in_children(_call, [(fn, args)], 1, poll)[0]
 
-    ctx = mp.get_context("spawn")  # (a fork would inherit the parent's thread pools)
-    with main_hidden():
-        pool = ctx.Pool(1, initializer=ignore_sigint)
-    try:
-        job = pool.apply_async(fn, args)
-        while True:
-            try:
-                return job.get(poll)
-            except mp.TimeoutError:
-                continue
-    finally:
-        pool.terminate()
-        pool.join()
+
+def _call(item):
+    fn, args = item
+    return fn(*args)
 
 
 def map_in_children(fn, items, workers, poll=0.05):
@@ -76,7 +67,7 @@ def map_in_children(fn, items, workers, poll=0.05):
     import multiprocessing as mp
 
     items = list(items)
-    ctx = mp.get_context("spawn")
+    ctx = mp.get_context("spawn")  # (a fork would inherit the parent's thread pools)
     with main_hidden():
         pool = ctx.Pool(max(1, min(int(workers), len(items))), initializer=ignore_sigint)
     try:

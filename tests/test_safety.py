@@ -402,24 +402,35 @@ def test_sigterm_during_the_surface_offset_exits_at_once(tmp_path):
     from test_thicken import jack
 
     path = jack(tmp_path / "jack.obj", arm=40.0)
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT),
-                                                      os.environ.get("PYTHONPATH", "")]))
     run = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "linkcad.cli", "design", str(path),
-                             "--size", "400", "--thicken", "30", "--no-report", "-o", str(run)],
-                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = _linkcad(["design", str(path), "--size", "400", "--thicken", "30", "--no-report",
+                     "-o", str(run)])
     deadline = time.time() + 60  # until the offset's child process is running
     while time.time() < deadline and not _children_of(proc.pid):
         time.sleep(0.05)
     assert _children_of(proc.pid), "the offset did not start in a child process"
     time.sleep(0.5)
-    t0 = time.monotonic()
-    proc.send_signal(signal.SIGTERM)
-    out, err = proc.communicate(timeout=60)
-    assert time.monotonic() - t0 < 5, err
-    assert proc.returncode == 130, err
+    err = _interrupted(proc, signal.SIGTERM)
     assert "Traceback" not in err
     assert not run.exists() or not any(run.iterdir())
+
+
+def _linkcad(argv):
+    """``linkcad ARGV`` as a process of its own, this checkout's package first."""
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT),
+                                                      os.environ.get("PYTHONPATH", "")]))
+    return subprocess.Popen([sys.executable, "-m", "linkcad.cli"] + argv, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _interrupted(proc, sig):
+    """Send ``sig``; the run must end within 5 s with the interrupt's status. Its stderr."""
+    t0 = time.monotonic()
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=60)
+    assert time.monotonic() - t0 < 5, err
+    assert proc.returncode == 130, err
+    return err
 
 
 def _cmdline(pid):
@@ -445,12 +456,9 @@ def test_ctrl_c_while_build_screens_its_graphs_ends_the_children_and_writes_noth
 
     path = tmp_path / "egg.obj"
     trimesh.creation.icosphere(3).apply_scale((1.0, 0.8, 0.65)).export(path)
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT),
-                                                      os.environ.get("PYTHONPATH", "")]))
     run = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "linkcad.cli", "build", str(path),
-                             "--size", "400", "--optimize", "5m", "--no-report", "-o", str(run)],
-                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = _linkcad(["build", str(path), "--size", "400", "--optimize", "5m", "--no-report",
+                     "-o", str(run)])
     deadline = time.time() + 120  # until the screen's children are running
     kids = []
     while time.time() < deadline and len(kids) < 2:
@@ -458,10 +466,6 @@ def test_ctrl_c_while_build_screens_its_graphs_ends_the_children_and_writes_noth
         kids = [k for k in _children_of(proc.pid) if b"spawn_main" in _cmdline(k)]
     assert len(kids) == 2, "the graphs were not annealed in child processes"
     time.sleep(1.0)
-    t0 = time.monotonic()
-    proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=60)
-    assert time.monotonic() - t0 < 5, err
-    assert proc.returncode == 130, err
+    err = _interrupted(proc, signal.SIGINT)
     assert "annealing the automatic graphs" in err and not run.exists()
     assert not any(Path(f"/proc/{k}").exists() for k in kids)
