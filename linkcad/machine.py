@@ -40,6 +40,15 @@ def ignore_sigint():
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+def child_start():
+    """The initializer of :func:`map_in_children`'s children: SIGINT ignored (the parent
+    decides), and the signals the parent held while it started them unblocked (a
+    SIGTERM from ``Pool.terminate`` ends them)."""
+    ignore_sigint()
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
+
+
 def in_child(fn, *args, poll=0.05):
     """``fn(*args)`` run in a fresh (spawned) child process; its result or its exception.
 
@@ -68,8 +77,17 @@ def map_in_children(fn, items, workers, poll=0.05):
 
     items = list(items)
     ctx = mp.get_context("spawn")  # (a fork would inherit the parent's thread pools)
-    with main_hidden():
-        pool = ctx.Pool(max(1, min(int(workers), len(items))), initializer=ignore_sigint)
+    # an interrupt while the pool starts (seconds on a loaded machine) would leave its
+    # children running: it is held until ``pool`` can be ended, and the children, which
+    # inherit the mask, unblock it (:func:`child_start`)
+    mask = getattr(signal, "pthread_sigmask", None)  # (POSIX)
+    old = mask and mask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+    try:
+        with main_hidden():
+            pool = ctx.Pool(max(1, min(int(workers), len(items))), initializer=child_start)
+    finally:
+        if mask:
+            mask(signal.SIG_SETMASK, old)
     try:
         job = pool.map_async(fn, items, chunksize=1)
         while True:

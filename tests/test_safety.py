@@ -394,6 +394,12 @@ def test_calls_in_children_come_back_in_order_and_an_interrupt_ends_them_all():
         map_in_children(sum, [range(10 ** 12)] * 3, 2)  # hours in C, GIL held
     assert time.monotonic() - t0 < 6
     assert {p.pid for p in multiprocessing.active_children()} <= before
+    # an interrupt while the pool is still starting (it takes seconds under load) is held
+    # until the pool can be ended: no child is left computing
+    threading.Timer(0.05, os.kill, (os.getpid(), signal.SIGINT)).start()
+    with pytest.raises(KeyboardInterrupt):
+        map_in_children(sum, [range(10 ** 12)] * 2, 2)
+    assert {p.pid for p in multiprocessing.active_children()} <= before
 
 
 def test_sigterm_during_the_surface_offset_exits_at_once(tmp_path):
