@@ -107,7 +107,7 @@ def screened_graph(mesh, meta, graph, hw, args):
     return graphs[pick], {"seconds_each": round(seconds, 1), "seed": int(args.seed),
                           "graphs": [{"nodes": n, "annealed_ratio": r}
                                      for n, r in zip(counts, ratios)], "chosen": counts[pick],
-                          "start": screened[pick][1]}  # where the optimiser goes on from
+                          "start": screened[pick][1]}  # the optimiser's best to beat
 
 
 def designs(mesh, graph, hw, meta, max_valence=4):
