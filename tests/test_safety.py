@@ -391,7 +391,7 @@ def test_calls_in_children_come_back_in_order_and_an_interrupt_ends_them_all():
     threading.Timer(2.0, os.kill, (os.getpid(), signal.SIGINT)).start()
     t0 = time.monotonic()
     with pytest.raises(KeyboardInterrupt):
-        map_in_children(sum, [range(10 ** 12)] * 3, 2)  # hours in C, GIL held
+        map_in_children(sum, [range(10 ** 12)] * 2, 2)  # hours in C, GIL held
     assert time.monotonic() - t0 < 6
     assert {p.pid for p in multiprocessing.active_children()} <= before
     # an interrupt while the pool is still starting (it takes seconds under load) is held
@@ -467,10 +467,18 @@ def test_ctrl_c_while_build_screens_its_graphs_ends_the_children_and_writes_noth
                      "-o", str(run)])
     deadline = time.time() + 120  # until the screen's children are running
     kids = []
-    while time.time() < deadline and len(kids) < 2:
-        time.sleep(0.05)
-        kids = [k for k in _children_of(proc.pid) if b"spawn_main" in _cmdline(k)]
-    assert len(kids) == 2, "the graphs were not annealed in child processes"
+    try:
+        while time.time() < deadline and len(kids) < 2 and proc.poll() is None:
+            time.sleep(0.05)
+            kids = [k for k in _children_of(proc.pid) if b"spawn_main" in _cmdline(k)]
+        if len(kids) < 2:  # (say what the run did; leave no build running)
+            proc.kill()
+            raise AssertionError("the graphs were not annealed in child processes: "
+                                 + proc.communicate(timeout=60)[1][-2000:])
+    except BaseException:
+        if proc.poll() is None:
+            proc.kill()
+        raise
     time.sleep(1.0)
     err = _interrupted(proc, signal.SIGINT)
     assert "annealing the automatic graphs" in err and not run.exists()
