@@ -465,7 +465,9 @@ def test_ctrl_c_while_build_screens_its_graphs_ends_the_children_and_writes_noth
     run = tmp_path / "run"
     proc = _linkcad(["build", str(path), "--size", "400", "--optimize", "5m", "--no-report",
                      "-o", str(run)])
-    deadline = time.time() + 120  # until the screen's children are running
+    # until the screen's children are running: its graph choice designs seven graphs first,
+    # which took over 120 s on CI beside the other tests
+    deadline = time.time() + 400
     kids = []
     try:
         while time.time() < deadline and len(kids) < 2 and proc.poll() is None:
