@@ -40,13 +40,23 @@ def ignore_sigint():
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-def child_start():
+def child_start(parent=None):
     """The initializer of :func:`map_in_children`'s children: SIGINT ignored (the parent
-    decides), and the signals the parent held while it started them unblocked (a
-    SIGTERM from ``Pool.terminate`` ends them)."""
+    decides), the signals the parent held while it started them unblocked (a SIGTERM
+    from ``Pool.terminate`` ends them), and on Linux killed with ``parent`` (pid) if it
+    dies first: a parent killed outright leaves no child computing."""
     ignore_sigint()
     if hasattr(signal, "pthread_sigmask"):
         signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
+    if parent is not None and sys.platform.startswith("linux"):
+        import ctypes
+
+        try:  # prctl(PR_SET_PDEATHSIG, SIGKILL)
+            ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL), 0, 0, 0)
+        except (OSError, AttributeError):
+            pass
+        if os.getppid() != parent:  # (it died before the prctl)
+            os._exit(1)
 
 
 def in_child(fn, *args, poll=0.05):
@@ -77,18 +87,22 @@ def map_in_children(fn, items, workers, poll=0.05):
 
     items = list(items)
     ctx = mp.get_context("spawn")  # (a fork would inherit the parent's thread pools)
+    before = set(mp.active_children())
     # an interrupt while the pool starts (seconds on a loaded machine) would leave its
     # children running: it is held until ``pool`` can be ended, and the children, which
-    # inherit the mask, unblock it (:func:`child_start`)
+    # inherit the mask, unblock it (:func:`child_start`); one delivered to another thread
+    # still raises here, and what the pool had started is ended below
     mask = getattr(signal, "pthread_sigmask", None)  # (POSIX)
-    old = mask and mask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+    pool = None
     try:
-        with main_hidden():
-            pool = ctx.Pool(max(1, min(int(workers), len(items))), initializer=child_start)
-    finally:
-        if mask:
-            mask(signal.SIG_SETMASK, old)
-    try:
+        old = mask and mask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+        try:
+            with main_hidden():
+                pool = ctx.Pool(max(1, min(int(workers), len(items))), initializer=child_start,
+                                initargs=(os.getpid(),))
+        finally:
+            if mask:
+                mask(signal.SIG_SETMASK, old)  # (a held interrupt is raised here)
         job = pool.map_async(fn, items, chunksize=1)
         while True:
             try:
@@ -96,5 +110,26 @@ def map_in_children(fn, items, workers, poll=0.05):
             except mp.TimeoutError:
                 continue
     finally:
-        pool.terminate()
-        pool.join()
+        end_children(pool, before)
+
+
+def end_children(pool, before):
+    """End ``pool`` (or None) and every child process started since ``before`` (a set of
+    processes), even when a second interrupt comes while they end; then raise it."""
+    import multiprocessing as mp
+
+    again = None
+    while True:
+        try:
+            if pool is not None:
+                pool.terminate()
+                pool.join()
+                pool = None
+            for p in set(mp.active_children()) - before:
+                p.kill()
+                p.join()
+            break
+        except KeyboardInterrupt as exc:
+            again = exc
+    if again is not None:
+        raise again

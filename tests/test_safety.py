@@ -402,6 +402,73 @@ def test_calls_in_children_come_back_in_order_and_an_interrupt_ends_them_all():
     assert {p.pid for p in multiprocessing.active_children()} <= before
 
 
+def test_children_end_with_a_parent_killed_outright():
+    """A parent killed with SIGKILL (no clean-up runs) leaves no child computing: the
+    children of ``map_in_children`` are killed with it (Linux)."""
+    if not sys.platform.startswith("linux"):
+        pytest.skip("PR_SET_PDEATHSIG is Linux's")
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT),
+                                                      os.environ.get("PYTHONPATH", "")]))
+    code = ("from linkcad.machine import map_in_children\n"
+            "map_in_children(sum, [range(10 ** 12)] * 2, 2)\n")
+    proc = subprocess.Popen([sys.executable, "-c", code], env=env)
+    deadline = time.time() + 120
+    kids = []
+    while time.time() < deadline and len(kids) < 2:
+        time.sleep(0.05)
+        kids = [k for k in _children_of(proc.pid) if b"spawn_main" in _cmdline(k)]
+    try:
+        assert len(kids) == 2, "the children did not start"
+        time.sleep(1.0)  # (their initializer has run)
+    finally:
+        proc.kill()
+        proc.wait(timeout=60)
+    deadline = time.time() + 10
+    while time.time() < deadline and any(_alive(k) for k in kids):
+        time.sleep(0.05)
+    assert not any(_alive(k) for k in kids)
+
+
+def _alive(pid):
+    try:  # (a zombie has ended: it only waits for its parent's parent to reap it)
+        return Path(f"/proc/{pid}/stat").read_text().split(") ")[1][0] != "Z"
+    except OSError:
+        return False
+
+
+def test_ending_children_survives_a_second_interrupt():
+    """What a pool had started is ended even when it never became a pool (an interrupt
+    inside ``Pool()``) and when a second Ctrl-C comes while it ends; that interrupt is
+    raised after."""
+    import multiprocessing as mp
+
+    from linkcad.machine import end_children
+
+    ctx = mp.get_context("spawn")
+    before = set(mp.active_children())
+    started = [ctx.Process(target=time.sleep, args=(600,), daemon=True) for _ in range(2)]
+    for p in started:
+        p.start()
+
+    class Pool:  # its first terminate is interrupted
+        calls = 0
+
+        def terminate(self):
+            Pool.calls += 1
+            if Pool.calls == 1:
+                raise KeyboardInterrupt
+
+        def join(self):
+            pass
+
+    with pytest.raises(KeyboardInterrupt):
+        end_children(Pool(), before)
+    assert Pool.calls == 2
+    assert not any(p.is_alive() for p in started)
+    assert set(mp.active_children()) <= before
+    end_children(None, before)  # (nothing left: nothing raised)
+
+
 def test_sigterm_during_the_surface_offset_exits_at_once(tmp_path):
     """``design --thicken`` on a mesh: a SIGTERM while manifold3d offsets the surface ends
     the run within seconds, with the interrupt's exit status and nothing written."""
