@@ -6,10 +6,23 @@ import signal
 import sys
 from contextlib import contextmanager
 
+from linkcad.errors import LinkcadError
+
+
+WORKERS_ENV = "LINKCAD_WORKERS"
+
 
 def cores():
-    """The CPUs this process may run on (the default workers of the clearance check and of
-    a time-budgeted optimisation), int >= 1."""
+    """The worker processes a run uses by default (the clearance check, the parts, a
+    time-budgeted optimisation's chains), int >= 1: ``$LINKCAD_WORKERS`` when set (a
+    shared machine, or a test suite that already runs on every core), else the CPUs
+    this process may run on."""
+    env = os.environ.get(WORKERS_ENV, "").strip()
+    if env:
+        if not env.isdigit() or int(env) < 1:
+            raise LinkcadError(f"{env!r} is not a count of workers", item=WORKERS_ENV,
+                               fix=f"set {WORKERS_ENV} to a whole number from 1, or unset it")
+        return int(env)
     try:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # (not Linux)

@@ -402,6 +402,21 @@ def test_calls_in_children_come_back_in_order_and_an_interrupt_ends_them_all():
     assert {p.pid for p in multiprocessing.active_children()} <= before
 
 
+def test_default_workers_come_from_the_environment(monkeypatch):
+    """``LINKCAD_WORKERS`` sets the default worker count (a shared machine; this suite,
+    which runs a test per core); unset, it is the CPUs; a bad value is named."""
+    from linkcad import machine
+
+    monkeypatch.setenv("LINKCAD_WORKERS", " 3 ")
+    assert machine.cores() == 3
+    monkeypatch.delenv("LINKCAD_WORKERS")
+    assert machine.cores() == len(os.sched_getaffinity(0))
+    for bad in ("0", "two", "-1", "1.5"):
+        monkeypatch.setenv("LINKCAD_WORKERS", bad)
+        with pytest.raises(LinkcadError, match=r"LINKCAD_WORKERS: .* \(fix: set LINKCAD_WORK"):
+            machine.cores()
+
+
 def test_children_end_with_a_parent_killed_outright():
     """A parent killed with SIGKILL (no clean-up runs) leaves no child computing: the
     children of ``map_in_children`` are killed with it (Linux)."""
@@ -488,10 +503,10 @@ def test_sigterm_during_the_surface_offset_exits_at_once(tmp_path):
     assert not run.exists() or not any(run.iterdir())
 
 
-def _linkcad(argv):
+def _linkcad(argv, **env):
     """``linkcad ARGV`` as a process of its own, this checkout's package first."""
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT),
-                                                      os.environ.get("PYTHONPATH", "")]))
+    env = dict(os.environ, **env, PYTHONPATH=os.pathsep.join([str(ROOT),
+                                                             os.environ.get("PYTHONPATH", "")]))
     return subprocess.Popen([sys.executable, "-m", "linkcad.cli"] + argv, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
@@ -531,7 +546,7 @@ def test_ctrl_c_while_build_screens_its_graphs_ends_the_children_and_writes_noth
     trimesh.creation.icosphere(3).apply_scale((1.0, 0.8, 0.65)).export(path)
     run = tmp_path / "run"
     proc = _linkcad(["build", str(path), "--size", "400", "--optimize", "5m", "--no-report",
-                     "-o", str(run)])
+                     "-o", str(run)], LINKCAD_WORKERS="2")  # (two graphs at once)
     # until the screen's children are running: its graph choice designs seven graphs first,
     # which took over 120 s on CI beside the other tests
     deadline = time.time() + 400
