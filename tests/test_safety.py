@@ -402,7 +402,7 @@ def test_calls_in_children_come_back_in_order_and_an_interrupt_ends_them_all():
     assert {p.pid for p in multiprocessing.active_children()} <= before
 
 
-def test_default_workers_come_from_the_environment(monkeypatch):
+def test_default_workers_come_from_the_environment(monkeypatch, tmp_path, capsys):
     """``LINKCAD_WORKERS`` sets the default worker count (a shared machine; this suite,
     which runs a test per core); unset, it is the CPUs; a bad value is named."""
     from linkcad import machine
@@ -415,6 +415,9 @@ def test_default_workers_come_from_the_environment(monkeypatch):
         monkeypatch.setenv("LINKCAD_WORKERS", bad)
         with pytest.raises(LinkcadError, match=r"LINKCAD_WORKERS: .* \(fix: set LINKCAD_WORK"):
             machine.cores()
+    assert main(["design", "cube", "--no-report", "-o", str(tmp_path / "run")]) == 2
+    assert "set LINKCAD_WORKERS" in one_error_line(capsys, "LINKCAD_WORKERS")
+    assert not (tmp_path / "run").exists()  # named before any work
 
 
 def test_children_end_with_a_parent_killed_outright():

@@ -9,6 +9,7 @@ from contextlib import contextmanager
 from linkcad.cli import bench, deform, design, edit, kit, optimize
 from linkcad.cli.options import Parser
 from linkcad.errors import LinkcadError, LinkcadWarning, interrupts_raised
+from linkcad.machine import cores
 
 
 def build_parser():
@@ -42,6 +43,7 @@ def main(argv=None):
         warnings.showwarning = show
         try:
             with interrupts_raised():
+                cores()  # (a bad $LINKCAD_WORKERS is named before any work)
                 return args.func(args)
         except LinkcadError as exc:
             print(f"linkcad: error: {exc}", file=sys.stderr)
