@@ -30,7 +30,7 @@ def _build_parser(p):
                    help="optimisation budget before the kit, e.g. 2m; 0: none; auto (the "
                         "default): none, unless the design's kit is predicted to fold less "
                         f"than {round(100 * (1 - RESCUE_ABOVE))}%%, then a fixed number of "
-                        "samples (about a minute; repeats with --seed)")
+                        "samples (1-2 minutes on two cores; repeats with --seed)")
     p.add_argument("--seed", type=count(0), default=0)
     p.add_argument("--deform", action="store_true",
                    help="bend the bars (paper 5.3) before the kit: the kit's bars follow "
@@ -156,7 +156,7 @@ def rescue_samples(linkage):
         what = "is not predicted to fold" if r is None else \
             f"is predicted to fold to {r:.3f} of its volume"
         print(f"the design {what}: optimising it first ({RESCUE_CHAINS} chains of {n} "
-              "annealing samples, about a minute; --optimize 0 builds it as designed)",
+              "annealing samples, 1-2 minutes on two cores; --optimize 0 builds it as designed)",
               file=sys.stderr)
     return n
 
