@@ -645,36 +645,6 @@ def test_hub_label_stays_on_its_boss_and_off_the_others():
             assert np.linalg.norm(pts - t[:, None] * q, axis=1).min() >= r - 1e-6
 
 
-def test_label_glyphs_are_polygons_within_their_sag_of_the_font():
-    """The engraved labels' outlines are polygons (OCC cuts them 3-4x faster than the
-    font's splines): every point of the font's curves lies within the sag of them, the
-    counters (B, 0, 8, @) stay holes, and the area is the font's to 1%."""
-    import build123d as bd
-
-    from linkcad.kit.solids import LABEL_SAG, font_path, label_faces
-
-    label, size = "B08@", 3.0
-    faces = label_faces(label, size)
-    ref = bd.Text(label, font_size=size, font_path=font_path())
-    assert sum(len(f.inner_wires()) for f in faces) == sum(len(f.inner_wires())
-                                                           for f in ref.faces()) >= 4
-    assert sum(f.area for f in faces) == pytest.approx(ref.area, rel=0.01)
-    segs = []
-    for f in faces:
-        for w in [f.outer_wire()] + list(f.inner_wires()):
-            segs += [(np.array(tuple(e.start_point()))[:2], np.array(tuple(e.end_point()))[:2])
-                     for e in w.edges()]
-    A, B = np.array([s[0] for s in segs]), np.array([s[1] for s in segs])
-    worst = 0.0
-    for e in ref.edges():
-        for t in np.linspace(0, 1, 25):
-            q = np.array(tuple(e.position_at(t)))[:2]
-            d = B - A
-            u = np.clip(np.einsum("ij,ij->i", q - A, d) / np.einsum("ij,ij->i", d, d), 0, 1)
-            worst = max(worst, np.linalg.norm(A + u[:, None] * d - q, axis=1).min())
-    assert 1e-4 < worst <= LABEL_SAG + 1e-6
-
-
 def test_triangulation_is_occs_own_as_build123d_reads_it():
     """``triangulation`` (OCC's STL writer) against build123d's ``tessellate`` (each node
     read through Python) on an engraved labelled hub: the same triangles, to float32."""

@@ -44,45 +44,14 @@ def font_path():
     return path
 
 
-LABEL_SAG = 0.01  # mm: the glyph outlines' chordal deviation (a 0.4 mm nozzle prints 0.1)
-
-
 def _engrave(bd, solid, label, size, depth, location, above=0.01):
     """Cut ``label`` ``depth`` deep into the face at ``location`` (text on its XY plane);
     the cutter reaches ``above`` past it (a bent bar's face curves away from the plane:
     a cutter short of it leaves a sealed void, a second body)."""
-    cutter = bd.extrude(bd.Sketch() + label_faces(label, size), amount=depth + above)
+    text = bd.Text(label, font_size=size, font_path=font_path())
+    cutter = bd.extrude(text, amount=depth + above)
     cutter = location * bd.Pos(0, 0, -depth) * cutter
     return solid - cutter
-
-
-def label_faces(label, size, sag=LABEL_SAG):
-    """The glyphs of ``label`` (font size ``size`` mm) as planar faces with polygon
-    outlines within ``sag`` mm of the font's curves: OCC cuts these 3-4x faster than the
-    spline-sided text (0.15 s against 0.5-0.8 s a bar label), and the print cannot tell."""
-    from OCP.BRepAdaptor import BRepAdaptor_Curve
-    from OCP.BRepTools import BRepTools_WireExplorer
-    from OCP.GCPnts import GCPnts_TangentialDeflection
-    from OCP.TopAbs import TopAbs_REVERSED
-
-    bd = _bd()
-
-    def outline(wire):
-        pts, ex = [], BRepTools_WireExplorer(wire.wrapped)
-        while ex.More():
-            edge = ex.Current()
-            d = GCPnts_TangentialDeflection(BRepAdaptor_Curve(edge), 0.5, sag)
-            q = [d.Value(i + 1) for i in range(d.NbPoints())]
-            q = [(v.X(), v.Y(), v.Z()) for v in q]
-            pts += (q[::-1] if edge.Orientation() == TopAbs_REVERSED else q)[:-1]
-            ex.Next()
-        return bd.Wire.make_polygon(pts, close=True)
-
-    out = []
-    for f in bd.Text(label, font_size=size, font_path=font_path()).faces():
-        wires = [outline(w) for w in [f.outer_wire()] + list(f.inner_wires())]
-        out.append(bd.Face(wires[0], wires[1:]))
-    return out
 
 
 def _flat_outline(bd, pts, w):
