@@ -15,8 +15,7 @@ WORKERS_ENV = "LINKCAD_WORKERS"
 def cores():
     """The worker processes a run uses by default (the clearance check, the parts, a
     time-budgeted optimisation's chains), int >= 1: ``$LINKCAD_WORKERS`` when set (a
-    shared machine, or a test suite that already runs on every core), else the CPUs
-    this process may run on."""
+    machine shared with other work), else the CPUs this process may run on."""
     env = os.environ.get(WORKERS_ENV, "").strip()
     if env:
         if not env.isdigit() or int(env) < 1:

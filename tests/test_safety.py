@@ -403,8 +403,8 @@ def test_calls_in_children_come_back_in_order_and_an_interrupt_ends_them_all():
 
 
 def test_default_workers_come_from_the_environment(monkeypatch, tmp_path, capsys):
-    """``LINKCAD_WORKERS`` sets the default worker count (a shared machine; this suite,
-    which runs a test per core); unset, it is the CPUs; a bad value is named."""
+    """``LINKCAD_WORKERS`` sets the default worker count (a machine shared with other
+    work); unset, it is the CPUs; a bad value is named before any work."""
     from linkcad import machine
 
     monkeypatch.setenv("LINKCAD_WORKERS", " 3 ")
