@@ -606,6 +606,37 @@ def test_bent_bar_capsules_contain_every_particle():
     assert d.max() <= BEND_TOL + 1e-12
 
 
+def test_capsule_points_at_once_equal_each_capsule_posed_alone():
+    """The envelope poses every capsule end at once; each is where its own spec puts it
+    (bar ends by their bar's motion, joint ends on their endpoint or hinge), on straight
+    and bent bars, at alphas across the range."""
+    from copy import deepcopy
+
+    from linkcad.kit.envelope import candidate_pairs, kit_capsules, theta_grid
+    from linkcad.linkage.motion import bar_motion
+
+    straight = builtin_linkage("cube")
+    bent = deepcopy(straight)
+    bent.polylines = {}
+    _bent(bent, [0, 5, 9], 3.0, out_of_plane=False)
+    seen = set()
+    for lk in (straight, bent):
+        model = build_model(lk, stacking(lk, HW), HW)
+        caps = kit_capsules(model, lk, HW)
+        alphas = theta_grid(lk.alpha_range[0], model.alpha_max, 5)
+        _, P = candidate_pairs(caps, lk, alphas)
+        for a, got in zip(alphas, P):
+            e, h = lk.endpoints(a), lk.hinges(a)
+            M = bar_motion(lk, lk.alpha_range[1], a)
+            for i, pair in enumerate(caps.ends):
+                for k, (kind, idx, side, off) in enumerate(pair):
+                    seen.add(kind)
+                    want = M[idx, :3, :3] @ off + M[idx, :3, 3] if kind == "bar" else \
+                        (e[idx, (side + 1) // 2] if kind == "endpoint" else h[idx]) + off
+                    assert np.allclose(got[i, k], want, rtol=0, atol=1e-9), (kind, i, k, a)
+    assert seen == {"bar", "endpoint", "hinge"}
+
+
 def test_envelope_margin_in_chunks_equals_whole():
     from linkcad.kit.envelope import _margin, candidate_pairs, kit_capsules, theta_grid
 

@@ -16,7 +16,7 @@
   CCD that design and optimise score does.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -31,7 +31,8 @@ class Capsules:
 
     radius: np.ndarray  # (C,)
     group: list  # per capsule: set of exemption keys
-    ends: list  # per capsule: two (kind, index, offset (3,)) end specs
+    ends: list  # per capsule: two (kind, index, side, offset (3,)) end specs
+    packed: tuple = field(default=None, repr=False)  # (the ends as arrays, on first use)
 
 
 BEND_TOL = 0.25  # mm: how far a bent bar's capsules may cut its centreline's corners
@@ -201,18 +202,33 @@ def _bar_motions(linkage, alpha):
 
 
 def _capsule_points(caps, linkage, alpha):
-    """(C, 2, 3) capsule end points at alpha."""
-    e, h = linkage.endpoints(alpha), linkage.hinges(alpha)
-    M = _bar_motions(linkage, alpha) if any(p[0][0] == "bar" for p in caps.ends) else None
-    out = np.empty((len(caps.ends), 2, 3))
-    for i, pair in enumerate(caps.ends):
-        for k, (kind, idx, side, off) in enumerate(pair):
-            if kind == "bar":  # ``off`` is the point itself at alpha_max
-                out[i, k] = M[idx, :3, :3] @ off + M[idx, :3, 3]
-                continue
-            base = e[idx, (side + 1) // 2] if kind == "endpoint" else h[idx]
-            out[i, k] = base + off
+    """(C, 2, 3) capsule end points at alpha, all capsules at once (the ends' kinds,
+    indices and offsets packed into arrays once per :class:`Capsules`)."""
+    kind, idx, col, off = _packed(caps)
+    out = np.empty(off.shape)
+    bar, end, hinge = kind == 0, kind == 1, kind == 2
+    if bar.any():  # ``off`` is the point itself at alpha_max
+        M = _bar_motions(linkage, alpha)[idx[bar]]
+        out[bar] = np.einsum("nij,nj->ni", M[:, :3, :3], off[bar]) + M[:, :3, 3]
+    if end.any():
+        out[end] = linkage.endpoints(alpha)[idx[end], col[end]] + off[end]
+    if hinge.any():
+        out[hinge] = linkage.hinges(alpha)[idx[hinge]] + off[hinge]
     return out
+
+
+KINDS = {"bar": 0, "endpoint": 1, "hinge": 2}
+
+
+def _packed(caps):
+    # (kind (C, 2) int, index (C, 2) int, endpoint column (C, 2) int, offset (C, 2, 3))
+    if caps.packed is None:
+        kind = np.array([[KINDS[e[0]] for e in pair] for pair in caps.ends], int).reshape(-1, 2)
+        idx = np.array([[e[1] for e in pair] for pair in caps.ends], int).reshape(-1, 2)
+        col = (np.array([[e[2] for e in pair] for pair in caps.ends], int).reshape(-1, 2) + 1) // 2
+        off = np.array([[e[3] for e in pair] for pair in caps.ends], float).reshape(-1, 2, 3)
+        caps.packed = (kind, idx, col, off)
+    return caps.packed
 
 
 def candidate_pairs(caps, linkage, alphas):
