@@ -52,7 +52,7 @@ def ignore_sigint():
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-def child_start(parent=None):
+def child_start(parent):
     """The initializer of :func:`map_in_children`'s children: SIGINT ignored (the parent
     decides), the signals the parent held while it started them unblocked (a SIGTERM
     from ``Pool.terminate`` ends them), and on Linux killed with ``parent`` (pid) if it
@@ -60,7 +60,7 @@ def child_start(parent=None):
     ignore_sigint()
     if hasattr(signal, "pthread_sigmask"):
         signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
-    if parent is not None and sys.platform.startswith("linux"):
+    if sys.platform.startswith("linux"):
         import ctypes
 
         try:  # prctl(PR_SET_PDEATHSIG, SIGKILL)

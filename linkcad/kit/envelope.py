@@ -223,11 +223,11 @@ KINDS = {"bar": 0, "endpoint": 1, "hinge": 2}
 def _packed(caps):
     # (kind (C, 2) int, index (C, 2) int, endpoint column (C, 2) int, offset (C, 2, 3))
     if caps.packed is None:
-        kind = np.array([[KINDS[e[0]] for e in pair] for pair in caps.ends], int).reshape(-1, 2)
-        idx = np.array([[e[1] for e in pair] for pair in caps.ends], int).reshape(-1, 2)
-        col = (np.array([[e[2] for e in pair] for pair in caps.ends], int).reshape(-1, 2) + 1) // 2
-        off = np.array([[e[3] for e in pair] for pair in caps.ends], float).reshape(-1, 2, 3)
-        caps.packed = (kind, idx, col, off)
+        specs = [e for pair in caps.ends for e in pair]
+        kind = np.array([KINDS[e[0]] for e in specs], int).reshape(-1, 2)
+        idx, side = np.array([e[1:3] for e in specs], int).reshape(-1, 2, 2).transpose(2, 0, 1)
+        off = np.array([e[3] for e in specs], float).reshape(-1, 2, 3)
+        caps.packed = (kind, idx, (side + 1) // 2, off)
     return caps.packed
 
 
