@@ -256,6 +256,32 @@ def test_congruent_pairs_checked_once_find_what_every_pair_finds():
     assert len(every.interferences) > 4
 
 
+def test_congruent_places_of_a_symmetric_linkage_get_congruent_frames():
+    # the 10x5 torus turns onto itself by 72 deg: its hubs (symmetric ones have two
+    # canonical frames) and hardware (x from the hub or lowest bar, not the world axes)
+    # must turn with it, or the check proves each copy of a pair again (it flips onto
+    # itself too: ten copies of most pairs)
+    from scipy.spatial import cKDTree
+
+    from linkcad.bench.kit import _linkage
+    from linkcad.kit.clearance import bodies, body_shapes, pair_key
+    from linkcad.kit.parts import poses
+
+    lk = _linkage("torus 10x5", 700.0)
+    model = build_model(lk, stacking(lk, HW), HW)
+    members, _, _ = bodies(model)
+    P = np.array([i.placement for i in model.instances])
+    first = [m[0] for m in members]
+    shape = body_shapes(P, model.instance_labels(), members)
+    assert all(n % 5 == 0 for n in Counter(shape.tolist()).values())
+    for a in (model.alpha_max, float(np.mean(lk.alpha_range))):
+        F = poses(P[first], [model.instances[i].moves_with for i in first], lk,
+                  model.alpha_max, a)
+        pairs = [tuple(p) for p in cKDTree(F[:, :3, 3]).query_pairs(60.0, output_type="ndarray")]
+        keys = {pair_key(shape, F, p, False) for p in pairs}
+        assert len(pairs) > 1000 and len(keys) * 5 <= len(pairs), (len(keys), len(pairs))
+
+
 def _findings(report):
     return {kind: sorted((f.alpha, f.a, f.b, round(f.volume, 6), round(f.gap, 6))
                          for f in getattr(report, kind))

@@ -166,8 +166,14 @@ def pin_screw(hw):
     return L, L - above
 
 
-def _hub_part(pins, offsets, hw):
-    """Canonical hub frame: the pin pair whose frame gives the smallest signature."""
+def _hub_part(pins, offsets, hw, around=None):
+    """Canonical hub frame: the pin pair whose frame gives the smallest signature.
+
+    A symmetric hub has several such frames; ``around`` (per pin: the label and
+    rotation (3, 3) of the bar on it) picks the one in which the bars look smallest,
+    so that congruent places of a symmetric linkage get congruent hub frames (the
+    clearance check then proves one of each, :func:`linkcad.kit.clearance.pair_key`).
+    """
     boss = [float(D - hw.bar_thickness / 2 - hw.axial_gap) for D in offsets]
     best = None
     for i, j in permutations(range(len(pins)), 2):
@@ -178,9 +184,14 @@ def _hub_part(pins, offsets, hw):
         local = pins @ f[:3, :3]
         rows = sorted(_key(r, 3) + (round(b, 2),) for r, b in zip(local, boss))
         sig = tuple(rows)
-        if best is None or sig < best[0]:
-            best = (sig, f)
-    sig, f = best
+        if around is not None:
+            rest = tuple(sorted(_key(r, 3) + (lab,) + _key(f[:3, :3].T @ R[:, [0, 2]], 3)
+                                for r, (lab, R) in zip(local, around)))
+        else:
+            rest = ()
+        if best is None or (sig, rest) < best[0]:
+            best = ((sig, rest), f)
+    (sig, _), f = best
     params = {"pins": [list(r[:3]) for r in sig], "boss_lengths": [r[3] for r in sig],
               "boss_radius": hw.joint_radius, "pilot_hole": hw.pilot_hole,
               "pilot_depth": pin_screw(hw)[1] + 0.5}
@@ -245,7 +256,8 @@ def build_model(linkage, stacking, hw):
     for ji, j in enumerate(joints):
         c = jpos[ji]
         if j.kind == "hub":
-            f, params, sig = _hub_part(j.pins, j.z, hw)
+            around = [(insts[b].label, insts[b].placement[:3, :3]) for b in j.bars]
+            f, params, sig = _hub_part(j.pins, j.z, hw, around)
             f = f.copy()
             f[:3, 3] = c
             insts.append(Instance(cat.get("hub", sig, params), f, moves(j), ji))
@@ -253,21 +265,28 @@ def build_model(linkage, stacking, hw):
             for b, pin, D in zip(j.bars, j.pins, j.z):
                 top = D + t / 2 + g  # washer seat
                 _hardware(cat, insts, "screw", L, hw, c + pin * (top + wt + TOUCH), pin, moves(j),
-                          ji, washer_at=c + pin * top)
+                          ji, washer_at=c + pin * top, ref=f)
                 insts[-1].pin = insts[-2].pin = int(b)
         elif j.kind == "stack":
-            _stack(cat, insts, j, ji, c, hw, moves(j))
+            low = j.bars[int(np.argmin(j.z))]  # (the lowest bar: one per stack)
+            _stack(cat, insts, j, ji, c, hw, moves(j), insts[low].placement)
     return KitModel(cat.parts, insts, joints, stacking, a_max)
 
 
-def _zframe(origin, axis):
+def _zframe(origin, axis, ref=None):
+    """A frame with z along ``axis``; x turned as ``ref`` (a frame (4, 4) of the joint's
+    hub or lowest bar) turns, so that congruent joints get congruent hardware frames
+    (else from the world axes)."""
     axis = axis / np.linalg.norm(axis)
-    ref = np.eye(3)[np.argmin(np.abs(axis))]
-    x = np.cross(ref, axis)
+    for x in ([] if ref is None else [ref[:3, 0], ref[:3, 1]]):
+        x = x - (x @ axis) * axis
+        if np.linalg.norm(x) > 1e-3:
+            return _frame(origin, x, axis)
+    x = np.cross(np.eye(3)[np.argmin(np.abs(axis))], axis)
     return _frame(origin, x, axis)
 
 
-def _hardware(cat, insts, kind, L, hw, head_at, axis, moves, ji, washer_at=None):
+def _hardware(cat, insts, kind, L, hw, head_at, axis, moves, ji, washer_at=None, ref=None):
     """A screw/bolt (head underside at ``head_at``, shank along -axis) and its washer."""
     d = hw.bolt_diameter
     label = f"{kind.upper()}-M{d:g}x{L:g}"
@@ -276,25 +295,27 @@ def _hardware(cat, insts, kind, L, hw, head_at, axis, moves, ji, washer_at=None)
     if kind == "screw":  # thread-forming into a hub boss
         params["pilot_hole"] = hw.pilot_hole
     insts.append(Instance(cat.get(kind, ("L", L), params, label=label),
-                          _zframe(head_at, axis), moves, ji))
+                          _zframe(head_at, axis, ref), moves, ji))
     if washer_at is not None:
-        _washer(cat, insts, washer_at, axis, hw, moves, ji)
+        _washer(cat, insts, washer_at, axis, hw, moves, ji, ref)
 
 
-def _washer(cat, insts, at, axis, hw, moves, ji):
+def _washer(cat, insts, at, axis, hw, moves, ji, ref=None):
     params = {"inner": hw.clearance_hole, "outer": hw.washer_od, "thickness": hw.washer_thickness}
     label = f"WASHER-M{hw.bolt_diameter:g}"
-    insts.append(Instance(cat.get("washer", (), params, label=label), _zframe(at, axis), moves, ji))
+    insts.append(Instance(cat.get("washer", (), params, label=label), _zframe(at, axis, ref), moves,
+                          ji))
 
 
-def _nut(cat, insts, at, axis, hw, moves, ji):
+def _nut(cat, insts, at, axis, hw, moves, ji, ref=None):
     params = {"width": hw.nut_width, "height": hw.nut_height, "hole": hw.bolt_diameter,
               "thread": hw.thread}
     label = f"NUT-M{hw.bolt_diameter:g}"
-    insts.append(Instance(cat.get("nut", (), params, label=label), _zframe(at, axis), moves, ji))
+    insts.append(Instance(cat.get("nut", (), params, label=label), _zframe(at, axis, ref), moves,
+                          ji))
 
 
-def _stack(cat, insts, j, ji, c, hw, moves):
+def _stack(cat, insts, j, ji, c, hw, moves, ref=None):
     """Bolt, washers, spacers and nut through the bars of one stack joint."""
     t, g, wt = hw.bar_thickness, hw.axial_gap, hw.washer_thickness
     a = j.axis / np.linalg.norm(j.axis)
@@ -307,24 +328,26 @@ def _stack(cat, insts, j, ji, c, hw, moves):
         if length > 1e-6:
             params = {"inner": hw.clearance_hole, "outer": hw.washer_od, "length": float(length)}
             label = cat.get("spacer", _key([length]), params)
-            insts.append(Instance(label, _zframe(c + a * (z0 + t / 2 + g), a), moves, ji))
+            insts.append(Instance(label, _zframe(c + a * (z0 + t / 2 + g), a, ref), moves,
+                                  ji))
     top, bottom = z[-1] + t / 2 + g, z[0] - t / 2 - g
-    _washer(cat, insts, c + a * top, a, hw, moves, ji)
-    _washer(cat, insts, c + a * (bottom - wt), a, hw, moves, ji)
+    _washer(cat, insts, c + a * top, a, hw, moves, ji, ref)
+    _washer(cat, insts, c + a * (bottom - wt), a, hw, moves, ji, ref)
     nut_at = bottom - wt - TOUCH - hw.nut_height
     head = top + wt + TOUCH
     need = head - nut_at + 0.5 * hw.bolt_diameter  # a thread pitch or so past the nut
     L = choose_length(need, hw)
-    _nut(cat, insts, c + a * nut_at, a, hw, moves, ji)
+    _nut(cat, insts, c + a * nut_at, a, hw, moves, ji, ref)
     if L is not None:
-        _hardware(cat, insts, "bolt", L, hw, c + a * head, a, moves, ji)
+        _hardware(cat, insts, "bolt", L, hw, c + a * head, a, moves, ji, ref=ref)
     else:  # longer than stock: threaded rod with a second nut on top
         L = float(np.ceil(need + hw.nut_height + TOUCH))
         params = {"diameter": hw.bolt_diameter, "length": L, "thread": hw.thread}
         label = f"ROD-M{hw.bolt_diameter:g}x{L:g}"
         insts.append(Instance(cat.get("rod", ("L", L), params, label=label),
-                              _zframe(c + a * (nut_at + L - 0.5 * hw.bolt_diameter), a), moves, ji))
-        _nut(cat, insts, c + a * head, a, hw, moves, ji)
+                              _zframe(c + a * (nut_at + L - 0.5 * hw.bolt_diameter), a, ref),
+                              moves, ji))
+        _nut(cat, insts, c + a * head, a, hw, moves, ji, ref)
 
 
 def poses(placements, moves_with, linkage, a0, alpha):
