@@ -274,6 +274,14 @@ def folding_size(shape_or_mesh, hardware="m3", graph=None, base=200.0, nodes=Non
     LinkcadError
         When no size up to ``upper x base`` does.
     """
+    return fitted_size(shape_or_mesh, hardware, graph, base, nodes, max_valence, upper)[1]
+
+
+def fitted_size(shape_or_mesh, hardware="m3", graph=None, base=200.0, nodes=None,
+                max_valence=4, upper=8.0, well=None, reach=1.25):
+    """``(size, folding)``, mm: ``folding`` is :func:`folding_size`'s; ``size`` the smallest
+    up to ``reach`` times it at which the kit's parts fold below ``well`` (a kit that
+    folds well is worth a little more size than one that barely folds), else ``folding``."""
     from linkcad.linkage.design import design_linkage
     from linkcad.optimize.objective import FOLDS_BELOW, folding_scale
 
@@ -285,20 +293,21 @@ def folding_size(shape_or_mesh, hardware="m3", graph=None, base=200.0, nodes=Non
     if graph is None and nodes is None and builtin is None:
         # a mesh's automatic graph is chosen at the size it is built at, so every candidate
         # counts: a coarser one (longer arms) may fold at a smaller size
-        ks = [folding_scale(link, hw, upper=upper)
-              for _, link in automatic_candidates(mesh, hw, max_valence)]
-        ks = [k for k in ks if k is not None]
-        k = min(ks) if ks else None
+        links = [link for _, link in automatic_candidates(mesh, hw, max_valence)]
     else:
         g, source = graph_for(mesh, builtin, graph, nodes, max_valence, hw, fallback=False)
-        link, _ = design_linkage(mesh, g, None, max_valence=max_valence, source=source)
-        k = folding_scale(link, hw, upper=upper)
-    if k is None:
+        links = [design_linkage(mesh, g, None, max_valence=max_valence, source=source)[0]]
+    ks = [k for k in (folding_scale(link, hw, upper=upper) for link in links) if k is not None]
+    if not ks:
         raise LinkcadError(f"no size up to {base * upper:.0f} mm lets the kit's parts fold "
                            f"below {FOLDS_BELOW:g} of their volume with {hw.name} hardware",
                            item="--size", fix="use smaller hardware, or a graph with fewer "
                                               "nodes (longer arms) or wider angles at its nodes")
-    return float(np.ceil(base * k))
+    k = min(ks)
+    good = [] if well is None else \
+        [folding_scale(link, hw, upper=k * reach, start=k, below=well) for link in links]
+    good = [g for g in good if g is not None]
+    return float(np.ceil(base * min(good, default=k))), float(np.ceil(base * k))
 
 
 def reposition(d, samples=None, time_budget=None, seed=0, chains=1, objective="ratio",

@@ -532,22 +532,29 @@ def test_bent_bar_tilting_into_its_washer_is_flagged():
 
 
 def test_fit_size_is_the_smallest_at_which_the_kit_folds():
-    """The sphere with M3 does not fold at 200 mm; the fitted size does (kit's parts below
-    0.9 of their volume), and a size 5% smaller does not (the search is refined)."""
+    """The sphere with M3 does not fold at 200 mm; the folding size does (kit's parts below
+    0.9 of their volume), and a size 5% smaller does not (the search is refined). Within
+    1.25x of it, --fit-size takes the smallest size that folds below 0.7 (no optimisation
+    needed: the sphere's kit stays symmetric); none within reach keeps the folding size."""
     import linkcad
     from linkcad.cli.kit import fitted_size
+    from linkcad.optimize.objective import RESCUE_ABOVE
 
     args = SimpleNamespace(shape_or_mesh="sphere", graph=None, nodes=None, max_valence=4,
                            surface_tol=None, allow_components=False)
-    size = fitted_size(args, HW, 200.0)
-    assert 250 < size < 500
+    size, folds = fitted_size(args, HW, 200.0)
+    assert 250 < folds < size <= 1.25 * folds
+    assert linkcad.folding_size("sphere", HW) == folds
+
     def folded(s):  # on the built-in graph, which --fit-size keeps
         own = linkcad.api.surface("sphere", s)[1]
         return linkcad.design("sphere", size=s, graph=own).linkage.extra["kit_contraction_ratio"]
 
-    assert folded(size) < 0.9 <= folded(size / 1.05)
+    assert folded(folds) < 0.9 <= folded(folds / 1.05)
+    assert folded(size) < RESCUE_ABOVE <= folded(size / 1.02)
+    assert linkcad.api.fitted_size("sphere", HW, well=RESCUE_ABOVE, reach=1.01) == (folds, folds)
     args.shape_or_mesh = "cube"
-    assert fitted_size(args, HW, 200.0) == 200.0  # folds as it is
+    assert fitted_size(args, HW, 200.0) == (200.0, 200.0)  # folds (well) as it is
 
 
 def test_fit_size_of_a_mesh_counts_every_automatic_graph():

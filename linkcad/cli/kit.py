@@ -37,7 +37,8 @@ def _build_parser(p):
                         "the bend and are checked like the others")
     p.add_argument("--fit-size", action="store_true",
                    help="grow --size from the one given to the smallest at which the kit's "
-                        "parts fold below 0.9 of their volume (the default without --size)")
+                        "parts fold below 0.9 of their volume, or, up to 1.25x that, below "
+                        "0.7 (then no optimisation is needed); the default without --size")
     _kit_options(p, hardware=False)
     p.set_defaults(func=cmd_build, size=None)
 
@@ -126,12 +127,15 @@ def cmd_kit(args):
 
 
 def fitted_size(args, hw, base):
-    """The smallest --size (from ``base``) at which the kit's parts fold below 0.9 of their
-    volume (:func:`linkcad.api.folding_size`), mm."""
+    """``(size, folding)``, mm: the smallest --size (from ``base``) at which the kit's parts
+    fold below 0.9 of their volume, or up to 1.25x it the smallest at which they fold well
+    enough to need no optimisation (:func:`linkcad.api.fitted_size`)."""
     from linkcad import api
+    from linkcad.optimize.objective import RESCUE_ABOVE
 
-    return api.folding_size(args.shape_or_mesh, hw, graph=args.graph, base=base,
-                            nodes=getattr(args, "nodes", None), max_valence=args.max_valence)
+    return api.fitted_size(args.shape_or_mesh, hw, graph=args.graph, base=base,
+                           nodes=getattr(args, "nodes", None), max_valence=args.max_valence,
+                           well=RESCUE_ABOVE)
 
 
 def _stage(module, argv):
@@ -171,9 +175,18 @@ def cmd_build(args):
         raise LinkcadError("a kit needs real hardware", item="--hardware", fix="use m3 or a .toml")
     if args.size is None or args.fit_size:
         base = 200.0 if args.size is None else args.size
-        args.size = fitted_size(args, load_hardware(args.hardware), base)
-        print(f"size: {args.size:.0f} mm, the smallest from {base:.0f} mm at which the kit's "
-              f"parts fold below 0.9 of their volume (--size chooses one)", file=sys.stderr)
+        from linkcad.optimize.objective import RESCUE_ABOVE
+
+        args.size, folds = fitted_size(args, load_hardware(args.hardware), base)
+        if args.size > folds:
+            print(f"size: {args.size:.0f} mm, the smallest at which the kit's parts fold below "
+                  f"{RESCUE_ABOVE:g} of their volume (from {folds:.0f} mm they fold below 0.9; "
+                  "a kit that folds well is worth up to 1.25x the size; --size chooses one)",
+                  file=sys.stderr)
+        else:
+            print(f"size: {args.size:.0f} mm, the smallest from {base:.0f} mm at which the "
+                  "kit's parts fold below 0.9 of their volume (--size chooses one)",
+                  file=sys.stderr)
     if isinstance(args.optimize, float) and args.optimize >= SCREEN_MIN_BUDGET \
             and args.graph is None and args.nodes is None:
         args.screen_budget = args.optimize  # a coarser graph may anneal further: screened

@@ -130,10 +130,11 @@ def folded_at(linkage, hardware, k=1.0):
     return best
 
 
-def folding_scale(linkage, hardware, upper=8.0, step=1.25, start=1.0, refine=6):
+def folding_scale(linkage, hardware, upper=8.0, step=1.25, start=1.0, refine=6,
+                  below=FOLDS_BELOW):
     """Smallest scale (>= ``start``, up to ``upper``) at which the linkage, scored with its
-    hardware's thick parts, folds below :data:`FOLDS_BELOW` as its kit will; None if no
-    scale up to ``upper`` does.
+    hardware's thick parts, folds below ``below`` (default :data:`FOLDS_BELOW`) as its kit
+    will; None if no scale up to ``upper`` does.
 
     Scales grow by ``step`` until one folds, then the last step is bisected
     ``refine`` times (geometrically). The hardware keeps its size while the
@@ -141,7 +142,7 @@ def folding_scale(linkage, hardware, upper=8.0, step=1.25, start=1.0, refine=6):
     """
     def folds(k):
         r = folded_at(linkage, hardware, k)
-        return r is not None and r < FOLDS_BELOW
+        return r is not None and r < below
 
     k, prev = float(start), None
     while k <= upper * (1 + 1e-9):
