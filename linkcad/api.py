@@ -474,11 +474,14 @@ def build_kit(d, samples=32, workers=None, progress=None):
     return build(d.linkage, d.hardware, samples=int(samples), workers=workers, progress=progress)
 
 
-def write_kit(kit, d, folder, linkage_path=None):
-    """Write the kit's folder (STEP/STL, assemblies, plates, BOM, labels, parts.json); its path."""
+def write_kit(kit, d, folder, linkage_path=None, workers=None):
+    """Write the kit's folder (STEP/STL, assemblies, plates, BOM, labels, parts.json); its
+    path. ``workers``: processes writing the parts' files (default: the cores)."""
     from linkcad.kit.export import write_kit as write
+    from linkcad.machine import cores
 
-    return write(kit, d.linkage, d.hardware, folder, linkage_path)
+    return write(kit, d.linkage, d.hardware, folder, linkage_path,
+                 workers=cores() if workers is None else workers)
 
 
 def shapes():

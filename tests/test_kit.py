@@ -844,7 +844,7 @@ def test_a_part_no_plate_holds_fails_the_kit_before_its_clearance_proof(monkeypa
     assert e.value.item.startswith("B")
 
 
-def test_parts_made_once_equal_the_parts_built_whole():
+def test_parts_made_once_equal_the_parts_built_whole(tmp_path):
     """The kit builds each printed part once, meshes it for the check and engraves it
     (kit.make), here and in worker processes: the same solids as building each
     whole, engraved, and the same check meshes."""
@@ -872,6 +872,26 @@ def test_parts_made_once_equal_the_parts_built_whole():
             assert meshes[label].volume == pytest.approx(ref.volume, rel=1e-9)
     bar = next(k for (kind, _), k in kinds.items() if kind == "bar")
     assert here[0][bar].volume < here[1][bar].volume - 0.1  # engraved, checked unengraved
+    # and their files, written here and in worker processes: the same STL bytes, and the
+    # same STEP entities with numbers equal to 1e-12 (a BRep round trip, as the workers
+    # get the solids, can turn 0 into 3e-33) but for the header's time stamp
+    import re
+
+    from linkcad.kit.export import write_parts
+
+    kit = SimpleNamespace(solids=here[0])
+    a, b = tmp_path / "here", tmp_path / "there"
+    paths = write_parts(kit, a, 1)
+    assert write_parts(kit, b, 2) == paths and set(paths) == set(parts)
+    for step, stl in paths.values():
+        assert (a / stl).read_bytes() == (b / stl).read_bytes() and (a / stl).stat().st_size
+        num = r"-?\d+\.\d*(?:E[-+]?\d+)?"
+        text = [[ln for ln in (d / step).read_text().splitlines() if "FILE_NAME" not in ln]
+                for d in (a, b)]
+        assert [re.sub(num, "#", ln) for ln in text[0]] == \
+            [re.sub(num, "#", ln) for ln in text[1]] and len(text[0]) > 50
+        x, y = ([float(v) for ln in t for v in re.findall(num, ln)] for t in text)
+        assert np.allclose(x, y, rtol=0, atol=1e-12)
 
 
 def test_bent_bars_may_be_claimed_below_the_straight_range():

@@ -80,10 +80,10 @@ def write_kit(run, linkage, hw, args):
                       item="--kit-dir")
     from linkcad.machine import cores
 
-    kit = build_kit(linkage, hw, samples=args.samples, workers=args.workers or cores(),
-                    progress=_progress())
+    workers = args.workers or cores()
+    kit = build_kit(linkage, hw, samples=args.samples, workers=workers, progress=_progress())
     export.write_kit(kit, linkage, hw, out, run / "linkage.json" if run is not None else None,
-                     started=t0)
+                     started=t0, workers=workers)
     if run is not None and out.resolve() == (run / "kit").resolve():
         rundir.commit(run, "kit", {})  # the run's marker records the kit
     return out, kit

@@ -20,7 +20,7 @@ import os
 
 import numpy as np
 
-from linkcad.errors import LinkcadError
+from linkcad.errors import LinkcadError, warn
 from linkcad.files import read_json
 from linkcad.kit.parts import instance_poses
 from linkcad.kit.plates import pack_plates
@@ -38,22 +38,60 @@ def _location(bd, T):
     return bd.Location(tr)
 
 
-def write_parts(kit, out):
-    """``parts/LABEL.step`` and ``parts/LABEL.stl`` per unique part; returns paths."""
+def write_parts(kit, out, workers=1):
+    """``parts/LABEL.step`` and ``parts/LABEL.stl`` per unique part, in ``workers``
+    processes (each part's files are independent of the others'); returns paths."""
+    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures.process import BrokenProcessPool
+
+    d = out / "parts"
+    d.mkdir(parents=True, exist_ok=True)
+    paths = {label: (f"parts/{label}.step", f"parts/{label}.stl") for label in kit.solids}
+    jobs = [(label, solid, str(out / paths[label][0]), str(out / paths[label][1]))
+            for label, solid in kit.solids.items()]
+    if workers > 1 and len(jobs) > 1:
+        from build123d.persistence import serialize_shape
+
+        from linkcad.kit.make import occ_context
+        from linkcad.machine import main_hidden
+
+        sent = [(label, serialize_shape(solid.wrapped), step, stl)
+                for label, solid, step, stl in jobs]
+        try:
+            with ProcessPoolExecutor(min(workers, len(jobs)), mp_context=occ_context()) as ex:
+                with main_hidden():
+                    for err in ex.map(_write_part, sent, chunksize=4):
+                        if err is not None:
+                            raise LinkcadError(err[0], source=err[1], item=err[2], fix=err[3])
+            return paths
+        except BrokenProcessPool:
+            warn("the writers' worker processes stopped; writing the parts here")
+    for job in jobs:
+        err = _write_part(job)
+        if err is not None:
+            raise LinkcadError(err[0], source=err[1], item=err[2], fix=err[3])
+    return paths
+
+
+def _write_part(job):
+    """One part's STEP and STL: (label, solid or its BRep bytes, step path, stl path) ->
+    None, or a :class:`LinkcadError`'s fields (its constructor takes keywords)."""
     import build123d as bd
 
     from linkcad.kit.meshes import to_trimesh
 
-    d = out / "parts"
-    d.mkdir(parents=True, exist_ok=True)
-    paths = {}
-    for label, solid in kit.solids.items():
-        step, stl = d / f"{label}.step", d / f"{label}.stl"
-        solid.label = label
-        bd.export_step(solid, str(step))
-        to_trimesh(solid).export(str(stl))
-        paths[label] = (f"parts/{label}.step", f"parts/{label}.stl")
-    return paths
+    label, solid, step, stl = job
+    if isinstance(solid, bytes):
+        from build123d.persistence import deserialize_shape
+
+        solid = bd.Solid(deserialize_shape(solid))
+    solid.label = label
+    try:
+        bd.export_step(solid, step)
+        to_trimesh(solid).export(stl)
+    except LinkcadError as e:
+        return e.message, e.source, e.item, e.fix
+    return None
 
 
 def write_assembly(kit, linkage, alpha, path):
@@ -210,7 +248,7 @@ def read_parts(path):
     return doc
 
 
-def write_kit(kit, linkage, hw, out, linkage_path=None, started=None):
+def write_kit(kit, linkage, hw, out, linkage_path=None, started=None, workers=1):
     """Write a kit's folder whole or not at all; returns its path.
 
     Parameters
@@ -225,6 +263,8 @@ def write_kit(kit, linkage, hw, out, linkage_path=None, started=None):
         The linkage.json the kit came from, recorded relative to the folder.
     started : float or None
         ``time.perf_counter()`` when the kit stage began (``seconds`` in parts.json).
+    workers : int
+        Processes that write the parts' files.
     """
     import time
     from pathlib import Path
@@ -235,7 +275,7 @@ def write_kit(kit, linkage, hw, out, linkage_path=None, started=None):
     out = Path(out)
     a_lo = kit.claim[0] if kit.claim is not None else linkage.alpha_range[1]
     with atomic_dir(out, owned_if="parts.json") as tmp:
-        paths = write_parts(kit, tmp)
+        paths = write_parts(kit, tmp, workers)
         n1 = write_assembly(kit, linkage, kit.model.alpha_max, tmp / "assembly.step")
         if n1 != len(kit.model.instances):
             raise LinkcadError(f"the assembly holds {n1} of {len(kit.model.instances)} "

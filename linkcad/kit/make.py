@@ -70,7 +70,7 @@ def make_parts(parts, hw, workers=1, progress=None):
     # the largest first, so that no worker is left with a slow one at the end
     jobs.sort(key=lambda j: -_weight(j[1]))
     try:
-        with ProcessPoolExecutor(min(workers, len(jobs)), mp_context=_context()) as ex:
+        with ProcessPoolExecutor(min(workers, len(jobs)), mp_context=occ_context()) as ex:
             with main_hidden():  # (the workers start here, on the first submissions)
                 done = ex.map(_make, jobs)
             for n, (label, brep, v, f) in enumerate(done):
@@ -88,9 +88,10 @@ def make_parts(parts, hw, workers=1, progress=None):
     return {k: solids[k] for k in parts}, {k: meshes[k] for k in parts}
 
 
-def _context():
-    # OCCT keeps threads: a process forked after a boolean can hang on their locks, so
-    # workers fork from a clean server that has build123d imported once
+def occ_context():
+    """The start method of processes that run OCCT: OCCT keeps threads, and a process
+    forked after a boolean can hang on their locks, so workers fork from a clean server
+    that has build123d imported once."""
     ctx = multiprocessing.get_context("forkserver")
     ctx.set_forkserver_preload(["build123d", "linkcad.kit.make"])
     return ctx
