@@ -844,7 +844,7 @@ def test_a_part_no_plate_holds_fails_the_kit_before_its_clearance_proof(monkeypa
     assert e.value.item.startswith("B")
 
 
-def test_parts_made_once_equal_the_parts_built_whole(tmp_path):
+def test_parts_made_once_equal_the_parts_built_whole(tmp_path, monkeypatch):
     """The kit builds each printed part once, meshes it for the check and engraves it
     (kit.make), here and in worker processes: the same solids as building each
     whole, engraved, and the same check meshes."""
@@ -879,9 +879,12 @@ def test_parts_made_once_equal_the_parts_built_whole(tmp_path):
 
     from linkcad.kit.export import write_parts
 
+    from linkcad.kit import export
+
     kit = SimpleNamespace(solids=here[0])
     a, b = tmp_path / "here", tmp_path / "there"
     paths = write_parts(kit, a, 1)
+    monkeypatch.setattr(export, "WRITE_IN_WORKERS_FROM", 2)  # (a large kit's way)
     assert write_parts(kit, b, 2) == paths and set(paths) == set(parts)
     for step, stl in paths.values():
         assert (a / stl).read_bytes() == (b / stl).read_bytes() and (a / stl).stat().st_size

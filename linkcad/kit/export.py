@@ -38,9 +38,15 @@ def _location(bd, T):
     return bd.Location(tr)
 
 
+#: Unique parts from which their files are written in worker processes: starting them
+#: costs 0.4 s (4 s with the OCCT server), writing a part here 45-85 ms.
+WRITE_IN_WORKERS_FROM = 100
+
+
 def write_parts(kit, out, workers=1):
     """``parts/LABEL.step`` and ``parts/LABEL.stl`` per unique part, in ``workers``
-    processes (each part's files are independent of the others'); returns paths."""
+    processes for :data:`WRITE_IN_WORKERS_FROM` parts or more (each part's files are
+    independent of the others'); returns paths."""
     from concurrent.futures import ProcessPoolExecutor
     from concurrent.futures.process import BrokenProcessPool
 
@@ -49,7 +55,7 @@ def write_parts(kit, out, workers=1):
     paths = {label: (f"parts/{label}.step", f"parts/{label}.stl") for label in kit.solids}
     jobs = [(label, solid, str(out / paths[label][0]), str(out / paths[label][1]))
             for label, solid in kit.solids.items()]
-    if workers > 1 and len(jobs) > 1:
+    if workers > 1 and len(jobs) >= WRITE_IN_WORKERS_FROM:
         from build123d.persistence import serialize_shape
 
         from linkcad.kit.make import occ_context
