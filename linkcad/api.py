@@ -278,12 +278,13 @@ def folding_size(shape_or_mesh, hardware="m3", graph=None, base=200.0, nodes=Non
 
 
 def fitted_size(shape_or_mesh, hardware="m3", graph=None, base=200.0, nodes=None,
-                max_valence=4, upper=8.0, well=None, reach=1.25):
+                max_valence=4, upper=8.0, well=None, reach=None):
     """``(size, folding)``, mm: ``folding`` is :func:`folding_size`'s; ``size`` the smallest
-    up to ``reach`` times it at which the kit's parts fold below ``well`` (a kit that
-    folds well is worth a little more size than one that barely folds), else ``folding``."""
+    up to ``reach`` (default :data:`linkcad.optimize.objective.WELL_REACH`) times it at
+    which the kit's parts fold below ``well`` (a kit that folds well is worth a little
+    more size than one that barely folds), else ``folding``."""
     from linkcad.linkage.design import design_linkage
-    from linkcad.optimize.objective import FOLDS_BELOW, folding_scale
+    from linkcad.optimize.objective import FOLDS_BELOW, WELL_REACH, folding_scale
 
     hw = hardware_preset(hardware)
     if hw is None:
@@ -305,7 +306,8 @@ def fitted_size(shape_or_mesh, hardware="m3", graph=None, base=200.0, nodes=None
                                               "nodes (longer arms) or wider angles at its nodes")
     k = min(ks)
     good = [] if well is None else \
-        [folding_scale(link, hw, upper=k * reach, start=k, below=well) for link in links]
+        [folding_scale(link, hw, upper=k * (reach or WELL_REACH), start=k, below=well)
+         for link in links]
     good = [g for g in good if g is not None]
     return float(np.ceil(base * min(good, default=k))), float(np.ceil(base * k))
 

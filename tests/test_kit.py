@@ -538,12 +538,12 @@ def test_fit_size_is_the_smallest_at_which_the_kit_folds():
     needed: the sphere's kit stays symmetric); none within reach keeps the folding size."""
     import linkcad
     from linkcad.cli.kit import fitted_size
-    from linkcad.optimize.objective import RESCUE_ABOVE
+    from linkcad.optimize.objective import RESCUE_ABOVE, WELL_REACH
 
     args = SimpleNamespace(shape_or_mesh="sphere", graph=None, nodes=None, max_valence=4,
                            surface_tol=None, allow_components=False)
     size, folds = fitted_size(args, HW, 200.0)
-    assert 250 < folds < size <= 1.25 * folds
+    assert WELL_REACH == 1.25 and 250 < folds < size <= WELL_REACH * folds
     assert linkcad.folding_size("sphere", HW) == folds
 
     def folded(s):  # on the built-in graph, which --fit-size keeps

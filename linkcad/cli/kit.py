@@ -23,7 +23,7 @@ def add_parsers(sub):
 
 
 def _build_parser(p):
-    from linkcad.optimize.objective import RESCUE_ABOVE
+    from linkcad.optimize.objective import RESCUE_ABOVE, WELL_REACH
 
     add_design_options(p)
     p.add_argument("--optimize", default="auto", type=duration_zero_or_auto, metavar="DURATION",
@@ -37,8 +37,9 @@ def _build_parser(p):
                         "the bend and are checked like the others")
     p.add_argument("--fit-size", action="store_true",
                    help="grow --size from the one given to the smallest at which the kit's "
-                        "parts fold below 0.9 of their volume, or, up to 1.25x that, below "
-                        "0.7 (then no optimisation is needed); the default without --size")
+                        f"parts fold below 0.9 of their volume, or, up to {WELL_REACH:g}x that, "
+                        f"below {RESCUE_ABOVE:g} (then no optimisation is needed); the default "
+                        "without --size")
     _kit_options(p, hardware=False)
     p.set_defaults(func=cmd_build, size=None)
 
@@ -128,7 +129,7 @@ def cmd_kit(args):
 
 def fitted_size(args, hw, base):
     """``(size, folding)``, mm: the smallest --size (from ``base``) at which the kit's parts
-    fold below 0.9 of their volume, or up to 1.25x it the smallest at which they fold well
+    fold below 0.9 of their volume, or a little larger the smallest at which they fold well
     enough to need no optimisation (:func:`linkcad.api.fitted_size`)."""
     from linkcad import api
     from linkcad.optimize.objective import RESCUE_ABOVE
@@ -175,14 +176,14 @@ def cmd_build(args):
         raise LinkcadError("a kit needs real hardware", item="--hardware", fix="use m3 or a .toml")
     if args.size is None or args.fit_size:
         base = 200.0 if args.size is None else args.size
-        from linkcad.optimize.objective import RESCUE_ABOVE
+        from linkcad.optimize.objective import RESCUE_ABOVE, WELL_REACH
 
         args.size, folds = fitted_size(args, load_hardware(args.hardware), base)
         if args.size > folds:
             print(f"size: {args.size:.0f} mm, the smallest at which the kit's parts fold below "
                   f"{RESCUE_ABOVE:g} of their volume (from {folds:.0f} mm they fold below 0.9; "
-                  "a kit that folds well is worth up to 1.25x the size; --size chooses one)",
-                  file=sys.stderr)
+                  f"a kit that folds well is worth up to {WELL_REACH:g}x the size; --size "
+                  "chooses one)", file=sys.stderr)
         else:
             print(f"size: {args.size:.0f} mm, the smallest from {base:.0f} mm at which the "
                   "kit's parts fold below 0.9 of their volume (--size chooses one)",

@@ -64,6 +64,9 @@ FOLDS_BELOW = 0.9
 #: ``build --optimize auto``: a design whose kit is predicted to fold to more than this
 #: ratio of its volume (less than 30%) is annealed before its kit
 RESCUE_ABOVE = 0.7
+#: how much more size ``build`` spends on a kit that folds below RESCUE_ABOVE as designed
+#: rather than one that barely folds and needs optimising (:func:`linkcad.api.fitted_size`)
+WELL_REACH = 1.25
 #: annealing samples per chain it gets (a fixed count, so that the kit repeats with the
 #: seed): this many up to RESCUE_UNITS scissor units, fewer in proportion above, about a
 #: minute here (2 cores) whatever the size
