@@ -420,6 +420,27 @@ def test_default_workers_come_from_the_environment(monkeypatch, tmp_path, capsys
     assert not (tmp_path / "run").exists()  # named before any work
 
 
+def test_an_error_raised_in_a_worker_arrives_whole(monkeypatch):
+    """A worker pool sends back what its workers raise, pickled: the kit's part makers
+    and writers raise a :class:`LinkcadError` there, and the user reads the same line,
+    with its item and fix (a bad ``LINKCAD_WORKERS`` in a worker, here)."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    from linkcad import machine
+
+    monkeypatch.setenv("LINKCAD_WORKERS", "two")
+    with pytest.raises(LinkcadError) as here:
+        machine.cores()
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork")) as ex:
+        with pytest.raises(LinkcadError) as there:
+            ex.submit(machine.cores).result()
+    got, want = there.value, here.value
+    assert (str(got), got.message, got.source, got.item, got.fix) == \
+        (str(want), want.message, want.source, want.item, want.fix)
+    assert got.item == "LINKCAD_WORKERS" and got.fix
+
+
 def test_children_end_with_a_parent_killed_outright():
     """A parent killed with SIGKILL (no clean-up runs) leaves no child computing: the
     children of ``map_in_children`` are killed with it (Linux)."""

@@ -66,22 +66,17 @@ def write_parts(kit, out, workers=1):
         try:
             with ProcessPoolExecutor(min(workers, len(jobs)), mp_context=occ_context()) as ex:
                 with main_hidden():
-                    for err in ex.map(_write_part, sent, chunksize=4):
-                        if err is not None:
-                            raise LinkcadError(err[0], source=err[1], item=err[2], fix=err[3])
+                    list(ex.map(_write_part, sent, chunksize=4))
             return paths
         except BrokenProcessPool:
             warn("the writers' worker processes stopped; writing the parts here")
     for job in jobs:
-        err = _write_part(job)
-        if err is not None:
-            raise LinkcadError(err[0], source=err[1], item=err[2], fix=err[3])
+        _write_part(job)
     return paths
 
 
 def _write_part(job):
-    """One part's STEP and STL: (label, solid or its BRep bytes, step path, stl path) ->
-    None, or a :class:`LinkcadError`'s fields (its constructor takes keywords)."""
+    """One part's STEP and STL: (label, solid or its BRep bytes, step path, stl path)."""
     import build123d as bd
 
     from linkcad.kit.meshes import to_trimesh
@@ -92,12 +87,8 @@ def _write_part(job):
 
         solid = bd.Solid(deserialize_shape(solid))
     solid.label = label
-    try:
-        bd.export_step(solid, step)
-        to_trimesh(solid).export(stl)
-    except LinkcadError as e:
-        return e.message, e.source, e.item, e.fix
-    return None
+    bd.export_step(solid, step)
+    to_trimesh(solid).export(stl)
 
 
 def write_assembly(kit, linkage, alpha, path):

@@ -12,7 +12,7 @@ from concurrent.futures.process import BrokenProcessPool
 
 import numpy as np
 
-from linkcad.errors import LinkcadError, warn
+from linkcad.errors import warn
 from linkcad.kit.meshes import hardware_check_mesh, to_trimesh
 from linkcad.kit.solids import engrave, part_solid
 from linkcad.machine import main_hidden
@@ -28,14 +28,11 @@ def make_part(part, hw):
 
 
 def _make(job):
-    """Worker: (label, part, hw) -> (label, brep bytes, vertices, faces) or an error's fields."""
+    """Worker: (label, part, hw) -> (label, brep bytes, vertices, faces)."""
     from build123d.persistence import serialize_shape
 
     label, part, hw = job
-    try:
-        solid, mesh = make_part(part, hw)
-    except LinkcadError as e:  # (sent back as fields: its constructor takes keywords)
-        return label, ("error", e.message, e.source, e.item, e.fix), None, None
+    solid, mesh = make_part(part, hw)
     return label, serialize_shape(solid.wrapped), np.asarray(mesh.vertices), \
         np.asarray(mesh.faces)
 
@@ -74,8 +71,6 @@ def make_parts(parts, hw, workers=1, progress=None):
             with main_hidden():  # (the workers start here, on the first submissions)
                 done = ex.map(_make, jobs)
             for n, (label, brep, v, f) in enumerate(done):
-                if isinstance(brep, tuple):
-                    raise LinkcadError(brep[1], source=brep[2], item=brep[3], fix=brep[4])
                 solid = Solid(deserialize_shape(brep))
                 solid.label = label
                 solids[label] = solid
