@@ -11,7 +11,6 @@ mode the user's umask asks for. Which folders the tool may write into is
 import json
 import os
 import shutil
-import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -48,8 +47,9 @@ def write_text(path, text):
     """Write a text file atomically (temporary file + rename)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
+    tmp = hidden_sibling(path)
+    try:  # (made inside: an interrupt just after it is made removes it too)
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
         with os.fdopen(fd, "w", encoding="utf-8") as fh:
             fh.write(text)
         chmod_default(tmp)
@@ -57,6 +57,14 @@ def write_text(path, text):
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def hidden_sibling(path):
+    """A new name beside ``path`` for a file or folder being written (``.NAME.xxxxxxxx``):
+    named before it is made, so that whatever interrupts its making can remove it."""
+    import secrets
+
+    return path.with_name(f".{path.name}.{secrets.token_hex(6)}")
 
 
 def replaceable(target, owned_if=None, item=None):
@@ -87,8 +95,9 @@ def atomic_dir(target, owned_if=None):
     """
     target = replaceable(target, owned_if)
     target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
-    try:
+    tmp = hidden_sibling(target)
+    try:  # (made inside: an interrupt just after it is made removes it too)
+        tmp.mkdir(0o700)
         chmod_default(tmp, directory=True)
         yield tmp
     except BaseException:

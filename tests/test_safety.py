@@ -141,6 +141,37 @@ def test_files_and_folders_follow_the_umask(tmp_path, cube_build):
     assert (kit / "parts.json").stat().st_mode & 0o777 == 0o666 & ~old
 
 
+def test_an_interrupt_as_a_file_or_folder_is_made_leaves_nothing(tmp_path, monkeypatch):
+    """Ctrl-C or SIGTERM the moment a temporary file or folder exists (the CI once caught
+    a SIGTERM there: a '.anneal.checkpoint.json.*' was left): it is removed, and the
+    file it would replace is as it was."""
+    from linkcad.files import atomic_dir, write_text
+
+    target = tmp_path / "a.json"
+    target.write_text("old")
+    real_open, real_mkdir = os.open, os.mkdir
+
+    def open_then_interrupt(*args, **kw):
+        os.close(real_open(*args, **kw))
+        raise KeyboardInterrupt
+
+    def mkdir_then_interrupt(path, mode=0o777, *args, **kw):
+        real_mkdir(path, mode)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(os, "open", open_then_interrupt)
+    with pytest.raises(KeyboardInterrupt):
+        write_text(target, "new")
+    monkeypatch.setattr(os, "open", real_open)
+    monkeypatch.setattr(os, "mkdir", mkdir_then_interrupt)
+    with pytest.raises(KeyboardInterrupt):
+        with atomic_dir(tmp_path / "kit"):
+            pass
+    monkeypatch.setattr(os, "mkdir", real_mkdir)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.json"]
+    assert target.read_text() == "old"
+
+
 def test_sigterm_is_handled_as_ctrl_c(tmp_path):
     run = tmp_path / "ell"
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT),
