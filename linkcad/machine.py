@@ -28,6 +28,19 @@ def cores():
         return max(1, os.cpu_count() or 1)
 
 
+def clean_context(preload=()):
+    """The start method of worker processes that run C++ libraries with thread pools
+    (OCCT, manifold3d's TBB): a process forked from one whose pools have run can hang
+    on a lock that a thread held at the fork, so workers fork from a clean server with
+    ``preload`` (module names) imported once. The server starts with the first call in
+    a process; later preloads are imported by each worker as it needs them."""
+    import multiprocessing as mp
+
+    ctx = mp.get_context("forkserver")
+    ctx.set_forkserver_preload(list(preload))
+    return ctx
+
+
 @contextmanager
 def main_hidden():
     """Child processes that do not import the caller's script: they only run our modules,
@@ -116,11 +129,18 @@ def map_in_children(fn, items, workers, poll=0.05):
             if mask:
                 mask(signal.SIG_SETMASK, old)  # (a held interrupt is raised here)
         job = pool.map_async(fn, items, chunksize=1)
+        seen = set()
         while True:
             try:
                 return job.get(poll)
             except mp.TimeoutError:
-                continue
+                seen |= set(mp.active_children()) - before
+                dead = [p for p in seen if p.exitcode not in (None, 0)]
+                if dead:  # (a pool replaces it, and its task never comes back)
+                    raise LinkcadError(
+                        f"a worker process ended with exit code {dead[0].exitcode} "
+                        "(out of memory?)", item="workers",
+                        fix=f"set {WORKERS_ENV}=1, or free memory, and run again")
     finally:
         end_children(pool, before)
 

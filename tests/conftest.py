@@ -16,10 +16,18 @@ SHARED_MESHES = Path(__file__).resolve().parents[2] / "shared" / "meshes"
 
 
 def pytest_configure(config):
-    """With xdist, compile the numba kernels once before the workers start (each would
-    compile them itself, at the same time: about a minute on a fresh checkout)."""
+    """Ctrl-C raises KeyboardInterrupt here and in the processes the tests start; with
+    xdist, compile the numba kernels once before the workers start (each would compile
+    them itself, at the same time: about a minute on a fresh checkout)."""
     import os
+    import signal
 
+    # a shell or runner that starts the tests in the background starts them with SIGINT
+    # ignored, which every child inherits and Python then keeps: the tests of what an
+    # interrupt does would send theirs into nothing and wait for ever (CI ran out its
+    # 5400 s so); a handler, unlike an ignore, is reset to the default by exec
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     if hasattr(config, "workerinput") or not config.getoption("numprocesses", None) or \
             os.environ.get("NUMBA_DISABLE_JIT", "0") != "0":
         return

@@ -433,6 +433,22 @@ def test_calls_in_children_come_back_in_order_and_an_interrupt_ends_them_all():
     assert {p.pid for p in multiprocessing.active_children()} <= before
 
 
+def test_a_worker_that_dies_is_an_error_not_a_hang():
+    """A child killed mid-task (the kernel's OOM killer) never sends its task back, and
+    a pool would wait for it for ever: ``map_in_children`` names it on one line, at once,
+    and leaves no child."""
+    import multiprocessing
+
+    from linkcad.machine import map_in_children
+
+    before = {p.pid for p in multiprocessing.active_children()}
+    t0 = time.monotonic()
+    with pytest.raises(LinkcadError, match=r"exit code -9 .*\(fix: set LINKCAD_WORKERS=1"):
+        map_in_children(signal.raise_signal, [signal.SIGKILL] * 2, 2)
+    assert time.monotonic() - t0 < 60
+    assert {p.pid for p in multiprocessing.active_children()} <= before
+
+
 def test_default_workers_come_from_the_environment(monkeypatch, tmp_path, capsys):
     """``LINKCAD_WORKERS`` sets the default worker count (a machine shared with other
     work); unset, it is the CPUs; a bad value is named before any work."""
@@ -463,7 +479,7 @@ def test_an_error_raised_in_a_worker_arrives_whole(monkeypatch):
     monkeypatch.setenv("LINKCAD_WORKERS", "two")
     with pytest.raises(LinkcadError) as here:
         machine.cores()
-    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork")) as ex:
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as ex:
         with pytest.raises(LinkcadError) as there:
             ex.submit(machine.cores).result()
     got, want = there.value, here.value

@@ -27,6 +27,7 @@ import numpy as np
 from linkcad.collision.broadphase import box_pairs
 from linkcad.collision.distance import point_segment_distance, segment_distance
 from linkcad.kit.parts import poses
+from linkcad.machine import clean_context, main_hidden
 
 
 #: An interference below this volume is numerical noise, mm^3.
@@ -341,9 +342,12 @@ class Clearance:
         self._here()
         if self.workers > 1 and len(tasks) > 1:
             if self.pool is None:
-                self.pool = ProcessPoolExecutor(self.workers, initializer=_init_worker,
-                                                initargs=self.init)
-            return self.pool.map(_check_pairs, tasks)
+                # (this process has run manifold3d: a worker forked from it can hang)
+                self.pool = ProcessPoolExecutor(
+                    self.workers, mp_context=clean_context(["manifold3d", __name__]),
+                    initializer=_init_worker, initargs=self.init)
+            with main_hidden():  # (the workers start on the first submissions)
+                return self.pool.map(_check_pairs, tasks)
         return map(_check_pairs, tasks)
 
     def check(self, alphas, progress=None):

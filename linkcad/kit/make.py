@@ -6,7 +6,6 @@ worker processes. A solid comes back as OCCT's binary BRep (exact, as
 build123d pickles shapes), a mesh as its arrays.
 """
 
-import multiprocessing
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 
@@ -15,7 +14,7 @@ import numpy as np
 from linkcad.errors import warn
 from linkcad.kit.meshes import hardware_check_mesh, to_trimesh
 from linkcad.kit.solids import engrave, part_solid
-from linkcad.machine import main_hidden
+from linkcad.machine import clean_context, main_hidden
 
 
 def make_part(part, hw):
@@ -84,12 +83,10 @@ def make_parts(parts, hw, workers=1, progress=None):
 
 
 def occ_context():
-    """The start method of processes that run OCCT: OCCT keeps threads, and a process
-    forked after a boolean can hang on their locks, so workers fork from a clean server
-    that has build123d imported once."""
-    ctx = multiprocessing.get_context("forkserver")
-    ctx.set_forkserver_preload(["build123d", "linkcad.kit.make"])
-    return ctx
+    """The start method of processes that run OCCT or manifold3d
+    (:func:`linkcad.machine.clean_context`), their modules preloaded."""
+    return clean_context(["build123d", "manifold3d", "linkcad.kit.make",
+                          "linkcad.kit.clearance"])
 
 
 def _weight(part):
