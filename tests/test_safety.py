@@ -394,6 +394,7 @@ def test_a_call_in_a_child_returns_raises_and_is_ended_by_an_interrupt():
 
     from linkcad.machine import in_child
 
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # (conftest)
     assert in_child(sum, range(1000)) == 499500
     with pytest.raises(ZeroDivisionError):
         in_child(divmod, 1, 0)
@@ -415,6 +416,7 @@ def test_calls_in_children_come_back_in_order_and_an_interrupt_ends_them_all():
 
     from linkcad.machine import map_in_children
 
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # (conftest)
     assert map_in_children(sum, [range(n) for n in (10, 1000, 3)], 2) == [45, 499500, 3]
     with pytest.raises(ValueError):
         map_in_children(float, ["1.5", "one"], 2)
@@ -586,7 +588,11 @@ def _interrupted(proc, sig):
     """Send ``sig``; the run must end within 5 s with the interrupt's status. Its stderr."""
     t0 = time.monotonic()
     proc.send_signal(sig)
-    _, err = proc.communicate(timeout=60)
+    try:
+        _, err = proc.communicate(timeout=60)
+    except subprocess.TimeoutExpired:  # (leave no run loading the machine)
+        proc.kill()
+        raise
     assert time.monotonic() - t0 < 5, err
     assert proc.returncode == 130, err
     return err
