@@ -246,7 +246,8 @@ def test_congruent_pairs_checked_once_find_what_every_pair_finds():
     fast = check(model, lk, meshes, alphas, HW.clearance)
     every = check(model, lk, meshes, alphas, HW.clearance, congruent=False)
     assert fast.pairs_congruent > 0.3 * every.pairs_checked
-    assert fast.pairs_checked + fast.pairs_congruent == every.pairs_checked
+    assert fast.pairs_checked + fast.pairs_congruent + fast.pairs_swept == every.pairs_checked
+    assert fast.pairs_swept > 0 and every.pairs_swept == 0  # (the oracle sweeps nothing)
     for kind in ("interferences", "clearance_violations"):
         a = sorted((f.alpha, f.a, f.b, round(f.volume, 6), round(f.gap, 6))
                    for f in getattr(fast, kind))

@@ -62,7 +62,7 @@ def bench_kit(shapes=None, samples=32, workers=2):
         stage = time.perf_counter() - t4
         row = {"linkage": name, "size_mm": size, "units": int(lk.n_units), "instances": len(model.instances),
                "model_s": t1 - t0, "solids_s": t2 - t1, "claim_s": t3 - t2,
-               "check_s": rep.seconds, "pairs": rep.pairs_checked,
+               "check_s": rep.seconds, "pairs": rep.pairs_checked, "pairs_swept": rep.pairs_swept,
                "ms_per_pair": 1e3 * rep.seconds / max(rep.pairs_checked, 1), "ok": rep.ok,
                "claim": None if claim is None else [float(x) for x in claim],
                "checked_range": [float(x) for x in rng], "samples": samples,

@@ -96,7 +96,8 @@ def _summary(out, kit):
     hw_n = sum(p.quantity for p in m.parts.values() if not p.printed)
     r = kit.report
     lines = [f"wrote {out}: {len(m.parts)} unique parts, {printed} printed, {hw_n} hardware",
-             f"  clearance: {len(r.alphas)} alphas, {r.pairs_checked} pairs, {r.seconds:.1f} s, "
+             f"  clearance: {len(r.alphas)} alphas, {r.pairs_checked} pairs intersected "
+             f"({r.pairs_congruent} congruent, {r.pairs_swept} proven swept), {r.seconds:.1f} s, "
              f"{'ok' if r.ok else 'FAILED'}"]
     if kit.claim is not None:
         lines.append(f"  claimed alpha range [{kit.claim[0]:.4f}, {kit.claim[1]:.4f}] (the part "

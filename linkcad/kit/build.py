@@ -284,11 +284,15 @@ def _exact_claim(exact, lo, samples, say, chunk=4):
     if not first.ok:
         return None, first, ("parts meet at alpha_max in the conservative capsule model and "
                              "the exact check of the solids confirms it")
-    clean, pairs, secs, bad = [alphas[0]], first.pairs_checked, first.seconds, None
+    clean, bad = [alphas[0]], None
+    pairs, same, swept, secs = (first.pairs_checked, first.pairs_congruent, first.pairs_swept,
+                                first.seconds)
     for s in range(1, len(alphas), chunk):
         part = alphas[s:s + chunk]
         rep = exact.check(part)
-        pairs, secs = pairs + rep.pairs_checked, secs + rep.seconds
+        pairs, same, swept = (pairs + rep.pairs_checked, same + rep.pairs_congruent,
+                              swept + rep.pairs_swept)
+        secs += rep.seconds
         say("clearance", min(s + chunk, len(alphas)), len(alphas))
         failed = {f.alpha for f in rep.interferences + rep.clearance_violations}
         for a in part:
@@ -301,7 +305,7 @@ def _exact_claim(exact, lo, samples, say, chunk=4):
     a = clean[-1]
     if bad is not None:
         a = _walk_down(exact, a, a - bad, lo, 1)
-    kept = Report(np.array(clean), pairs)
+    kept = Report(np.array(clean), pairs, pairs_congruent=same, pairs_swept=swept)
     kept.seconds = secs
     msg = (f"the conservative capsule model meets at alpha_max; the claim [{a:.4f}, "
            f"{a_max:.4f}] rests on {len(clean)} exact samples of the solids only")

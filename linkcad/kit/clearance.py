@@ -27,6 +27,7 @@ import numpy as np
 from linkcad.collision.broadphase import box_pairs
 from linkcad.collision.distance import point_segment_distance, segment_distance
 from linkcad.kit.parts import poses
+from linkcad.kit.swept import axis_frame, fixed_axis, ring_clear
 from linkcad.machine import clean_context, main_hidden
 
 
@@ -48,6 +49,7 @@ class Report:
     alphas: np.ndarray
     pairs_checked: int
     pairs_congruent: int = 0  # pairs not intersected: congruent to one that was
+    pairs_swept: int = 0  # mates not intersected: proven at every alpha (kit.swept)
     interferences: list = field(default_factory=list)
     clearance_violations: list = field(default_factory=list)
     seconds: float = 0.0
@@ -319,7 +321,7 @@ class Clearance:
         self._here()
         self.inner = _self_pairs(model, self.members, meshes, clearance,
                                  self.shape if congruent else None)
-        self.clean, self.done_fixed, self.pool = set(), set(), None
+        self.clean, self.done_fixed, self.pool, self.rings = set(), set(), None, {}
 
     def __enter__(self):
         return self
@@ -350,27 +352,60 @@ class Clearance:
                 return self.pool.map(_check_pairs, tasks)
         return map(_check_pairs, tasks)
 
+    def _swept(self, motions, pairs):
+        """The mates in ``pairs`` whose relative motion over ``motions`` (A, n, 4, 4) turns
+        about one axis, and whose swept ring (:func:`linkcad.kit.swept.ring_clear`, either
+        body turning) proves them clean; proofs are kept per congruent pair and axis."""
+        out = set()
+        F = self.placements[self.first]
+        for x, y in sorted(p for p in pairs if p in self.mates and p not in self.fixed):
+            rel = np.linalg.solve(motions[:, y], motions[:, x])  # x in y's frame
+            ax = fixed_axis(rel)
+            if ax is None:
+                continue
+            inv = np.linalg.inv(F[y])
+            key = (int(self.shape[x]), int(self.shape[y]), _rounded(inv @ F[x]),
+                   _rounded(axis_frame(inv[:3, :3] @ ax[0] + inv[:3, 3], inv[:3, :3] @ ax[1])))
+            if key not in self.rings:
+                self._here()
+                a, b = _W["body"][x], _W["body"][y]
+                self.rings[key] = ring_clear(a, b, *ax, VOLUME_TOL) or \
+                    ring_clear(b, a, *ax, VOLUME_TOL)
+            if self.rings[key]:
+                out.add((x, y))
+        return out
+
     def check(self, alphas, progress=None):
         """:class:`Report` of the solids at ``alphas`` (A,) float; the parts inside
         joint bodies are reported with every call.
 
         ``pairs_checked`` counts body pairs intersected with manifold3d;
         ``pairs_congruent`` those skipped as congruent to one checked (the same
-        two body shapes in the same relative pose: a symmetric linkage's copies).
+        two body shapes in the same relative pose: a symmetric linkage's copies);
+        ``pairs_swept`` the mates proven at every alpha by the ring they turn in
+        (:mod:`linkcad.kit.swept`).
         """
         import time
 
         t0, cl = time.perf_counter(), self.clearance
         tasks, n_pairs, seen, same, n_all, motions, keys = [], 0, {}, {}, 0, [], {}
-        for ai, a in enumerate(alphas):
+        cands = []
+        for a in alphas:
             # body motions from alpha_max: one pose per body (its first instance)
-            M = poses(self.placements[self.first], self.moves, self.linkage,
-                      self.model.alpha_max, a) @ self.inv0
-            motions.append(M)
+            motions.append(poses(self.placements[self.first], self.moves, self.linkage,
+                                 self.model.alpha_max, a) @ self.inv0)
+            cands.append([(int(x), int(y)) for x, y in self.geo.candidates(motions[-1], cl)])
+        swept = self._swept(np.asarray(motions), {p for c in cands for p in c}) \
+            if self.congruent else set()
+        n_swept = 0
+        for ai, a in enumerate(alphas):
+            M = motions[ai]
             frame = M @ self.placements[self.first]  # each body's frame at alpha
             keep, need = [], []
-            for x, y in self.geo.candidates(M, cl):
-                p = (int(x), int(y))
+            for p in cands[ai]:
+                if p in swept:
+                    n_swept += 1
+                    continue
                 if p in self.fixed:
                     if p in self.done_fixed:
                         continue
@@ -389,7 +424,8 @@ class Clearance:
             size = max(1, min(300, -(-len(keep) // self.workers)))
             for s in range(0, len(keep), size):
                 tasks.append((float(a), M, keep[s:s + size], need[s:s + size], cl))
-        report = Report(np.asarray(alphas), n_pairs, pairs_congruent=n_all - n_pairs)
+        report = Report(np.asarray(alphas), n_pairs, pairs_congruent=n_all - n_pairs,
+                        pairs_swept=n_swept)
         _collect(report, self.inner)
         for k, found in enumerate(self._map(tasks)):
             _collect(report, found)

@@ -11,8 +11,9 @@ b}``, ``{"endpoint": [track, side]}`` or ``{"hinge": j}``, and the joint),
 ``joints``, ``stacking`` (layer offsets per track, ``stagger_per_unit`` on top of
 them or null, :mod:`linkcad.linkage.layers`),
 ``alpha_range`` (the range the kit claims), ``true_alpha_range``,
-``contraction_ratio`` (model and solids), ``clearance`` (the alphas checked
-and any findings) and ``plates``. :func:`read_parts` is its one reader.
+``contraction_ratio`` (model and solids), ``clearance`` (the alphas checked,
+the body pairs intersected, skipped as congruent to one intersected and proven
+at every alpha by their swept ring, and any findings) and ``plates``. :func:`read_parts` is its one reader.
 """
 
 import json
@@ -147,6 +148,7 @@ def parts_json(kit, linkage, paths, linkage_path, plates):
                "axis": None if j.axis is None else j.axis.tolist(), "z": list(map(float, j.z))}
               for j in m.joints]
     clear = {"alphas": [float(a) for a in rep.alphas], "pairs_checked": rep.pairs_checked,
+             "pairs_congruent": rep.pairs_congruent, "pairs_swept": rep.pairs_swept,
              "ok": rep.ok, "seconds": round(rep.seconds, 2),
              "interferences": [_finding(m, f) for f in rep.interferences[:50]],
              "clearance_violations": [_finding(m, f) for f in rep.clearance_violations[:50]]}
