@@ -1,4 +1,4 @@
-"""The swept-ring proof of mates (kit.swept) against booleans at every degree."""
+"""The swept-ring proof of mates (kit.swept) against booleans at every other degree."""
 
 import numpy as np
 import pytest
@@ -55,6 +55,11 @@ def test_axis_distance_is_the_hole_or_zero_when_the_axis_goes_through():
         pytest.approx(np.hypot(6, 8.5))
 
 
+def _arrays(man):
+    m = man.to_mesh()
+    return np.asarray(m.vert_properties, float)[:, :3], np.asarray(m.tri_verts)
+
+
 def _pose(F, man):
     return man.transform(F[:3].tolist())
 
@@ -88,7 +93,7 @@ def test_a_ring_proven_clear_meets_nothing_at_any_degree():
         u /= np.linalg.norm(u)
         F = axis_frame(rng.normal(size=3) * 100, u)  # anywhere, any way up
         a, b = _pose(F, bar), _pose(F, still)
-        ok = ring_clear(a, b, F[:3, 3], F[:3, 2], TOL)
+        ok = ring_clear(_arrays(a), _arrays(b), F[:3, 3], F[:3, 2])
         worst = max((_pose(_turn(F[:3, 3], F[:3, 2], np.radians(d)), a) ^ b).volume()
                     for d in range(0, 360, 2))
         if ok:
@@ -104,5 +109,5 @@ def test_a_ring_is_not_fooled_by_a_body_through_the_axis():
     # a bar with no hole (the pin through solid material): rmin is 0, the ring is a disc
     bar = m3.Manifold.cube([40, 8, 3]).translate([-4, -4, 0])
     far = m3.Manifold.cube([3, 3, 3]).translate([-30, 0, 0])  # beyond the bar's end, same layer
-    assert not ring_clear(bar, far, np.zeros(3), np.array([0, 0, 1.0]), TOL)
+    assert not ring_clear(_arrays(bar), _arrays(far), np.zeros(3), np.array([0, 0, 1.0]))
     assert (_pose(_turn(np.zeros(3), [0, 0, 1.0], np.pi), bar) ^ far).volume() > TOL

@@ -27,12 +27,14 @@ import numpy as np
 from linkcad.collision.broadphase import box_pairs
 from linkcad.collision.distance import point_segment_distance, segment_distance
 from linkcad.kit.parts import poses
-from linkcad.kit.swept import axis_frame, fixed_axis, ring_clear
+from linkcad.kit.swept import axis_frame, fixed_axis, ring_clear, turns_about
 from linkcad.machine import clean_context, main_hidden
 
 
 #: An interference below this volume is numerical noise, mm^3.
 VOLUME_TOL = 1e-3
+#: A mate's swept ring is made when it is asked at this many alphas at once.
+RING_FROM = 2
 
 
 @dataclass
@@ -322,6 +324,7 @@ class Clearance:
         self.inner = _self_pairs(model, self.members, meshes, clearance,
                                  self.shape if congruent else None)
         self.clean, self.done_fixed, self.pool, self.rings = set(), set(), None, {}
+        self.body_mesh = {}
 
     def __enter__(self):
         return self
@@ -352,26 +355,38 @@ class Clearance:
                 return self.pool.map(_check_pairs, tasks)
         return map(_check_pairs, tasks)
 
+    def _mesh(self, b):
+        """Body ``b``'s check mesh at alpha_max, (vertices (n, 3), triangles (t, 3))."""
+        if b not in self.body_mesh:
+            self._here()
+            m = _W["body"][b].to_mesh()
+            self.body_mesh[b] = (np.asarray(m.vert_properties, float)[:, :3],
+                                 np.asarray(m.tri_verts))
+        return self.body_mesh[b]
+
     def _swept(self, motions, pairs):
         """The mates in ``pairs`` whose relative motion over ``motions`` (A, n, 4, 4) turns
         about one axis, and whose swept ring (:func:`linkcad.kit.swept.ring_clear`, either
-        body turning) proves them clean; proofs are kept per congruent pair and axis."""
+        body turning) proves them clean. A ring is made for a pair asked at ``RING_FROM``
+        alphas or more and kept for later calls on the same axis, and for the congruent
+        pairs on the same axis."""
         out = set()
         F = self.placements[self.first]
         for x, y in sorted(p for p in pairs if p in self.mates and p not in self.fixed):
             rel = np.linalg.solve(motions[:, y], motions[:, x])  # x in y's frame
-            ax = fixed_axis(rel)
-            if ax is None:
-                continue
-            inv = np.linalg.inv(F[y])
-            key = (int(self.shape[x]), int(self.shape[y]), _rounded(inv @ F[x]),
-                   _rounded(axis_frame(inv[:3, :3] @ ax[0] + inv[:3, 3], inv[:3, :3] @ ax[1])))
-            if key not in self.rings:
-                self._here()
-                a, b = _W["body"][x], _W["body"][y]
-                self.rings[key] = ring_clear(a, b, *ax, VOLUME_TOL) or \
-                    ring_clear(b, a, *ax, VOLUME_TOL)
-            if self.rings[key]:
+            got = self.rings.get((x, y))
+            if got is None or not turns_about(rel, got[0], got[1]):
+                ax = fixed_axis(rel) if len(motions) >= RING_FROM else None
+                if ax is None:
+                    continue
+                inv = np.linalg.inv(F[y])
+                key = (int(self.shape[x]), int(self.shape[y]), _rounded(inv @ F[x]),
+                       _rounded(axis_frame(inv[:3, :3] @ ax[0] + inv[:3, 3], inv[:3, :3] @ ax[1])))
+                if key not in self.rings:
+                    a, b = self._mesh(x), self._mesh(y)
+                    self.rings[key] = ring_clear(a, b, *ax) or ring_clear(b, a, *ax)
+                got = self.rings[(x, y)] = (*ax, self.rings[key])
+            if got[2]:
                 out.add((x, y))
         return out
 

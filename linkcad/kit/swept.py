@@ -10,17 +10,17 @@ built-in kits these are most of the pairs and most of the boolean time of the
 check (:mod:`linkcad.kit.clearance`), and the ring proves them all.
 
 Every bound is conservative: ``R`` from the joint body's vertices (it lies in
-their convex hull), the ring's polygons circumscribe its outer circle and are
-inscribed in its inner one, the bar's axial range is that of the bar clipped to
-a prism that contains the cylinder of radius ``R``, and ``rmin`` is the bar's
-distance from the axis: the least over its edges, or 0 when the axis pierces a
-face. A pair the ring does not prove is checked alpha by alpha as before.
+their convex hull), the bar's axial range from the vertices of every triangle
+that comes within ``R`` of the axis, ``rmin`` the bar's distance from the axis
+(the least over its edges, or 0 when the axis pierces a face), and the joint
+body clears the ring when each of its triangles lies beyond the ring's axial
+range or wholly inside its hole. No boolean is needed. A pair the ring does not
+prove is checked alpha by alpha as before.
 """
 
 import numpy as np
 
-#: The ring's polygons: 96 sides, its bounds widened by ``MARGIN`` mm.
-SEGMENTS = 96
+#: The ring's bounds are widened by this much, mm.
 MARGIN = 1e-4
 
 
@@ -42,10 +42,16 @@ def fixed_axis(rel, tol=1e-5):
     u = w / np.linalg.norm(w)
     p = np.linalg.lstsq(np.eye(3) - R[k], t[k], rcond=None)[0]
     p = p - u * (p @ u)
-    if np.abs(np.einsum("kij,j->ki", R, u) - u).max() > tol or \
-            np.abs(np.einsum("kij,j->ki", R, p) + t - p).max() > tol:
-        return None
-    return p, u
+    return (p, u) if turns_about(rel, p, u, tol) else None
+
+
+def turns_about(rel, point, axis, tol=1e-5):
+    """Whether every transform of ``rel`` (k, 4, 4) maps the axis (``point``, ``axis``
+    (3,)) to itself within ``tol`` (mm, and per unit of the direction)."""
+    rel = np.asarray(rel, float)
+    R, t = rel[:, :3, :3], rel[:, :3, 3]
+    return bool(np.abs(np.einsum("kij,j->ki", R, axis) - axis).max() <= tol and
+                np.abs(np.einsum("kij,j->ki", R, point) + t - point).max() <= tol)
 
 
 def axis_frame(point, axis):
@@ -66,48 +72,58 @@ def radial(v, point, axis):
     return np.linalg.norm(d - np.outer(z, axis), axis=1), z
 
 
-def axis_distance(vertices, triangles, point, axis):
-    """Least distance of a closed mesh's surface from the axis line, mm: over its edges, or
-    0 when the line pierces a triangle (projected along the axis, it holds the axis)."""
+def triangle_distances(vertices, triangles, point, axis):
+    """Least distance of each triangle from the axis line, (t,) float, mm: 0 where the
+    line pierces it (projected along the axis, it holds the axis), else over its edges
+    (the projection's nearest point to the axis is on its boundary)."""
     F = axis_frame(point, axis)
-    q = (np.asarray(vertices, float) - F[:3, 3]) @ F[:3, :3]  # axis frame: the axis is z
-    xy = q[:, :2]
+    xy = ((np.asarray(vertices, float) - F[:3, 3]) @ F[:3, :3])[:, :2]  # the axis is z
     tri = np.asarray(triangles)
     a, b, c = xy[tri[:, 0]], xy[tri[:, 1]], xy[tri[:, 2]]
 
     def side(p0, p1):  # sign of the origin against edge p0 -> p1
         return p0[:, 0] * p1[:, 1] - p0[:, 1] * p1[:, 0]
 
+    def edge(p0, p1):
+        d = p1 - p0
+        s = np.clip(-(p0 * d).sum(1) / np.maximum((d * d).sum(1), 1e-300), 0.0, 1.0)
+        return np.linalg.norm(p0 + s[:, None] * d, axis=1)
+
     s = np.stack([side(a, b), side(b, c), side(c, a)], axis=1)
-    if np.any(np.all(s >= 0, axis=1) | np.all(s <= 0, axis=1)):
-        return 0.0
-    e = np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]])
-    p0, d = xy[e[:, 0]], xy[e[:, 1]] - xy[e[:, 0]]
-    s = np.clip(-(p0 * d).sum(1) / np.maximum((d * d).sum(1), 1e-300), 0.0, 1.0)
-    return float(np.linalg.norm(p0 + s[:, None] * d, axis=1).min())
+    pierced = np.all(s >= 0, axis=1) | np.all(s <= 0, axis=1)
+    d = np.minimum(np.minimum(edge(a, b), edge(b, c)), edge(c, a))
+    return np.where(pierced, 0.0, d)
 
 
-def ring_clear(turning, still, point, axis, tol):
-    """True when manifold ``turning``, turned by any angle about the axis (``point``,
-    ``axis`` (3,)), meets manifold ``still`` in at most ``tol`` mm^3 of volume."""
-    import manifold3d as m3
+def axis_distance(vertices, triangles, point, axis):
+    """Least distance of a closed mesh's surface from the axis line, mm
+    (:func:`triangle_distances`)."""
+    return float(triangle_distances(vertices, triangles, point, axis).min())
 
-    n, F = SEGMENTS, axis_frame(point, axis)
-    vs = np.asarray(still.to_mesh().vert_properties)[:, :3]
-    reach = radial(vs, point, axis)[0].max() + MARGIN
-    outer = reach / np.cos(np.pi / n)  # the polygon holds the circle
-    lo, hi = radial(vs, point, axis)[1].min(), radial(vs, point, axis)[1].max()
-    prism = m3.Manifold.cylinder(hi - lo + 2, outer, outer, n).translate([0, 0, lo - 1])
-    near = turning ^ prism.transform(F[:3].tolist())  # what can reach ``still``
-    if near.is_empty():
+
+def ring_clear(turning, still, point, axis):
+    """True when mesh ``turning``, turned by any angle about the axis (``point``,
+    ``axis`` (3,)), never meets mesh ``still``: both closed, as ``(vertices (n, 3),
+    triangles (t, 3))``.
+
+    No triangle of ``still`` may reach into the ring that the part of ``turning``
+    within ``still``'s reach turns in: each lies beyond the ring's axial range or
+    wholly inside its hole (the ring reaches past ``still``, so it cannot lie inside
+    ``still`` either; then the two never share a point).
+    """
+    vs, ts = (np.asarray(x) for x in still)
+    vt, tt = (np.asarray(x) for x in turning)
+    rs, zs = radial(vs, point, axis)
+    reach = rs.max() + MARGIN
+    d = triangle_distances(vt, tt, point, axis)
+    near = d <= reach  # (the rest of ``turning`` never comes within reach)
+    if not near.any():
         return True
-    m = near.to_mesh()
-    v = np.asarray(m.vert_properties)[:, :3]
-    z = radial(v, point, axis)[1]
-    rmin = axis_distance(v, m.tri_verts, point, axis) - MARGIN
-    zlo, zhi = z.min() - MARGIN, z.max() + MARGIN
-    ring = m3.Manifold.cylinder(zhi - zlo, outer, outer, n)
-    if rmin > 0:  # (a polygon inside the inner circle)
-        ring = ring - m3.Manifold.cylinder(zhi - zlo + 2, rmin, rmin, n).translate([0, 0, -1])
-    ring = ring.translate([0, 0, zlo]).transform(F[:3].tolist())
-    return (ring ^ still).volume() <= tol
+    rmin = d.min() - MARGIN  # (the nearest triangle is near)
+    zt = radial(vt[np.unique(tt[near])], point, axis)[1]
+    zlo, zhi = max(zt.min(), zs.min()) - MARGIN, min(zt.max(), zs.max()) + MARGIN
+    if zlo > zhi:
+        return True
+    tz, tr = zs[ts], rs[ts]
+    into = (tz.min(1) <= zhi) & (tz.max(1) >= zlo) & (tr.max(1) >= rmin)
+    return not into.any()
