@@ -82,9 +82,9 @@ def _case(rng):
 
 
 def test_a_ring_proven_clear_meets_nothing_at_any_degree():
-    """Oracle: booleans at every degree of the turn. Where the ring proves the pair, no
-    angle meets; where some angle meets, the ring does not prove it; and the ring proves
-    the layered cases it should (a hub on its own layer beside a bar on its pin)."""
+    """Oracle: booleans at every other degree of the turn. Where the ring proves the pair,
+    no angle meets; the ring proves the layered cases it should (a hub on its own layer
+    beside a bar on its pin) and refuses others (a hub or a block in the bar's layer)."""
     rng = np.random.default_rng(11)
     proven = refused = 0
     for k in range(24):
@@ -94,10 +94,10 @@ def test_a_ring_proven_clear_meets_nothing_at_any_degree():
         F = axis_frame(rng.normal(size=3) * 100, u)  # anywhere, any way up
         a, b = _pose(F, bar), _pose(F, still)
         ok = ring_clear(_arrays(a), _arrays(b), F[:3, 3], F[:3, 2])
-        worst = max((_pose(_turn(F[:3, 3], F[:3, 2], np.radians(d)), a) ^ b).volume()
-                    for d in range(0, 360, 2))
         if ok:
             proven += 1
+            worst = max((_pose(_turn(F[:3, 3], F[:3, 2], np.radians(d)), a) ^ b).volume()
+                        for d in range(0, 360, 2))
             assert worst <= TOL, (k, worst)
         else:
             refused += 1
