@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from linkcad.kit.swept import axis_distance, axis_frame, fixed_axis, ring_clear
+from linkcad.kit.swept import axis_frame, fixed_axis, ring_clear, triangle_distances
 
 m3 = pytest.importorskip("manifold3d")
 TOL = 1e-3
@@ -58,6 +58,10 @@ def test_axis_distance_is_the_hole_or_zero_when_the_axis_goes_through():
 def _arrays(man):
     m = man.to_mesh()
     return np.asarray(m.vert_properties, float)[:, :3], np.asarray(m.tri_verts)
+
+
+def axis_distance(v, triangles, point, axis):
+    return triangle_distances(v, triangles, point, axis).min()
 
 
 def _pose(F, man):

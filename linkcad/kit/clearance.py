@@ -323,8 +323,9 @@ class Clearance:
         self._here()
         self.inner = _self_pairs(model, self.members, meshes, clearance,
                                  self.shape if congruent else None)
-        self.clean, self.done_fixed, self.pool, self.rings = set(), set(), None, {}
-        self.body_mesh = {}
+        self.clean, self.done_fixed, self.pool = set(), set(), None
+        # pair -> (axis point, direction, proven); congruent pair and axis -> proven
+        self.rings, self.ring_of, self.body_mesh = {}, {}, {}
 
     def __enter__(self):
         return self
@@ -382,10 +383,10 @@ class Clearance:
                 inv = np.linalg.inv(F[y])
                 key = (int(self.shape[x]), int(self.shape[y]), _rounded(inv @ F[x]),
                        _rounded(axis_frame(inv[:3, :3] @ ax[0] + inv[:3, 3], inv[:3, :3] @ ax[1])))
-                if key not in self.rings:
+                if key not in self.ring_of:
                     a, b = self._mesh(x), self._mesh(y)
-                    self.rings[key] = ring_clear(a, b, *ax) or ring_clear(b, a, *ax)
-                got = self.rings[(x, y)] = (*ax, self.rings[key])
+                    self.ring_of[key] = ring_clear(a, b, *ax) or ring_clear(b, a, *ax)
+                got = self.rings[(x, y)] = (*ax, self.ring_of[key])
             if got[2]:
                 out.add((x, y))
         return out

@@ -7,7 +7,7 @@ the joint body (within its radius ``R`` of the axis) stays, at every angle, in
 the ring ``rmin <= r <= R``, ``zlo <= z <= zhi`` about the axis, and if the
 joint body meets that ring in no volume it meets the bar at no alpha. On the
 built-in kits these are most of the pairs and most of the boolean time of the
-check (:mod:`linkcad.kit.clearance`), and the ring proves them all.
+check (:mod:`linkcad.kit.clearance`), and the ring proves most of them.
 
 Every bound is conservative: ``R`` from the joint body's vertices (it lies in
 their convex hull), the bar's axial range from the vertices of every triangle
@@ -93,12 +93,6 @@ def triangle_distances(vertices, triangles, point, axis):
     pierced = np.all(s >= 0, axis=1) | np.all(s <= 0, axis=1)
     d = np.minimum(np.minimum(edge(a, b), edge(b, c)), edge(c, a))
     return np.where(pierced, 0.0, d)
-
-
-def axis_distance(vertices, triangles, point, axis):
-    """Least distance of a closed mesh's surface from the axis line, mm
-    (:func:`triangle_distances`)."""
-    return float(triangle_distances(vertices, triangles, point, axis).min())
 
 
 def ring_clear(turning, still, point, axis):
