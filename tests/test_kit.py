@@ -503,6 +503,37 @@ def test_polyline_off_its_joints_is_refused():
 
 
 @pytest.mark.slow
+def test_a_clearance_worker_killed_is_a_warning_and_the_same_answer():
+    """A worker of the check's pool killed (the OOM killer) breaks the pool: the check
+    says so and finishes in this process, finding what one process finds."""
+    import os
+
+    psutil = pytest.importorskip("psutil")
+    from linkcad.errors import LinkcadWarning
+    from linkcad.kit.clearance import Clearance
+    from linkcad.kit.meshes import check_mesh
+
+    lk = builtin_linkage("cube")
+    model = build_model(lk, stacking(lk, HW), HW)
+    meshes = {k: check_mesh(p, HW) for k, p in model.parts.items()}
+    alphas = [float(lk.alpha_range[1]), 0.42, 0.38]
+    with Clearance(model, lk, meshes, HW.clearance, workers=2) as c:
+        c.check(alphas[:2])  # (the pool is up)
+        workers = [k for k in psutil.Process().children(recursive=True)
+                   if k.ppid() != os.getpid()]  # (the forkserver's children)
+        assert workers
+        for k in workers:
+            k.kill()
+        psutil.wait_procs(workers, timeout=30)
+        with pytest.warns(LinkcadWarning, match="worker processes stopped; checking here"):
+            got = c.check(alphas)
+    want = check(model, lk, meshes, alphas, HW.clearance)
+    for kind in ("interferences", "clearance_violations"):
+        a = sorted((f.alpha, f.a, f.b, round(f.volume, 6)) for f in getattr(got, kind))
+        b = sorted((f.alpha, f.a, f.b, round(f.volume, 6)) for f in getattr(want, kind))
+        assert a == b and (a or kind == "clearance_violations"), kind
+
+
 def test_bent_bar_tilting_into_its_washer_is_flagged():
     """Bars bent out of plane right from their joints tilt into their own washers: the
     envelope exempts own pins, the exact check of the solids catches and names it. The

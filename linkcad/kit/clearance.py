@@ -19,6 +19,7 @@ Relations:
 """
 
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from itertools import product
 
@@ -26,6 +27,7 @@ import numpy as np
 
 from linkcad.collision.broadphase import box_pairs
 from linkcad.collision.distance import point_segment_distance, segment_distance
+from linkcad.errors import warn
 from linkcad.kit.parts import poses
 from linkcad.kit.swept import axis_frame, fixed_axis, ring_clear, turns_about
 from linkcad.machine import clean_context, main_hidden
@@ -356,6 +358,22 @@ class Clearance:
                 return self.pool.map(_check_pairs, tasks)
         return map(_check_pairs, tasks)
 
+    def _results(self, tasks, progress):
+        """Every task's findings, in order; when the pool breaks (a worker killed: out of
+        memory), the check says so and runs here, from the first task."""
+        try:
+            out = []
+            for k, found in enumerate(self._map(tasks)):
+                out.append(found)
+                if progress:
+                    progress(k + 1, len(tasks))
+            return out
+        except BrokenProcessPool:
+            warn("the clearance check's worker processes stopped; checking here")
+            self.pool.shutdown(wait=False, cancel_futures=True)
+            self.pool, self.workers = None, 1
+            return self._results(tasks, progress)
+
     def _mesh(self, b):
         """Body ``b``'s check mesh at alpha_max, (vertices (n, 3), triangles (t, 3))."""
         if b not in self.body_mesh:
@@ -443,10 +461,8 @@ class Clearance:
         report = Report(np.asarray(alphas), n_pairs, pairs_congruent=n_all - n_pairs,
                         pairs_swept=n_swept)
         _collect(report, self.inner)
-        for k, found in enumerate(self._map(tasks)):
+        for found in self._results(tasks, progress):
             _collect(report, found)
-            if progress:
-                progress(k + 1, len(tasks))
         # a congruent pair fails with its representative: check those to name their parts
         index = {float(a): ai for ai, a in enumerate(alphas)}
         hit = {(index[f.alpha], (int(self.of[f.a]), int(self.of[f.b])))
