@@ -7,14 +7,15 @@ over 32 alphas of the claimed range (or of the model's range when the capsules c
 ``workers`` processes. "stage s" is the whole kit stage as ``linkcad kit``
 runs it (:func:`linkcad.kit.build.build_kit`: layers, solids, the check over
 32 alphas and the walk below the claim), what a user waits for before the
-files are written.
+files are written. "pairs" counts the body pairs intersected, "swept" the mates
+proven at every alpha by their swept ring instead (:mod:`linkcad.kit.swept`).
 """
 
 import time
 
 KIT_SUITE = (("cube", 200.0), ("sphere", 400.0), ("torus 10x5", 700.0))
 HEADER = (f"{'linkage':12} {'units':>5} {'parts':>6} {'model s':>8} {'solids s':>8} "
-          f"{'claim s':>8} {'check s':>8} {'pairs':>7} {'ms/pair':>8} {'ok':>3} "
+          f"{'claim s':>8} {'check s':>8} {'pairs':>7} {'swept':>6} {'ms/pair':>8} {'ok':>3} "
           f"{'alpha range':>17} {'stage s':>8}")
 
 
@@ -76,5 +77,6 @@ def format_row(r):
     rng = "claim: none" if r["claim"] is None else f"[{r['claim'][0]:.3f},{r['claim'][1]:.3f}]"
     return (f"{r['linkage']:12} {r['units']:5d} {r['instances']:6d} {r['model_s']:8.2f} "
             f"{r['solids_s']:8.2f} {r['claim_s']:8.2f} {r['check_s']:8.1f} {r['pairs']:7d} "
+            f"{r.get('pairs_swept', 0):6d} "
             f"{r['ms_per_pair']:8.3f} {'yes' if r['ok'] else 'NO':>3} {rng:>17} "
             f"{r.get('stage_s', float('nan')):8.1f}")
