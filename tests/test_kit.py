@@ -741,6 +741,32 @@ def test_hub_label_stays_on_its_boss_and_off_the_others():
             assert np.linalg.norm(pts - t[:, None] * q, axis=1).min() >= r - 1e-6
 
 
+def test_a_label_flat_that_splits_the_hub_moves_to_the_next_side():
+    """A hub of a rounded box's kit (bosses 179.14 deg apart): OCC's cut of the first flat
+    split it in two (845 + 226 mm^3 where 1,154 mm^3 was), and the kit failed. The label
+    goes to the next flat that cuts whole, one the label sheet also counts as engraved."""
+    from linkcad.kit.meshes import to_trimesh
+    from linkcad.kit.parts import Part
+    from linkcad.kit.solids import engraved, hub_label_places, hub_solid
+
+    a = np.radians(180 - 0.86)
+    params = {"pins": [[np.cos(a), -np.sin(np.radians(0.86)), 0.0], [-0.044, 0.999, 0.0],
+                       [1.0, 0.0, 0.0]], "boss_lengths": [11.8] * 3, "boss_radius": 3.5,
+              "pilot_hole": 2.5, "pilot_depth": 6.38}
+    bd = pytest.importorskip("build123d")
+    plain = hub_solid(params, None, HW)
+    (cx, cy, cz), xd, zd, length, _ = next(hub_label_places(params, HW))
+    first = plain - bd.Plane(origin=(cx, cy, cz), x_dir=xd, z_dir=zd) * bd.Pos(0, 0, 5) * \
+        bd.Box(length, 9, 10)
+    assert len(first.solids()) == 2  # (what OCC does with the first flat here)
+    labelled = hub_solid(params, "H10", HW)
+    assert len(labelled.solids()) == 1 and labelled.is_valid
+    assert 0 < plain.volume - labelled.volume < 0.05 * plain.volume
+    assert to_trimesh(labelled).is_watertight
+    part = Part("H10", "hub", params, 1)
+    assert engraved(part, HW)  # (no bag tag: the hub carries it)
+
+
 def test_triangulation_is_occs_own_as_build123d_reads_it():
     """``triangulation`` (OCC's STL writer) against build123d's ``tessellate`` (each node
     read through Python) on an engraved labelled hub: the same triangles, to float32."""

@@ -236,25 +236,40 @@ def hub_solid(params, label=None, hw=None):
     return _one_solid(solid, label or "hub")
 
 
-def _hub_label(bd, solid, params, label, hw):
-    place = hub_label_place(params, hw)
-    if place is None:  # (no room: the label sheet's bag tag carries it)
+def _hub_label(bd, solid, params, label, hw, flat=0.5, depth=0.3):
+    """The hub with its label on the first flat of :func:`hub_label_places` that OCC cuts
+    whole: one solid, no more removed than the flat and the text can hold (a boolean on
+    a few hubs' fused bosses splits them: bosses 179.1 deg apart, on one flat of 12)."""
+    r, v0 = params["boss_radius"], solid.volume
+    tried = 0
+    for (cx, cy, cz), xd, zd, length, size in hub_label_places(params, hw, flat):
+        tried += 1
+        plane = bd.Plane(origin=(cx, cy, cz), x_dir=xd, z_dir=zd)  # z: out of the flat
+        cut = solid - plane * bd.Pos(0, 0, 5) * bd.Box(length, 2 * r + 2, 10)
+        out = _engrave(bd, cut, label, size, depth, bd.Location(plane))
+        parts = out.solids() if hasattr(out, "solids") else [out]
+        if len(parts) == 1 and 0 <= v0 - out.volume <= length * (2 * r + 2) * (flat + depth):
+            return out
+    if not tried:  # (no room: the label sheet's bag tag carries it)
         return solid
-    (cx, cy, cz), xd, zd, length, size = place
-    r = params["boss_radius"]
-    flat = bd.Plane(origin=(cx, cy, cz), x_dir=xd, z_dir=zd)  # z: out of the flat
-    solid = solid - flat * bd.Pos(0, 0, 5) * bd.Box(length, 2 * r + 2, 10)
-    return _engrave(bd, solid, label, size, 0.3, bd.Location(flat))
+    raise LinkcadError(f"the label's flat splits the hub on all {tried} sides tried",
+                       item=label, fix="report this with the run's linkage.json")
 
 
 def hub_label_place(params, hw, flat=0.5):
-    """Where a hub's label goes: a flat on the side of a boss, clear of the others.
+    """The first of :func:`hub_label_places`, or None: then the label goes on the sheet's
+    bag tag instead."""
+    return next(hub_label_places(params, hw, flat), None)
+
+
+def hub_label_places(params, hw, flat=0.5):
+    """Where a hub's label can go: flats on the side of a boss, clear of the others.
 
     Tries each boss and 12 sides round it; the flat (``flat`` mm deep, from the
     core to the boss end) must stay ``hw.clearance`` away from every other
-    boss and leave room for the label. Returns ``(centre, x_dir, z_dir,
-    length, text size)`` of the flat (x along the pin, z across the flat's
-    depth) or None: then the label goes on the sheet's bag tag instead.
+    boss and leave room for the label. Yields ``(centre, x_dir, z_dir,
+    length, text size)`` of each flat (x along the pin, z across the flat's
+    depth), the one to use first.
     """
     r = params["boss_radius"]
     pins = [np.asarray(p, float) / np.linalg.norm(p) for p in params["pins"]]
@@ -283,8 +298,7 @@ def hub_label_place(params, hw, flat=0.5):
                     break
             if clear:
                 centre = (r - flat) * s + 0.5 * (r + L) * p
-                return tuple(centre), tuple(p), tuple(s), float(L - r), float(size)
-    return None
+                yield tuple(centre), tuple(p), tuple(s), float(L - r), float(size)
 
 
 def tube_solid(params, label=None, hw=None):
@@ -355,7 +369,8 @@ def _one_solid(shape, name):
     bd = _bd()
     solids = shape.solids() if hasattr(shape, "solids") else [shape]
     if len(solids) != 1:
-        raise LinkcadError(f"part geometry has {len(solids)} solids, expected 1", item=name)
+        raise LinkcadError(f"part geometry has {len(solids)} solids, expected 1", item=name,
+                           fix="report this with the run's linkage.json")
     solid = solids[0]
     if not solid.is_valid or solid.volume <= 0:
         raise LinkcadError("part geometry is not a valid solid", item=name,
