@@ -62,7 +62,8 @@ def _progress():
         now = time.perf_counter()
         if done == total or now - last["t"] > 1.0:
             last["t"] = now
-            end = "\n" if done == total else "\r"
+            # (a log gets lines: a line ended by \r would run into the next message)
+            end = "\n" if done == total or not sys.stderr.isatty() else "\r"
             print(f"  {stage}: {done}/{total}", end=end, file=sys.stderr, flush=True)
     return say
 
