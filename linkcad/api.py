@@ -199,16 +199,22 @@ def design_on(mesh, graph, hw, meta, source="graph", max_valence=4, surface_tol=
 
 
 def check_folds(linkage, hw, size=None):
-    """Refuse a linkage whose box grows as it folds; warn, with the size that folds,
-    about one that barely contracts."""
+    """Refuse an ideal-joint linkage whose box grows as it folds; warn, with the size that
+    folds, about one that barely contracts. With hardware a growing box is a warning: the
+    annealer can shorten its tracks (a flat star's normals thicken its box by up to 2 L:
+    1.008 -> 0.767 in 60 s), and ``build`` optimises it before the kit stage judges it."""
     from linkcad.errors import warn
     from linkcad.optimize.objective import FOLDS_BELOW, folded, folding_scale
 
     ratio = linkage.extra["contraction_ratio"]
     if not ratio <= 1 + 1e-9:
-        raise LinkcadError(f"the linkage's bounding box grows as it folds (contraction ratio "
-                           f"{ratio:.4f})", item="graph",
-                           fix="give the model more volume or shorter tracks (L)")
+        what = f"the linkage's bounding box grows as it folds (contraction ratio {ratio:.4f})"
+        if hw is None:
+            raise LinkcadError(what, item="graph",
+                               fix="give the model more volume or shorter tracks (L)")
+        warn(f"{what} (fix: 'linkcad optimize' shortens the tracks; 'linkcad build' "
+             "optimises it first)")
+        return
     ratio = folded(linkage)
     if ratio < FOLDS_BELOW or hw is None:
         return

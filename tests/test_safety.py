@@ -363,6 +363,24 @@ def test_a_ratio_above_one_is_refused():
         check_folds(Fake(), None)
 
 
+def test_a_growing_box_with_hardware_is_optimised_not_refused():
+    """With hardware the annealer can shorten the tracks of a box that grows (a flat
+    shape's): ``design`` warns and ``build`` optimises it first."""
+    from linkcad.api import check_folds
+    from linkcad.errors import LinkcadWarning
+    from linkcad.optimize.objective import rescue_samples
+
+    class Fake:
+        extra = {"contraction_ratio": 1.0456, "kit_contraction_ratio": 1.0084,
+                 "collision": {"alpha": 0.5}}
+        alpha_range = (0.1, 0.9)
+        n_units = 40
+
+    with pytest.warns(LinkcadWarning, match=r"grows as it folds .*1\.0456.*linkcad optimize"):
+        check_folds(Fake(), load_hardware("m3"))
+    assert rescue_samples(Fake()) > 0
+
+
 def test_a_design_that_cannot_fold_says_the_size_that_does(tmp_path, capsys):
     assert main(["design", "sphere", "--no-report", "-o", str(tmp_path / "s")]) == 0
     err = capsys.readouterr().err
