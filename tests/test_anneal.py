@@ -253,11 +253,9 @@ def test_sigint_writes_best_and_resumes(tmp_path):
     cmd = [sys.executable, "-m", "linkcad.cli"]
     subprocess.run(cmd + ["design", "ellipsoid", "--hardware", "none", "-o", str(run)],
                    check=True, env=env, capture_output=True)
-    # a shell that runs the tests in the background starts them with SIGINT ignored,
-    # which the child would inherit (and Python then keeps): give it the default back
+    # (SIGINT reaches it even under a runner that ignores it: conftest.pytest_configure)
     proc = subprocess.Popen(cmd + ["optimize", str(run), "--samples", "200000", "--segment", "50"],
-                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 120
     while not (run / "anneal.checkpoint.json").exists() and time.time() < deadline:
         time.sleep(0.2)

@@ -13,7 +13,8 @@ them or null, :mod:`linkcad.linkage.layers`),
 ``alpha_range`` (the range the kit claims), ``true_alpha_range``,
 ``contraction_ratio`` (model and solids), ``clearance`` (the alphas checked,
 the body pairs intersected, skipped as congruent to one intersected and proven
-at every alpha by their swept ring, and any findings) and ``plates``. :func:`read_parts` is its one reader.
+at every alpha by their swept ring, and any findings) and ``plates``.
+:func:`read_parts` is its one reader.
 """
 
 import json

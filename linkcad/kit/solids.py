@@ -240,10 +240,10 @@ def _hub_label(bd, solid, params, label, hw, flat=0.5, depth=0.3):
     """The hub with its label on the first flat of :func:`hub_label_places` that OCC cuts
     whole: one solid, no more removed than the flat and the text can hold (a boolean on
     a few hubs' fused bosses splits them: bosses 179.1 deg apart, on one flat of 12)."""
-    r, v0 = params["boss_radius"], solid.volume
-    tried = 0
+    r, v0, tried = params["boss_radius"], None, 0
     for (cx, cy, cz), xd, zd, length, size in hub_label_places(params, hw, flat):
         tried += 1
+        v0 = solid.volume if v0 is None else v0  # (a hub with no flat needs none)
         plane = bd.Plane(origin=(cx, cy, cz), x_dir=xd, z_dir=zd)  # z: out of the flat
         cut = solid - plane * bd.Pos(0, 0, 5) * bd.Box(length, 2 * r + 2, 10)
         out = _engrave(bd, cut, label, size, depth, bd.Location(plane))
