@@ -39,6 +39,31 @@ def test_compiled_polygon_distances_equal_the_numpy_reference():
     assert np.allclose(compiled(P, Q), poly_distances(P, Q), rtol=0, atol=1e-9)
 
 
+def test_compiled_crank_gaps_equal_the_numpy_reference():
+    """Cranked bars at a hub (random azimuths, layers and crank runs): the compiled gaps
+    equal numpy's, meeting, near and apart pairs all present."""
+    from linkcad.linkage.hubs import crank_elements, crank_gaps, crank_gaps_reference
+
+    rng = np.random.default_rng(5)
+    n = 300
+    hub = rng.uniform(LO, 30, n)
+    body = rng.choice([-1.0, 1.0], n) * rng.uniform(0.5 * PITCH, 2 * PITCH, n)
+    arm = rng.uniform(20, 80, n)
+    a1 = rng.uniform(5, 15, n)
+    a1[::7] = arm[::7]  # some left straight
+    el = crank_elements(hub, body, a1, a1 + rng.uniform(3, 12, n), arm, HW)
+    phis = rng.uniform(-np.pi, np.pi, n)
+    i, j = rng.integers(0, n, (2, 4000))
+    i, j = i[i != j], j[i != j]
+    ref = crank_gaps_reference(phis, el, i, j)
+    got = crank_gaps(phis, el, i, j)
+    assert np.array_equal(np.isfinite(got), np.isfinite(ref))
+    fin = np.isfinite(ref)
+    assert np.allclose(got[fin], ref[fin], rtol=0, atol=1e-9)
+    assert np.mean(ref <= 0) > 0.05 and np.mean(fin & (ref > 0)) > 0.05 and np.mean(~fin) > 0.05
+    assert crank_gaps(phis, el, i[:0], j[:0]).shape == (0,)
+
+
 def test_pair_clearances_equal_hub_clearance_on_both_hubs():
     """The compiled pairs equal their numpy reference and the hub check's own loop."""
     from linkcad.linkage.stagger import pair_clearances_reference

@@ -109,3 +109,33 @@ def pair_gaps(phi_i, D_i, phi_j, D_j, b, c_rel, t, g, pitch):
                 best = min(best, _distance(ej[a], ei[3]))
         out[k] = best
     return out
+
+
+@njit(cache=True)
+def crank_gaps(phis, elements, i, j):
+    """:func:`linkcad.linkage.hubs.crank_gaps_reference` compiled: per pair, the smallest
+    distance between bar i's ramp and body (elements 1, 2) and bar j's four capsules,
+    each turned to its bar's azimuth (inf where their boxes are apart), (P,) float, mm."""
+    n = i.shape[0]
+    out = np.full(n, np.inf)
+    P, Q = np.empty((4, 2)), np.empty((4, 2))
+    for k in range(n):
+        a, b = i[k], j[k]
+        ca, sa, cb, sb = np.cos(phis[a]), np.sin(phis[a]), np.cos(phis[b]), np.sin(phis[b])
+        best = np.inf
+        for ei in range(1, 3):
+            for v in range(4):
+                x, y = elements[a, ei, v, 0], elements[a, ei, v, 1]
+                P[v, 0], P[v, 1] = x * ca - y * sa, x * sa + y * ca
+            for ej in range(4):
+                for v in range(4):
+                    x, y = elements[b, ej, v, 0], elements[b, ej, v, 1]
+                    Q[v, 0], Q[v, 1] = x * cb - y * sb, x * sb + y * cb
+                if (min(P[0, 0], P[1, 0], P[2, 0], P[3, 0]) > max(Q[0, 0], Q[1, 0], Q[2, 0], Q[3, 0])
+                        or min(Q[0, 0], Q[1, 0], Q[2, 0], Q[3, 0]) > max(P[0, 0], P[1, 0], P[2, 0], P[3, 0])
+                        or min(P[0, 1], P[1, 1], P[2, 1], P[3, 1]) > max(Q[0, 1], Q[1, 1], Q[2, 1], Q[3, 1])
+                        or min(Q[0, 1], Q[1, 1], Q[2, 1], Q[3, 1]) > max(P[0, 1], P[1, 1], P[2, 1], P[3, 1])):
+                    continue
+                best = min(best, _distance(P, Q))
+        out[k] = best
+    return out

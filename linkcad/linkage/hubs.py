@@ -235,10 +235,11 @@ def crank_elements(c_hub, c_body, a1, a2, arm, hw):
     return np.stack([pad, ramp, body, pin], axis=1)
 
 
-def crank_gaps(phis, elements, i, j):
+def crank_gaps_reference(phis, elements, i, j):
     """Smallest distance between bar i's ramp and body and bar j's capsules (pad, ramp,
     body, pin), per pair, in the plane across their node's track at alpha = 1 (<= 0:
-    they meet; inf where their boxes are apart).
+    they meet; inf where their boxes are apart): numpy, the twin of the compiled
+    :func:`crank_gaps`.
 
     Parameters
     ----------
@@ -261,11 +262,20 @@ def crank_gaps(phis, elements, i, j):
     near = np.all((lo[I, KI] <= hi[J, KJ]) & (lo[J, KJ] <= hi[I, KI]), axis=1)
     d = np.full(len(I), np.inf)
     if np.any(near):
-        from linkcad.linkage.hub_kernels import poly_distances as compiled
-
-        d[near] = compiled(np.ascontiguousarray(placed[I[near], KI[near]]),
-                           np.ascontiguousarray(placed[J[near], KJ[near]]))
+        d[near] = poly_distances(np.ascontiguousarray(placed[I[near], KI[near]]),
+                                 np.ascontiguousarray(placed[J[near], KJ[near]]))
     return d.reshape(len(i), len(ki)).min(axis=1) if len(i) else d
+
+
+def crank_gaps(phis, elements, i, j):
+    """:func:`crank_gaps_reference` compiled (:func:`linkcad.linkage.hub_kernels.crank_gaps`):
+    an optimiser asks it of every sample."""
+    from linkcad.linkage.hub_kernels import crank_gaps as compiled
+
+    if not len(i):
+        return np.full(0, np.inf)
+    return compiled(np.ascontiguousarray(phis, float), np.ascontiguousarray(elements, float),
+                    np.ascontiguousarray(i, np.int64), np.ascontiguousarray(j, np.int64))
 
 
 def min_offset(hw, pitch):
