@@ -468,20 +468,28 @@ def parts_box(linkage, model, alpha, bar_z=None, st=None):
     """Bounding box of the modelled parts at alpha (joints, bars, hardware axes with their
     radii), ((3,), (3,)) float, mm: the box the kit's parts fill, to within the capsules'
     margin. ``st``: the :func:`rows`, when the caller has them."""
-    O, A, B, edge, joint, seg, seg_r, n_arms, K = (rows(linkage, model, bar_z)
-                                                   if st is None else st)[:9]
-    s = np.sqrt(max(0.0, 1.0 - alpha * alpha))
-    X = linkage.center + O + alpha * A + s * B
-    rad = np.full(len(X), float(model.radius))
+    st = rows(linkage, model, bar_z) if st is None else st
+    return parts_boxes(linkage, model, [alpha], st)[0]
+
+
+def parts_boxes(linkage, model, alphas, st):
+    """:func:`parts_box` at each of ``alphas`` from one :func:`rows`, [((3,), (3,))]."""
+    O, A, B, edge, joint, seg, seg_r, n_arms, K = st[:9]
+    rad = np.full(len(O), float(model.radius))
     if len(seg):
         np.maximum.at(rad, seg[:, 0], seg_r)
         np.maximum.at(rad, seg[:, 1], seg_r)
-    return (X - rad[:, None]).min(axis=0), (X + rad[:, None]).max(axis=0)
+    out = []
+    for alpha in alphas:
+        s = np.sqrt(max(0.0, 1.0 - alpha * alpha))
+        X = linkage.center + O + alpha * A + s * B
+        out.append(((X - rad[:, None]).min(axis=0), (X + rad[:, None]).max(axis=0)))
+    return out
 
 
 def parts_ratio(linkage, model, alpha, bar_z=None, st=None):
     """V(parts at alpha) / V(parts at alpha_max) of :func:`parts_box`."""
     st = rows(linkage, model, bar_z) if st is None else st
-    lo, hi = parts_box(linkage, model, alpha, st=st)
-    lo1, hi1 = parts_box(linkage, model, float(linkage.alpha_range[1]), st=st)
+    (lo, hi), (lo1, hi1) = parts_boxes(linkage, model, [alpha, float(linkage.alpha_range[1])],
+                                       st)
     return float(np.prod(hi - lo) / np.prod(hi1 - lo1))

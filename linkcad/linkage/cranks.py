@@ -106,10 +106,18 @@ def pins_along(linkage, hub):
 
     ``hub``: (B,) each bar's hub layer (its sign gives its pin's direction).
     """
+    sg = np.sign(np.asarray(hub, float))  # (kept: a sample asks it three times)
+    lk = linkage
+    return cached("pins_along", (sg, lk.unit_tracks, lk.track_node, lk.n, lk.v, lk.p,
+                                 lk.unit_hinge, lk.plane_normal, lk.bar_unit),
+                  lambda: _pins_along(linkage, sg))
+
+
+def _pins_along(linkage, sg):
     m, _ = unit_directions(linkage)
     u = linkage.bar_unit
     g = _node_groups(node_track_of_units(linkage)[u])  # (groups, G): a node's bars
-    pin = linkage.plane_normal[u] * np.sign(np.asarray(hub, float))[:, None]
+    pin = linkage.plane_normal[u] * sg[:, None]
     have = g >= 0
     gb = np.maximum(g, 0)
     near = have[:, :, None] & have[:, None, :] & (u[gb][:, :, None] != u[gb][:, None, :])
