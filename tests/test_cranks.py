@@ -227,3 +227,50 @@ def test_an_angulated_bars_other_end_stays_flat_beside_the_crank():
     flat = to_trimesh(part_solid(Part("F", "bar", {k: v for k, v in params.items()
                                                      if k != "crank"}), HW, engraved=False))
     assert abs(mesh.volume - flat.volume) < 0.15 * flat.volume
+
+
+def test_crank_clashes_kept_between_samples_equal_asking_afresh():
+    """An optimiser's memo (a node whose bars' features are its last call's keeps its
+    answer) gives what a fresh call gives, over samples that change one node's offset at a
+    time, revert, and leave some nodes clashing and others not."""
+    import linkcad
+    from linkcad.linkage import cranks
+    from linkcad.linkage.layers import body_layers, hub_layers
+    from linkcad.linkage.nodes import node_arms, node_sides
+
+    d = linkcad.design("ellipsoid", size=300, hardware="m3")
+    lk = d.linkage
+    m = JointModel.following(lk, d.hardware)
+    chi, D0 = m.chirality, m.offsets(lk)
+    node_tracks = np.flatnonzero(lk.track_node >= 0)
+    rng = np.random.default_rng(2)
+    scale = np.where(rng.random(lk.n_tracks) < 0.5, 0.2, 1.0)
+    memo, asked, answers, states = {}, [], set(), []
+    gaps = cranks.crank_gaps
+
+    def spy(phis, el, i, j):
+        asked.append(len(i))
+        return gaps(phis, el, i, j)
+
+    cranks.crank_gaps = spy
+    try:
+        for step in range(14):
+            if step % 5 == 4:
+                scale = states[-3].copy()  # back to an earlier sample
+            else:
+                t = rng.choice(node_tracks)
+                scale = scale.copy()
+                scale[t] = 1.2 - scale[t]
+            states.append(scale)
+            D = D0 * scale
+            args = (lk, chi, hub_layers(lk, D, m.pitch, chi, None),
+                    body_layers(lk, m.pitch, chi), node_sides(lk), node_arms(lk),
+                    np.zeros(lk.n_units, bool), d.hardware)
+            kept = cranks.crank_clashes(*args, memo=memo)
+            fresh = cranks.crank_clashes(*args)
+            assert np.array_equal(kept, fresh), step
+            answers.add(fresh.tobytes())
+    finally:
+        cranks.crank_gaps = gaps
+    assert len(answers) > 3  # the samples differ in which nodes clash
+    assert 0 < min(asked[2::2]) < max(asked[1::2])  # kept nodes were not asked again

@@ -216,9 +216,8 @@ def crank_clashes(linkage, chirality, hub, body, side, arm, straight, hw, memo=N
     ``memo``: a dict kept between calls (an optimiser's samples): a node whose bars'
     azimuths and crank outlines are those of its last call keeps its answer.
     """
-    out = np.zeros(linkage.n_units, bool)
     if np.all(straight):
-        return out
+        return np.zeros(linkage.n_units, bool)
     m, _ = unit_directions(linkage)
     k = node_track_of_units(linkage)
     u = linkage.bar_unit
@@ -231,31 +230,43 @@ def crank_clashes(linkage, chirality, hub, body, side, arm, straight, hw, memo=N
     a1, a2 = crank_run(hub, body, side, arm, hw, pins_along(linkage, hub))
     sg = np.sign(hub)
     el = crank_elements(np.abs(hub), body * sg, np.where(straight[u], arm, a1), a2, arm, hw)
-    nodes, bad_nodes, keys = np.unique(kb), [], {}
+    feats = np.column_stack([phis, el.reshape(len(phis), -1), straight[u], u])
+    todo = np.ones(len(kb), bool)
+    last = None if memo is None else memo.get("last")
+    if last is not None and last[0].shape == feats.shape and np.array_equal(last[1], kb):
+        # a node whose bars' features are its last call's keeps its answer
+        todo = np.zeros(linkage.n_tracks, bool)
+        todo[kb[np.any(feats != last[0], axis=1)]] = True
+        todo = todo[kb]
+    i, j = _node_pairs(kb, u)  # bars of two units at one node, lexsorted
+    keep = ~straight[u][i] & todo[i]
+    i, j = i[keep], j[keep]
+    bad = crank_gaps(phis, el, i, j) <= 0.0 if len(i) else np.zeros(0, bool)
+    bad_track = np.zeros(linkage.n_tracks, bool)
+    if not todo.all():
+        bad_track = last[2].copy()
+        bad_track[kb[todo]] = False
+    bad_track[kb[i[bad]]] = True
     if memo is not None:
-        feats = np.column_stack([phis, el.reshape(len(phis), -1), straight[u], u])
-        order = np.argsort(kb, kind="stable")
-        split = np.split(order, np.flatnonzero(np.diff(kb[order])) + 1)
-        keys = {int(kb[g[0]]): feats[g].tobytes() for g in split}
-        known = [t for t in nodes if memo.get(int(t), (None,))[0] == keys[int(t)]]
-        bad_nodes = [t for t in known if memo[int(t)][1]]
-        nodes = np.setdiff1d(nodes, known)
-    todo = np.isin(kb, nodes)
-    g = _node_groups(kb)  # the pairs of bars of two units at one node, i cranked
+        memo["last"] = (feats, kb.copy(), bad_track)
+    return bad_track[k]
+
+
+def _node_pairs(kb, u):
+    """(i, j) int: the ordered pairs of bars of two units at one node (``kb``: each bar's
+    node track, ``u``: its unit), lexsorted by (i, j) (topology only)."""
+    return cached("node_pairs", (kb, u), lambda: _pairs_of(kb, u))
+
+
+def _pairs_of(kb, u):
+    g = _node_groups(kb)
     gi, gj = g[:, :, None], g[:, None, :]
     ok = (gi >= 0) & (gj >= 0)
     gi, gj = np.broadcast_to(gi, ok.shape)[ok], np.broadcast_to(gj, ok.shape)[ok]
-    keep = (u[gi] != u[gj]) & ~straight[u][gi] & todo[gi]
+    keep = u[gi] != u[gj]
     i, j = gi[keep], gj[keep]
-    o = np.lexsort((j, i))  # the order of the dense form's nonzero
-    i, j = i[o], j[o]
-    bad = crank_gaps(phis, el, i, j) <= 0.0 if len(i) else np.zeros(0, bool)
-    new_bad = np.unique(kb[i[bad]])
-    if memo is not None:
-        for t in nodes:
-            memo[int(t)] = (keys[int(t)], bool(np.isin(t, new_bad)))
-    out[np.isin(k, np.r_[np.asarray(bad_nodes, int), new_bad])] = True
-    return out
+    o = np.lexsort((j, i))
+    return i[o].astype(np.int64), j[o].astype(np.int64)
 
 
 def bent_off_plane(linkage, tol):
