@@ -169,3 +169,14 @@ def test_memo_answers_for_the_same_bytes_only_and_read_only():
     assert memo("test_memo", (a,), lambda: make(a), extra="m4") is not first  # extra counts
     with pytest.raises(ValueError):
         first[0][0] = 0.0  # read-only: a caller cannot corrupt the next sample's answer
+
+
+def test_vectors_cross_is_numpys_to_the_bit_broadcast_included():
+    from linkcad.vectors import cross
+
+    rng = np.random.default_rng(4)
+    a, b = rng.normal(size=(50, 3)), rng.normal(size=(50, 3))
+    assert np.array_equal(cross(a, b), np.cross(a, b))
+    assert np.array_equal(cross(a[0], b), np.cross(a[0], b))
+    A = rng.normal(size=(4, 5, 3))
+    assert np.array_equal(cross(A, b[:5]), np.cross(A, b[:5]))

@@ -7,17 +7,11 @@ edge must be coplanar, ``(n_i x n_j) . (p_i - p_j) = 0``.
 import numpy as np
 
 from linkcad.errors import LinkcadError
+from linkcad.vectors import cross
 
 
 class TracksError(LinkcadError):
     """The graph's tracks cannot be made coplanar (an edge too many, or badly placed)."""
-
-
-def _cross(a, b):
-    """Row-wise cross product of (m, 3) arrays (np.cross costs more than this math)."""
-    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
-    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
-    return np.column_stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
 def coplanarity_residuals(points, edges, normals):
@@ -35,15 +29,15 @@ def coplanarity_residuals(points, edges, normals):
         ``(n_i x n_j) . (p_i - p_j)``.
     """
     i, j = edges[:, 0], edges[:, 1]
-    return np.einsum("ij,ij->i", _cross(normals[i], normals[j]), points[i] - points[j])
+    return np.einsum("ij,ij->i", cross(normals[i], normals[j]), points[i] - points[j])
 
 
 def _tangent_basis(n):
     """(n, 3), (n, 3): two unit vectors orthogonal to each row of n."""
     helper = np.where(np.abs(n[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]])
-    t1 = _cross(n, np.broadcast_to(helper, n.shape))
+    t1 = cross(n, np.broadcast_to(helper, n.shape))
     t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
-    return t1, _cross(n, t1)
+    return t1, cross(n, t1)
 
 
 def expanding_directions(points, edges, normals, tol=None, max_iter=60, free=None):
@@ -185,7 +179,7 @@ def _jacobian(points, edges, n, fid, col):
     rows = np.arange(len(edges))
     t1, t2 = _tangent_basis(n[fid])
     J = np.zeros((len(edges), 2 * len(fid)))
-    for ends, g in ((i, _cross(n[j], d)), (j, _cross(d, n[i]))):  # dr/dn_end
+    for ends, g in ((i, cross(n[j], d)), (j, cross(d, n[i]))):  # dr/dn_end
         ok = col[ends] >= 0
         c = col[ends[ok]]
         J[rows[ok], 2 * c] += np.einsum("ij,ij->i", g[ok], t1[c])

@@ -16,6 +16,7 @@ import numpy as np
 from linkcad.linkage.hubs import capsule_sizes, crank_elements, crank_gaps
 from linkcad.linkage.memo import memo as cached  # (crank_clashes has a "memo" of its own)
 from linkcad.linkage.nodes import node_track_of_units, unit_directions
+from linkcad.vectors import cross
 
 #: The ramp of a bar's crank (:mod:`linkcad.linkage.layers`) rises at this slope, deg.
 CRANK_SLOPE = 60.0
@@ -225,7 +226,7 @@ def crank_clashes(linkage, chirality, hub, body, side, arm, straight, hw, memo=N
     first = np.full(linkage.n_tracks, -1)
     first[k[::-1]] = np.arange(linkage.n_units)[::-1]  # a reference unit per node track
     e1 = m[first[kb]]
-    e2 = np.cross(linkage.n[kb], e1)
+    e2 = cross(linkage.n[kb], e1)
     phis = chirality[kb] * np.arctan2(np.sum(m[u] * e2, 1), np.sum(m[u] * e1, 1))
     a1, a2 = crank_run(hub, body, side, arm, hw, pins_along(linkage, hub))
     sg = np.sign(hub)
@@ -362,5 +363,5 @@ def _partner_angle(linkage, lb, lk, ub, uf, alpha):
     p = e[ends[lb, lk, 0], (ends[lb, lk, 1] + 1) // 2] - h
     q = e[ends[ub, uf, 0], (ends[ub, uf, 1] + 1) // 2] - h
     nrm = linkage.plane_normal[linkage.bar_unit[lb]]
-    psi = np.arctan2(np.einsum("ij,ij->i", np.cross(p, q), nrm), np.einsum("ij,ij->i", p, q))
+    psi = np.arctan2(np.einsum("ij,ij->i", cross(p, q), nrm), np.einsum("ij,ij->i", p, q))
     return psi, np.linalg.norm(p, axis=1), np.linalg.norm(q, axis=1)

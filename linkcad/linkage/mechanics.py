@@ -23,6 +23,7 @@ intersection of its units' first feasible theta intervals.
 import numpy as np
 
 from linkcad.errors import LinkcadError
+from linkcad.vectors import cross
 
 
 def _rot(vec, ang):
@@ -49,7 +50,7 @@ def unit_frames(linkage):
     a0 = linkage.p[u_tr[:, 0]] - h
     a1 = linkage.p[u_tr[:, 1]] - h
     e1 = a0 / np.linalg.norm(a0, axis=1, keepdims=True)
-    e2 = np.cross(linkage.plane_normal, e1)
+    e2 = cross(linkage.plane_normal, e1)
     out = np.zeros((len(u_tr), 2, 2))
     out[:, 0, 0] = np.linalg.norm(a0, axis=1)
     out[:, 1, 0] = np.einsum("ij,ij->i", a1, e1)

@@ -9,6 +9,7 @@ import numpy as np
 
 from linkcad.errors import LinkcadError
 from linkcad.linkage.memo import memo
+from linkcad.vectors import cross
 
 
 def unit_vectors(v):
@@ -44,7 +45,7 @@ def _unit_directions(linkage):
     n = linkage.n[k]
     d = linkage.v[linkage.unit_hinge] - linkage.p[k]
     m = unit_vectors(d - np.sum(d * n, axis=1, keepdims=True) * n)
-    return m, np.cross(n, m)
+    return m, cross(n, m)
 
 
 def node_sides(linkage):
@@ -117,7 +118,7 @@ def unit_azimuths(linkage, units, chirality):
     u = np.where(valid, units, 0)
     t = node_track_of_units(linkage)[u[:, 0]]
     e1 = m[u[:, 0]]
-    e2 = np.cross(linkage.n[t], e1)
+    e2 = cross(linkage.n[t], e1)
     az = np.arctan2(np.einsum("nvk,nk->nv", m[u], e2), np.einsum("nvk,nk->nv", m[u], e1))
     return np.where(valid, np.asarray(chirality, float)[t][:, None] * az, np.nan)
 
