@@ -135,6 +135,7 @@ class ContactSearch:
 
     def __init__(self, st, p0, end, hits):
         self.rows, self.p0, self.end = st, p0, end
+        self.key_order = None  # the keys' argsorts, once a sample asks (a base is asked often)
         self.hits = np.asarray(hits, float).reshape(-1, 3)
 
     @property
@@ -154,13 +155,15 @@ class ContactSearch:
         if st[8] != old[8]:
             return None
         (rk, bk), (ork, obk) = st[10], old[10]
-        r = _index(ork, rk)
+        if self.key_order is None:
+            self.key_order = (np.argsort(ork, kind="stable"), np.argsort(obk, kind="stable"))
+        r = _index(ork, rk, self.key_order[0])
         ok = r >= 0
         rc = np.maximum(r, 0)
         row = ~ok | np.any((st[0] != old[0][rc]) | (st[1] != old[1][rc]) | (st[2] != old[2][rc]),
                            axis=1) | (st[3] != old[3][rc]) | (st[4] != old[4][rc])
         K = st[8]
-        b = _index(obk, bk)
+        b = _index(obk, bk, self.key_order[1])
         seg, oseg = st[5], old[5]
         box = np.empty(len(bk), np.bool_)
         box[:K] = row[:K]
@@ -171,9 +174,10 @@ class ContactSearch:
         return box, _index(bk, obk)
 
 
-def _index(keys, wanted):
-    """Index in ``keys`` of each of ``wanted`` (-1 where absent), (n,) int."""
-    o = np.argsort(keys, kind="stable")
+def _index(keys, wanted, order=None):
+    """Index in ``keys`` of each of ``wanted`` (-1 where absent), (n,) int; ``order``:
+    ``keys``' stable argsort, when known."""
+    o = np.argsort(keys, kind="stable") if order is None else order
     s = keys[o]
     i = np.minimum(np.searchsorted(s, wanted), max(len(s) - 1, 0))
     if not len(s):
@@ -254,14 +258,16 @@ def _sweep_range(st, model, p0, p1, intervals, changed, collect=True):
     return p1, np.zeros((0, 3))
 
 
-def overlap_depth(linkage, model, alpha, bar_z=None):
+def overlap_depth(linkage, model, alpha, bar_z=None, st=None):
     """Summed overlap (reach - distance) of the joints, joints on bars and thick bars
     that overlap at alpha, mm (0: none).
 
     Where they already overlap at alpha_max the earliest contact is flat in
     the linkage's shape; this measure tells an optimiser which way is apart.
+    ``st``: the :func:`linkcad.collision.thick_parts.rows`, when the caller has them.
     """
-    O, A, B, edge, joint, seg, seg_r, n_arms, K = rows(linkage, model, bar_z)[:9]
+    O, A, B, edge, joint, seg, seg_r, n_arms, K = (rows(linkage, model, bar_z)
+                                                   if st is None else st)[:9]
     phi = float(np.arccos(np.clip(alpha, 0.0, 1.0)))
     lo, hi = joint_boxes(O, A, B, K, seg, seg_r, phi, phi, model.radius)
     return float(sweep(O, A, B, lo, hi, edge, joint, seg, seg_r, n_arms, model.radius,

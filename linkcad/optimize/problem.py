@@ -223,7 +223,8 @@ def evaluate(problem, P, L, n, objective, base=None):
         if a_j is not None and (alpha is None or a_j > alpha):
             alpha = a_j
             if a_j >= a_hi:
-                stuck = overlap_depth(link, problem.joints, a_hi, z) / (2 * problem.joints.radius)
+                stuck = overlap_depth(link, problem.joints, a_hi, st=contact.rows) / (
+                    2 * problem.joints.radius)
                 if stuck > problem.stuck_limit:
                     return None, "joints"
     a = link.alpha_range[0] if alpha is None else alpha
