@@ -548,6 +548,10 @@ def test_incremental_joint_contact_equals_the_full_search(name):
             assert inc[2] == full[2]
         st = thick_parts.rows(s.linkage, problem.joints, z)
         corr = base.contact.moved(st)
+        twin = base.contact.moved(st, compiled=False)  # the numpy form
+        assert (corr is None) == (twin is None)
+        if corr is not None:
+            assert np.array_equal(corr[0], twin[0]) and np.array_equal(corr[1], twin[1])
         reused += corr is not None and not corr[0].all()
         relaid += len(st[0]) != len(base.contact.rows[0])  # a bar end cranked or straightened
     assert reused >= 0.9 * len(pairs)  # the cache was used, not bypassed, across layouts too
@@ -680,3 +684,12 @@ def test_compiled_part_boxes_equal_the_numpy_reference():
         got = jk.joint_boxes(O, A, B, K, seg, seg_r, u, w, model.radius)
         for g, x in zip(got, want):
             np.testing.assert_allclose(g, x, rtol=0, atol=1e-9)
+    # the parts' box at a pose (the kit's ratio), compiled and numpy
+    st = thick_parts.rows(d.linkage, model)
+    alphas = [0.3, 0.65, float(d.linkage.alpha_range[1]), 1.0]
+    got = thick_parts.parts_boxes(d.linkage, model, alphas, st)
+    want = thick_parts.parts_boxes(d.linkage, model, alphas, st, compiled=False)
+    for (g0, g1), (w0, w1) in zip(got, want):
+        np.testing.assert_allclose(g0, w0, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(g1, w1, rtol=0, atol=1e-9)
+    assert not np.allclose(got[0][1] - got[0][0], got[2][1] - got[2][0])  # it folds

@@ -143,13 +143,15 @@ class ContactSearch:
         """The earliest contact (phi, i, j), or (inf, -1, -1)."""
         return _earliest(self.hits)
 
-    def moved(self, st):
+    def moved(self, st, compiled=True):
         """(N,) bool per box of ``st`` (particles, then segments) whose part is new or
         differs from this search's, and (M,) int, the index in ``st`` of each of this
         search's boxes (-1: gone); or None for another topology (search afresh).
 
         Boxes correspond by their keys (:func:`linkcad.collision.thick_parts.rows`), so
         that a sample which cranks or straightens a bar end keeps what the others proved.
+        ``compiled``: compare by :func:`linkcad.collision.joint_kernels.moved_boxes`
+        (else numpy, its twin).
         """
         old = self.rows
         if st[8] != old[8]:
@@ -158,12 +160,17 @@ class ContactSearch:
         if self.key_order is None:
             self.key_order = (np.argsort(ork, kind="stable"), np.argsort(obk, kind="stable"))
         r = _index(ork, rk, self.key_order[0])
+        K = st[8]
+        b = _index(obk, bk, self.key_order[1])
+        if compiled:
+            from linkcad.collision.joint_kernels import moved_boxes
+
+            box = moved_boxes(*st[:7], *old[:5], *old[5:7], r, b, K)
+            return box, _index(bk, obk)
         ok = r >= 0
         rc = np.maximum(r, 0)
         row = ~ok | np.any((st[0] != old[0][rc]) | (st[1] != old[1][rc]) | (st[2] != old[2][rc]),
                            axis=1) | (st[3] != old[3][rc]) | (st[4] != old[4][rc])
-        K = st[8]
-        b = _index(obk, bk, self.key_order[1])
         seg, oseg = st[5], old[5]
         box = np.empty(len(bk), np.bool_)
         box[:K] = row[:K]

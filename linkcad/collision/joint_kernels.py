@@ -374,3 +374,47 @@ def joint_boxes(O, A, B, K, seg, seg_r, p0, p1, r_joint):
             lo[K + m, d] = min(plo[a, d], plo[b, d]) - w
             hi[K + m, d] = max(phi_[a, d], phi_[b, d]) + w
     return lo, hi
+
+
+@njit(cache=True)
+def parts_extent(O, A, B, rad, center, alpha):
+    """Bounding box of the rows ``center + O + alpha A + sqrt(1 - alpha^2) B``, each
+    inflated by its radius ``rad`` (N,): (3,) lo and hi, mm (the numpy twin is
+    :func:`linkcad.collision.thick_parts.parts_boxes` with ``compiled=False``)."""
+    s = np.sqrt(max(0.0, 1.0 - alpha * alpha))
+    lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+    for k in range(O.shape[0]):
+        for d in range(3):
+            x = center[d] + O[k, d] + alpha * A[k, d] + s * B[k, d]
+            lo[d] = min(lo[d], x - rad[k])
+            hi[d] = max(hi[d], x + rad[k])
+    return lo, hi
+
+
+@njit(cache=True)
+def moved_boxes(O, A, B, edge, joint, seg, seg_r, oO, oA, oB, oedge, ojoint, oseg, oseg_r,
+                r, b, K):
+    """Per box (particles, then segments), whether its part is new or differs from the
+    old search's (:meth:`linkcad.collision.joint_ccd.ContactSearch.moved`, whose numpy
+    form is its twin): ``r`` the old index of each row (-1: new), ``b`` of each box."""
+    n = O.shape[0]
+    row = np.empty(n, np.bool_)
+    for k in range(n):
+        q = r[k]
+        if q < 0:
+            row[k] = True
+            continue
+        diff = edge[k] != oedge[q] or joint[k] != ojoint[q]
+        for d in range(3):
+            diff = diff or O[k, d] != oO[q, d] or A[k, d] != oA[q, d] or B[k, d] != oB[q, d]
+        row[k] = diff
+    S = seg.shape[0]
+    box = np.empty(K + S, np.bool_)
+    for k in range(K):
+        box[k] = row[k]
+    for m in range(S):
+        q = b[K + m] - K
+        same = q >= 0 and seg_r[m] == oseg_r[q] and r[seg[m, 0]] == oseg[q, 0] and \
+            r[seg[m, 1]] == oseg[q, 1]
+        box[K + m] = not same or row[seg[m, 0]] or row[seg[m, 1]]
+    return box

@@ -472,13 +472,20 @@ def parts_box(linkage, model, alpha, bar_z=None, st=None):
     return parts_boxes(linkage, model, [alpha], st)[0]
 
 
-def parts_boxes(linkage, model, alphas, st):
-    """:func:`parts_box` at each of ``alphas`` from one :func:`rows`, [((3,), (3,))]."""
+def parts_boxes(linkage, model, alphas, st, compiled=True):
+    """:func:`parts_box` at each of ``alphas`` from one :func:`rows`, [((3,), (3,))];
+    ``compiled``: by :func:`linkcad.collision.joint_kernels.parts_extent` (else numpy,
+    its twin)."""
     O, A, B, edge, joint, seg, seg_r, n_arms, K = st[:9]
     rad = np.full(len(O), float(model.radius))
     if len(seg):
         np.maximum.at(rad, seg[:, 0], seg_r)
         np.maximum.at(rad, seg[:, 1], seg_r)
+    if compiled:
+        from linkcad.collision.joint_kernels import parts_extent
+
+        c = np.asarray(linkage.center, float)
+        return [parts_extent(O, A, B, rad, c, float(alpha)) for alpha in alphas]
     out = []
     for alpha in alphas:
         s = np.sqrt(max(0.0, 1.0 - alpha * alpha))
