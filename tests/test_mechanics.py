@@ -48,3 +48,21 @@ def test_extremes_only_keeps_the_extremes():
     assert fast[0].max() == full[0].max() and fast[1].min() == full[1].min()
     # the rest are feasible grid values: never wider than the refined range
     assert (fast[0] >= full[0]).all() and (fast[1] <= full[1]).all()
+
+
+def test_compiled_theta_ranges_equal_the_numpy_form_to_the_bit():
+    """One kernel (grid and both bisections) against the numpy search, on the sphere's
+    units and on random arms: open, blocked at both ends, and blocked at every angle."""
+    rng = np.random.default_rng(8)
+    frames = np.concatenate([unit_frames(builtin_linkage("sphere")),
+                             rng.uniform(-40, 40, (400, 2, 2))])
+    frames[-400:, 0, 1] = 0.0  # arm 0 along e1, as unit_frames gives it
+    frames[-400:, 0, 0] = np.abs(frames[-400:, 0, 0])
+    for samples, refine in ((180, 40), (720, 50)):
+        got = unit_theta_ranges(frames, HW, samples, refine)
+        want = unit_theta_ranges(frames, HW, samples, refine, compiled=False)
+        for g, w in zip(got, want):
+            assert np.array_equal(g, w, equal_nan=True)
+    lo, hi = got
+    assert np.isnan(lo).sum() > 5 and (lo > 0).sum() > 50 and (hi < np.pi).sum() > 50
+    assert (hi == np.pi).sum() > 5  # open to the end of the grid

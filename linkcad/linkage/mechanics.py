@@ -115,7 +115,8 @@ def clearance_margin_reference(frames, theta, hardware):
     return m
 
 
-def unit_theta_ranges(frames, hardware, samples=720, refine=50, extremes_only=False):
+def unit_theta_ranges(frames, hardware, samples=720, refine=50, extremes_only=False,
+                      compiled=True):
     """Per unit, the first feasible run of theta, refined by bisection.
 
     Parameters
@@ -127,6 +128,10 @@ def unit_theta_ranges(frames, hardware, samples=720, refine=50, extremes_only=Fa
         Refine only the units whose grid bracket holds the largest theta_lo or
         the smallest theta_hi (the others keep their last feasible grid
         value); ``max(theta_lo)`` and ``min(theta_hi)`` are unchanged.
+    compiled : bool
+        Without ``extremes_only``: the whole search in one kernel
+        (:func:`linkcad.linkage.mechanics_kernels.theta_ranges`; the numpy form is its
+        twin, to the bit).
 
     Returns
     -------
@@ -135,6 +140,11 @@ def unit_theta_ranges(frames, hardware, samples=720, refine=50, extremes_only=Fa
     """
     U = len(frames)
     grid = np.linspace(0.0, np.pi, samples + 1)
+    if compiled and not extremes_only:
+        from linkcad.linkage.mechanics_kernels import theta_ranges
+
+        return theta_ranges(np.require(frames, float, "CW"), grid, int(refine),
+                            *_sizes(hardware))
     ok = clearance_margin(frames, np.broadcast_to(grid, (U, len(grid))), hardware) >= 0
     lo_idx = ok.argmax(axis=1)
     after = ok & (np.arange(len(grid)) >= lo_idx[:, None])

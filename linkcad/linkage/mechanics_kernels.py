@@ -73,3 +73,47 @@ def bisect(frames, lo, hi, want_ok_at_hi, steps, r, w, c):
                 a = mid
         out[u] = b if want_ok_at_hi else a
     return out
+
+
+@njit(cache=True)
+def _refine(f, a, b, want_ok_at_hi, steps, need_jb, need_jj):
+    for _ in range(steps):
+        mid = 0.5 * (a + b)
+        good = _margin_one(f[0, 0], f[0, 1], f[1, 0], f[1, 1], mid, need_jb, need_jj) >= 0
+        if good == want_ok_at_hi:
+            b = mid
+        else:
+            a = mid
+    return b if want_ok_at_hi else a
+
+
+@njit(cache=True)
+def theta_ranges(frames, grid, steps, r, w, c):
+    """Per unit, the first feasible run of theta on ``grid`` (K,) rad, each end refined by
+    ``steps`` bisections: (U,) lo and hi, rad (NaN where blocked at every angle); the
+    compiled :func:`linkcad.linkage.mechanics.unit_theta_ranges`, whose numpy form is its
+    twin."""
+    need_jb, need_jj = r + w / 2 + c, 2 * r + c
+    U, K = frames.shape[0], grid.shape[0]
+    lo_t, hi_t = np.empty(U), np.empty(U)
+    for u in range(U):
+        f = frames[u]
+        lo = -1
+        hi = K
+        for k in range(K):
+            good = _margin_one(f[0, 0], f[0, 1], f[1, 0], f[1, 1], grid[k], need_jb,
+                               need_jj) >= 0
+            if lo < 0:
+                if good:
+                    lo = k
+            elif not good:
+                hi = k
+                break
+        if lo < 0:
+            lo_t[u], hi_t[u] = np.nan, np.nan
+            continue
+        lo_t[u] = grid[lo] if lo == 0 else _refine(f, grid[lo - 1], grid[lo], True, steps,
+                                                   need_jb, need_jj)
+        hi_t[u] = np.pi if hi == K else _refine(f, grid[hi - 1], grid[hi], False, steps,
+                                                need_jb, need_jj)
+    return lo_t, hi_t
