@@ -62,6 +62,11 @@ def test_compiled_crank_gaps_equal_the_numpy_reference():
     assert np.allclose(got[fin], ref[fin], rtol=0, atol=1e-9)
     assert np.mean(ref <= 0) > 0.05 and np.mean(fin & (ref > 0)) > 0.05 and np.mean(~fin) > 0.05
     assert crank_gaps(phis, el, i[:0], j[:0]).shape == (0,)
+    # the outlines themselves, compiled and numpy, with straight bars and flat ramps
+    body[::11] = hub[::11]
+    for a2 in (a1 + rng.uniform(3, 12, n), a1):
+        got = crank_elements(hub, body, a1, a2, arm, HW)
+        assert np.array_equal(got, crank_elements(hub, body, a1, a2, arm, HW, compiled=False))
 
 
 def test_pair_clearances_equal_hub_clearance_on_both_hubs():

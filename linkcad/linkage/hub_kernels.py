@@ -139,3 +139,42 @@ def crank_gaps(phis, elements, i, j):
                 best = min(best, _distance(P, Q))
         out[k] = best
     return out
+
+
+@njit(cache=True, inline="always")
+def _rect(out, e, b0, b1, c0, c1):
+    out[e, 0, 0], out[e, 0, 1] = b0, c0
+    out[e, 1, 0], out[e, 1, 1] = b1, c0
+    out[e, 2, 0], out[e, 2, 1] = b1, c1
+    out[e, 3, 0], out[e, 3, 1] = b0, c1
+
+
+@njit(cache=True)
+def crank_elements(c_hub, c_body, a1, a2, arm, rb, r, hub):
+    """:func:`linkcad.linkage.hubs.crank_elements` compiled (its numpy form is the twin):
+    pad, ramp, body and pin of each bar, (n, 4, 4, 2) mm; ``rb``, ``r``, ``hub``: the
+    bar's and joint's capsule radii and the screw's reach."""
+    n = c_hub.shape[0]
+    out = np.empty((n, 4, 4, 2))
+    for k in range(n):
+        ch, cb, e2, L = c_hub[k], c_body[k], a2[k], arm[k]
+        e1 = min(a1[k], L)
+        straight = e1 >= L - 1e-9
+        _rect(out[k], 0, -rb, e1, ch - rb, ch + rb)
+        d0, d1 = e2 - e1, cb - ch
+        length = np.sqrt(d0 * d0 + d1 * d1)
+        if straight or length < 1e-9:
+            out[k, 1] = out[k, 0]
+        else:
+            g = max(length, 1e-12)
+            n0, n1 = -d1 / g * rb, d0 / g * rb
+            out[k, 1, 0, 0], out[k, 1, 0, 1] = e1 - n0, ch - n1
+            out[k, 1, 1, 0], out[k, 1, 1, 1] = e2 - n0, cb - n1
+            out[k, 1, 2, 0], out[k, 1, 2, 1] = e2 + n0, cb + n1
+            out[k, 1, 3, 0], out[k, 1, 3, 1] = e1 + n0, ch + n1
+        if straight:
+            out[k, 2] = out[k, 0]
+        else:
+            _rect(out[k], 2, e2, max(L, e2 + 1e-6), cb - rb, cb + rb)
+        _rect(out[k], 3, -r, r, 0.0, ch + hub)
+    return out

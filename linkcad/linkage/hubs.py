@@ -199,7 +199,7 @@ def hub_clearance_reference(phis, offsets, hw, pilot_depth=0.0):
     return best
 
 
-def crank_elements(c_hub, c_body, a1, a2, arm, hw):
+def crank_elements(c_hub, c_body, a1, a2, arm, hw, compiled=True):
     """The capsules of cranked bars at their hub in the plane across the track (at
     alpha = 1, where that plane holds the bar), as the thick-part CCD sizes them
     (:func:`capsule_sizes`): pad, ramp, body (to the hinge) and pin, (n, 4, 4, 2)
@@ -210,9 +210,18 @@ def crank_elements(c_hub, c_body, a1, a2, arm, hw):
     Parameters
     ----------
     c_hub, c_body, a1, a2, arm : (n,) float, mm
+    compiled : bool
+        By :func:`linkcad.linkage.hub_kernels.crank_elements` (else numpy, its twin).
     """
     s = capsule_sizes(hw)
     rb, r = s["bar"], s["joint"]
+    if compiled:
+        from linkcad.linkage.hub_kernels import crank_elements as kernel
+
+        n = len(np.atleast_1d(c_hub))
+        f = [np.ascontiguousarray(np.broadcast_to(np.asarray(x, float), (n,)))
+             for x in (c_hub, c_body, a1, a2, arm)]
+        return kernel(*f, float(rb), float(r), float(s["hub"]))
     c_hub, c_body, a2, arm = (np.asarray(x, float) for x in (c_hub, c_body, a2, arm))
     a1 = np.minimum(np.asarray(a1, float), arm)
     straight = a1 >= arm - 1e-9
