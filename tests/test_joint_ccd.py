@@ -693,3 +693,10 @@ def test_compiled_part_boxes_equal_the_numpy_reference():
         np.testing.assert_allclose(g0, w0, rtol=0, atol=1e-9)
         np.testing.assert_allclose(g1, w1, rtol=0, atol=1e-9)
     assert not np.allclose(got[0][1] - got[0][0], got[2][1] - got[2][0])  # it folds
+    # the hardware axes' rows, compiled and numpy (bolt stacks, hubs, hinges)
+    z = model.layer_rows(d.linkage)
+    got, want = thick_parts.axes(d.linkage, z, *model.stack), \
+        thick_parts.axes(d.linkage, z, *model.stack, compiled=False)
+    assert all(np.array_equal(g, w) for g, w in zip(got, want))
+    g = thick_parts.axis_groups(d.linkage)
+    assert g["hub"].any() and (~g["hub"] & g["end"]).any() and (~g["end"]).any()

@@ -418,3 +418,43 @@ def moved_boxes(O, A, B, edge, joint, seg, seg_r, oO, oA, oB, oedge, ojoint, ose
             r[seg[m, 1]] == oseg[q, 1]
         box[K + m] = not same or row[seg[m, 0]] or row[seg[m, 1]]
     return box
+
+
+@njit(cache=True)
+def axis_rows(members, member_rows, end, track, hinge, side, unit, hub, zr, plane_normal,
+              bar_unit, p, L, n, v, center, reach, hub_reach):
+    """The joints' hardware axes as pairs of particle rows (O, A, B), (2S, 3) each, mm:
+    :func:`linkcad.collision.thick_parts.axes` compiled (its numpy form is the twin).
+    ``zr``: the layers (B, 3) raveled; the rest are :func:`~linkcad.collision.thick_parts.
+    axis_groups` and the linkage's arrays."""
+    S, W = members.shape
+    O, A, B = np.empty((2 * S, 3)), np.empty((2 * S, 3)), np.empty((2 * S, 3))
+    for g in range(S):
+        u = unit[g]
+        lo, hi, far, best = np.inf, -np.inf, 0.0, -1.0
+        for k in range(W):
+            b = members[g, k]
+            if b < 0:
+                continue
+            nb = bar_unit[b]
+            f = plane_normal[nb, 0] * plane_normal[u, 0] + plane_normal[nb, 1] * \
+                plane_normal[u, 1] + plane_normal[nb, 2] * plane_normal[u, 2]
+            sg = 1.0 if f > 0 else (-1.0 if f < 0 else 1.0)
+            zz = zr[member_rows[g, k]] * sg
+            lo, hi = min(lo, zz), max(hi, zz)
+            if abs(zz) > best:
+                best, far = abs(zz), zz
+        lo, hi = lo - reach, hi + reach
+        if hub[g]:
+            lo = 0.0 if far >= 0 else far - hub_reach
+            hi = far + hub_reach if far >= 0 else 0.0
+        t = track[g]
+        for d in range(3):
+            if end[g]:
+                a, bb = p[t, d] - center[d], (side[g] * L[t]) * n[t, d]
+            else:
+                a, bb = v[hinge[g], d] - center[d], 0.0
+            O[2 * g, d], O[2 * g + 1, d] = lo * plane_normal[u, d], hi * plane_normal[u, d]
+            A[2 * g, d], A[2 * g + 1, d] = a, a
+            B[2 * g, d], B[2 * g + 1, d] = bb, bb
+    return O, A, B

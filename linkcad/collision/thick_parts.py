@@ -282,7 +282,7 @@ def sizes(hardware, kit=True):
     return s["joint"], s["bar"], (max(s["below"], s["above"]), s["hub"])
 
 
-def axes(linkage, bar_z, reach, hub_reach):
+def axes(linkage, bar_z, reach, hub_reach, compiled=True):
     """The joints' hardware along their axes, as segments between extra rows.
 
     Per bolt stack (an endpoint off the graph nodes with two or more bars: one bolt
@@ -297,6 +297,9 @@ def axes(linkage, bar_z, reach, hub_reach):
         The segments' ends, as :func:`particles` rows.
     row : (S,) int
         A particle row of each segment (its edge and joint are the segment's).
+
+    ``compiled``: by :func:`linkcad.collision.joint_kernels.axis_rows` (else numpy, its
+    twin).
     """
     g = axis_groups(linkage)
     if not len(g["row"]):
@@ -304,6 +307,15 @@ def axes(linkage, bar_z, reach, hub_reach):
     m = g["members"]
     z = np.asarray(bar_z, float)
     z = np.repeat(z[:, None], 3, axis=1) if z.ndim == 1 else z
+    if compiled:
+        from linkcad.collision.joint_kernels import axis_rows
+
+        lk = linkage
+        O, A, B = axis_rows(m, g["member_rows"], g["end"], g["track"], g["hinge"], g["side"],
+                            g["unit"], g["hub"], np.ascontiguousarray(z).ravel(),
+                            lk.plane_normal, lk.bar_unit, lk.p, lk.L, lk.n, lk.v,
+                            np.asarray(lk.center, float), float(reach), float(hub_reach))
+        return O, A, B, g["row"]
     have = m >= 0
     nrm = linkage.plane_normal[g["unit"]]
     # a bolt through the coplanar units of an edge: their layers along the first's normal
