@@ -96,16 +96,17 @@ def _h(mode, c, O, A, B, i0, i1, j0, j1, reach, phi):
 
 
 @njit(cache=True)
-def _first(mode, c, O, A, B, i0, i1, j0, j1, reach, lip, p0, p1, tol):
+def _first(mode, c, O, A, B, i0, i1, j0, j1, reach, lip, p0, p1, tol, work):
     """Smallest phi in [p0, p1] with h(phi) < 0 (to ``tol``), or inf; ``lip`` bounds |h'|.
 
     Depth first, left half first; an interval is skipped only when the
-    Lipschitz bound proves h >= 0 on all of it.
+    Lipschitz bound proves h >= 0 on all of it. ``work`` (4, 256): the interval
+    stack, allocated once by the caller (a sweep solves thousands of pairs).
     """
     h0 = _h(mode, c, O, A, B, i0, i1, j0, j1, reach, p0)
     if h0 < 0:
         return p0
-    su, sw, shu, shw = np.empty(256), np.empty(256), np.empty(256), np.empty(256)
+    su, sw, shu, shw = work[0], work[1], work[2], work[3]
     su[0], sw[0], shu[0], shw[0] = p0, p1, h0, _h(mode, c, O, A, B, i0, i1, j0, j1, reach, p1)
     n = 1
     while n:
@@ -133,13 +134,15 @@ _NONE = np.zeros((1, 3))
 
 
 @njit(cache=True)
-def first_negative(c, p0, p1, tol):
-    """Smallest phi in [p0, p1] where the pair polynomial g (coefficients c) < 0, or inf."""
+def first_negative(c, p0, p1, tol, work=None):
+    """Smallest phi in [p0, p1] where the pair polynomial g (coefficients c) < 0, or inf;
+    ``work``: :func:`_first`'s stack (None: allocated here)."""
     r1 = np.sqrt(c[1] * c[1] + c[2] * c[2])
     r2 = np.sqrt(c[3] * c[3] + c[4] * c[4])
     if c[0] - r1 - r2 >= 0:  # g >= 0 for every phi
         return np.inf if _g(c, p0) >= 0 else p0
-    return _first(0, c, _NONE, _NONE, _NONE, 0, 0, 0, 0, 0.0, r1 + 2 * r2, p0, p1, tol)
+    w = np.empty((4, 256)) if work is None else work
+    return _first(0, c, _NONE, _NONE, _NONE, 0, 0, 0, 0, 0.0, r1 + 2 * r2, p0, p1, tol, w)
 
 
 @njit(cache=True, inline="always")
@@ -153,21 +156,23 @@ def _speed(A, B, i, j):
 
 
 @njit(cache=True)
-def first_touch(O, A, B, p, e0, e1, reach, p0, p1, tol):
+def first_touch(O, A, B, p, e0, e1, reach, p0, p1, tol, work=None):
     """Smallest phi in [p0, p1] where particle p comes within ``reach`` of the
     segment e0-e1, or inf. Its distance is Lipschitz with the larger relative
     speed of p to either end (the segment's points are convex combinations)."""
     lip = max(_speed(A, B, p, e0), _speed(A, B, p, e1))
-    return _first(1, _NONE[0], O, A, B, p, p, e0, e1, reach, lip, p0, p1, tol)
+    w = np.empty((4, 256)) if work is None else work
+    return _first(1, _NONE[0], O, A, B, p, p, e0, e1, reach, lip, p0, p1, tol, w)
 
 
 @njit(cache=True)
-def first_cross(O, A, B, a0, a1, b0, b1, reach, p0, p1, tol):
+def first_cross(O, A, B, a0, a1, b0, b1, reach, p0, p1, tol, work=None):
     """Smallest phi in [p0, p1] where the segments a0-a1 and b0-b1 come within
     ``reach``, or inf; Lipschitz with the largest relative speed of two ends."""
     lip = max(max(_speed(A, B, a0, b0), _speed(A, B, a0, b1)),
               max(_speed(A, B, a1, b0), _speed(A, B, a1, b1)))
-    return _first(2, _NONE[0], O, A, B, a0, a1, b0, b1, reach, lip, p0, p1, tol)
+    w = np.empty((4, 256)) if work is None else work
+    return _first(2, _NONE[0], O, A, B, a0, a1, b0, b1, reach, lip, p0, p1, tol, w)
 
 
 @njit(cache=True, inline="always")
@@ -204,9 +209,10 @@ def _exempt(edge, joint, seg, n_arms, K, i, j, kit):
 
 @njit(cache=True, inline="always")
 def pair_contact(O, A, B, edge, joint, seg, seg_r, n_arms, K, N, r, bar_pairs, i, j, p0, p1, tol,
-          depth, kit, c0, s0, coef):
+          depth, kit, c0, s0, coef, work):
     """Pair i < j (boxes meet): its first contact phi in [p0, p1] (inf: none, or it
-    never counts), or with ``depth`` its overlap at p0."""
+    never counts), or with ``depth`` its overlap at p0; ``work`` (4, 256): the
+    bisection's stack."""
     if _exempt(edge, joint, seg, n_arms, K, i, j, kit):
         return 0.0 if depth else np.inf
     if j < K:
@@ -216,13 +222,13 @@ def pair_contact(O, A, B, edge, joint, seg, seg_r, n_arms, K, N, r, bar_pairs, i
             d = np.sqrt((x[0] - y[0]) ** 2 + (x[1] - y[1]) ** 2 + (x[2] - y[2]) ** 2)
             return max(0.0, reach - d)
         _coefficients(O, A, B, i, j, reach * reach, coef)
-        return first_negative(coef, p0, p1, tol)
+        return first_negative(coef, p0, p1, tol, work)
     if i < K:
         e0, e1 = seg[j - K, 0], seg[j - K, 1]
         reach = r + seg_r[j - K]
         if depth:
             return max(0.0, reach - _point_segment(O, A, B, i, e0, e1, p0))
-        return first_touch(O, A, B, i, e0, e1, reach, p0, p1, tol)
+        return first_touch(O, A, B, i, e0, e1, reach, p0, p1, tol, work)
     if i - K < n_arms and j - K < n_arms and not bar_pairs:
         return 0.0 if depth else np.inf
     a0, a1 = seg[i - K, 0], seg[i - K, 1]
@@ -230,7 +236,7 @@ def pair_contact(O, A, B, edge, joint, seg, seg_r, n_arms, K, N, r, bar_pairs, i
     reach = seg_r[i - K] + seg_r[j - K]
     if depth:
         return max(0.0, reach - _segment_segment(O, A, B, a0, a1, e0, e1, p0))
-    return first_cross(O, A, B, a0, a1, e0, e1, reach, p0, p1, tol)
+    return first_cross(O, A, B, a0, a1, e0, e1, reach, p0, p1, tol, work)
 
 
 @njit(cache=True, inline="always")
@@ -280,6 +286,7 @@ def sweep(O, A, B, lo, hi, edge, joint, seg, seg_r, n_arms, r, bar_pairs, p0, p1
     N = lo.shape[0]
     ax, ay, az, order = sweep_order(lo, hi)
     coef = np.empty(5)
+    work = np.empty((4, 256))
     best, bi, bj, total = np.inf, -1, -1, 0.0
     nh = 0 if hits.shape[0] > 0 and not depth else -1
     collect = nh == 0
@@ -302,7 +309,7 @@ def sweep(O, A, B, lo, hi, edge, joint, seg, seg_r, n_arms, r, bar_pairs, p0, p1
                     continue
                 phi = pair_contact(O, A, B, edge, joint, seg, seg_r, n_arms, K, N, r,
                                    bar_pairs, i, j, p0, p1 if collect else min(p1, best), tol,
-                                   depth, kit, c0, s0, coef)
+                                   depth, kit, c0, s0, coef, work)
                 if depth:
                     total += phi
                 else:
@@ -325,7 +332,7 @@ def sweep(O, A, B, lo, hi, edge, joint, seg, seg_r, n_arms, r, bar_pairs, p0, p1
             i, j = min(i0, j0), max(i0, j0)
             phi = pair_contact(O, A, B, edge, joint, seg, seg_r, n_arms, K, N, r, bar_pairs,
                                i, j, p0, p1 if collect else min(p1, best), tol, False, kit,
-                               c0, s0, coef)
+                               c0, s0, coef, work)
             best, bi, bj, nh = _keep(phi, i, j, N, best, bi, bj, hits, nh)
         for b in range(a - 1, -1, -1):  # back: the unchanged ones reaching this box
             j0 = order[b]
@@ -336,7 +343,7 @@ def sweep(O, A, B, lo, hi, edge, joint, seg, seg_r, n_arms, r, bar_pairs, p0, p1
             i, j = min(i0, j0), max(i0, j0)
             phi = pair_contact(O, A, B, edge, joint, seg, seg_r, n_arms, K, N, r, bar_pairs,
                                i, j, p0, p1 if collect else min(p1, best), tol, False, kit,
-                               c0, s0, coef)
+                               c0, s0, coef, work)
             best, bi, bj, nh = _keep(phi, i, j, N, best, bi, bj, hits, nh)
     return best, bi, bj, nh
 
