@@ -659,7 +659,7 @@ def test_sweep_of_a_few_changed_boxes_solves_every_pair_they_are_in():
             for a, b in zip(i, j):
                 phi = jk.pair_contact(O, A, B, edge, joint, seg, seg_r, n_arms, K, N, model.radius,
                                model.bar_pairs, a, b, u, w, jc.PHI_TOL, False, kit, 0.0, 0.0,
-                               coef, np.empty((4, 256)))
+                               coef, jk.new_work())
                 if (phi, a * N + b) < (want[0], want[1] * N + want[2]):
                     want = (phi, a, b)
             if not np.isfinite(want[0]):

@@ -44,7 +44,12 @@ def _at(O, A, B, i, c, s):
 @njit(cache=True)
 def _point_segment(O, A, B, p, e0, e1, phi):
     """Distance from particle p to the segment e0-e1 at phi, mm."""
-    c, s = np.cos(phi), np.sin(phi)
+    return _point_segment_cs(O, A, B, p, e0, e1, np.cos(phi), np.sin(phi))
+
+
+@njit(cache=True, inline="always")
+def _point_segment_cs(O, A, B, p, e0, e1, c, s):
+    """:func:`_point_segment` at the phi of cosine c and sine s."""
     P, E0, E1 = _at(O, A, B, p, c, s), _at(O, A, B, e0, c, s), _at(O, A, B, e1, c, s)
     d = (E1[0] - E0[0], E1[1] - E0[1], E1[2] - E0[2])
     r = (P[0] - E0[0], P[1] - E0[1], P[2] - E0[2])
@@ -58,7 +63,12 @@ def _point_segment(O, A, B, p, e0, e1, phi):
 def _segment_segment(O, A, B, a0, a1, b0, b1, phi):
     """Distance between the segments a0-a1 and b0-b1 at phi, mm (closest points
     clamped to both segments, as in Ericson, Real-Time Collision Detection 5.1.9)."""
-    c, s = np.cos(phi), np.sin(phi)
+    return _segment_segment_cs(O, A, B, a0, a1, b0, b1, np.cos(phi), np.sin(phi))
+
+
+@njit(cache=True, inline="always")
+def _segment_segment_cs(O, A, B, a0, a1, b0, b1, c, s):
+    """:func:`_segment_segment` at the phi of cosine c and sine s."""
     P1, Q1 = _at(O, A, B, a0, c, s), _at(O, A, B, a1, c, s)
     P2, Q2 = _at(O, A, B, b0, c, s), _at(O, A, B, b1, c, s)
     d1 = (Q1[0] - P1[0], Q1[1] - P1[1], Q1[2] - P1[2])
@@ -85,14 +95,26 @@ def _segment_segment(O, A, B, a0, a1, b0, b1, phi):
 
 
 @njit(cache=True, inline="always")
-def _h(mode, c, O, A, B, i0, i1, j0, j1, reach, phi):
+def _h(mode, c, O, A, B, i0, i1, j0, j1, reach, phi, cp, sp):
     """mode 0: g(phi) of the coefficients c; 1: distance of particle i0 to segment
-    j0-j1; 2: of segments i0-i1 and j0-j1; (1, 2: minus reach)."""
+    j0-j1; 2: of segments i0-i1 and j0-j1; (1, 2: minus reach); ``cp``, ``sp``: cos and
+    sin of phi (the same bits as computing them here)."""
     if mode == 0:
         return _g(c, phi)
     if mode == 1:
-        return _point_segment(O, A, B, i0, j0, j1, phi) - reach
-    return _segment_segment(O, A, B, i0, i1, j0, j1, phi) - reach
+        return _point_segment_cs(O, A, B, i0, j0, j1, cp, sp) - reach
+    return _segment_segment_cs(O, A, B, i0, i1, j0, j1, cp, sp) - reach
+
+
+@njit(cache=True, inline="always")
+def _trig(work, slot, phi):
+    """cos and sin of phi, kept in ``work[4]`` (slot 0: an interval's start, 1: its end):
+    the pairs of one sweep share their interval's ends."""
+    t = work[4]
+    k = 3 * slot
+    if t[k] != phi:
+        t[k], t[k + 1], t[k + 2] = phi, np.cos(phi), np.sin(phi)
+    return t[k + 1], t[k + 2]
 
 
 @njit(cache=True)
@@ -100,14 +122,18 @@ def _first(mode, c, O, A, B, i0, i1, j0, j1, reach, lip, p0, p1, tol, work):
     """Smallest phi in [p0, p1] with h(phi) < 0 (to ``tol``), or inf; ``lip`` bounds |h'|.
 
     Depth first, left half first; an interval is skipped only when the
-    Lipschitz bound proves h >= 0 on all of it. ``work`` (4, 256): the interval
-    stack, allocated once by the caller (a sweep solves thousands of pairs).
+    Lipschitz bound proves h >= 0 on all of it. ``work`` (5, 256): the interval
+    stack and the ends' trigonometry (:func:`new_work`), allocated once by the caller (a
+    sweep solves thousands of pairs).
     """
-    h0 = _h(mode, c, O, A, B, i0, i1, j0, j1, reach, p0)
+    c0, s0 = _trig(work, 0, p0)
+    h0 = _h(mode, c, O, A, B, i0, i1, j0, j1, reach, p0, c0, s0)
     if h0 < 0:
         return p0
+    c1, s1 = _trig(work, 1, p1)
     su, sw, shu, shw = work[0], work[1], work[2], work[3]
-    su[0], sw[0], shu[0], shw[0] = p0, p1, h0, _h(mode, c, O, A, B, i0, i1, j0, j1, reach, p1)
+    su[0], sw[0], shu[0], shw[0] = p0, p1, h0, _h(mode, c, O, A, B, i0, i1, j0, j1, reach, p1,
+                                                  c1, s1)
     n = 1
     while n:
         n -= 1
@@ -119,7 +145,7 @@ def _first(mode, c, O, A, B, i0, i1, j0, j1, reach, lip, p0, p1, tol, work):
                 return w
             continue
         m = 0.5 * (u + w)
-        hm = _h(mode, c, O, A, B, i0, i1, j0, j1, reach, m)
+        hm = _h(mode, c, O, A, B, i0, i1, j0, j1, reach, m, np.cos(m), np.sin(m))
         if hm < 0:  # the first root is in [u, m]; all later intervals lie beyond it
             su[0], sw[0], shu[0], shw[0] = u, m, hu, hm
             n = 1
@@ -134,6 +160,15 @@ _NONE = np.zeros((1, 3))
 
 
 @njit(cache=True)
+def new_work():
+    """The pair solvers' scratch (5, 256): :func:`_first`'s interval stack, and the
+    trigonometry of the last interval ends it saw (nan: none yet)."""
+    w = np.empty((5, 256))
+    w[4, :] = np.nan
+    return w
+
+
+@njit(cache=True)
 def first_negative(c, p0, p1, tol, work=None):
     """Smallest phi in [p0, p1] where the pair polynomial g (coefficients c) < 0, or inf;
     ``work``: :func:`_first`'s stack (None: allocated here)."""
@@ -141,7 +176,7 @@ def first_negative(c, p0, p1, tol, work=None):
     r2 = np.sqrt(c[3] * c[3] + c[4] * c[4])
     if c[0] - r1 - r2 >= 0:  # g >= 0 for every phi
         return np.inf if _g(c, p0) >= 0 else p0
-    w = np.empty((4, 256)) if work is None else work
+    w = new_work() if work is None else work
     return _first(0, c, _NONE, _NONE, _NONE, 0, 0, 0, 0, 0.0, r1 + 2 * r2, p0, p1, tol, w)
 
 
@@ -161,7 +196,7 @@ def first_touch(O, A, B, p, e0, e1, reach, p0, p1, tol, work=None):
     segment e0-e1, or inf. Its distance is Lipschitz with the larger relative
     speed of p to either end (the segment's points are convex combinations)."""
     lip = max(_speed(A, B, p, e0), _speed(A, B, p, e1))
-    w = np.empty((4, 256)) if work is None else work
+    w = new_work() if work is None else work
     return _first(1, _NONE[0], O, A, B, p, p, e0, e1, reach, lip, p0, p1, tol, w)
 
 
@@ -171,7 +206,7 @@ def first_cross(O, A, B, a0, a1, b0, b1, reach, p0, p1, tol, work=None):
     ``reach``, or inf; Lipschitz with the largest relative speed of two ends."""
     lip = max(max(_speed(A, B, a0, b0), _speed(A, B, a0, b1)),
               max(_speed(A, B, a1, b0), _speed(A, B, a1, b1)))
-    w = np.empty((4, 256)) if work is None else work
+    w = new_work() if work is None else work
     return _first(2, _NONE[0], O, A, B, a0, a1, b0, b1, reach, lip, p0, p1, tol, w)
 
 
@@ -211,8 +246,7 @@ def _exempt(edge, joint, seg, n_arms, K, i, j, kit):
 def pair_contact(O, A, B, edge, joint, seg, seg_r, n_arms, K, N, r, bar_pairs, i, j, p0, p1, tol,
           depth, kit, c0, s0, coef, work):
     """Pair i < j (boxes meet): its first contact phi in [p0, p1] (inf: none, or it
-    never counts), or with ``depth`` its overlap at p0; ``work`` (4, 256): the
-    bisection's stack."""
+    never counts), or with ``depth`` its overlap at p0; ``work``: :func:`new_work`."""
     if _exempt(edge, joint, seg, n_arms, K, i, j, kit):
         return 0.0 if depth else np.inf
     if j < K:
@@ -286,7 +320,7 @@ def sweep(O, A, B, lo, hi, edge, joint, seg, seg_r, n_arms, r, bar_pairs, p0, p1
     N = lo.shape[0]
     ax, ay, az, order = sweep_order(lo, hi)
     coef = np.empty(5)
-    work = np.empty((4, 256))
+    work = new_work()
     best, bi, bj, total = np.inf, -1, -1, 0.0
     nh = 0 if hits.shape[0] > 0 and not depth else -1
     collect = nh == 0
