@@ -424,10 +424,8 @@ def rows(linkage, model, z=None):
         box_keys += [K + 2 * sb + sk] + [K + 2 * nb + 3 * end_id + m for m in range(3)]
         row_keys.append((K + 3 * end_id[:, None] + np.arange(3)).ravel())
         if n:
-            rows3 = lambda x, y: np.stack([x, x, y], axis=1).reshape(-1, 3)  # noqa: E731
-            O = np.vstack([O, rows3(o1, o2)])
-            A = np.vstack([A, rows3(a1, a2)])
-            B = np.vstack([B, rows3(b1, b2)])
+            O, A, B = (np.concatenate([X, _rows3(x, y)]) for X, x, y in
+                       ((O, o1, o2), (A, a1, a2), (B, b1, b2)))
             own = 2 * linkage.n_tracks + 2 * (2 * cb + ck)  # ramp and body: not the hub's
             edge = np.concatenate([edge, np.repeat(edge[3 * cb], 3)])
             joint = np.concatenate([joint, np.column_stack([joint[3 * cb + ck], own, own]).ravel()])
@@ -439,7 +437,7 @@ def rows(linkage, model, z=None):
         o2, a2, b2, row = axes(linkage, z, *model.stack)
         S = len(row)
         ids = len(O) + np.arange(2 * S).reshape(S, 2)
-        O, A, B = np.vstack([O, o2]), np.vstack([A, a2]), np.vstack([B, b2])
+        O, A, B = np.concatenate([O, o2]), np.concatenate([A, a2]), np.concatenate([B, b2])
         edge = np.concatenate([edge, np.repeat(edge[row], 2)])
         joint = np.concatenate([joint, np.repeat(joint[row], 2)])
         seg = np.vstack([seg, ids]).astype(np.int64)
@@ -450,6 +448,14 @@ def rows(linkage, model, z=None):
     keys = (np.concatenate(row_keys).astype(np.int64), np.concatenate(box_keys).astype(np.int64))
     return (O, A, B, edge, joint, np.ascontiguousarray(seg, np.int64), seg_r, n_arms, K,
             seg_bar, keys)
+
+
+def _rows3(x, y):
+    """(3n, 3): each crank's pad end twice (the pad's end is the ramp's start), then its
+    ramp's end."""
+    out = np.empty((3 * len(x), 3))
+    out[0::3], out[1::3], out[2::3] = x, x, y
+    return out
 
 
 def crank_rows(linkage, z, hw):
