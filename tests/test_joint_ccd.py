@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from conftest import builtin_linkage
 
+from linkcad.collision import hardware_axes
 from linkcad.collision import joint_ccd as jc
 from linkcad.collision import joint_kernels as jk
 from linkcad.collision import thick_parts
@@ -695,8 +696,55 @@ def test_compiled_part_boxes_equal_the_numpy_reference():
     assert not np.allclose(got[0][1] - got[0][0], got[2][1] - got[2][0])  # it folds
     # the hardware axes' rows, compiled and numpy (bolt stacks, hubs, hinges)
     z = model.layer_rows(d.linkage)
-    got, want = thick_parts.axes(d.linkage, z, *model.stack), \
-        thick_parts.axes(d.linkage, z, *model.stack, compiled=False)
+    got, want = hardware_axes.axes(d.linkage, z, *model.stack), \
+        hardware_axes.axes(d.linkage, z, *model.stack, compiled=False)
     assert all(np.array_equal(g, w) for g, w in zip(got, want))
-    g = thick_parts.axis_groups(d.linkage)
+    g = hardware_axes.axis_groups(d.linkage)
     assert g["hub"].any() and (~g["hub"] & g["end"]).any() and (~g["end"]).any()
+
+
+@pytest.mark.parametrize("name", ["cube", "sphere"])
+def test_a_base_proves_its_pairs_past_its_range_once_for_the_samples_that_ask(name):
+    """A sample that opens further than its base (a larger alpha_max) and folds further
+    (a lower floor) gets its pairs there from the base's own proofs, made once and
+    kept: the same contact as the full search, unmoved and moved."""
+    import linkcad
+
+    d = linkcad.design(name, size=400, hardware="m3")
+    lk = d.linkage
+    model = thick_parts.JointModel.following(lk, HW)
+    z = model.layer_rows(lk)
+    full = jc.earliest_joint_contact(lk, model, bar_z=z)
+    lo, hi = (float(a) for a in lk.alpha_range)
+    assert full[0] is not None and full[0] < hi - 0.05
+    narrow = copy.copy(lk)
+    narrow.alpha_range = np.array([lo, hi - 0.02])
+    floor = 0.5 * (full[0] + hi - 0.02)  # the base stops above the contact
+    found, _, _, base = jc.earliest_joint_contact(narrow, model, floor=floor, bar_z=z,
+                                                  state=True)
+    assert found is None and base.end < np.arccos(full[0])
+    for _ in range(2):  # the second sample finds the proofs made
+        inc = jc.earliest_joint_contact(lk, model, bar_z=z, base=base)
+        assert inc[0] == pytest.approx(full[0], abs=1e-9) and inc[1:] == full[1:]
+        assert base.above is not None and base.above[1] is not None and len(base.below) >= 1
+    made = (base.above, dict(base.below))
+    jc.earliest_joint_contact(lk, model, bar_z=z, base=base)
+    assert base.above is made[0] and base.below.keys() == made[1].keys()
+    # a base that opens less than where the first contact is: the sample's contact
+    # lies in the base's proof above its range
+    closed = copy.copy(lk)
+    closed.alpha_range = np.array([lo, full[0] - 0.01])
+    base2 = jc.earliest_joint_contact(closed, model, bar_z=z, state=True)[3]
+    inc = jc.earliest_joint_contact(lk, model, bar_z=z, base=base2)
+    assert inc[0] == pytest.approx(full[0], abs=1e-9) and inc[1:] == full[1:]
+    assert len(base2.above[1])
+    # a sample that moved some parts: its own pairs solved, the rest from the proofs
+    problem = samples.Problem(d.mesh, d.graph, lk, HW)
+    start = samples.initial_sample(problem, "ratio")
+    for _, s in _move_sequence(problem, start, 12, seed=5)[:6]:
+        zs = problem.joints.layer_rows(s.linkage)
+        want = jc.earliest_joint_contact(s.linkage, problem.joints, bar_z=zs)
+        got = jc.earliest_joint_contact(s.linkage, problem.joints, bar_z=zs, base=base)
+        assert (got[0] is None) == (want[0] is None)
+        if want[0] is not None:
+            assert got[0] == pytest.approx(want[0], abs=1e-9) and got[2] == want[2]

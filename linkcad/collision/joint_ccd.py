@@ -131,12 +131,37 @@ class ContactSearch:
     those of ``hits``, (n, 3) float rows (phi, i, j), each clear before its phi and in
     contact there. The search records every contact of the interval that holds the
     first one, so that a later sample which moves the first contact's parts still
-    knows where the others' pairs meet."""
+    knows where the others' pairs meet.
+
+    As a base (an optimiser's current state, asked by every sample until one is
+    accepted) it also proves its own pairs beyond that range, once, for the samples
+    that need it (:meth:`proof_above`, :meth:`proof_below`): those samples then solve
+    only the pairs they moved there too."""
 
     def __init__(self, st, p0, end, hits):
         self.rows, self.p0, self.end = st, p0, end
         self.key_order = None  # the keys' argsorts, once a sample asks (a base is asked often)
         self.hits = np.asarray(hits, float).reshape(-1, 3)
+        self.above = None  # (lo, hits): every pair over [lo, p0]
+        self.below = {}  # from phi: (to, hits) beyond end
+
+    def proof_above(self, model, p0):
+        """Every contact of this search's pairs over [p0, self.p0] (more open than its own
+        range), (n, 3) (phi, i, j), the first of each pair; None when too many to keep.
+        Proved once, from :data:`ABOVE` further up, for every sample that asks."""
+        if self.above is None or self.above[0] > p0:
+            lo = max(0.0, min(p0, self.p0 - ABOVE))
+            end, hits = _sweep_range(self.rows, model, lo, self.p0, 1, None)  # one interval
+            self.above = (lo, hits if end >= self.p0 else None)
+        return self.above[1]
+
+    def proof_below(self, model, start, p1):
+        """(to, hits): this search's pairs over [start, to] (``start``: its ``end``, or a
+        ``to`` this gave), every one clear but those of ``hits``, as the search's own range
+        (:func:`_sweep_range` up to ``p1``); kept for the samples that ask again."""
+        if start not in self.below:
+            self.below[start] = _sweep_range(self.rows, model, start, p1, INTERVALS, None)
+        return self.below[start]
 
     @property
     def hit(self):
@@ -150,7 +175,7 @@ class ContactSearch:
 
         Boxes correspond by their keys (:func:`linkcad.collision.thick_parts.rows`), so
         that a sample which cranks or straightens a bar end keeps what the others proved.
-        ``compiled``: compare by :func:`linkcad.collision.joint_kernels.moved_boxes`
+        ``compiled``: compare by :func:`linkcad.collision.part_kernels.moved_boxes`
         (else numpy, its twin).
         """
         old = self.rows
@@ -163,7 +188,7 @@ class ContactSearch:
         K = st[8]
         b = _index(obk, bk, self.key_order[1])
         if compiled:
-            from linkcad.collision.joint_kernels import moved_boxes
+            from linkcad.collision.part_kernels import moved_boxes
 
             box = moved_boxes(*st[:7], *old[:5], *old[5:7], r, b, K)
             return box, _index(bk, obk)
@@ -200,33 +225,39 @@ def _earliest(hits):
     return float(hits[k, 0]), int(hits[k, 1]), int(hits[k, 2])
 
 
+#: rad: how much more open than its own range a base proves its pairs, once, when a
+#: sample opens further (:meth:`ContactSearch.proof_above`)
+ABOVE = 0.1
+
+
 def _search(st, model, p0, p1, intervals, base=None):
     """Earliest (phi, i, j) over [p0, p1] and the :class:`ContactSearch` that records it;
     with a ``base`` search, unmoved pairs are solved only where ``base`` did not prove
-    them (clear, or meeting at one of its hits)."""
+    them (clear, or meeting at one of its hits), and where this range reaches past
+    base's, base proves its own pairs there once for every sample that asks."""
     corr = None if base is None else base.moved(st)
     if corr is None or base.end < p0:
         end, hits = _sweep_range(st, model, p0, p1, intervals, None)
         return _earliest(hits), ContactSearch(st, p0, end, hits)
-    start = p0
-    if p0 < base.p0:  # a longer range than base's: all pairs there first
-        end, hits = _sweep_range(st, model, p0, min(base.p0, p1), intervals, None, collect=False)
-        if len(hits) or base.p0 >= p1:
-            return _earliest(hits), ContactSearch(st, p0, end, hits)
-        start = base.p0
+    known = base.hits
+    if p0 < base.p0:  # more open than base's range
+        above = base.proof_above(model, p0)
+        if above is None:  # (too many contacts to keep): all pairs there first
+            end, hits = _sweep_range(st, model, p0, min(base.p0, p1), intervals, None,
+                                     collect=False)
+            if len(hits) or base.p0 >= p1:
+                return _earliest(hits), ContactSearch(st, p0, end, hits)
+            return _on_base(st, model, base.p0, p0, p1, intervals, base, corr, known)
+        known = np.vstack([known, above])
+    return _on_base(st, model, p0, p0, p1, intervals, base, corr, known)
+
+
+def _on_base(st, model, start, p0, p1, intervals, base, corr, known):
+    """:func:`_search` from ``start`` (>= p0; below it, every pair is proven clear): the
+    moved pairs solved, the others taken from base's ``known`` contacts (its indices)
+    and, past base's range, from :meth:`ContactSearch.proof_below`."""
     moved, now = corr
-    known = base.hits.copy()
-    if len(known):  # base's contacts, in this layout's boxes
-        ij = np.sort(now[known[:, 1:].astype(int)], axis=1)
-        known = known[ij[:, 0] >= 0]
-        ij = ij[ij[:, 0] >= 0]
-        known[:, 1:] = ij
-        early = known[:, 0] < start  # met before this range: unknown in it, solve afresh
-        if early.any():
-            moved = moved.copy()
-            moved[ij[early].ravel()] = True
-        keep = ~(early | moved[ij[:, 0]] | moved[ij[:, 1]]) & (known[:, 0] <= p1)
-        known = known[keep]
+    moved, known = _unmoved(moved, now, known, start, p1)
     b = min(base.end, p1)
     end, hits = b, np.zeros((0, 3))
     if moved.any():  # (4x longer intervals: few boxes moved, fewer sorts pay)
@@ -234,9 +265,37 @@ def _search(st, model, p0, p1, intervals, base=None):
         if not len(hits):
             end = b
     hits = np.vstack([hits, known[known[:, 0] <= end]])
-    if not len(hits) and b < p1:  # nothing up to where base proved: on from there
-        end, hits = _sweep_range(st, model, b, p1, intervals, None)
+    while not len(hits) and b < p1:  # nothing up to where base proved: on from there
+        to, deeper = base.proof_below(model, b, p1)
+        to = min(to, p1)
+        moved, deeper = _unmoved(moved, now, deeper, b, p1)
+        end, hits = to, np.zeros((0, 3))
+        if moved.any():
+            end, hits = _sweep_range(st, model, b, to, max(1, intervals // 4), moved)
+            if not len(hits):
+                end = to
+        hits = np.vstack([hits, deeper[deeper[:, 0] <= end]])
+        b = to
     return _earliest(hits), ContactSearch(st, p0, end, hits)
+
+
+def _unmoved(moved, now, known, start, p1):
+    """(moved, known): base's contacts ``known`` (its box indices) in this layout's boxes,
+    those of pairs this sample did not move; a pair base saw meet before ``start`` is
+    unknown from there, so its boxes join ``moved`` (a copy when changed)."""
+    if not len(known):
+        return moved, np.zeros((0, 3))
+    known = known.copy()
+    ij = np.sort(now[known[:, 1:].astype(int)], axis=1)
+    known = known[ij[:, 0] >= 0]
+    ij = ij[ij[:, 0] >= 0]
+    known[:, 1:] = ij
+    early = known[:, 0] < start  # met before this range: unknown in it, solve afresh
+    if early.any():
+        moved = moved.copy()
+        moved[ij[early].ravel()] = True
+    keep = ~(early | moved[ij[:, 0]] | moved[ij[:, 1]]) & (known[:, 0] <= p1)
+    return moved, known[keep]
 
 
 #: contacts one interval's sweep records for the next sample; past this, only its first
