@@ -398,7 +398,7 @@ def parts_boxes(linkage, model, alphas, st, compiled=True):
     """:func:`parts_box` at each of ``alphas`` from one :func:`rows`, [((3,), (3,))];
     ``compiled``: by :func:`linkcad.collision.part_kernels.parts_extent` (else numpy,
     its twin)."""
-    O, A, B, edge, joint, seg, seg_r, n_arms, K = st[:9]
+    O, A, B, seg, seg_r = st[0], st[1], st[2], st[5], st[6]
     rad = np.full(len(O), float(model.radius))
     if len(seg):
         np.maximum.at(rad, seg[:, 0], seg_r)
