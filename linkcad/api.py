@@ -318,7 +318,7 @@ def fitted_size(shape_or_mesh, hardware="m3", graph=None, base=200.0, nodes=None
     return float(np.ceil(base * min(good, default=k))), float(np.ceil(base * k))
 
 
-def reposition(d, samples=None, time_budget=None, seed=0, chains=1, objective="ratio",
+def reposition(d, samples=None, time_budget=None, seed=0, chains=None, objective="ratio",
                min_dihedral=15.0, joint_contacts=True, progress=None, workers=1):
     """Paper 5.2: move nodes and track lengths by simulated annealing; a new :class:`Design`.
 
@@ -329,8 +329,10 @@ def reposition(d, samples=None, time_budget=None, seed=0, chains=1, objective="r
         Length samples per chain (reproducible bit for bit with ``seed``);
         None: as many as fit ``time_budget`` (default 60 s).
     time_budget : float or None, s
-    chains : int
-        Independent chains; the best counts.
+    chains : int or None
+        Independent chains; the best counts. None: one with ``samples``; for a time
+        budget as many as it fits, a multiple of ``workers``
+        (:func:`linkcad.optimize.runner.budget_chains`).
     objective : {"ratio", "volume", "angle"}
         What the chains minimise (default the contraction ratio; "volume", the
         paper's, may shrink the expanded shape). The written result is
@@ -359,9 +361,14 @@ def reposition(d, samples=None, time_budget=None, seed=0, chains=1, objective="r
     budget = None if samples else float(time_budget or 60.0)
     if int(workers) != workers or workers < 1:
         raise LinkcadError("must be a whole number >= 1", item="workers")
-    workers = min(int(workers), int(chains))
-    schedule.samples = int(samples) if samples else \
-        runner.calibrate_samples(problem, schedule, budget, chains, workers)
+    if chains is None and samples:
+        chains = 1
+    if chains is None:
+        chains, schedule.samples = runner.budget_chains(problem, schedule, budget, workers)
+    else:
+        workers = min(int(workers), int(chains))
+        schedule.samples = int(samples) if samples else \
+            runner.calibrate_samples(problem, schedule, budget, chains, workers)
     state = runner.new_run(problem, schedule, seed, chains, calibrated=not samples)
     runner.run_local(problem, state, workers, time_budget=budget, on_segment=progress)
     raw = dict(d.graph.to_dict(), **d.meta)

@@ -465,12 +465,14 @@ def test_the_written_result_is_the_best_rescored_state():
 
 
 @pytest.mark.parametrize("argv, want", [
-    ([], (4, 4)),                                   # a time budget: one chain per core
-    (["--time-budget", "1m"], (4, 4)),
+    ([], (4, None)),                                # a time budget: it decides the chains
+    (["--time-budget", "1m"], (4, None)),
+    (["--time-budget", "1m", "--samples", "100"], (4, 4)),
     (["--samples", "100"], (1, 1)),                 # repeats on any machine
     (["--samples", "100", "--chains", "3"], (3, 3)),
     (["--samples", "100", "--chains", "9"], (4, 9)),  # workers up to the cores
-    (["--workers", "2"], (2, 2)),
+    (["--workers", "2"], (2, None)),
+    (["--workers", "2", "--samples", "100"], (2, 2)),
     (["--workers", "2", "--chains", "5"], (2, 5)),
 ])
 def test_chains_and_workers_follow_the_budget(argv, want, monkeypatch):
@@ -496,6 +498,41 @@ def test_a_time_budgeted_run_anneals_one_chain_per_core(tmp_path, monkeypatch):
     state = read_checkpoint(run)
     assert len(state["chains"]) == 2 and all(c["samples"] > 0 for c in state["chains"])
     assert json.loads((run / "linkage.json").read_text())["optimize"]["chains"] == 2
+
+
+@pytest.mark.parametrize("rate, workers, per_chain, want", [
+    (100.0, 2, 40000, (2, 27000)),     # short of a chain's samples: one chain per worker
+    (1000.0, 2, 40000, (12, 45000)),   # 270,000 per worker: six chains each
+    (1000.0, 1, 40000, (6, 45000)),
+    (1000.0, 2, 200000, (2, 270000)),  # a bigger graph's chains need more
+    (1e6, 2, 40000, (16, 33750000)),   # at most MAX_CHAINS_PER_WORKER each
+])
+def test_a_budget_goes_to_more_chains_of_enough_samples(problem, monkeypatch, rate, workers,
+                                                        per_chain, want):
+    monkeypatch.setattr(chains, "probe_rate", lambda *a, **k: rate)
+    monkeypatch.setattr(chains, "CHAIN_SAMPLES_PER_NODE", per_chain / len(problem.P0))
+    assert chains.budget_chains(problem, anneal.Schedule(), 300.0, workers) == want
+
+
+def test_a_time_budgeted_run_restarts_in_more_chains(tmp_path, monkeypatch):
+    """With chains of a few samples, ``optimize --time-budget`` runs a multiple of the
+    workers (the cap here), and every chain advances on its own random stream."""
+    from linkcad import machine
+    from linkcad.cli.main import main
+    from linkcad.runs import read_checkpoint
+
+    run = tmp_path / "cube"
+    assert main(["design", "cube", "--hardware", "none", "--no-report", "-o", str(run)]) == 0
+    monkeypatch.setattr(machine, "cores", lambda: 2)
+    monkeypatch.setattr(chains, "CHAIN_SAMPLES_PER_NODE", 1)
+    assert main(["optimize", str(run), "--time-budget", "3s", "--workers", "1",
+                 "--no-report"]) == 0
+    state = read_checkpoint(run)
+    assert len(state["chains"]) == chains.MAX_CHAINS_PER_WORKER
+    assert all(c["samples"] > 0 for c in state["chains"])
+    rec = json.loads((run / "linkage.json").read_text())["optimize"]
+    assert rec["chains"] == chains.MAX_CHAINS_PER_WORKER
+    assert len({json.dumps(c["current"]["P"]) for c in state["chains"]}) > 1  # independent
 
 
 def test_a_small_dense_graph_gets_its_hop_counts():

@@ -21,8 +21,9 @@ def add_parsers(sub):
                         "for bit given --seed")
     p.add_argument("--seed", type=count(0), default=0)
     p.add_argument("--chains", type=count(1), default=None, help="independent chains, the "
-                   "best kept (default: --workers, else one per core for a time budget and 1 "
-                   "with --samples, so that such a run repeats on any machine)")
+                   "best kept (default: for a time budget as many as it fits, a multiple "
+                   "of the workers, each of at least 6,000 samples per node; 1 with "
+                   "--samples, so that such a run repeats on any machine)")
     p.add_argument("--workers", type=count(1), default=None,
                    help="local worker processes (default: one per chain, up to the cores)")
     p.add_argument("--dask", metavar="SCHEDULER_ADDRESS", default=None,
@@ -48,13 +49,17 @@ def add_parsers(sub):
 
 
 def chain_count(args):
-    """(workers, chains) of an optimisation. Chains: ``--chains``, else ``--workers``, else
-    one per core for a time budget (the machine decides how far a budget goes anyway)
-    and one for a sample budget, so that it repeats bit for bit on any machine. Workers:
-    ``--workers``, else one per chain up to the cores (chains are independent: the
-    workers change the time, not the result)."""
+    """(workers, chains) of an optimisation. Chains: ``--chains``; else for a time budget
+    alone None: the budget decides (:func:`linkcad.optimize.runner.budget_chains`, a
+    multiple of the workers; the machine decides how far a budget goes anyway); else
+    ``--workers``, else one per core with a time budget and one for a sample budget
+    alone, so that it repeats bit for bit on any machine. Workers: ``--workers``, else
+    one per chain up to the cores (chains are independent: the workers change the time,
+    not the result)."""
     from linkcad.machine import cores
 
+    if args.chains is None and args.samples is None:
+        return args.workers or cores(), None
     fixed = args.samples is not None and args.time_budget is None
     chains = args.chains or args.workers or (1 if fixed else cores())
     return args.workers or min(chains, cores()), chains
@@ -135,6 +140,12 @@ def cmd_optimize(args):
             parse_duration(args.time_budget or "5m")
         if args.samples:
             schedule.samples = args.samples
+        elif n_chains is None:
+            n_chains, schedule.samples = chains.budget_chains(problem, schedule, budget,
+                                                              args.workers)
+            print(f"linkcad: {n_chains} chains of {schedule.samples} samples fit the "
+                  f"{budget:.0f} s budget on {args.workers} worker(s); the best is kept",
+                  file=sys.stderr)
         else:
             schedule.samples = chains.calibrate_samples(problem, schedule, budget, n_chains,
                                                         args.workers)

@@ -163,9 +163,8 @@ def refit(state, time_budget, margin=0.95):
     state["refit_last"] = [el, done]
 
 
-def calibrate_samples(problem, schedule, time_budget, chains, workers, warmup=30,
-                      probe_seconds=1.0, max_probe=2000):
-    """Samples per chain that fit a time budget, from a short probe on this machine.
+def probe_rate(problem, schedule, warmup=30, probe_seconds=1.0, max_probe=2000):
+    """Length samples per second of one chain on this machine, from a short probe.
 
     The first ``warmup`` samples are not timed: they load the compiled kernels
     and build the first detector, which made a 60-sample probe read the rate
@@ -181,9 +180,55 @@ def calibrate_samples(problem, schedule, time_budget, chains, workers, warmup=30
         step = min(100, max_probe - done)  # a segment starts with a full search, as in runs
         st = run_chain(problem, st, probe_schedule, step)
         done += step
-    rate = done / max(time.perf_counter() - t, 1e-9)  # samples / s for one chain
+    return done / max(time.perf_counter() - t, 1e-9)
+
+
+def calibrate_samples(problem, schedule, time_budget, chains, workers, **probe):
+    """Samples per chain that fit a time budget, from :func:`probe_rate` on this machine
+    (``probe``: its options)."""
+    rate = probe_rate(problem, schedule, **probe)
     parallel = min(chains, max(workers, 1))
     return max(int(rate * time_budget * parallel / chains * 0.9), 60)
+
+
+#: length samples per graph node a time-budgeted chain is given before the budget goes to
+#: more chains (:func:`budget_chains`). Past that, longer chains end no better, or worse:
+#: 300 s on 2 cores, 400 mm, M3, seed 1: spot (8 nodes) in 2 chains of 200,000 samples
+#: ended at 0.526 and 0.638, in 8 of 51,000 at 0.405-0.519 (median 0.494; its first two,
+#: on the same random streams as the long ones, 0.495 and 0.427), in 16 of 24,500 at
+#: 0.430-0.601 (0.477); the beanbag (12 nodes) in 2 of 134,000 at 0.499 and 0.512, in 8
+#: of 30,600 at 0.507-0.562, in 16 of 16,000 at 0.526-0.620
+CHAIN_SAMPLES_PER_NODE = 6000
+#: at most this many chains per worker
+MAX_CHAINS_PER_WORKER = 8
+
+
+def budget_chains(problem, schedule, time_budget, workers, **probe):
+    """``(chains, samples per chain)`` for a time budget: one chain per worker, and more
+    chains in multiples of the workers while each still gets
+    :data:`CHAIN_SAMPLES_PER_NODE` samples per node of the graph (independent restarts:
+    past that, the best of several chains beats a few longer ones).
+
+    Parameters
+    ----------
+    time_budget : float, s
+    workers : int
+        Processes the chains run in at once.
+    probe : dict
+        Options of :func:`probe_rate`, which measures the rate.
+
+    Returns
+    -------
+    chains : int
+        A multiple of ``workers``, at most :data:`MAX_CHAINS_PER_WORKER` x ``workers``.
+    samples : int
+        Per chain, as :func:`calibrate_samples` for that many chains.
+    """
+    workers = max(int(workers), 1)
+    per_worker = probe_rate(problem, schedule, **probe) * time_budget * 0.9
+    enough = CHAIN_SAMPLES_PER_NODE * len(problem.P0)
+    k = int(np.clip(per_worker // enough, 1, MAX_CHAINS_PER_WORKER))
+    return k * workers, max(int(per_worker / k), 60)
 
 
 def history_rows(state):
