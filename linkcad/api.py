@@ -330,9 +330,8 @@ def reposition(d, samples=None, time_budget=None, seed=0, chains=None, objective
         None: as many as fit ``time_budget`` (default 60 s).
     time_budget : float or None, s
     chains : int or None
-        Independent chains; the best counts. None: one with ``samples``; for a time
-        budget as many as it fits, a multiple of ``workers``
-        (:func:`linkcad.optimize.runner.budget_chains`).
+        Independent chains; the best counts. None: one with ``samples``, else as many
+        as the budget fits (:func:`linkcad.optimize.runner.budget_chains`).
     objective : {"ratio", "volume", "angle"}
         What the chains minimise (default the contraction ratio; "volume", the
         paper's, may shrink the expanded shape). The written result is
@@ -361,14 +360,8 @@ def reposition(d, samples=None, time_budget=None, seed=0, chains=None, objective
     budget = None if samples else float(time_budget or 60.0)
     if int(workers) != workers or workers < 1:
         raise LinkcadError("must be a whole number >= 1", item="workers")
-    if chains is None and samples:
-        chains = 1
-    if chains is None:
-        chains, schedule.samples = runner.budget_chains(problem, schedule, budget, workers)
-    else:
-        workers = min(int(workers), int(chains))
-        schedule.samples = int(samples) if samples else \
-            runner.calibrate_samples(problem, schedule, budget, chains, workers)
+    chains, schedule.samples, workers = runner.plan(problem, schedule, samples, budget, chains,
+                                                    int(workers))
     state = runner.new_run(problem, schedule, seed, chains, calibrated=not samples)
     runner.run_local(problem, state, workers, time_budget=budget, on_segment=progress)
     raw = dict(d.graph.to_dict(), **d.meta)

@@ -514,6 +514,21 @@ def test_a_budget_goes_to_more_chains_of_enough_samples(problem, monkeypatch, ra
     assert chains.budget_chains(problem, anneal.Schedule(), 300.0, workers) == want
 
 
+@pytest.mark.parametrize("samples, chains_asked, workers, want", [
+    (100, None, 2, (1, 100, 1)),          # a sample budget: one chain, repeatable
+    (100, 3, 2, (3, 100, 2)),
+    (None, None, 2, (4, 45000, 2)),       # 90,000 per worker: two chains each
+    (None, 3, 2, (3, 60000, 2)),          # asked for: the budget split among them
+    (None, 1, 2, (1, 90000, 1)),
+])
+def test_a_run_plans_its_chains_samples_and_workers(problem, monkeypatch, samples, chains_asked,
+                                                    workers, want):
+    monkeypatch.setattr(chains, "probe_rate", lambda *a, **k: 1000.0)
+    monkeypatch.setattr(chains, "CHAIN_SAMPLES_PER_NODE", 45000 / len(problem.P0))
+    assert chains.plan(problem, anneal.Schedule(), samples, 100.0, chains_asked,
+                       workers) == want
+
+
 def test_a_time_budgeted_run_restarts_in_more_chains(tmp_path, monkeypatch):
     """With chains of a few samples, ``optimize --time-budget`` runs a multiple of the
     workers (the cap here), and every chain advances on its own random stream."""

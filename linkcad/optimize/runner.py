@@ -231,6 +231,20 @@ def budget_chains(problem, schedule, time_budget, workers, **probe):
     return k * workers, max(int(per_worker / k), 60)
 
 
+def plan(problem, schedule, samples, time_budget, chains, workers):
+    """``(chains, samples per chain, workers)`` of a run: ``samples`` fixed (one chain
+    unless ``chains``), else fitted to ``time_budget``, s: ``chains`` of them
+    (:func:`calibrate_samples`), or None: as many as it fits (:func:`budget_chains`);
+    the workers at most the chains."""
+    if samples:
+        chains, samples = chains or 1, int(samples)
+    elif chains is None:
+        chains, samples = budget_chains(problem, schedule, time_budget, workers)
+    else:
+        samples = calibrate_samples(problem, schedule, time_budget, chains, workers)
+    return int(chains), samples, min(int(workers), int(chains))
+
+
 def history_rows(state):
     """(chain, sample, temperature, current, best, acceptance) rows of every chain."""
     rows = []
