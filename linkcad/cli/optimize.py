@@ -138,18 +138,11 @@ def cmd_optimize(args):
         schedule = Schedule(objective=args.objective)
         budget = None if args.time_budget is None and args.samples else \
             parse_duration(args.time_budget or "5m")
-        if args.samples:
-            schedule.samples = args.samples
-        elif n_chains is None:
-            n_chains, schedule.samples = chains.budget_chains(problem, schedule, budget,
-                                                              args.workers)
-            print(f"linkcad: {n_chains} chains of {schedule.samples} samples fit the "
+        n_chains, schedule.samples, args.workers = chains.plan(
+            problem, schedule, args.samples, budget, n_chains, args.workers)
+        if not args.samples:
+            print(f"linkcad: {n_chains} chain(s) of {schedule.samples} samples fit the "
                   f"{budget:.0f} s budget on {args.workers} worker(s); the best is kept",
-                  file=sys.stderr)
-        else:
-            schedule.samples = chains.calibrate_samples(problem, schedule, budget, n_chains,
-                                                        args.workers)
-            print(f"linkcad: {schedule.samples} samples per chain fit the {budget:.0f} s budget",
                   file=sys.stderr)
         state = chains.new_run(problem, schedule, args.seed, n_chains,
                                calibrated=not args.samples)
