@@ -183,12 +183,17 @@ def probe_rate(problem, schedule, warmup=30, probe_seconds=1.0, max_probe=2000):
     return done / max(time.perf_counter() - t, 1e-9)
 
 
+#: share of a time budget the calibrated samples are meant to fill (the re-fit, see
+#: :func:`refit`, moves them as the run's own rate shows)
+FILL = 0.9
+
+
 def calibrate_samples(problem, schedule, time_budget, chains, workers, **probe):
     """Samples per chain that fit a time budget, from :func:`probe_rate` on this machine
     (``probe``: its options)."""
     rate = probe_rate(problem, schedule, **probe)
     parallel = min(chains, max(workers, 1))
-    return max(int(rate * time_budget * parallel / chains * 0.9), 60)
+    return max(int(rate * time_budget * parallel / chains * FILL), 60)
 
 
 #: length samples per graph node a time-budgeted chain is given before the budget goes to
@@ -225,7 +230,7 @@ def budget_chains(problem, schedule, time_budget, workers, **probe):
         Per chain, as :func:`calibrate_samples` for that many chains.
     """
     workers = max(int(workers), 1)
-    per_worker = probe_rate(problem, schedule, **probe) * time_budget * 0.9
+    per_worker = probe_rate(problem, schedule, **probe) * time_budget * FILL
     enough = CHAIN_SAMPLES_PER_NODE * len(problem.P0)
     k = int(np.clip(per_worker // enough, 1, MAX_CHAINS_PER_WORKER))
     return k * workers, max(int(per_worker / k), 60)
