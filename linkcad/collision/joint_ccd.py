@@ -259,24 +259,24 @@ def _on_base(st, model, start, p0, p1, intervals, base, corr, known):
     moved, now = corr
     moved, known = _unmoved(moved, now, known, start, p1)
     b = min(base.end, p1)
-    end, hits = b, np.zeros((0, 3))
-    if moved.any():  # (4x longer intervals: few boxes moved, fewer sorts pay)
-        end, hits = _sweep_range(st, model, start, b, max(1, intervals // 4), moved)
-        if not len(hits):
-            end = b
+    end, hits = _sweep_moved(st, model, start, b, intervals, moved)
     hits = np.vstack([hits, known[known[:, 0] <= end]])
     while not len(hits) and b < p1:  # nothing up to where base proved: on from there
         to, deeper = base.proof_below(model, b, p1)
         to = min(to, p1)
         moved, deeper = _unmoved(moved, now, deeper, b, p1)
-        end, hits = to, np.zeros((0, 3))
-        if moved.any():
-            end, hits = _sweep_range(st, model, b, to, max(1, intervals // 4), moved)
-            if not len(hits):
-                end = to
+        end, hits = _sweep_moved(st, model, b, to, intervals, moved)
         hits = np.vstack([hits, deeper[deeper[:, 0] <= end]])
         b = to
     return _earliest(hits), ContactSearch(st, p0, end, hits)
+
+
+def _sweep_moved(st, model, lo, hi, intervals, moved):
+    """:func:`_sweep_range` over [lo, hi] of the pairs with a ``moved`` box, in 4x longer
+    intervals (few boxes moved: fewer sorts pay); (hi, no hits) when none moved."""
+    if not moved.any():
+        return hi, np.zeros((0, 3))
+    return _sweep_range(st, model, lo, hi, max(1, intervals // 4), moved)
 
 
 def _unmoved(moved, now, known, start, p1):
