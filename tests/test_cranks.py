@@ -274,3 +274,41 @@ def test_crank_clashes_kept_between_samples_equal_asking_afresh():
         cranks.crank_gaps = gaps
     assert len(answers) > 3  # the samples differ in which nodes clash
     assert 0 < min(asked[2::2]) < max(asked[1::2])  # kept nodes were not asked again
+
+
+@pytest.mark.xfail(strict=True, reason="known failure (README, 'A found failure'): the model "
+                   "leaves a unit's own two cranked bars out near alpha_max")
+def test_a_units_two_cranked_ramps_at_one_track_clear_across_the_claim():
+    """Bob's 5-minute kit of 2026-12-24 (``tests/data/bob-cranked-unit.linkage.json``, from
+    a CC0 mesh): unit 0's two bars are both cranked at track 0, whose two ends meet as
+    the linkage opens. Their ramps are staggered to stay a pitch apart when the bars
+    are aligned; turned by theta about the hinge they are not: the solids overlap up
+    to theta 24 deg and keep the clearance only from 36.4 deg (the far-arm rule of
+    ``cranks.partner_limit`` for the near arm gives 38.1), while the claim starts at
+    20.6. Whatever the fix (a range limit from the near arm, or ramps that clear at
+    those angles), the claim must hold only where these solids clear."""
+    from pathlib import Path
+
+    import manifold3d as m3
+
+    from linkcad.kit.build import best_stacking, model_floor
+    from linkcad.kit.make import make_part
+    from linkcad.kit.parts import poses
+    from linkcad.linkage.model import read_linkage
+
+    link = read_linkage(Path(__file__).parent / "data" / "bob-cranked-unit.linkage.json")
+    model, claim, _ = best_stacking(link, HW, model_floor(link, HW))
+    assert claim is not None
+    ins = [i for i in model.instances if i.moves_with.get("bar") in (0, 1)
+           and i.label.startswith("B")]
+    assert len(ins) == 2
+    meshes = [make_part(model.parts[i.label], HW)[1] for i in ins]
+    top = claim[1]
+    for alpha in np.linspace(top, top - 0.05 * (top - claim[0]), 4):
+        T = poses([i.placement for i in ins], [i.moves_with for i in ins], link,
+                  model.alpha_max, alpha)
+        a, b = (m3.Manifold(m3.Mesh(np.asarray(m.vertices, np.float32),
+                                    np.asarray(m.faces, np.uint32)))
+                for m in (mesh.copy().apply_transform(t) for mesh, t in zip(meshes, T)))
+        assert (a ^ b).volume() == 0.0
+        assert a.min_gap(b, 2 * HW.clearance) >= HW.clearance - 1e-3
