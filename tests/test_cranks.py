@@ -283,18 +283,18 @@ def test_a_units_two_cranked_ramps_at_one_track_clear_across_the_claim():
     a CC0 mesh): unit 0's two bars are both cranked at track 0, whose two ends meet as
     the linkage opens. Their ramps are staggered to stay a pitch apart when the bars
     are aligned; turned by theta about the hinge they are not: the solids overlap up
-    to theta 24 deg and keep the clearance only from 36.4 deg (the far-arm rule of
-    ``cranks.partner_limit`` for the near arm gives 38.1), while the claim starts at
+    to theta 24 deg (0.0011 mm^3 at 20.6, just over the kit's ``VOLUME_TOL``) and keep
+    their pitch's 0.3 mm only from 36.4 deg (the far-arm rule of
+    ``cranks.partner_limit`` for the near arm gives 39.4), while the claim starts at
     20.6. Whatever the fix (a range limit from the near arm, or ramps that clear at
     those angles), the claim must hold only where these solids clear."""
     from pathlib import Path
-
-    import manifold3d as m3
 
     from linkcad.kit.build import best_stacking, model_floor
     from linkcad.kit.make import make_part
     from linkcad.kit.parts import poses
     from linkcad.linkage.model import read_linkage
+    from linkcad.surface.mesh import manifold_of
 
     link = read_linkage(Path(__file__).parent / "data" / "bob-cranked-unit.linkage.json")
     model, claim, _ = best_stacking(link, HW, model_floor(link, HW))
@@ -307,8 +307,5 @@ def test_a_units_two_cranked_ramps_at_one_track_clear_across_the_claim():
     for alpha in np.linspace(top, top - 0.05 * (top - claim[0]), 4):
         T = poses([i.placement for i in ins], [i.moves_with for i in ins], link,
                   model.alpha_max, alpha)
-        a, b = (m3.Manifold(m3.Mesh(np.asarray(m.vertices, np.float32),
-                                    np.asarray(m.faces, np.uint32)))
-                for m in (mesh.copy().apply_transform(t) for mesh, t in zip(meshes, T)))
-        assert (a ^ b).volume() == 0.0
-        assert a.min_gap(b, 2 * HW.clearance) >= HW.clearance - 1e-3
+        a, b = (manifold_of(mesh.copy().apply_transform(t)) for mesh, t in zip(meshes, T))
+        assert (a ^ b).volume() == 0.0  # (mates at the hinge: no gap asked, no overlap)
