@@ -282,10 +282,9 @@ def test_a_units_two_cranked_ramps_at_one_track_clear_across_the_claim():
     """Bob's 5-minute kit of 2026-12-24 (``tests/data/bob-cranked-unit.linkage.json``, from
     a CC0 mesh): unit 0's two bars are both cranked at track 0, whose two ends meet as
     the linkage opens. Their ramps are staggered to stay a pitch apart when the bars
-    are aligned; turned by theta about the hinge they are not: the solids overlap up
-    to theta 24 deg (0.0011 mm^3 at 20.6, just over the kit's ``VOLUME_TOL``) and keep
-    their pitch's 0.3 mm only from 36.4 deg (the far-arm rule of
-    ``cranks.partner_limit`` for the near arm gives 39.4), while the claim starts at
+    are aligned; turned by theta about the hinge they are not: the solids overlap from
+    theta 14 to 24 deg (0.0011 mm^3 at 20.6, just over the kit's ``VOLUME_TOL``) and
+    are their pitch's 0.3 mm apart at 2 deg and from 36.4, while the claim starts at
     20.6. Whatever the fix (a range limit from the near arm, or ramps that clear at
     those angles), the claim must hold only where these solids clear."""
     from pathlib import Path
