@@ -276,17 +276,10 @@ def test_crank_clashes_kept_between_samples_equal_asking_afresh():
     assert 0 < min(asked[2::2]) < max(asked[1::2])  # kept nodes were not asked again
 
 
-@pytest.mark.xfail(strict=True, reason="known failure (README, 'A found failure'): the model "
-                   "leaves a unit's own two cranked bars out near alpha_max")
-def test_a_units_two_cranked_ramps_at_one_track_clear_across_the_claim():
-    """Bob's 5-minute kit of 2026-12-24 (``tests/data/bob-cranked-unit.linkage.json``, from
-    a CC0 mesh): unit 0's two bars are both cranked at track 0, whose two ends meet as
-    the linkage opens. Their ramps are staggered to stay a pitch apart when the bars
-    are aligned; turned by theta about the hinge they are not: the solids overlap from
-    theta 14 to 24 deg (0.0011 mm^3 at 20.6, just over the kit's ``VOLUME_TOL``) and
-    are their pitch's 0.3 mm apart at 2 deg and from 36.4, while the claim starts at
-    20.6. Whatever the fix (a range limit from the near arm, or ramps that clear at
-    those angles), the claim must hold only where these solids clear."""
+def _bob_cranked_unit():
+    """Bob's flagged linkage (``tests/data/bob-cranked-unit.linkage.json``, from a CC0
+    mesh), the kit's model and claim of it, and a function giving the overlap of unit
+    0's two bar solids (mm^3), posed by the kit's motion at an alpha."""
     from pathlib import Path
 
     from linkcad.kit.build import best_stacking, model_floor
@@ -297,14 +290,33 @@ def test_a_units_two_cranked_ramps_at_one_track_clear_across_the_claim():
 
     link = read_linkage(Path(__file__).parent / "data" / "bob-cranked-unit.linkage.json")
     model, claim, _ = best_stacking(link, HW, model_floor(link, HW))
-    assert claim is not None
     ins = [i for i in model.instances if i.moves_with.get("bar") in (0, 1)
            and i.label.startswith("B")]
     assert len(ins) == 2
     meshes = [make_part(model.parts[i.label], HW)[1] for i in ins]
-    top = claim[1]
-    for alpha in np.linspace(top, top - 0.05 * (top - claim[0]), 4):
+
+    def overlap(alpha):
         T = poses([i.placement for i in ins], [i.moves_with for i in ins], link,
                   model.alpha_max, alpha)
         a, b = (manifold_of(mesh.copy().apply_transform(t)) for mesh, t in zip(meshes, T))
-        assert (a ^ b).volume() == 0.0  # (mates at the hinge: no gap asked, no overlap)
+        return (a ^ b).volume()
+
+    return link, model, claim, overlap
+
+
+@pytest.mark.xfail(strict=True, reason="known failure (README, 'A found failure'): the model "
+                   "leaves a unit's own two cranked bars out near alpha_max")
+def test_a_units_two_cranked_ramps_at_one_track_clear_across_the_claim():
+    """Bob's 5-minute kit of 2026-12-24 (:func:`_bob_cranked_unit`): unit 0's two bars are
+    both cranked at track 0, whose two ends meet as the linkage opens. Their ramps are
+    staggered to stay a pitch apart when the bars are aligned; turned by theta about
+    the hinge they are not: the solids overlap from theta 14 to 24 deg (0.0011 mm^3 at
+    20.6, just over the kit's ``VOLUME_TOL``) and are their pitch's 0.3 mm apart at 2
+    deg and from 36.4, while the claim starts at 20.6. Whatever the fix (a range limit
+    from the near arm, or ramps that clear at those angles), the claim must hold only
+    where these solids clear."""
+    _, _, claim, overlap = _bob_cranked_unit()
+    assert claim is not None
+    top = claim[1]
+    for alpha in np.linspace(top, top - 0.05 * (top - claim[0]), 4):
+        assert overlap(alpha) == 0.0  # (mates at the hinge: no gap asked, no overlap)
