@@ -276,10 +276,11 @@ def test_crank_clashes_kept_between_samples_equal_asking_afresh():
     assert 0 < min(asked[2::2]) < max(asked[1::2])  # kept nodes were not asked again
 
 
-def _bob_cranked_unit():
+def _bob_cranked_unit(unit=0):
     """Bob's flagged linkage (``tests/data/bob-cranked-unit.linkage.json``, from a CC0
-    mesh), the kit's model and claim of it, and a function giving the overlap of unit
-    0's two bar solids (mm^3), posed by the kit's motion at an alpha."""
+    mesh), the kit's model and claim of it, and a function giving the overlap (mm^3) and
+    the gap (mm, up to 1) of a unit's two bar solids, posed by the kit's motion at an
+    alpha."""
     from pathlib import Path
 
     from linkcad.kit.build import best_stacking, model_floor
@@ -290,33 +291,37 @@ def _bob_cranked_unit():
 
     link = read_linkage(Path(__file__).parent / "data" / "bob-cranked-unit.linkage.json")
     model, claim, _ = best_stacking(link, HW, model_floor(link, HW))
-    ins = [i for i in model.instances if i.moves_with.get("bar") in (0, 1)
+    bars = [int(b) for b in link.unit_bars[unit]]
+    ins = [i for i in model.instances if i.moves_with.get("bar") in bars
            and i.label.startswith("B")]
     assert len(ins) == 2
     meshes = [make_part(model.parts[i.label], HW)[1] for i in ins]
 
-    def overlap(alpha):
+    def overlap(alpha, gap=False):
         T = poses([i.placement for i in ins], [i.moves_with for i in ins], link,
                   model.alpha_max, alpha)
         a, b = (manifold_of(mesh.copy().apply_transform(t)) for mesh, t in zip(meshes, T))
-        return (a ^ b).volume()
+        return (a ^ b).volume() if not gap else a.min_gap(b, 1.0)
 
     return link, model, claim, overlap
 
 
-@pytest.mark.xfail(strict=True, reason="known failure (README, 'A found failure'): the model "
-                   "leaves a unit's own two cranked bars out near alpha_max")
 def test_a_units_two_cranked_ramps_at_one_track_clear_across_the_claim():
     """Bob's 5-minute kit of 2026-12-24 (:func:`_bob_cranked_unit`): unit 0's two bars are
     both cranked at track 0, whose two ends meet as the linkage opens. Their ramps are
     staggered to stay a pitch apart when the bars are aligned; turned by theta about
-    the hinge they are not: the solids overlap from theta 14 to 24 deg (0.0011 mm^3 at
-    20.6, just over the kit's ``VOLUME_TOL``) and are their pitch's 0.3 mm apart at 2
-    deg and from 36.4, while the claim starts at 20.6. Whatever the fix (a range limit
-    from the near arm, or ramps that clear at those angles), the claim must hold only
-    where these solids clear."""
+    the hinge they were not: the solids overlapped from theta 14 to 24 deg (0.0011 mm^3
+    at 20.6, just over the kit's ``VOLUME_TOL``), while the claim starts at 20.6. The
+    upper ramp now starts later by the turn's shift (``cranks.turn_shift``): on this
+    arm the two cranks no longer fit, and unit 5, the shortest arm still cranked on
+    both bars (25.7 mm), keeps its pitch's gap at every theta."""
     _, _, claim, overlap = _bob_cranked_unit()
     assert claim is not None
     top = claim[1]
     for alpha in np.linspace(top, top - 0.05 * (top - claim[0]), 4):
         assert overlap(alpha) == 0.0  # (mates at the hinge: no gap asked, no overlap)
+    link, model, _, pose5 = _bob_cranked_unit(5)
+    z = model.stacking.z_rows[link.unit_bars[5]]
+    assert np.all(np.abs(z[:, 0] - z[:, 2]) > 1)  # both cranked at track 0's end
+    for theta in (0.5, 8.0, 14.0, 18.0, 22.0, 28.0, 36.0):
+        assert pose5(np.cos(np.radians(theta) / 2), gap=True) >= HW.axial_gap - 0.01, theta

@@ -34,7 +34,9 @@ def crank_run(z_hub, z_body, side, arm, hw, along=True):
     - A unit's two bars leave the track almost together near alpha_max, a
       pitch apart: the one further out (the side +1 end's) ramps later by
       ``pitch (1 / cos - 1) / tan`` of the slope, so that the ramps too stay a
-      pitch apart across their faces.
+      pitch apart across their faces; and by :func:`turn_shift` more, the
+      furthest a point of one arm's plate runs along the other's as the two turn
+      apart about their hinge, so that they stay a pitch apart at every angle.
     - The pad is at least a joint's and a bar's capsule long and the ramp ends
       that far short of the hinge, so that the thick-part CCD and the kit's
       envelope need no exemption between a ramp and its own bar's joints. An
@@ -57,7 +59,7 @@ def crank_run(z_hub, z_body, side, arm, hw, along=True):
     -------
     (a1, a2) : float or (n,) float, mm
     """
-    R, a2 = _ramp_end(z_hub, z_body, side, hw, along)
+    R, a2 = _ramp_end(z_hub, z_body, side, arm, hw, along)
     beta = np.radians(CRANK_SLOPE)
     a2 = np.minimum(a2, np.asarray(arm, float) - R)
     a1 = np.maximum(np.minimum(R, a2),
@@ -77,11 +79,11 @@ def crank_lift(d, a1, a2):
 
 def crank_fits(z_hub, z_body, side, arm, hw, along=True):
     """Whether an arm is long enough for its crank (:func:`crank_run`): bool or (n,) bool."""
-    R, a2 = _ramp_end(z_hub, z_body, side, hw, along)
+    R, a2 = _ramp_end(z_hub, z_body, side, arm, hw, along)
     return a2 <= np.asarray(arm, float) - R
 
 
-def _ramp_end(z_hub, z_body, side, hw, along=True):
+def _ramp_end(z_hub, z_body, side, arm, hw, along=True):
     """(capsule reach R, where the ramp must end) for :func:`crank_run`, mm."""
     s = capsule_sizes(hw)
     pitch = hw.bar_thickness + hw.axial_gap
@@ -94,7 +96,31 @@ def _ramp_end(z_hub, z_body, side, hw, along=True):
     stagger = np.where(side > 0, pitch * (1 / np.cos(beta) - 1) / np.tan(beta) + 0.1, 0.0)
     over = reach + (R + below * np.cos(beta)) / np.sin(beta)  # past a pin along the bar
     least = R + np.abs(z_hub - z_body) / np.tan(beta)
-    return R, np.where(along, np.maximum(over, least), least) + stagger
+    a2 = np.where(along, np.maximum(over, least), least) + stagger
+    # the turn's shift where the ramp ends once moved by it: rho = rho0 - shift(rho),
+    # i.e. hypot(rho, w / 2) = rho0
+    rho0 = np.asarray(arm, float) - a2
+    h = hw.bar_width / 2
+    rho = np.sqrt(np.maximum(rho0 * rho0 - h * h, 0.0))
+    turn = np.where(rho0 > h, turn_shift(rho, hw.bar_width), h)
+    return R, a2 + np.where(side > 0, turn, 0.0)
+
+
+def turn_shift(rho, width):
+    """The furthest (mm) a point of one plate runs along the other's arm, among the
+    points both plates cover at ``rho`` (mm) from their hinge, as two arms of one
+    track end turn apart about it by any angle.
+
+    Two plates ``width`` wide, aligned at theta 0 (a unit's two node arms at one
+    track, paper 3.1), turned by theta: a point at ``rho`` along one and ``y``
+    across is ``rho cos(theta) + y sin(theta)`` along the other, so it runs
+    ``(width / 2) sin(theta) - rho (1 - cos(theta))`` ahead, at most
+    ``hypot(rho, width / 2) - rho`` (at ``tan(theta) = width / (2 rho)``). On a
+    ramp that brings the other plate's face nearer by that times the slope: the
+    upper bar's ramp starts that much later (:func:`crank_run`).
+    """
+    rho = np.asarray(rho, float)
+    return np.hypot(rho, width / 2) - rho
 
 
 #: A pin this close in angle to a bar (deg, across the track) counts as along it.
