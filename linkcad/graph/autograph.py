@@ -2,7 +2,10 @@
 
 1. Nodes: farthest-point sampling in geodesic distance over the mesh
    vertices (Dijkstra on the edge graph), started from the vertex farthest
-   from the centroid; extremities (ears, tips, tentacles) come first.
+   from the centroid; extremities (ears, tips, tentacles) come first. Edges
+   longer than half the node spacing are split first
+   (:func:`linkcad.surface.refine.split_long_edges`), so that a coarse CAD
+   tessellation does not keep the nodes off its long faces.
 2. Candidate edges: pairs of nodes whose geodesic Voronoi regions touch (the
    intrinsic Delaunay dual), so edges follow the surface; a candidate whose
    straight segment leaves the surface by more than ``max_gap`` x its length
@@ -77,12 +80,17 @@ def propose_graph(mesh, nodes=None, max_valence=4, max_edge_ratio=1.8, max_gap=0
     k, last = DEFAULT_NODES, None
     for _ in range(tries):
         try:
-            return graph_with_nodes(mesh, min(k, len(mesh.vertices)), max_valence,
+            return graph_with_nodes(mesh, k, max_valence,
                                     max_edge_ratio, max_gap, min_angle=min_angle)
         except LinkcadError as exc:
             last, k = exc, int(np.ceil(k * 1.25))
     raise last
 
+
+#: Farthest-point sampling picks vertices: edges longer than this fraction of the node
+#: spacing (``sqrt(area / nodes)``) are split first (a CAD cylinder's side is one ring of
+#: triangles end to end, on which the nodes could only go to the ends).
+SPACING_EDGE = 0.5
 
 #: A pair whose segment leaves the surface up to this many times ``max_gap`` may join
 #: groups of nodes the other pairs leave apart.
@@ -143,10 +151,16 @@ def graph_with_nodes(mesh, nodes, max_valence=4, max_edge_ratio=1.8, max_gap=0.2
 
     from linkcad.graph.tracks import expanding_directions
     from linkcad.surface.mesh import project, surface_normals
+    from linkcad.surface.refine import split_long_edges
 
     k = int(nodes)
     if k < 3:
         raise LinkcadError(f"need at least 3 nodes, got {k}", item="--nodes")
+    shape = mesh  # projections and normals on the surface as given
+    verts = mesh.vertices
+    if start is None:  # (the input's own vertex, kept at its index by the refinement)
+        start = int(np.argmax(np.linalg.norm(verts - verts.mean(axis=0), axis=1)))
+    mesh = split_long_edges(mesh, SPACING_EDGE * np.sqrt(mesh.area / k))
     if k > len(mesh.vertices):
         raise LinkcadError(f"{k} nodes but the mesh has only {len(mesh.vertices)} vertices",
                            item="--nodes", fix="ask for fewer nodes")
@@ -165,7 +179,7 @@ def graph_with_nodes(mesh, nodes, max_valence=4, max_edge_ratio=1.8, max_gap=0.2
     length = np.linalg.norm(pts[pairs[:, 0]] - pts[pairs[:, 1]], axis=1)
     t = np.linspace(0.1, 0.9, 9)
     seg = pts[pairs[:, 0], None] + t[None, :, None] * (pts[pairs[:, 1]] - pts[pairs[:, 0]])[:, None]
-    gap = project(mesh, seg.reshape(-1, 3))[1].reshape(len(pairs), -1).max(axis=1)
+    gap = project(shape, seg.reshape(-1, 3))[1].reshape(len(pairs), -1).max(axis=1)
     ratio = gap / np.maximum(length, 1e-300)
     parent = list(range(k))
 
@@ -180,8 +194,8 @@ def graph_with_nodes(mesh, nodes, max_valence=4, max_edge_ratio=1.8, max_gap=0.2
     ok = ratio <= max_gap
     # valence-limited Kruskal, shortest first; then, to join groups the surface does not
     # (a limb whose straight edges leave it), the pairs that leave it least
-    nodes_xyz = project(mesh, pts)[0]
-    normals = surface_normals(mesh, nodes_xyz)
+    nodes_xyz = project(shape, pts)[0]
+    normals = surface_normals(shape, nodes_xyz)
     order = np.flatnonzero(ok)[np.argsort(length[ok], kind="stable")]
     bridges = np.flatnonzero(~ok & (ratio <= BRIDGE_GAP * max_gap))
     for idx in np.r_[order, bridges[np.argsort(ratio[bridges], kind="stable")]].astype(int):

@@ -26,8 +26,8 @@ def graph_for(mesh, builtin, graph=None, nodes=None, max_valence=4, hw=None, fal
     (:func:`builtin_or_automatic`).
     """
     from linkcad.graph.autograph import propose_graph
-    from linkcad.linkage.hubs import hub_min_angle
     from linkcad.graph.model import LinkageGraph, read_graph
+    from linkcad.linkage.hubs import hub_min_angle
 
     if isinstance(graph, LinkageGraph):
         return graph, "graph"
@@ -127,7 +127,7 @@ def automatic_candidates(mesh, hw, max_valence=4, counts=NODE_COUNTS):
     angle = hub_min_angle(hw)
     for k in counts:
         try:
-            g = propose_graph(mesh, nodes=min(k, len(mesh.vertices)), max_valence=max_valence,
+            g = propose_graph(mesh, nodes=k, max_valence=max_valence,
                               min_angle=angle)
             link, g = design_linkage(mesh, g, None, max_valence=max_valence,
                                      source="automatic graph")
@@ -218,9 +218,11 @@ def graph_choice(mesh, hw, max_valence=4):
 
 
 def thicken_steps(hw):
-    """The offsets (mm) a mesh whose graphs do not fold is thickened by in turn: 1-4 joint
-    diameters (7-28 mm with M3)."""
-    return tuple(2.0 * hw.joint_radius * k for k in (1, 2, 3, 4))
+    """The offsets (mm) a mesh whose graphs do not fold is thickened by in turn: 1-6 joint
+    diameters (7-42 mm with M3; :func:`thickened_graph` stops below an eighth of the
+    mesh's size). A flat shape needs the most: a 400 x 240 x 48 mm leaf's graphs fold
+    only from 42 mm (8 nodes, 0.87 by the parts, which ``build`` anneals)."""
+    return tuple(2.0 * hw.joint_radius * k for k in (1, 2, 3, 4, 5, 6))
 
 
 def thickened_graph(mesh, hw, max_valence=4, source="mesh"):
