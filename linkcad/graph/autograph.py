@@ -3,7 +3,7 @@
 1. Nodes: farthest-point sampling in geodesic distance over the mesh
    vertices (Dijkstra on the edge graph), started from the vertex farthest
    from the centroid; extremities (ears, tips, tentacles) come first. Edges
-   longer than half the node spacing are split first
+   longer than the node spacing are split first
    (:func:`linkcad.surface.refine.split_long_edges`), so that a coarse CAD
    tessellation does not keep the nodes off its long faces.
 2. Candidate edges: pairs of nodes whose geodesic Voronoi regions touch (the
@@ -87,10 +87,10 @@ def propose_graph(mesh, nodes=None, max_valence=4, max_edge_ratio=1.8, max_gap=0
     raise last
 
 
-#: Farthest-point sampling picks vertices: edges longer than this fraction of the node
+#: Farthest-point sampling picks vertices: edges longer than this many times the node
 #: spacing (``sqrt(area / nodes)``) are split first (a CAD cylinder's side is one ring of
 #: triangles end to end, on which the nodes could only go to the ends).
-SPACING_EDGE = 0.5
+SPACING_EDGE = 1.0
 
 #: A pair whose segment leaves the surface up to this many times ``max_gap`` may join
 #: groups of nodes the other pairs leave apart.
