@@ -10,17 +10,28 @@ from linkcad.surface.refine import split_long_edges
 
 
 def cad_meshes():
-    """Meshes as CAD exports tessellate them: a capsule (its side one ring of triangles
-    end to end), an extruded star (fan caps), a box (two triangles a face)."""
-    import manifold3d as m3
+    """Meshes as CAD exports tessellate them: the bench's capsule (its side one ring of
+    triangles end to end) and extruded star (fan caps), and a box (two triangles a
+    face)."""
+    from linkcad.bench.made_meshes import made_shapes
 
-    a = np.linspace(0, 2 * np.pi, 11)[:-1]
-    r = np.where(np.arange(10) % 2 == 0, 1.0, 0.45)
-    star = m3.Manifold.extrude(m3.CrossSection([np.c_[r * np.cos(a), r * np.sin(a)].tolist()]), 0.4)
-    sm = star.to_mesh()
-    return {"capsule": trimesh.creation.capsule(height=8, radius=1, count=[32, 32]),
-            "star": trimesh.Trimesh(np.asarray(sm.vert_properties)[:, :3], np.asarray(sm.tri_verts)),
+    made = made_shapes()
+    return {"capsule": made["capsule"], "star": made["star"],
             "box": trimesh.creation.box((3.0, 1.0, 0.5))}
+
+
+def test_the_benchs_made_shapes_load_as_a_users_files(tmp_path, recwarn):
+    """``bench kit --meshes`` builds them from their OBJ files: each loads watertight,
+    with no repair."""
+    from linkcad.bench.made_meshes import write_made_shapes
+    from linkcad.surface.mesh import load_mesh
+
+    written = write_made_shapes(tmp_path)
+    assert [n for n, _ in written] == ["made-capsule", "made-star", "made-leaf", "made-teddy"]
+    for _, path in written:
+        mesh = prepare_mesh(load_mesh(path), size=400.0)
+        assert mesh.is_watertight and mesh.volume > 0
+    assert not [w for w in recwarn.list if "removed" in str(w.message)]
 
 
 @pytest.mark.parametrize("name", ["capsule", "star", "box"])

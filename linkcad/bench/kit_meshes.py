@@ -1,7 +1,8 @@
 """``linkcad bench kit --meshes``: the table a maker wants, one row per shape.
 
-For every built-in and every mesh in ``../shared/meshes`` at one size (400 mm by
-default), what ``linkcad build MESH --size 400`` gives: nodes, the narrowest
+For every built-in, every mesh in ``../shared/meshes`` and the shapes of
+:mod:`linkcad.bench.made_meshes` (``made-*``: CAD tessellations, a flat shape, a
+character) at one size (400 mm by default), what ``linkcad build MESH --size 400`` gives: nodes, the narrowest
 gap between units around a node's track, the ratio design predicted for the kit's
 parts, the samples ``build``'s default ``--optimize auto`` anneals a design that
 folds less than 30% with (:func:`linkcad.optimize.objective.rescue_samples`), whether a
@@ -112,15 +113,20 @@ def format_row(r):
 
 def bench_kit_meshes(size=400.0, meshes="../shared/meshes", only=None, samples=32, workers=2):
     """Rows for every shape; prints each as it comes."""
+    import tempfile
+
+    from linkcad.bench.made_meshes import write_made_shapes
+
     rows = []
-    for name, spec in shapes(meshes):
-        if only and name not in only:
-            continue
-        r = one(name, spec, size, samples, workers)
-        r["disagrees"] = disagreements(r)
-        print(format_row(r) + ("  BUG: " + "; ".join(r["disagrees"]) if r["disagrees"] else ""),
-              flush=True)
-        rows.append(r)
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, spec in shapes(meshes) + write_made_shapes(tmp):
+            if only and name not in only:
+                continue
+            r = one(name, spec, size, samples, workers)
+            r["disagrees"] = disagreements(r)
+            print(format_row(r) + ("  BUG: " + "; ".join(r["disagrees"]) if r["disagrees"] else ""),
+                  flush=True)
+            rows.append(r)
     ratios = [r["solids"] for r in rows if r["kit"] and r["solids"] is not None]
     if ratios:
         print(f"kits: {sum(r['kit'] for r in rows)} of {len(rows)}; median solids ratio "
