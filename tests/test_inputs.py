@@ -137,6 +137,22 @@ def test_mesh_errors(tmp_path, capsys):
     assert "not one connected surface" in capsys.readouterr().err
 
 
+def test_a_small_loose_part_is_dropped_with_a_word():
+    """A body with a tail modelled apart (2% of the area, not touching): the body is
+    kept, and the warning says how much was dropped; two parts of a size are refused
+    (above)."""
+    import trimesh
+
+    from linkcad.surface.mesh import prepare_mesh
+
+    body = trimesh.creation.icosphere(3, radius=1.0)
+    tail = trimesh.creation.icosphere(2, radius=0.14).apply_translation([1.5, 0, 0])
+    both = trimesh.util.concatenate([body, tail])
+    with pytest.warns(UserWarning, match=r"kept the largest \(98\.[0-9]% of the area\), dropped"):
+        mesh = prepare_mesh(both, size=200.0)
+    assert len(mesh.faces) == len(body.faces)
+
+
 @pytest.mark.parametrize("name", BUILTINS)
 def test_gallery_design(name, tmp_path, capsys):
     """Every built-in shape runs end to end through the CLI."""

@@ -43,6 +43,11 @@ def load_mesh(path):
     return loaded
 
 
+#: A mesh of separate surfaces keeps its largest when that has this share of the area (a
+#: character's loose eyes or a tail modelled apart); else it is refused, naming the parts.
+KEEP_SHARE = 0.95
+
+
 def prepare_mesh(mesh, size=200.0, source="mesh", max_faces=None):
     """Repair, centre and scale a mesh; warn about every repair.
 
@@ -91,7 +96,7 @@ def prepare_mesh(mesh, size=200.0, source="mesh", max_faces=None):
     if len(parts) > 1:
         areas = np.array([p.area for p in parts])
         big = int(areas.argmax())
-        if areas[big] >= 0.99 * areas.sum():
+        if areas[big] >= KEEP_SHARE * areas.sum():
             warn(f"mesh has {len(parts)} separate surfaces; kept the largest "
                  f"({areas[big] / areas.sum():.1%} of the area), dropped the "
                  f"{len(parts) - 1} small ones", source)
