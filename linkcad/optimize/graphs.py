@@ -220,8 +220,9 @@ def graph_choice(mesh, hw, max_valence=4):
 def thicken_steps(hw):
     """The offsets (mm) a mesh whose graphs do not fold is thickened by in turn: 1-6 joint
     diameters (7-42 mm with M3; :func:`thickened_graph` stops below an eighth of the
-    mesh's size). A flat shape needs the most: a 400 x 240 x 48 mm leaf's graphs fold
-    only from 42 mm (8 nodes, 0.87 by the parts, which ``build`` anneals)."""
+    mesh's size). A flat shape needs the most: a 400 x 240 x 48 mm leaf's graphs come
+    within :data:`RESCUE_SCALE` of folding from 35 mm (10 nodes, from 1.25x, which
+    ``build`` anneals to 0.57); at 28 mm they need 1.8x."""
     return tuple(2.0 * hw.joint_radius * k for k in (1, 2, 3, 4, 5, 6))
 
 
