@@ -3,8 +3,8 @@
 For every built-in, every mesh in ``../shared/meshes`` and the shapes of
 :mod:`linkcad.bench.made_meshes` (``made-*``: CAD tessellations, a flat shape, a
 character) at one size (400 mm by default), what ``linkcad build MESH --size 400``
-gives: nodes, the narrowest gap between units around a node's track, the ratio design predicted for the kit's
-parts, the samples ``build``'s default ``--optimize auto`` anneals a design that
+gives: nodes, the narrowest gap between units around a node's track, the ratio
+design predicted for the kit's parts, the samples ``build``'s default ``--optimize auto`` anneals a design that
 folds less than 30% with (:func:`linkcad.optimize.objective.rescue_samples`), whether a
 kit was built (or why not), the ratio predicted for the kit that is built and
 the ratio its solids reach, the parts and hardware counts, whether every STL is
