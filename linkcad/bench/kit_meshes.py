@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-HEADER = (f"{'shape':10} {'size':>5} {'nodes':>5} {'min deg':>7} {'designed':>8} {'anneal':>6} "
+HEADER = (f"{'shape':12} {'size':>5} {'nodes':>5} {'min deg':>7} {'designed':>8} {'anneal':>6} "
           f"{'kit':>4} {'predicted':>9} {'solids':>7} {'printed':>7} {'hardware':>8} "
           f"{'tight':>5} {'s':>6}  why not")
 TOLERANCE = 0.10  # solids ratio against the predicted one, relative
@@ -102,7 +102,7 @@ def disagreements(row):
 
 def format_row(r):
     f = lambda v, spec: "-" if v is None else format(v, spec)  # noqa: E731
-    return (f"{r['shape']:10} {r['size_mm']:5.0f} {f(r['nodes'], '5d')} "
+    return (f"{r['shape']:12} {r['size_mm']:5.0f} {f(r['nodes'], '5d')} "
             f"{f(r['min_angle_deg'], '7.1f')} {f(r['designed'], '8.3f')} "
             f"{f(r['annealed_samples'], '6d')} {'yes' if r['kit'] else 'no':>4} "
             f"{f(r['predicted'], '9.3f')} {f(r['solids'], '7.3f')} {f(r['printed'], '7d')} "
