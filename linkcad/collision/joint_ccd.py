@@ -48,6 +48,7 @@ from linkcad.collision.joint_kernels import joint_boxes, sweep
 from linkcad.collision.thick_parts import rows
 
 INTERVALS = 16  # over phi in [0, pi / 2], as the bar CCD's
+NOISE = 1e-12  # x the rows' largest |A| (their reach from the centre): rounding, not a move
 PHI_TOL = 1e-11  # rad: the contact phi is found to this
 
 
@@ -136,23 +137,36 @@ class ContactSearch:
     As a base (an optimiser's current state, asked by every sample until one is
     accepted) it also proves its own pairs beyond that range, once, for the samples
     that need it (:meth:`proof_above`, :meth:`proof_below`): those samples then solve
-    only the pairs they moved there too."""
+    only the pairs they moved there too. A search made on a base keeps it as its
+    ``parent`` (with the boxes it moved), so that its own proofs beyond its range are
+    made the same way: its moved pairs solved, the others from the parent's proofs
+    (a chain's samples are each other's bases: proved afresh, each cost a full sweep).
+    """
 
-    def __init__(self, st, p0, end, hits):
+    def __init__(self, st, p0, end, hits, parent=None):
         self.rows, self.p0, self.end = st, p0, end
         self.key_order = None  # the keys' argsorts, once a sample asks (a base is asked often)
         self.hits = np.asarray(hits, float).reshape(-1, 3)
         self.above = None  # (lo, hits): every pair over [lo, p0]
         self.below = {}  # from phi: (to, hits) beyond end
+        # (base, moved boxes, base's boxes here): the proofs' source; kept MAX_DEPTH deep
+        self.depth = 0 if parent is None else parent[0].depth + 1
+        self.parent = parent if self.depth <= MAX_DEPTH else None
+        if self.parent is None:
+            self.depth = 0
 
     def proof_above(self, model, p0):
         """Every contact of this search's pairs over [p0, self.p0] (more open than its own
         range), (n, 3) (phi, i, j), the first of each pair; None when too many to keep.
         Proved once, from :data:`ABOVE` further up, for every sample that asks."""
         if self.above is None or self.above[0] > p0:
-            lo = max(0.0, min(p0, self.p0 - ABOVE))
-            end, hits = _sweep_range(self.rows, model, lo, self.p0, 1, None)  # one interval
-            self.above = (lo, hits if end >= self.p0 else None)
+            # derived, it costs a sweep of the moved boxes: as far as asked, and a little
+            lo = max(0.0, min(p0, self.p0 - ABOVE_DERIVED))
+            got = self._derive(model, lo, self.p0, stop=False)
+            if got is None:
+                lo = max(0.0, min(p0, self.p0 - ABOVE))
+                got = _sweep_range(self.rows, model, lo, self.p0, 1, None)  # one interval
+            self.above = (lo, got[1] if got[0] >= self.p0 else None)
         return self.above[1]
 
     def proof_below(self, model, start, p1):
@@ -160,8 +174,57 @@ class ContactSearch:
         ``to`` this gave), every one clear but those of ``hits``, as the search's own range
         (:func:`_sweep_range` up to ``p1``); kept for the samples that ask again."""
         if start not in self.below:
-            self.below[start] = _sweep_range(self.rows, model, start, p1, INTERVALS, None)
+            got = self._derive(model, start, p1, stop=True)
+            self.below[start] = got if got is not None else \
+                _sweep_range(self.rows, model, start, p1, INTERVALS, None)
         return self.below[start]
+
+    def known(self, model, a, b):
+        """(to, hits) of the proved range holding phi ``a`` (to > a): its pairs clear over
+        it but for ``hits``, the first contact of each in it; proved when ``a`` starts a
+        range this search can prove (its ``end``, a ``to`` it gave, or above its ``p0``);
+        None when it cannot say."""
+        if self.p0 <= a < self.end:
+            return self.end, self.hits
+        for s, (to, h) in self.below.items():
+            if s <= a < to:
+                return to, h
+        if a < b and (a == self.end or any(a == to for to, _ in self.below.values())):
+            to, h = self.proof_below(model, a, b)
+            return (to, h) if to > a else None
+        if a < self.p0:
+            h = self.proof_above(model, a)
+            return None if h is None else (self.p0, h)
+        return None
+
+    def _derive(self, model, a, b, stop):
+        """(end, hits) over [a, end] from the parent's proofs: the boxes this search moved
+        solved, the others' contacts the parent's. ``stop``: end at the first range with a
+        contact (else all of [a, b]). None without a parent or where it cannot say."""
+        if self.parent is None:
+            return None
+        base, moved, now = self.parent
+        out, x = [], a
+        while x < b:
+            got = base.known(model, x, b)
+            if got is None:
+                return None
+            to = min(got[0], b)
+            moved, known = _unmoved(moved, now, got[1], x, to)
+            if stop:
+                end, hits = _sweep_moved(self.rows, model, x, to, INTERVALS, moved)
+            elif moved.any():
+                end, hits = _sweep_range(self.rows, model, x, to, 1, moved)
+                if end < to:  # too many to keep
+                    return None
+            else:
+                end, hits = to, np.zeros((0, 3))
+            hits = np.vstack([hits, known[known[:, 0] <= end]])
+            out.append(hits)
+            x = end
+            if stop and len(hits):
+                break
+        return x, _first_of_each(np.vstack(out) if out else np.zeros((0, 3)))
 
     @property
     def hit(self):
@@ -172,6 +235,11 @@ class ContactSearch:
         """(N,) bool per box of ``st`` (particles, then segments) whose part is new or
         differs from this search's, and (M,) int, the index in ``st`` of each of this
         search's boxes (-1: gone); or None for another topology (search afresh).
+
+        A row whose O, A and B moved by at most :data:`NOISE` of the parts' reach (the
+        rounding of a re-solved track: up to 8e-12 mm on the 400 mm sphere's samples, where
+        38% of the changed boxes changed by that alone) is the same row: the proofs it
+        keeps are off by less than 1e-9 mm, 40x below the track solver's own tolerance.
 
         Boxes correspond by their keys (:func:`linkcad.collision.thick_parts.rows`), so
         that a sample which cranks or straightens a bar end keeps what the others proved.
@@ -187,15 +255,17 @@ class ContactSearch:
         r = _index(ork, rk, self.key_order[0])
         K = st[8]
         b = _index(obk, bk, self.key_order[1])
+        tol = NOISE * float(np.abs(old[1]).max(initial=0.0))
         if compiled:
             from linkcad.collision.part_kernels import moved_boxes
 
-            box = moved_boxes(*st[:7], *old[:5], *old[5:7], r, b, K)
+            box = moved_boxes(*st[:7], *old[:5], *old[5:7], r, b, K, tol)
             return box, _index(bk, obk)
         ok = r >= 0
         rc = np.maximum(r, 0)
-        row = ~ok | np.any((st[0] != old[0][rc]) | (st[1] != old[1][rc]) | (st[2] != old[2][rc]),
-                           axis=1) | (st[3] != old[3][rc]) | (st[4] != old[4][rc])
+        row = ~ok | np.any((np.abs(st[0] - old[0][rc]) > tol) | (np.abs(st[1] - old[1][rc]) > tol)
+                           | (np.abs(st[2] - old[2][rc]) > tol), axis=1) | \
+            (st[3] != old[3][rc]) | (st[4] != old[4][rc])
         seg, oseg = st[5], old[5]
         box = np.empty(len(bk), np.bool_)
         box[:K] = row[:K]
@@ -217,6 +287,16 @@ def _index(keys, wanted, order=None):
     return np.where(s[i] == wanted, o[i], -1)
 
 
+def _first_of_each(hits):
+    """(n, 3) hits with one row per pair, its earliest."""
+    if len(hits) < 2:
+        return hits
+    h = hits[np.lexsort((hits[:, 0], hits[:, 2], hits[:, 1]))]
+    keep = np.ones(len(h), bool)
+    keep[1:] = (h[1:, 1] != h[:-1, 1]) | (h[1:, 2] != h[:-1, 2])
+    return h[keep]
+
+
 def _earliest(hits):
     """(phi, i, j) of the earliest of (n, 3) hits (lowest pair on ties), or (inf, -1, -1)."""
     if not len(hits):
@@ -228,6 +308,9 @@ def _earliest(hits):
 #: rad: how much more open than its own range a base proves its pairs, once, when a
 #: sample opens further (:meth:`ContactSearch.proof_above`)
 ABOVE = 0.1
+ABOVE_DERIVED = 0.01
+#: generations of bases a search derives its proofs through (each holds its rows)
+MAX_DEPTH = 8
 
 
 def _search(st, model, p0, p1, intervals, base=None):
@@ -268,15 +351,15 @@ def _on_base(st, model, start, p0, p1, intervals, base, corr, known):
         end, hits = _sweep_moved(st, model, b, to, intervals, moved)
         hits = np.vstack([hits, deeper[deeper[:, 0] <= end]])
         b = to
-    return _earliest(hits), ContactSearch(st, p0, end, hits)
+    return _earliest(hits), ContactSearch(st, p0, end, hits, parent=(base, corr[0], now))
 
 
 def _sweep_moved(st, model, lo, hi, intervals, moved):
-    """:func:`_sweep_range` over [lo, hi] of the pairs with a ``moved`` box, in 4x longer
+    """:func:`_sweep_range` over [lo, hi] of the pairs with a ``moved`` box, in 2x longer
     intervals (few boxes moved: fewer sorts pay); (hi, no hits) when none moved."""
     if not moved.any():
         return hi, np.zeros((0, 3))
-    return _sweep_range(st, model, lo, hi, max(1, intervals // 4), moved)
+    return _sweep_range(st, model, lo, hi, max(1, intervals // 2), moved)
 
 
 def _unmoved(moved, now, known, start, p1):

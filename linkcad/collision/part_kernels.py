@@ -29,10 +29,11 @@ def parts_extent(O, A, B, rad, center, alpha):
 
 @njit(cache=True)
 def moved_boxes(O, A, B, edge, joint, seg, seg_r, oO, oA, oB, oedge, ojoint, oseg, oseg_r,
-                r, b, K):
+                r, b, K, tol):
     """Per box (particles, then segments), whether its part is new or differs from the
     old search's (:meth:`linkcad.collision.joint_ccd.ContactSearch.moved`, whose numpy
-    form is its twin): ``r`` the old index of each row (-1: new), ``b`` of each box."""
+    form is its twin): ``r`` the old index of each row (-1: new), ``b`` of each box; a row
+    whose O, A and B each moved by ``tol`` (mm) or less is the same row."""
     n = O.shape[0]
     row = np.empty(n, np.bool_)
     for k in range(n):
@@ -42,7 +43,8 @@ def moved_boxes(O, A, B, edge, joint, seg, seg_r, oO, oA, oB, oedge, ojoint, ose
             continue
         diff = edge[k] != oedge[q] or joint[k] != ojoint[q]
         for d in range(3):
-            diff = diff or O[k, d] != oO[q, d] or A[k, d] != oA[q, d] or B[k, d] != oB[q, d]
+            diff = diff or abs(O[k, d] - oO[q, d]) > tol or abs(A[k, d] - oA[q, d]) > tol \
+                or abs(B[k, d] - oB[q, d]) > tol
         row[k] = diff
     S = seg.shape[0]
     box = np.empty(K + S, np.bool_)
