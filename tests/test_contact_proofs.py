@@ -108,9 +108,9 @@ def test_a_chain_found_the_full_searchs_contact(sphere_chain):
 
 def test_rounding_is_not_a_move(sphere_chain):
     """Rows that differ by rounding (1e-13 of their reach) are the same rows, so their
-    proofs are kept; a row moved by a micrometre is moved, and its boxes with it; the
+    proofs are kept; a row moved by a micrometre (1e-3 mm here) is moved, and its boxes with it; the
     compiled comparison equals its numpy twin."""
-    problem, chain = sphere_chain
+    _, chain = sphere_chain
     S = chain[-1].contact
     st = list(S.rows)
     reach = float(np.abs(st[1]).max())
