@@ -323,3 +323,21 @@ def test_auto_graph_units_never_start_in_one_plane(name):
             assert rest.components().max() > 0 or (rest.valence == 0).any(), (name, pair)
     alpha, _ = earliest_collision(link)
     assert alpha is None or alpha < 1 - 1e-6
+
+
+def test_a_files_warning_is_said_once_per_run(tmp_path, capsys):
+    """``build`` reloads the mesh through the run's relative path: the same warning about
+    the same file, however spelt, is printed once; another warning still is."""
+    from linkcad.cli.main import warning_printer
+    from linkcad.errors import LinkcadWarning
+
+    mesh = tmp_path / "m.obj"
+    mesh.write_text("")
+    (tmp_path / "run").mkdir()
+    show = warning_printer()
+    for src in (str(mesh), str(tmp_path / "run" / ".." / "m.obj"), str(mesh)):
+        show(LinkcadWarning(f"{src}: the surface is open"), LinkcadWarning, "", 0)
+    show(LinkcadWarning(f"{mesh}: 2 duplicate faces"), LinkcadWarning, "", 0)
+    err = capsys.readouterr().err.splitlines()
+    assert err == [f"linkcad: warning: {mesh}: the surface is open",
+                   f"linkcad: warning: {mesh}: 2 duplicate faces"]

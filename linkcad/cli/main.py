@@ -26,6 +26,27 @@ def build_parser():
     return parser
 
 
+def warning_printer():
+    """``warnings.showwarning`` for the CLI: one line each, and a warning about a file
+    said once per run, however a later stage spells the file's path (``build`` reloads
+    the mesh through the run's relative path)."""
+    seen = set()
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        text = str(message)
+        src, sep, rest = text.partition(": ")
+        key = (os.path.realpath(src) if sep and os.path.exists(src) else src, rest, category)
+        if key in seen:
+            return
+        seen.add(key)
+        if issubclass(category, LinkcadWarning):
+            print(f"linkcad: warning: {text}", file=sys.stderr)
+        else:
+            print(f"linkcad: warning: {category.__name__}: {text}", file=sys.stderr)
+
+    return show
+
+
 def main(argv=None):
     parser = build_parser()
     argv = sys.argv[1:] if argv is None else argv
@@ -33,14 +54,8 @@ def main(argv=None):
         argv = ["demo", "cube", "-o", "out/demo"]
     args = parser.parse_args(argv)
 
-    def show(message, category, filename, lineno, file=None, line=None):
-        if issubclass(category, LinkcadWarning):
-            print(f"linkcad: warning: {message}", file=sys.stderr)
-        else:
-            print(f"linkcad: warning: {category.__name__}: {message}", file=sys.stderr)
-
     with warnings.catch_warnings(), terminate_as_interrupt():
-        warnings.showwarning = show
+        warnings.showwarning = warning_printer()
         try:
             with interrupts_raised():
                 cores()  # (a bad $LINKCAD_WORKERS is named before any work)
