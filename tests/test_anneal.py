@@ -414,7 +414,22 @@ def test_bench_optimize_with_hardware_rows(tmp_path, capsys):
     assert row["hardware_over_ideal"] == pytest.approx(
         row["evaluations_per_s"] / row["ideal_evaluations_per_s"], rel=1e-2)
     assert row["best_kit_ratio"] <= row["start_kit_ratio"] and not row["disagrees"]
+    # the chain's samples replayed in this process, proofs afresh and derived: same energies
+    assert row["replayed_samples"] >= 20 and row["replay_energy_difference"] <= 1e-9
+    assert row["replay_ms_afresh"] > 0 and row["replay_ms_derived"] > 0
     assert "eval/s" in capsys.readouterr().out
+
+
+def test_bench_optimize_with_hardware_fails_on_a_replay_that_disagrees(tmp_path, monkeypatch):
+    """A replay whose two settings score a sample differently is a bug: exit 1."""
+    from linkcad.bench import replay
+    from linkcad.cli.main import main
+
+    monkeypatch.setattr(replay, "compare", lambda problem, calls: (1.0, 1.0, 1e-6))
+    assert main(["bench", "optimize", "--hardware", "m3", "--shapes", "cube",
+                 "--time-budget", "1s", "--size", "200", "-o", str(tmp_path)]) == 1
+    row = json.loads((tmp_path / "optimize_hardware.json").read_text())["rows"][0]
+    assert row["disagrees"] and row["replay_energy_difference"] == 1e-6
 
 
 def test_a_result_worse_than_the_start_is_not_written(monkeypatch):

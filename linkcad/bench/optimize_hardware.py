@@ -10,15 +10,22 @@ included) and their ratio, the kit's ratio (parts box) at the start and of
 the best state, and the targets of issue 23:
 600 evaluations/s on the 120-unit sphere, 0.8x the ideal-joint rate.
 
+The chain's first samples are recorded and replayed twice in the same process
+(:mod:`linkcad.bench.replay`): with every base proving its own pairs afresh, then
+with the proofs derived through the bases, as the annealer runs: ms a sample each
+and their ratio, a measure the machine's load and the chain's path do not move.
+
 A best state whose kit ratio is above the start's is a bug (the annealer
-keeps the best it reported and the start is a state it reported): the bench
-then exits 1 (``disagrees``).
+keeps the best it reported and the start is a state it reported), and so is a
+replay whose two settings score a sample differently (by more than 1e-9): the
+bench then exits 1 (``disagrees``).
 """
 
 import time
 
 HEADER = (f"{'shape':<10} {'size':>5} {'units':>5} {'eval/s':>7} {'ideal/s':>7} {'hw/ideal':>8} "
-          f"{'tried/s':>7} {'ideal':>7} {'start':>7} {'best':>7} {'time s':>7}")
+          f"{'tried/s':>7} {'ideal':>7} {'start':>7} {'best':>7} {'afresh':>7} {'derived':>7} "
+          f"{'x':>5} {'time s':>7}")
 TARGET_RATE = 600.0  # evaluations/s on the sphere at 400 mm with M3 (issue 23)
 TARGET_SHARE = 0.8  # of the ideal-joint rate on the same linkage
 
@@ -27,13 +34,20 @@ TARGET_SHARE = 0.8  # of the ideal-joint rate on the same linkage
 EVALUATE_REJECTS = ("build", "mechanics", "surface_distance", "dihedral", "hubs", "joints")
 
 
-def _rate(mesh, graph, link, hw, seconds, seed):
+def _rate(mesh, graph, link, hw, seconds, seed, calls=None):
     """(problem, run state, evaluations/s, tried/s) of one chain annealed for ``seconds``:
-    the scored states, and every configuration ``evaluate`` was given."""
+    the scored states, and every configuration ``evaluate`` was given; ``calls``: a list
+    the chain's first samples are recorded into (:func:`linkcad.bench.replay.recording`)."""
+    from contextlib import nullcontext
+
+    from linkcad.bench.replay import recording
     from linkcad.bench.suite import reposition
     from linkcad.optimize import runner as chains
 
-    problem, state, elapsed = reposition(mesh, graph, link, hw, seconds, seed, 1)
+    with recording() if calls is not None else nullcontext() as got:
+        problem, state, elapsed = reposition(mesh, graph, link, hw, seconds, seed, 1)
+    if calls is not None:
+        calls.extend(got)
     tot = chains.totals(state)
     tried = tot["evaluations"] + sum(tot.get(k, 0) for k in EVALUATE_REJECTS)
     return problem, state, tot["evaluations"] / max(elapsed, 1e-9), tried / max(elapsed, 1e-9)
@@ -49,6 +63,7 @@ def bench_optimize_hardware(time_budget=60.0, seed=0, shapes=None, hardware="m3"
     from linkcad.errors import LinkcadError
     from linkcad.linkage.design import design_linkage
     from linkcad.optimize import runner as chains
+    from linkcad.bench.replay import compare
     from linkcad.optimize.anneal import final_linkage
 
     rows = []
@@ -64,8 +79,10 @@ def bench_optimize_hardware(time_budget=60.0, seed=0, shapes=None, hardware="m3"
         except LinkcadError as exc:
             print(f"{name:<10} skipped: {exc}", flush=True)
             continue
+        calls = []
         problem, state, rate, tried = _rate(d.mesh, d.graph, d.linkage, d.hardware, time_budget,
-                                            seed)
+                                            seed, calls)
+        afresh, derived, worst = compare(problem, calls)
         _, _, ideal_rate, ideal_tried = _rate(d.mesh, d.graph, ideal, None,
                                               min(baseline, time_budget), seed)
         best = chains.best_chain(state)
@@ -76,16 +93,24 @@ def bench_optimize_hardware(time_budget=60.0, seed=0, shapes=None, hardware="m3"
                "hardware_over_ideal": round(rate / ideal_rate, 3),
                "tried_per_s": round(tried, 1), "ideal_tried_per_s": round(ideal_tried, 1),
                "start_kit_ratio": start, "best_kit_ratio": end,
+               "replayed_samples": len(calls), "replay_ms_afresh": round(afresh, 3),
+               "replay_ms_derived": round(derived, 3),
+               "replay_speedup": round(afresh / max(derived, 1e-9), 3),
+               "replay_energy_difference": worst,
                "seconds": round(time.perf_counter() - t0, 1),
                "meets_rate": bool(name != "sphere" or rate >= TARGET_RATE),
                "meets_share": bool(rate >= TARGET_SHARE * ideal_rate),
-               "disagrees": bool(start is not None and end is not None and end > start + 1e-9)}
+               "disagrees": bool(start is not None and end is not None and end > start + 1e-9
+                                 or not worst <= 1e-9)}
         rows.append(row)
         fmt = (lambda v: f"{v:7.4f}" if v is not None else f"{'-':>7}")
         print(f"{name:<10} {size:5.0f} {row['scissor_units']:5d} {rate:7.1f} {ideal_rate:7.1f} "
               f"{rate / ideal_rate:8.2f} {tried:7.1f} {ideal_tried:7.1f} {fmt(start)} {fmt(end)} "
+              f"{afresh:7.2f} {derived:7.2f} {afresh / max(derived, 1e-9):5.2f} "
               f"{row['seconds']:7.1f}"
-              + ("  BEST WORSE THAN START" if row["disagrees"] else ""), flush=True)
+              + ("  BEST WORSE THAN START" if end is not None and start is not None
+                 and end > start + 1e-9 else "")
+              + ("  REPLAY DISAGREES" if not worst <= 1e-9 else ""), flush=True)
     if rows:
         sph = [r for r in rows if r["shape"] == "sphere"]
         if sph:
