@@ -60,10 +60,10 @@ def bench_optimize_hardware(time_budget=60.0, seed=0, shapes=None, hardware="m3"
 
     import linkcad
     from linkcad.bench.kit_meshes import shapes as all_shapes
+    from linkcad.bench.replay import compare
     from linkcad.errors import LinkcadError
     from linkcad.linkage.design import design_linkage
     from linkcad.optimize import runner as chains
-    from linkcad.bench.replay import compare
     from linkcad.optimize.anneal import final_linkage
 
     rows = []
