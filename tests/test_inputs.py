@@ -341,3 +341,16 @@ def test_a_files_warning_is_said_once_per_run(tmp_path, capsys):
     err = capsys.readouterr().err.splitlines()
     assert err == [f"linkcad: warning: {mesh}: the surface is open",
                    f"linkcad: warning: {mesh}: 2 duplicate faces"]
+
+
+def test_a_mesh_with_nan_vertices_gets_one_line_with_a_fix(tmp_path, capsys):
+    """A vertex with NaN coordinates: one line naming the file, the count and the fix."""
+    from linkcad.cli.main import main
+
+    mesh = tmp_path / "nan.obj"
+    mesh.write_text("v 0 0 0\nv 1 0 0\nv nan 1 0\nv 0 0 1\nf 1 2 3\nf 1 2 4\n")
+    assert main(["design", str(mesh), "-o", str(tmp_path / "run")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"linkcad: error: {mesh}: 1 of ")
+    assert "NaN or infinite" in err[0] and "(fix: repair or re-export the mesh)" in err[0]
+    assert not (tmp_path / "run").exists()

@@ -74,9 +74,12 @@ def prepare_mesh(mesh, size=200.0, source="mesh", max_faces=None):
     mesh = trimesh.Trimesh(np.asarray(mesh.vertices, float), np.asarray(mesh.faces),
                            process=False)
     if len(mesh.faces) == 0:
-        raise LinkcadError("mesh is empty", source=source)
-    if not np.isfinite(mesh.vertices).all():
-        raise LinkcadError("mesh has non-finite vertex coordinates", source=source)
+        raise LinkcadError("mesh is empty", source=source,
+                           fix="export the surface as triangles")
+    bad = ~np.isfinite(mesh.vertices).all(axis=1)
+    if bad.any():
+        raise LinkcadError(f"{int(bad.sum())} of {len(bad)} vertices have NaN or infinite "
+                           "coordinates", source=source, fix="repair or re-export the mesh")
     n0 = len(mesh.faces)
     mesh.merge_vertices()
     keep = mesh.nondegenerate_faces(height=1e-12 * max(mesh.scale, 1e-300))
