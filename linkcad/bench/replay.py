@@ -91,17 +91,22 @@ def proofs_afresh():
         joint_ccd.MAX_DEPTH, joint_ccd.NOISE = saved
 
 
-def compare(problem, calls, objective="ratio"):
+def compare(problem, calls, objective="ratio", rounds=2):
     """(ms a sample afresh, ms derived, largest energy difference; inf where one side
-    rejected a sample the other scored)."""
-    with proofs_afresh():
-        t0, e0 = replay(problem, calls, objective)
-    t1, e1 = replay(problem, calls, objective)
+    rejected a sample the other scored). The two alternate for ``rounds`` rounds and
+    each keeps its fastest (one round each moved the 18-unit bird's ratio from 0.72 to
+    1.05 between runs)."""
+    t0 = t1 = float("inf")
     worst = 0.0
-    for a, b in zip(e0, e1):
-        if (a is None) != (b is None):
-            worst = float("inf")
-        elif a is not None:
-            worst = max(worst, abs(a - b))
+    for _ in range(rounds):
+        with proofs_afresh():
+            ta, e0 = replay(problem, calls, objective)
+        tb, e1 = replay(problem, calls, objective)
+        t0, t1 = min(t0, ta), min(t1, tb)
+        for a, b in zip(e0, e1):
+            if (a is None) != (b is None):
+                worst = float("inf")
+            elif a is not None:
+                worst = max(worst, abs(a - b))
     n = max(len(calls), 1)
     return 1e3 * t0 / n, 1e3 * t1 / n, worst
