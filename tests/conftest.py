@@ -97,3 +97,31 @@ def random_linkage(seed, hardware=None):
 
 
 BUILTINS = shape_names()
+
+
+def move_sequence(problem, start, steps, seed, keep=0.6, node_share=0.7, node_step=0.15,
+                  length_step=0.15, until=None):
+    """Samples of a random walk of node moves and L changes from ``start`` (each from the
+    last one kept, as a chain walks: a new sample is kept with probability ``keep``),
+    each with the sample it was built from; ``until``: stop at that many samples."""
+    from linkcad.optimize import problem as samples
+
+    rng = np.random.default_rng(seed)
+    s, out = start, []
+    N = len(problem.P0)
+    for _ in range(steps):
+        if until is not None and len(out) >= until:
+            break
+        i = int(rng.integers(N))
+        P, L = s.P.copy(), s.L.copy()
+        if rng.random() < node_share:
+            step = problem.tangent_step(i, rng, node_step * problem.radius[i])
+            P[i] = problem.project((P[i] + step)[None])[0]
+        else:
+            L[i] *= np.exp(length_step * rng.normal())
+        new, _ = samples.evaluate(problem, P, L, s.n, "ratio", base=s)
+        if new is not None:
+            out.append((s, new))
+            if rng.random() < keep:
+                s = new
+    return out

@@ -4,6 +4,7 @@ held to full sweeps of the same rows; and which rows count as moved."""
 
 import numpy as np
 import pytest
+from conftest import move_sequence
 
 from linkcad.collision import joint_ccd as jc
 from linkcad.optimize import problem as samples
@@ -20,22 +21,10 @@ def sphere_chain():
 
     d = linkcad.design("sphere", size=400, hardware="m3")
     problem = samples.Problem(d.mesh, d.graph, d.linkage, HW)
-    s = samples.initial_sample(problem, "ratio")
-    rng = np.random.default_rng(11)
-    chain = [s]
-    N = len(problem.P0)
-    while len(chain) < 14:
-        i = int(rng.integers(N))
-        P, L = s.P.copy(), s.L.copy()
-        if rng.random() < 0.5:
-            step = problem.tangent_step(i, rng, 0.1 * problem.radius[i])
-            P[i] = problem.project((P[i] + step)[None])[0]
-        else:
-            L[i] *= np.exp(0.05 * rng.normal())
-        new, _ = samples.evaluate(problem, P, L, s.n, "ratio", base=s)
-        if new is not None:
-            chain.append(new)
-            s = new
+    start = samples.initial_sample(problem, "ratio")
+    walk = move_sequence(problem, start, 200, seed=11, keep=1.0, node_share=0.5,
+                         node_step=0.1, length_step=0.05, until=13)
+    chain = [start] + [new for _, new in walk]
     return problem, chain
 
 

@@ -6,7 +6,7 @@ import copy
 
 import numpy as np
 import pytest
-from conftest import builtin_linkage
+from conftest import builtin_linkage, move_sequence
 
 from linkcad.collision import hardware_axes
 from linkcad.collision import joint_ccd as jc
@@ -501,28 +501,6 @@ def test_kit_model_contact_is_where_the_bunnys_kit_claim_ends():
     assert claim[0] == pytest.approx(lk.extra["collision"]["alpha"], abs=1e-6)
 
 
-def _move_sequence(problem, start, steps, seed):
-    """Samples of a random walk of node moves and L changes from ``start`` (each from
-    the last one kept, as a chain walks), each with the sample it was built from."""
-    rng = np.random.default_rng(seed)
-    s, out = start, []
-    N = len(problem.P0)
-    for _ in range(steps):
-        i = int(rng.integers(N))
-        P, L = s.P.copy(), s.L.copy()
-        if rng.random() < 0.7:
-            step = problem.tangent_step(i, rng, 0.15 * problem.radius[i])
-            P[i] = problem.project((P[i] + step)[None])[0]
-        else:
-            L[i] *= np.exp(0.15 * rng.normal())
-        new, _ = samples.evaluate(problem, P, L, s.n, "ratio", base=s)
-        if new is not None:
-            out.append((s, new))
-            if rng.random() < 0.6:
-                s = new
-    return out
-
-
 @pytest.mark.parametrize("name", ["sphere", "cube", "bunny"])
 def test_incremental_joint_contact_equals_the_full_search(name):
     """Each sample's thick-part search reuses what its base proved for the pairs that did
@@ -534,7 +512,7 @@ def test_incremental_joint_contact_equals_the_full_search(name):
     d = linkcad.design(spec, size=400, hardware="m3", **({"nodes": 8} if name == "bunny" else {}))
     problem = samples.Problem(d.mesh, d.graph, d.linkage, HW)
     start = samples.initial_sample(problem, "ratio")
-    pairs = _move_sequence(problem, start, 60, seed=3)
+    pairs = move_sequence(problem, start, 60, seed=3)
     assert len(pairs) >= 20
     reused = relaid = 0
     for base, s in pairs:
@@ -741,7 +719,7 @@ def test_a_base_proves_its_pairs_past_its_range_once_for_the_samples_that_ask(na
     # a sample that moved some parts: its own pairs solved, the rest from the proofs
     problem = samples.Problem(d.mesh, d.graph, lk, HW)
     start = samples.initial_sample(problem, "ratio")
-    for _, s in _move_sequence(problem, start, 12, seed=5)[:6]:
+    for _, s in move_sequence(problem, start, 12, seed=5)[:6]:
         zs = problem.joints.layer_rows(s.linkage)
         want = jc.earliest_joint_contact(s.linkage, problem.joints, bar_z=zs)
         got = jc.earliest_joint_contact(s.linkage, problem.joints, bar_z=zs, base=base)
