@@ -239,7 +239,8 @@ class ContactSearch:
         A row whose O, A and B moved by at most :data:`NOISE` of the parts' reach (the
         rounding of a re-solved track: up to 8e-12 mm on the 400 mm sphere's samples, where
         38% of the changed boxes changed by that alone) is the same row: the proofs it
-        keeps are off by less than 1e-9 mm, 40x below the track solver's own tolerance.
+        keeps are off by under 5e-12 of that reach (1e-9 mm at 400 mm), 40x below the
+        track solver's own tolerance (1e-10 of the model's size).
 
         Boxes correspond by their keys (:func:`linkcad.collision.thick_parts.rows`), so
         that a sample which cranks or straightens a bar end keeps what the others proved.
