@@ -239,6 +239,7 @@ def test_a_signal_inside_a_kernel_is_an_interrupt_not_an_internal_error(tmp_path
     (["design", "cube", "--size", "nan"], "--size"),
     (["design", "cube", "--size", "-3"], "--size"),
     (["design", "cube", "--size", "0"], "--size"),
+    (["build", "sphere", "--size", "1e9"], "--size"),  # (its design ran an hour, deaf to ^C)
     (["design", "cube", "--surface-tol", "inf"], "--surface-tol"),
     (["design", "cube", "--nodes", "1"], "--nodes"),
     (["design", "cube", "--max-valence", "x"], "--max-valence"),
@@ -266,6 +267,15 @@ def _run(argv):
         return main(argv)
     except SystemExit as exc:  # argparse refusals exit (status 2) like any CLI
         return exc.code
+
+
+def test_a_size_past_the_limit_is_refused_by_the_api_too():
+    """The Python API (and a hand-edited graph.json's size) meet the same limit."""
+    import linkcad
+    from linkcad.surface.mesh import MAX_SIZE
+
+    with pytest.raises(LinkcadError, match="--size: must be a finite size > 0 and <= 100000"):
+        linkcad.design("sphere", size=10 * MAX_SIZE)
 
 
 def test_unknown_preset_lists_the_known_ones(capsys):

@@ -10,6 +10,7 @@ from linkcad.api import hardware_preset
 from linkcad.api import surface as surface_for
 from linkcad.cli.options import count, number
 from linkcad.errors import LinkcadError
+from linkcad.surface.mesh import MAX_SIZE
 
 
 def graph_for(args, mesh, builtin, hw=None):
@@ -172,7 +173,7 @@ def thicken_option(text):
 
 
 def add_size_options(p):
-    p.add_argument("--size", type=number(unit=" mm"), default=200.0,
+    p.add_argument("--size", type=number(high=MAX_SIZE, unit=" mm"), default=200.0,
                    help="longest bounding-box side of the model, mm (default 200)")
     p.add_argument("--max-valence", type=count(2), default=4,
                    help="largest node valence (default 4)")

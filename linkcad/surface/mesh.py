@@ -48,6 +48,12 @@ def load_mesh(path):
 KEEP_SHARE = 0.95
 
 
+#: mm: the largest model size (100 m). A kit's parts must fit a print plate long before it;
+#: far past it the thick-part search's bisection works below the coordinates' rounding (a
+#: 1e9 mm sphere's design ran for an hour in one compiled sweep, deaf to Ctrl-C)
+MAX_SIZE = 1e5
+
+
 def prepare_mesh(mesh, size=200.0, source="mesh", max_faces=None):
     """Repair, centre and scale a mesh; warn about every repair.
 
@@ -68,9 +74,10 @@ def prepare_mesh(mesh, size=200.0, source="mesh", max_faces=None):
     """
     import trimesh
 
-    if not (np.isfinite(size) and size > 0):
-        raise LinkcadError(f"must be a finite size > 0 mm, got {size}", item="--size",
-                           source=source)
+    if not (np.isfinite(size) and 0 < size <= MAX_SIZE):
+        raise LinkcadError(f"must be a finite size > 0 and <= {MAX_SIZE:g} mm, got {size:g}",
+                           item="--size", source=source,
+                           fix="give the model's longest side in mm (a maker's kit: 200-2000)")
     mesh = trimesh.Trimesh(np.asarray(mesh.vertices, float), np.asarray(mesh.faces),
                            process=False)
     if len(mesh.faces) == 0:
