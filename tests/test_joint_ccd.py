@@ -726,3 +726,26 @@ def test_a_base_proves_its_pairs_past_its_range_once_for_the_samples_that_ask(na
         assert (got[0] is None) == (want[0] is None)
         if want[0] is not None:
             assert got[0] == pytest.approx(want[0], abs=1e-9) and got[2] == want[2]
+
+
+def test_a_pair_at_its_reach_all_along_is_bounded_and_counts_as_contact():
+    """A particle sliding along a long bar at 1e-12 mm more than its reach: the Lipschitz
+    bound can never prove an interval wider than 2e-14 rad clear, so bisection alone would
+    split 1.4 rad down to the 1e-11 tolerance (about 1e11 leaves: a 1e9 mm sphere's design
+    ran an hour so). After ``MAX_SPLITS`` the first unproven phi counts as the contact: at
+    or before any true one, quickly."""
+    import time
+
+    reach = 3.5
+    O = np.array([[0.0, reach + 1e-12, 0.0], [-1000.0, 0, 0], [1000.0, 0, 0]])
+    A = np.array([[100.0, 0, 0], [0, 0, 0], [0, 0, 0]])
+    B = np.zeros((3, 3))
+    t = time.perf_counter()
+    phi = jk.first_touch(O, A, B, 0, 1, 2, reach, 0.1, 1.5, 1e-11)
+    assert time.perf_counter() - t < 5.0
+    assert 0.1 <= phi < 1.5  # said early: a kit claims less, never more
+    # 0.1 mm clear is proved at once, and 0.1 mm inside is found at the start
+    O[0, 1] = reach + 0.1
+    assert jk.first_touch(O, A, B, 0, 1, 2, reach, 0.1, 1.5, 1e-11) == np.inf
+    O[0, 1] = reach - 0.1
+    assert jk.first_touch(O, A, B, 0, 1, 2, reach, 0.1, 1.5, 1e-11) == 0.1

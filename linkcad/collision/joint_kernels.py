@@ -13,6 +13,11 @@ from numba import njit
 
 from linkcad.collision.sweep_kernels import sweep_order
 
+#: bisections a pair may take before its first unproven phi counts as its contact (early,
+#: so a claim can only shrink): a pair whose h stays within rounding of 0 over a long range
+#: would otherwise split down to ``tol`` all along it (a 1e9 mm sphere's design ran an hour)
+MAX_SPLITS = 100000
+
 
 @njit(cache=True, inline="always")
 def _g(c, phi):
@@ -134,10 +139,12 @@ def _first(mode, c, O, A, B, i0, i1, j0, j1, reach, lip, p0, p1, tol, work):
     su, sw, shu, shw = work[0], work[1], work[2], work[3]
     su[0], sw[0], shu[0], shw[0] = p0, p1, h0, _h(mode, c, O, A, B, i0, i1, j0, j1, reach, p1,
                                                   c1, s1)
-    n = 1
+    n, splits = 1, 0
     while n:
         n -= 1
         u, w, hu, hw = su[n], sw[n], shu[n], shw[n]
+        if splits >= MAX_SPLITS:  # unresolved (h within rounding of 0): say contact, early
+            return u
         if hu + hw - lip * (w - u) >= 0:  # min over [u, w] >= (hu + hw - lip (w - u)) / 2
             continue
         if w - u <= tol:
@@ -145,6 +152,7 @@ def _first(mode, c, O, A, B, i0, i1, j0, j1, reach, lip, p0, p1, tol, work):
                 return w
             continue
         m = 0.5 * (u + w)
+        splits += 1
         hm = _h(mode, c, O, A, B, i0, i1, j0, j1, reach, m, np.cos(m), np.sin(m))
         if hm < 0:  # the first root is in [u, m]; all later intervals lie beyond it
             su[0], sw[0], shu[0], shw[0] = u, m, hu, hm
