@@ -198,33 +198,12 @@ class ContactSearch:
         return None
 
     def _derive(self, model, a, b, stop):
-        """(end, hits) over [a, end] from the parent's proofs: the boxes this search moved
-        solved, the others' contacts the parent's. ``stop``: end at the first range with a
-        contact (else all of [a, b]). None without a parent or where it cannot say."""
+        """:func:`_walk` over [a, b] on the parent's proofs; None without a parent or where
+        it cannot say."""
         if self.parent is None:
             return None
         base, moved, now = self.parent
-        out, x = [], a
-        while x < b:
-            got = base.known(model, x, b)
-            if got is None:
-                return None
-            to = min(got[0], b)
-            moved, known = _unmoved(moved, now, got[1], x, to)
-            if stop:
-                end, hits = _sweep_moved(self.rows, model, x, to, INTERVALS, moved)
-            elif moved.any():
-                end, hits = _sweep_range(self.rows, model, x, to, 1, moved)
-                if end < to:  # too many to keep
-                    return None
-            else:
-                end, hits = to, np.zeros((0, 3))
-            hits = np.vstack([hits, known[known[:, 0] <= end]])
-            out.append(hits)
-            x = end
-            if stop and len(hits):
-                break
-        return x, _first_of_each(np.vstack(out) if out else np.zeros((0, 3)))
+        return _walk(self.rows, model, base, moved, now, a, b, stop)
 
     @property
     def hit(self):
@@ -309,6 +288,9 @@ def _earliest(hits):
 #: rad: how much more open than its own range a base proves its pairs, once, when a
 #: sample opens further (:meth:`ContactSearch.proof_above`)
 ABOVE = 0.1
+#: rad: the same for a search that derives its proof from its base's (it sweeps only its
+#: moved boxes, so it proves little more than asked: 0.003 / 0.01 / 0.03 rad gave 8.0 / 6.7 /
+#: 8.9 ms a replayed sphere sample)
 ABOVE_DERIVED = 0.01
 #: generations of bases a search derives its proofs through (each holds its rows)
 MAX_DEPTH = 8
@@ -345,14 +327,38 @@ def _on_base(st, model, start, p0, p1, intervals, base, corr, known):
     b = min(base.end, p1)
     end, hits = _sweep_moved(st, model, start, b, intervals, moved)
     hits = np.vstack([hits, known[known[:, 0] <= end]])
-    while not len(hits) and b < p1:  # nothing up to where base proved: on from there
-        to, deeper = base.proof_below(model, b, p1)
-        to = min(to, p1)
-        moved, deeper = _unmoved(moved, now, deeper, b, p1)
-        end, hits = _sweep_moved(st, model, b, to, intervals, moved)
-        hits = np.vstack([hits, deeper[deeper[:, 0] <= end]])
-        b = to
+    if not len(hits) and b < p1:  # nothing up to where base proved: on from there
+        got = _walk(st, model, base, moved, now, b, p1, True, intervals)
+        end, hits = got if got is not None else _sweep_range(st, model, b, p1, intervals, None)
     return _earliest(hits), ContactSearch(st, p0, end, hits, parent=(base, corr[0], now))
+
+
+def _walk(st, model, base, moved, now, a, b, stop, intervals=INTERVALS):
+    """(end, hits) over [a, end] of the rows ``st``, from ``base``'s proofs
+    (:meth:`ContactSearch.known`, proved as asked) for the pairs with no ``moved`` box, the
+    others swept (a pair base saw meet before a range is swept there too). ``stop``: end
+    at the first range with a contact (else all of [a, b]). None where base cannot say."""
+    out, x = [], a
+    while x < b:
+        got = base.known(model, x, b)
+        if got is None:
+            return None
+        to = min(got[0], b)
+        moved, known = _unmoved(moved, now, got[1], x, to)
+        if stop:
+            end, hits = _sweep_moved(st, model, x, to, intervals, moved)
+        elif moved.any():
+            end, hits = _sweep_range(st, model, x, to, 1, moved)
+            if end < to:  # too many to keep
+                return None
+        else:
+            end, hits = to, np.zeros((0, 3))
+        hits = np.vstack([hits, known[known[:, 0] <= end]])
+        out.append(hits)
+        x = end
+        if stop and len(hits):
+            break
+    return x, _first_of_each(np.vstack(out) if out else np.zeros((0, 3)))
 
 
 def _sweep_moved(st, model, lo, hi, intervals, moved):
