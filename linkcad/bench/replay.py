@@ -30,8 +30,8 @@ def recording(cap=CAP):
         got = ids.get(id(s))
         return got[0] if got is not None and got[1]() is s else -2
 
-    def keep(s):
-        if s is not None and len(calls) <= cap:
+    def keep(s):  # (just recorded as the last call)
+        if s is not None:
             ids[id(s)] = (len(calls) - 1, weakref.ref(s))
 
     def ev(problem, P, L, n, objective, base=None):
