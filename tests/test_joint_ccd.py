@@ -614,7 +614,9 @@ def test_sweep_of_a_few_changed_boxes_solves_every_pair_they_are_in():
     """With few boxes changed the sweep enumerates only their pairs (forward and back
     along the sorted axis). Oracle: every pair of boxes meeting in all three axes with
     a changed box, found by numpy and solved one by one, on the 400 mm sphere with M3
-    over three of its intervals, for masks of 1-8% of the boxes."""
+    over three of its intervals, for masks of 1-8% of the boxes scattered, and of the
+    boxes near one (as a sample moves them: the sweep then sorts only the boxes that
+    meet the changed ones' union box)."""
     import linkcad
 
     d = linkcad.design("sphere", size=400, hardware="m3")
@@ -623,24 +625,39 @@ def test_sweep_of_a_few_changed_boxes_solves_every_pair_they_are_in():
     p_hi, p_lo = (np.arccos(a) for a in d.linkage.alpha_range)
     rng = np.random.default_rng(5)
     kit, coef = model.stack is not None, np.empty(5)
-    found = 0
+    found = subsets = 0
     for u in np.linspace(p_lo, p_hi, 4)[1:]:
         w = u + 0.08
         lo, hi = jk.joint_boxes(O, A, B, K, seg, seg_r, u, w, model.radius)
         N = len(lo)
         meet = np.all((lo[:, None] <= hi[None]) & (lo[None] <= hi[:, None]), axis=-1)
-        for frac in (0.01, 0.03, 0.08):
-            ch = rng.random(N) < frac
+        centre = 0.5 * (lo + hi)
+        for frac in (0.01, 0.03, 0.08, 5.0, 15.0):
+            if frac < 1:
+                ch = rng.random(N) < frac
+            else:  # within frac mm of a box
+                ch = np.linalg.norm(centre - centre[rng.integers(N)], axis=1) < frac
+                near = jk.near_changed(lo, hi, ch)
+                assert set(np.flatnonzero(meet[ch].any(0))) <= set(near.tolist())
+                assert np.all(np.diff(near) > 0)
+                subsets += len(near) < N / 2
             got = jk.sweep(O, A, B, lo, hi, edge, joint, seg, seg_r, n_arms, model.radius,
                             model.bar_pairs, u, w, jc.PHI_TOL, False, kit, ch, np.empty((0, 3)))[:3]
+            hits = np.empty((4096, 3))
+            nh = jk.sweep(O, A, B, lo, hi, edge, joint, seg, seg_r, n_arms, model.radius,
+                          model.bar_pairs, u, w, jc.PHI_TOL, False, kit, ch, hits)[3]
             i, j = np.nonzero(np.triu(meet & (ch[:, None] | ch[None]), 1))
-            want = (np.inf, -1, -1)
+            want, pairs = (np.inf, -1, -1), set()
             for a, b in zip(i, j):
                 phi = jk.pair_contact(O, A, B, edge, joint, seg, seg_r, n_arms, K, N, model.radius,
                                model.bar_pairs, a, b, u, w, jc.PHI_TOL, False, kit, 0.0, 0.0,
                                coef, jk.new_work())
                 if (phi, a * N + b) < (want[0], want[1] * N + want[2]):
                     want = (phi, a, b)
+                if np.isfinite(phi):
+                    pairs.add((a, b))
+            assert 0 <= nh < len(hits)  # every contact recorded: each pair's, once
+            assert sorted(map(tuple, hits[:nh, 1:].astype(int).tolist())) == sorted(pairs)
             if not np.isfinite(want[0]):
                 assert not np.isfinite(got[0])
                 continue
@@ -648,6 +665,7 @@ def test_sweep_of_a_few_changed_boxes_solves_every_pair_they_are_in():
             assert got[0] == pytest.approx(want[0], abs=4 * jc.PHI_TOL) and got[1:] == want[1:]
             found += np.isfinite(want[0])
     assert found >= 3  # contacts were there to find
+    assert subsets >= 3  # and clusters whose union box leaves most boxes out
 
 
 def test_compiled_part_boxes_equal_the_numpy_reference():

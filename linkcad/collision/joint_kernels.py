@@ -302,6 +302,25 @@ def _keep(phi, i, j, N, best, bi, bj, hits, nh):
 
 
 @njit(cache=True)
+def near_changed(lo, hi, changed):
+    """Indices of the boxes (lo, hi: (N, 3)) that meet the union box of those marked
+    ``changed`` (N,), in increasing order: every box that meets a changed one, and these."""
+    ulo, uhi = np.full(3, np.inf), np.full(3, -np.inf)
+    for k in range(lo.shape[0]):
+        if changed[k]:
+            for d in range(3):
+                ulo[d], uhi[d] = min(ulo[d], lo[k, d]), max(uhi[d], hi[k, d])
+    out = np.empty(lo.shape[0], np.int64)
+    m = 0
+    for k in range(lo.shape[0]):
+        if lo[k, 0] <= uhi[0] and hi[k, 0] >= ulo[0] and lo[k, 1] <= uhi[1] \
+                and hi[k, 1] >= ulo[1] and lo[k, 2] <= uhi[2] and hi[k, 2] >= ulo[2]:
+            out[m] = k
+            m += 1
+    return out[:m]
+
+
+@njit(cache=True)
 def sweep(O, A, B, lo, hi, edge, joint, seg, seg_r, n_arms, r, bar_pairs, p0, p1, tol, depth,
            kit, changed, hits):
     """Earliest contact phi in [p0, p1] among pairs whose boxes meet; (phi, i, j).
@@ -315,10 +334,11 @@ def sweep(O, A, B, lo, hi, edge, joint, seg, seg_r, n_arms, r, bar_pairs, p0, p1
     Pairs that never count (:func:`_exempt`): with ``kit`` those the kit's
     envelope leaves to its exact check, else the rods' (any two parts of one
     graph edge, or of one joint). Only pairs with a box marked ``changed`` (N,) are
-    solved (all ones: every pair). When few are, only their pairs are enumerated:
-    from each changed box along the sorted axis, forward to its upper end and back
-    as far as the longest box reaches (a pair of two changed boxes once, from the
-    one sorted first).
+    solved (all ones: every pair). When few are, only their pairs are enumerated,
+    among the boxes that meet the changed ones' union box (:func:`near_changed`; a
+    moved sphere sample's 92 changed boxes of 2,128 meet 152): from each changed box
+    along the sorted axis, forward to its upper end and back as far as the longest of
+    those boxes reaches (a pair of two changed boxes once, from the one sorted first).
 
     ``hits`` (H, 3) float: with H > 0 every pair is solved over all of [p0, p1] and
     each contact is recorded (phi, i, j); the fourth item returned is their count,
@@ -326,7 +346,6 @@ def sweep(O, A, B, lo, hi, edge, joint, seg, seg_r, n_arms, r, bar_pairs, p0, p1
     """
     K = lo.shape[0] - seg.shape[0]
     N = lo.shape[0]
-    ax, ay, az, order = sweep_order(lo, hi)
     coef = np.empty(5)
     work = new_work()
     best, bi, bj, total = np.inf, -1, -1, 0.0
@@ -337,6 +356,7 @@ def sweep(O, A, B, lo, hi, edge, joint, seg, seg_r, n_arms, r, bar_pairs, p0, p1
     for k in range(N):
         n_changed += changed[k]
     if depth or 4 * n_changed >= N:
+        ax, ay, az, order = sweep_order(lo, hi)
         for a in range(N):
             i0 = order[a]
             top = hi[i0, ax]
@@ -357,15 +377,20 @@ def sweep(O, A, B, lo, hi, edge, joint, seg, seg_r, n_arms, r, bar_pairs, p0, p1
                 else:
                     best, bi, bj, nh = _keep(phi, i, j, N, best, bi, bj, hits, nh)
         return (total, -1, -1, 0) if depth else (best, bi, bj, nh)
+    if n_changed == 0:
+        return best, bi, bj, nh
+    near = near_changed(lo, hi, changed)
+    ax, ay, az, o = sweep_order(lo[near], hi[near])
+    order = near[o]
     width = 0.0
-    for k in range(N):
+    for k in near:
         width = max(width, hi[k, ax] - lo[k, ax])
-    for a in range(N):
+    for a in range(order.shape[0]):
         i0 = order[a]
         if not changed[i0]:
             continue
         top, bottom = hi[i0, ax], lo[i0, ax] - width
-        for b in range(a + 1, N):  # forward: every box, changed or not
+        for b in range(a + 1, order.shape[0]):  # forward: every box, changed or not
             j0 = order[b]
             if lo[j0, ax] > top:
                 break
