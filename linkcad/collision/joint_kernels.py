@@ -281,10 +281,26 @@ def pair_contact(O, A, B, edge, joint, seg, seg_r, n_arms, K, N, r, bar_pairs, i
     return first_cross(O, A, B, a0, a1, e0, e1, reach, p0, p1, tol, work)
 
 
+@njit(cache=True)
+def _sorted_boxes(lo, hi, ids):
+    """The boxes ``ids`` in sweep order (:func:`sweep_order`) and copies of them in that
+    order, (n, 6): the sweep axis's lo, hi, then the other two's (sequential memory, as
+    :func:`linkcad.collision.sweep_kernels.sweep_solve`); (order (n,) int, copies)."""
+    ax, ay, az, o = sweep_order(lo[ids], hi[ids])
+    order = ids[o]
+    sb = np.empty((order.shape[0], 6))
+    for a in range(order.shape[0]):
+        k = order[a]
+        sb[a, 0], sb[a, 1], sb[a, 2] = lo[k, ax], hi[k, ax], lo[k, ay]
+        sb[a, 3], sb[a, 4], sb[a, 5] = hi[k, ay], lo[k, az], hi[k, az]
+    return order, sb
+
+
 @njit(cache=True, inline="always")
-def _meet(lo, hi, i, j, ay, az):
-    return not (min(hi[j, ay], hi[i, ay]) < max(lo[j, ay], lo[i, ay])
-                or min(hi[j, az], hi[i, az]) < max(lo[j, az], lo[i, az]))
+def _apart(sb, b, y0, y1, z0, z1):
+    """Whether sorted box b misses [y0, y1] x [z0, z1] (branch-free: after an overlap on
+    the sweep axis it passes or fails at random, and a mispredicted branch costs more)."""
+    return min(min(sb[b, 3], y1) - max(sb[b, 2], y0), min(sb[b, 5], z1) - max(sb[b, 4], z0)) < 0
 
 
 @njit(cache=True, inline="always")
@@ -356,16 +372,15 @@ def sweep(O, A, B, lo, hi, edge, joint, seg, seg_r, n_arms, r, bar_pairs, p0, p1
     for k in range(N):
         n_changed += changed[k]
     if depth or 4 * n_changed >= N:
-        ax, ay, az, order = sweep_order(lo, hi)
+        order, sb = _sorted_boxes(lo, hi, np.arange(N))
         for a in range(N):
-            i0 = order[a]
-            top = hi[i0, ax]
+            top, y0, y1, z0, z1 = sb[a, 1], sb[a, 2], sb[a, 3], sb[a, 4], sb[a, 5]
             for b in range(a + 1, N):
-                j0 = order[b]
-                if lo[j0, ax] > top:
+                if sb[b, 0] > top:
                     break
-                if not _meet(lo, hi, i0, j0, ay, az):
+                if _apart(sb, b, y0, y1, z0, z1):
                     continue
+                i0, j0 = order[a], order[b]
                 i, j = min(i0, j0), max(i0, j0)
                 if not (changed[i] or changed[j]):
                     continue
@@ -379,33 +394,33 @@ def sweep(O, A, B, lo, hi, edge, joint, seg, seg_r, n_arms, r, bar_pairs, p0, p1
         return (total, -1, -1, 0) if depth else (best, bi, bj, nh)
     if n_changed == 0:
         return best, bi, bj, nh
-    near = near_changed(lo, hi, changed)
-    ax, ay, az, o = sweep_order(lo[near], hi[near])
-    order = near[o]
+    order, sb = _sorted_boxes(lo, hi, near_changed(lo, hi, changed))
+    M = order.shape[0]
     width = 0.0
-    for k in near:
-        width = max(width, hi[k, ax] - lo[k, ax])
-    for a in range(order.shape[0]):
+    for a in range(M):
+        width = max(width, sb[a, 1] - sb[a, 0])
+    for a in range(M):
         i0 = order[a]
         if not changed[i0]:
             continue
-        top, bottom = hi[i0, ax], lo[i0, ax] - width
-        for b in range(a + 1, order.shape[0]):  # forward: every box, changed or not
-            j0 = order[b]
-            if lo[j0, ax] > top:
+        top, bottom, y0, y1, z0, z1 = sb[a, 1], sb[a, 0] - width, sb[a, 2], sb[a, 3], \
+            sb[a, 4], sb[a, 5]
+        for b in range(a + 1, M):  # forward: every box, changed or not
+            if sb[b, 0] > top:
                 break
-            if not _meet(lo, hi, i0, j0, ay, az):
+            if _apart(sb, b, y0, y1, z0, z1):
                 continue
+            j0 = order[b]
             i, j = min(i0, j0), max(i0, j0)
             phi = pair_contact(O, A, B, edge, joint, seg, seg_r, n_arms, K, N, r, bar_pairs,
                                i, j, p0, p1 if collect else min(p1, best), tol, False, kit,
                                c0, s0, coef, work)
             best, bi, bj, nh = _keep(phi, i, j, N, best, bi, bj, hits, nh)
         for b in range(a - 1, -1, -1):  # back: the unchanged ones reaching this box
-            j0 = order[b]
-            if lo[j0, ax] < bottom:
+            if sb[b, 0] < bottom:
                 break
-            if changed[j0] or hi[j0, ax] < lo[i0, ax] or not _meet(lo, hi, i0, j0, ay, az):
+            j0 = order[b]
+            if changed[j0] or sb[b, 1] < sb[a, 0] or _apart(sb, b, y0, y1, z0, z1):
                 continue
             i, j = min(i0, j0), max(i0, j0)
             phi = pair_contact(O, A, B, edge, joint, seg, seg_r, n_arms, K, N, r, bar_pairs,
