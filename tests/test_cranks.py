@@ -206,6 +206,48 @@ def test_partner_limit_closed_form_equals_dense_sampling(sphere400):
             assert touching(np.cos(np.arccos(got) + 1e-9)).any() and lb.size
 
 
+def test_compiled_partner_limit_equals_the_numpy_reference(sphere400):
+    """partner_thetas (numba) holds to partner_thetas_reference (numpy) per pair, and
+    partner_limit's answer with it, on the sphere and on samples of it with lengths
+    scaled by up to 15% (as the annealer makes them), over whole and partial ranges."""
+    from linkcad.linkage.crank_kernels import partner_thetas
+    from linkcad.linkage.cranks import partner_arms, partner_limit, partner_thetas_reference
+    from linkcad.optimize.problem import rebuild_linkage
+
+    base = copy.deepcopy(sphere400.linkage)
+    base.extra["cranks"] = True
+    rng = np.random.default_rng(3)
+    met = 0
+    nn = int(np.count_nonzero(base.track_node >= 0))
+    assert np.all(base.track_node[:nn] >= 0)  # node tracks first, as rebuild_linkage takes them
+    for k in range(6):
+        lk = base
+        if k:
+            L = base.L[:nn] * np.exp(rng.normal(0, 0.05, nn))
+            lk = rebuild_linkage(base, base.p[:nn], base.n[:nn], L)
+            lk.extra["cranks"] = True
+        z = JointModel.following(lk, HW).layer_rows(lk)
+        if z is None:
+            continue
+        lb, lk_end, ub, uf, rho = partner_arms(lk, z, HW)
+        assert len(lb)
+        for lo, hi in ((0.0, 1.0), tuple(base.alpha_range), (0.55, 0.7), (0.6, 0.605)):
+            want = partner_thetas_reference(lk, lb, lk_end, ub, uf, rho, HW, lo, hi)
+            got = partner_thetas(lk.p, lk.n, lk.L, lk.v, np.asarray(lk.center, float),
+                                 lk.bar_ends, lk.bar_hinge, lk.plane_normal, lk.bar_unit,
+                                 lb, lk_end, ub, uf, rho, HW.bar_width, HW.clearance, lo, hi)
+            fin = np.isfinite(want)
+            assert np.array_equal(np.isfinite(got), fin) and fin.any()
+            assert np.allclose(got[fin], want[fin], rtol=0, atol=1e-12)
+            a, bars = partner_limit(lk, z, HW, lo, hi)
+            b, bars_ref = partner_limit(lk, z, HW, lo, hi, compiled=False)
+            assert bars == bars_ref and (a is None) == (b is None)
+            if a is not None:
+                assert a == pytest.approx(b, abs=1e-12)
+                met += 1
+    assert met >= 4  # contacts were there to find
+
+
 def test_an_angulated_bars_other_end_stays_flat_beside_the_crank():
     """The octopus's bar B064 (thickened 18 mm, 400 mm): its mid-track end folds back
     alongside the cranked node arm's ramp, and cutting the whole plate to the crank's

@@ -307,7 +307,7 @@ def bent_off_plane(linkage, tol):
     return out
 
 
-def partner_limit(linkage, z, hw, lo, hi):
+def partner_limit(linkage, z, hw, lo, hi, compiled=True):
     """Largest alpha in [lo, hi] where a unit's lower crank meets its partner's other arm.
 
     A unit's two cranked bars keep their order along its normal, so the lower
@@ -328,6 +328,9 @@ def partner_limit(linkage, z, hw, lo, hi):
     ----------
     z : (B, 3) float, mm
         The layers (:meth:`linkcad.linkage.layers.Stacking.z_rows`).
+    compiled : bool
+        Solve in :func:`linkcad.linkage.crank_kernels.partner_thetas` (numba), else in
+        numpy (:func:`partner_thetas_reference`); the tests hold them equal.
 
     Returns
     -------
@@ -338,6 +341,26 @@ def partner_limit(linkage, z, hw, lo, hi):
     lb, lk, ub, uf, rho = partner_arms(linkage, z, hw)
     if not len(lb) or hi < lo:
         return None, None
+    if compiled:
+        from linkcad.linkage.crank_kernels import partner_thetas
+
+        lk_ = linkage
+        th = partner_thetas(lk_.p, lk_.n, lk_.L, lk_.v, np.asarray(lk_.center, float),
+                            lk_.bar_ends, lk_.bar_hinge, lk_.plane_normal, lk_.bar_unit,
+                            lb, lk, ub, uf, rho, float(hw.bar_width), float(hw.clearance),
+                            float(lo), float(hi))
+    else:
+        th = partner_thetas_reference(linkage, lb, lk, ub, uf, rho, hw, lo, hi)
+    k = int(np.argmin(th))
+    th_hi, th_lo = 2 * np.arccos(min(hi, 1.0)), 2 * np.arccos(max(lo, 0.0))
+    if not th[k] <= th_lo:
+        return None, None
+    return (float(hi) if th[k] == th_hi else float(np.cos(th[k] / 2))), (int(lb[k]), int(ub[k]))
+
+
+def partner_thetas_reference(linkage, lb, lk, ub, uf, rho, hw, lo, hi):
+    """numpy reference of :func:`linkcad.linkage.crank_kernels.partner_thetas`: per
+    pair the scissor angle (rad) at which the crank meets its partner, inf if never."""
     w, c = hw.bar_width, hw.clearance
     rho = np.maximum(rho, w)
     reach = np.arcsin(np.minimum(1.0, (w / 2 + c / 2) / rho)) * 2
@@ -351,11 +374,7 @@ def partner_limit(linkage, z, hw, lo, hi):
     # theta past th_hi at which the signed angle enters [-reach, reach] (mod 2 pi)
     gap = np.where(sign > 0, -reach - wrapped, wrapped - reach) % (2 * np.pi)
     gap = np.where(np.abs(wrapped) <= reach, 0.0, gap)
-    th = np.where(far & (p_len > 0), th_hi + gap, np.inf)
-    k = int(np.argmin(th))
-    if not th[k] <= th_lo:
-        return None, None
-    return (float(hi) if th[k] == th_hi else float(np.cos(th[k] / 2))), (int(lb[k]), int(ub[k]))
+    return np.where(far & (p_len > 0), th_hi + gap, np.inf)
 
 
 def partner_arms(linkage, z, hw):
