@@ -39,6 +39,27 @@ def test_build_cube_whole_kit_within_three_minutes(cube_build):
     assert not [p for p in out.iterdir() if p.name.startswith(".kit")]  # no temp leftovers
 
 
+def test_the_kit_summary_says_the_ratio_the_design_predicted(cube_build):
+    """build and kit print the ratio linkage.json was scored to fold to beside the solids'
+    one, only for the hardware it was scored with (another preset's kit was not)."""
+    from linkcad.cli.kit import _summary, predicted
+    from linkcad.linkage.model import read_linkage
+
+    out, code, _ = cube_build
+    lk = read_linkage(out / "linkage.json")
+    want = lk.extra["kit_contraction_ratio"]
+    assert predicted(lk, HW) == pytest.approx(want, abs=0)
+    assert predicted(lk, load_hardware("m2")) is None
+    doc = json.loads((out / "kit" / "parts.json").read_text())
+    kit = SimpleNamespace(
+        model=SimpleNamespace(parts={}), claim=(0.5, 0.9), ratio_solids=0.31, ratio_model=0.3,
+        true_range=None, notes=[], messages=[],
+        report=SimpleNamespace(alphas=doc["clearance"]["alphas"], pairs_checked=1,
+                               pairs_congruent=0, pairs_swept=0, seconds=1.0, ok=True))
+    assert f"; predicted {want:.3f})" in _summary(out / "kit", kit, predicted(lk, HW))
+    assert "predicted" not in _summary(out / "kit", kit, None)
+
+
 def test_parts_json_counts_and_schema(cube_doc):
     doc = cube_doc
     assert doc["format"] == "linkcad.parts/1" and doc["units"] == "mm"

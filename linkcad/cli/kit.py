@@ -91,7 +91,20 @@ def write_kit(run, linkage, hw, args):
     return out, kit
 
 
-def _summary(out, kit):
+def predicted(linkage, hw):
+    """The ratio the kit's parts were scored to fold to (``kit_contraction_ratio``), when
+    ``linkage.json`` was scored with this hardware; else None."""
+    from linkcad.presets import recorded_hardware
+
+    r = linkage.extra.get("kit_contraction_ratio")
+    try:
+        same = recorded_hardware(linkage.extra) == hw
+    except LinkcadError:
+        return None
+    return float(r) if r is not None and same else None
+
+
+def _summary(out, kit, predicted=None):
     m = kit.model
     printed = sum(p.quantity for p in m.parts.values() if p.printed)
     hw_n = sum(p.quantity for p in m.parts.values() if not p.printed)
@@ -103,8 +116,9 @@ def _summary(out, kit):
     if kit.claim is not None:
         lines.append(f"  claimed alpha range [{kit.claim[0]:.4f}, {kit.claim[1]:.4f}] (the part "
                      "of the mechanical range the solids are proven to clear)")
+        said = "" if predicted is None else f"; predicted {predicted:.3f}"
         lines.append(f"  contraction ratio {kit.ratio_solids:.3f} by the solids' bounding box "
-                     f"({kit.ratio_model:.3f} by the joint centres at the same alpha)")
+                     f"({kit.ratio_model:.3f} by the joint centres at the same alpha{said})")
     if kit.true_range is not None:
         lines.append(f"  solids clean down to alpha = {kit.true_range[0]:.4f}")
     for msg in kit.notes:
@@ -122,7 +136,7 @@ def cmd_kit(args):
     linkage = read_linkage(run / "linkage.json")
     hw = run_hardware(run, args.hardware)
     out, kit = write_kit(run, linkage, hw, args)
-    print(_summary(out, kit))
+    print(_summary(out, kit, predicted(linkage, hw)))
     from linkcad.cli.common import update_report
 
     update_report(run)
@@ -194,7 +208,9 @@ def cmd_build(args):
             and args.graph is None and args.nodes is None:
         args.screen_budget = args.optimize  # a coarser graph may anneal further: screened
     out, linkage = run_design(args)
-    print(f"design: {out}/linkage.json")
+    r = linkage.extra.get("kit_contraction_ratio")
+    print(f"design: {out}/linkage.json" + ("" if r is None else
+          f" (its kit's parts predicted to fold to {r:.3f} of their volume)"))
     spent = getattr(args, "screen_spent", 0.0)
     if spent:  # the rest of the budget, for the graph chosen
         args.optimize = max(args.optimize - spent, (1 - SCREEN_SHARE) * args.optimize / 2)
@@ -221,7 +237,7 @@ def cmd_build(args):
     linkage = read_linkage(out / "linkage.json")
     hw = load_hardware(args.hardware)
     kdir, kit = write_kit(out, linkage, hw, args)
-    print(_summary(kdir, kit))
+    print(_summary(kdir, kit, predicted(linkage, hw)))
     if not args.no_report:
         from linkcad.cli.common import update_report
 
