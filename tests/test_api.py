@@ -185,7 +185,7 @@ def test_build_with_a_budget_anneals_coarser_graphs_and_optimises_the_best(monke
         stages.append(argv)
         if len(stages) == 1:
             assert module.cmd_optimize(build_parser().parse_args(
-                argv[:2] + ["--samples", "20", "--chains", "3", "--no-report"])) == 0
+                argv[:2] + ["--samples", "20", "--no-report"])) == 0
         return 4
 
     monkeypatch.setattr(cli_kit, "_stage", stage)
@@ -206,7 +206,6 @@ def test_build_with_a_budget_anneals_coarser_graphs_and_optimises_the_best(monke
     err = capsys.readouterr().err
     assert f"optimising the {counts[1]}-node graph" in err and "0.470" in err
     assert "the graph screen's best" in err and "is the one to beat" in err
-    assert "one chain refines it" in err  # three chains: one of them starts from it
     for extra in (["--nodes", "12"], ["--optimize", f"{SCREEN_MIN_BUDGET - 1:.0f}"]):
         asked.clear()
         argv = ["build", str(path), "--size", "400", "--optimize", "5m", "-o",
@@ -252,13 +251,5 @@ def test_screened_graphs_are_annealed_in_child_processes_in_order(tmp_path):
     assert not anneal.best_to_beat(problem, chain, schedule, start["P"][1:], start["L"][1:],
                                    start["n"][1:])
     best = chain["best"]
-    # a refining chain starts from it, colder than the design's chains
-    cold = runner.new_run(problem, schedule, 0, 1)["chains"][0]
-    assert anneal.best_to_beat(problem, cold, schedule, start["P"], start["L"], start["n"],
-                               refine=True)
-    assert cold["current"] == cold["best"] and cold["best"]["ratio"] == best["ratio"]
-    assert cold["original"]["ratio"] == design_ratio
-    assert cold["t0"] == pytest.approx(anneal.REFINE_COLD * schedule.t_start
-                                       * best["energy"]) and cold["t0"] < chain["t0"]
     state = runner.run(problem, state)  # the chain runs on; its best is never worse
     assert state["chains"][0]["best"]["energy"] <= best["energy"]

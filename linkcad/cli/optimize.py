@@ -150,13 +150,11 @@ def cmd_optimize(args):
         if start:  # build's graph screen annealed this design already: its best counts
             from linkcad.optimize.anneal import best_to_beat
 
-            cs = state["chains"]
-            refine = len(cs) >= 3  # one chain refines it, two or more are fresh tries
-            if all([best_to_beat(problem, c, schedule, start["P"], start["L"], start["n"],
-                                 refine=refine and k == len(cs) - 1) for k, c in enumerate(cs)]):
+            if all([best_to_beat(problem, c, schedule, start["P"], start["L"], start["n"])
+                    for c in state["chains"]]):
                 print(f"linkcad: the chains start from the design; the graph screen's best "
-                      f"({cs[0]['best']['ratio']:.4f}) is the one to beat" +
-                      ("; one chain refines it, colder" if refine else ""), file=sys.stderr)
+                      f"({state['chains'][0]['best']['ratio']:.4f}) is the one to beat",
+                      file=sys.stderr)
         state["limits"] = asdict(problem.limits)
         state["time_budget_s"] = budget
     budget = state.get("time_budget_s")

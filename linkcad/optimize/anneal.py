@@ -186,19 +186,13 @@ def new_chain(problem, schedule, seed):
             "history": [], "seed": seed}
 
 
-#: x the start's temperature: a refining chain's (:func:`best_to_beat`)
-REFINE_COLD = 0.1
-
-
-def best_to_beat(problem, chain, schedule, P, L, n, refine=False):
+def best_to_beat(problem, chain, schedule, P, L, n):
     """Give a new chain (:func:`new_chain`) another configuration of the same graph as its
     best so far (an earlier run's best: ``build``'s graph screen). The chain still
-    starts from the design, hot: started from that best at the design's temperature,
-    chains wandered off it and found nothing better (spot, bob, beanbag: 190 s each),
-    while fresh ones are independent tries. With ``refine`` it starts from that best
-    instead, :data:`REFINE_COLD` times as hot (relative to its energy), to improve on it.
-    False, and the chain unchanged, when the configuration fails this problem's
-    checks."""
+    starts from the design, hot: started from that best instead, chains wandered off
+    it and found nothing better (spot, bob, beanbag: 190 s each), while fresh ones
+    are independent tries. False, and the chain unchanged, when the configuration
+    fails this problem's checks."""
     from linkcad.errors import LinkcadError
 
     P, L, n = (np.asarray(x, float) for x in (P, L, n))
@@ -210,9 +204,6 @@ def best_to_beat(problem, chain, schedule, P, L, n, refine=False):
         return False
     if s.energy < chain["best"]["energy"]:
         chain["best"] = _pack(s)
-    if refine:
-        chain["current"] = _pack(s)
-        chain["t0"] = REFINE_COLD * schedule.t_start * s.energy
     return True
 
 
