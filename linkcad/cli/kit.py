@@ -104,7 +104,8 @@ def predicted(linkage, hw):
     return float(r) if r is not None and same else None
 
 
-def _summary(out, kit, predicted=None):
+def _summary(out, kit, ratio=None):
+    """The kit's summary lines; ``ratio``: the one predicted for it (:func:`predicted`)."""
     m = kit.model
     printed = sum(p.quantity for p in m.parts.values() if p.printed)
     hw_n = sum(p.quantity for p in m.parts.values() if not p.printed)
@@ -116,7 +117,7 @@ def _summary(out, kit, predicted=None):
     if kit.claim is not None:
         lines.append(f"  claimed alpha range [{kit.claim[0]:.4f}, {kit.claim[1]:.4f}] (the part "
                      "of the mechanical range the solids are proven to clear)")
-        said = "" if predicted is None else f"; predicted {predicted:.3f}"
+        said = "" if ratio is None else f"; predicted {ratio:.3f}"
         lines.append(f"  contraction ratio {kit.ratio_solids:.3f} by the solids' bounding box "
                      f"({kit.ratio_model:.3f} by the joint centres at the same alpha{said})")
     if kit.true_range is not None:

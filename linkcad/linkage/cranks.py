@@ -344,11 +344,10 @@ def partner_limit(linkage, z, hw, lo, hi, compiled=True):
     if compiled:
         from linkcad.linkage.crank_kernels import partner_thetas
 
-        lk_ = linkage
-        th = partner_thetas(lk_.p, lk_.n, lk_.L, lk_.v, np.asarray(lk_.center, float),
-                            lk_.bar_ends, lk_.bar_hinge, lk_.plane_normal, lk_.bar_unit,
-                            lb, lk, ub, uf, rho, float(hw.bar_width), float(hw.clearance),
-                            float(lo), float(hi))
+        g = linkage
+        th = partner_thetas(g.p, g.n, g.L, g.v, np.asarray(g.center, float), g.bar_ends,
+                            g.bar_hinge, g.plane_normal, g.bar_unit, lb, lk, ub, uf, rho,
+                            float(hw.bar_width), float(hw.clearance), float(lo), float(hi))
     else:
         th = partner_thetas_reference(linkage, lb, lk, ub, uf, rho, hw, lo, hi)
     k = int(np.argmin(th))
