@@ -57,14 +57,15 @@ def partner_thetas(p, n, L, v, center, bar_ends, bar_hinge, plane_normal, bar_un
         nrm = plane_normal[bar_unit[lb[i]]]
         psi0, p_len, q_len = _arms(p, n, L, v, center, bar_ends, bar_hinge, nrm, lb[i], lk[i],
                                    ub[i], uf[i], hi)
-        psi1 = _arms(p, n, L, v, center, bar_ends, bar_hinge, nrm, lb[i], lk[i], ub[i], uf[i],
-                     a1)[0]
         if not (q_len + w / 2 + c / 2 >= r and p_len > 0):  # the far arm misses the ramp
             continue
         wrapped = _wrap(psi0)
         if abs(wrapped) <= reach:
             out[i] = th_hi
             continue
+        # which way the angle turns: from a pose further folded
+        psi1 = _arms(p, n, L, v, center, bar_ends, bar_hinge, nrm, lb[i], lk[i], ub[i], uf[i],
+                     a1)[0]
         gap = (-reach - wrapped) if _wrap(psi1 - psi0) >= 0 else (wrapped - reach)
         out[i] = th_hi + gap % (2 * np.pi)
     return out
