@@ -22,7 +22,7 @@ from linkcad.vectors import cross
 CRANK_SLOPE = 60.0
 
 
-def crank_run(z_hub, z_body, side, arm, hw, along=True):
+def crank_run(z_hub, z_body, side, arm, hw, along=True, compiled=True):
     """Where a bar's crank lies along its node arm, from the node end: the flat pad on the
     hub layer to ``a1``, the ramp to ``a2``, then the body layer, mm.
 
@@ -54,11 +54,18 @@ def crank_run(z_hub, z_body, side, arm, hw, along=True):
     along : bool or (n,) bool
         Whether another unit's pin at the node points along the bar
         (:func:`pins_along`); else the ramp starts at the pad's least length.
+    compiled : bool
+        By :func:`crank_runs` (else numpy, its twin).
 
     Returns
     -------
     (a1, a2) : float or (n,) float, mm
     """
+    if compiled:
+        a1, a2, _ = crank_runs(z_hub, z_body, side, arm, hw, along)
+        if np.ndim(z_hub) == np.ndim(z_body) == np.ndim(side) == np.ndim(arm) == 0:
+            return float(a1[0]), float(a2[0])
+        return a1, a2
     R, a2 = _ramp_end(z_hub, z_body, side, arm, hw, along)
     beta = np.radians(CRANK_SLOPE)
     a2 = np.minimum(a2, np.asarray(arm, float) - R)
@@ -77,10 +84,37 @@ def crank_lift(d, a1, a2):
     return np.where(d <= a1, 1.0, np.clip((a2 - d) / max(a2 - a1, 1e-12), 0.0, 1.0))
 
 
-def crank_fits(z_hub, z_body, side, arm, hw, along=True):
-    """Whether an arm is long enough for its crank (:func:`crank_run`): bool or (n,) bool."""
+def crank_fits(z_hub, z_body, side, arm, hw, along=True, compiled=True):
+    """Whether an arm is long enough for its crank (:func:`crank_run`): bool or (n,) bool;
+    ``compiled``: by :func:`crank_runs` (else numpy, its twin)."""
+    if compiled:
+        fits = crank_runs(z_hub, z_body, side, arm, hw, along)[2]
+        if np.ndim(z_hub) == np.ndim(z_body) == np.ndim(side) == np.ndim(arm) == 0:
+            return bool(fits[0])
+        return fits
     R, a2 = _ramp_end(z_hub, z_body, side, arm, hw, along)
     return a2 <= np.asarray(arm, float) - R
+
+
+def crank_runs(z_hub, z_body, side, arm, hw, along=True):
+    """:func:`crank_run` and :func:`crank_fits` at once, by the compiled
+    :func:`linkcad.linkage.layer_kernels.crank_runs`: (a1, a2, fits), (n,) arrays (the
+    inputs broadcast, scalars to n = 1)."""
+    from linkcad.linkage.layer_kernels import crank_runs as kernel
+
+    s = capsule_sizes(hw)
+    pitch = hw.bar_thickness + hw.axial_gap
+    beta = np.radians(CRANK_SLOPE)
+    # the constants as numpy's form computes them, so that the two agree to the bit
+    cos_b, sin_b, tan_b = np.cos(beta), np.sin(beta), np.tan(beta)
+    stagger = pitch * (1 / cos_b - 1) / tan_b + 0.1
+    x = [np.asarray(v) for v in (z_hub, z_body, side, arm, along)]
+    n = np.broadcast(*x).size
+    f = [np.ascontiguousarray(np.broadcast_to(v, (n,)), t)
+         for v, t in zip(x, (float, float, np.int64, float, np.bool_))]
+    return kernel(*f, float(s["joint"] + s["bar"] + 0.25), float(pitch), float(s["hub"]),
+                  float(cos_b), float(sin_b), float(tan_b), float(stagger),
+                  float(hw.bar_width / 2))
 
 
 def _ramp_end(z_hub, z_body, side, arm, hw, along=True):
@@ -127,23 +161,29 @@ def turn_shift(rho, width):
 PIN_ALONG = 60.0
 
 
-def pins_along(linkage, hub):
+def pins_along(linkage, hub, compiled=True):
     """(B,) bool: the bars along which another unit's hub pin at their node points (within
     :data:`PIN_ALONG`), so that their crank must stay up over it.
 
     ``hub``: (B,) each bar's hub layer (its sign gives its pin's direction).
+    ``compiled``: by :func:`linkcad.linkage.layer_kernels.pins_along` (else numpy, its twin).
     """
     sg = np.sign(np.asarray(hub, float))  # (kept: a sample asks it three times)
     lk = linkage
     return cached("pins_along", (sg, lk.unit_tracks, lk.track_node, lk.n, lk.v, lk.p,
                                  lk.unit_hinge, lk.plane_normal, lk.bar_unit),
-                  lambda: _pins_along(linkage, sg))
+                  lambda: _pins_along(linkage, sg, compiled), extra=bool(compiled))
 
 
-def _pins_along(linkage, sg):
+def _pins_along(linkage, sg, compiled):
     m, _ = unit_directions(linkage)
     u = linkage.bar_unit
     g = _node_groups(node_track_of_units(linkage)[u])  # (groups, G): a node's bars
+    if compiled:
+        from linkcad.linkage.layer_kernels import pins_along as kernel
+
+        return kernel(m, np.ascontiguousarray(linkage.plane_normal, float), sg,
+                      np.ascontiguousarray(u, np.int64), g, float(np.cos(np.radians(PIN_ALONG))))
     pin = linkage.plane_normal[u] * sg[:, None]
     have = g >= 0
     gb = np.maximum(g, 0)
@@ -235,13 +275,17 @@ def bar_cranks(linkage, stacking, hw):
             for b, k, x1, x2 in zip(cb, ck, a1, a2)}
 
 
-def crank_clashes(linkage, chirality, hub, body, side, arm, straight, hw, memo=None):
+def crank_clashes(linkage, chirality, hub, body, side, arm, straight, hw, memo=None,
+                  runs=None, compiled=True):
     """(U,) bool: the units at nodes where a candidate crank's ramp or body would meet
     another unit's capsules expanded (:func:`linkcad.linkage.hubs.crank_gaps`); their
     bars stay straight.
 
     ``memo``: a dict kept between calls (an optimiser's samples): a node whose bars'
     azimuths and crank outlines are those of its last call keeps its answer.
+    ``runs``: the bars' (a1, a2) of :func:`crank_run` on these layers, when the caller
+    has them. ``compiled``: the azimuths by
+    :func:`linkcad.linkage.layer_kernels.bar_azimuths` (else numpy, its twin).
     """
     if np.all(straight):
         return np.zeros(linkage.n_units, bool)
@@ -251,10 +295,18 @@ def crank_clashes(linkage, chirality, hub, body, side, arm, straight, hw, memo=N
     kb = k[u]
     first = np.full(linkage.n_tracks, -1)
     first[k[::-1]] = np.arange(linkage.n_units)[::-1]  # a reference unit per node track
-    e1 = m[first[kb]]
-    e2 = cross(linkage.n[kb], e1)
-    phis = chirality[kb] * np.arctan2(np.sum(m[u] * e2, 1), np.sum(m[u] * e1, 1))
-    a1, a2 = crank_run(hub, body, side, arm, hw, pins_along(linkage, hub))
+    if compiled:
+        from linkcad.linkage.layer_kernels import bar_azimuths
+
+        phis = bar_azimuths(m, np.ascontiguousarray(linkage.n, float), first[kb], kb,
+                            np.ascontiguousarray(u, np.int64),
+                            np.ascontiguousarray(chirality, float))
+    else:
+        e1 = m[first[kb]]
+        e2 = cross(linkage.n[kb], e1)
+        phis = chirality[kb] * np.arctan2(np.sum(m[u] * e2, 1), np.sum(m[u] * e1, 1))
+    a1, a2 = crank_run(hub, body, side, arm, hw, pins_along(linkage, hub)) if runs is None \
+        else runs
     sg = np.sign(hub)
     el = crank_elements(np.abs(hub), body * sg, np.where(straight[u], arm, a1), a2, arm, hw)
     feats = np.column_stack([phis, el.reshape(len(phis), -1), straight[u], u])

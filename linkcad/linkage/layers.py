@@ -221,17 +221,18 @@ def layer_rows(linkage, D, pitch, chirality=None, hw=None, cranked=True, cranks=
     body = body_layers(linkage, pitch, chirality)
     if hw is None:
         return np.repeat(body[:, None], 3, axis=1)
-    from linkcad.linkage.cranks import bent_off_plane, crank_clashes, crank_fits, pins_along
+    from linkcad.linkage.cranks import bent_off_plane, crank_clashes, crank_runs, pins_along
 
     chi = np.ones(linkage.n_tracks) if chirality is None else chirality
     hub = hub_layers(linkage, D, pitch, chi, stagger)
     side, arm = node_sides(linkage), node_arms(linkage)
-    fits = crank_fits(hub, body, side, arm, hw, pins_along(linkage, hub))
+    a1, a2, fits = crank_runs(hub, body, side, arm, hw, pins_along(linkage, hub))
     fits &= ~bent_off_plane(linkage, hw.axial_gap / 2 + 1e-6)
     ub = linkage.unit_bars
     straight = ~(fits[ub[:, 0]] & fits[ub[:, 1]]) | (not cranks)
     if clashes:
-        straight |= crank_clashes(linkage, chi, hub, body, side, arm, straight, hw, memo)
+        straight |= crank_clashes(linkage, chi, hub, body, side, arm, straight, hw, memo,
+                                  runs=(a1, a2))
     if np.any(straight):
         both = straight[0::2] & straight[1::2] & sides_agree(linkage, unit_sides(linkage, chi))
         Du = unit_offsets(linkage, D, stagger)

@@ -109,25 +109,42 @@ def node_units(linkage):
     return out
 
 
-def unit_azimuths(linkage, units, chirality):
+def unit_azimuths(linkage, units, chirality, compiled=True):
     """Each node's units' azimuths around its track, (N, valence) float, rad (nan where
     padded), as :func:`hub_azimuths` gives them (mirrored at chirality -1); ``units``
-    from :func:`node_units`."""
+    from :func:`node_units`. ``compiled``: by
+    :func:`linkcad.linkage.layer_kernels.bar_azimuths` (else numpy, its twin)."""
     m, _ = unit_directions(linkage)
     valid = units >= 0
     u = np.where(valid, units, 0)
     t = node_track_of_units(linkage)[u[:, 0]]
+    if compiled:
+        from linkcad.linkage.layer_kernels import bar_azimuths
+
+        V = units.shape[1]
+        az = bar_azimuths(m, np.ascontiguousarray(linkage.n, float), np.repeat(u[:, 0], V),
+                          np.repeat(t, V), u.ravel(),
+                          np.ascontiguousarray(chirality, float)).reshape(units.shape)
+        return np.where(valid, az, np.nan)
     e1 = m[u[:, 0]]
     e2 = cross(linkage.n[t], e1)
     az = np.arctan2(np.einsum("nvk,nk->nv", m[u], e2), np.einsum("nvk,nk->nv", m[u], e1))
     return np.where(valid, np.asarray(chirality, float)[t][:, None] * az, np.nan)
 
 
-def hub_gaps(linkage, units):
+def hub_gaps(linkage, units, compiled=True):
     """Azimuth gaps between cyclically adjacent units around each node's track,
-    (N, valence) float, rad (inf where padded); ``units`` from :func:`node_units`."""
+    (N, valence) float, rad (inf where padded); ``units`` from :func:`node_units`.
+    ``compiled``: by :func:`linkcad.linkage.layer_kernels.node_gaps` (else numpy, its
+    twin)."""
+    if compiled:
+        from linkcad.linkage.layer_kernels import node_gaps
+
+        m, _ = unit_directions(linkage)
+        return node_gaps(m, np.ascontiguousarray(linkage.n, float),
+                         np.ascontiguousarray(units, np.int64), node_track_of_units(linkage))
     valid = units >= 0
-    az = unit_azimuths(linkage, units, np.ones(linkage.n_tracks))
+    az = unit_azimuths(linkage, units, np.ones(linkage.n_tracks), compiled=False)
     az = np.sort(np.where(valid, np.mod(az, 2 * np.pi), np.inf), axis=1)  # padding last
     with np.errstate(invalid="ignore"):
         gaps = np.diff(az, axis=1)  # inf or nan (inf - inf) where padding
