@@ -107,3 +107,29 @@ def test_compiled_pins_along_and_crank_clashes_equal_the_numpy_forms(designs):
                 assert np.array_equal(got, want)
                 clashed += int(got.sum())
     assert clashed > 0  # some cranks met, so the comparison saw both answers
+
+
+def test_compiled_rows_equal_the_numpy_form_to_the_bit(designs):
+    """thick_parts.rows by the rows kernel: the same rows, ids, segments and keys as numpy's,
+    for the kit's capsules (cranked arms), the bend's particles (no cranks), points
+    without bars, and with and without the hardware axes."""
+    import dataclasses
+
+    from linkcad.collision.thick_parts import rows
+    from linkcad.linkage.cranks import cranks
+
+    cranked = 0
+    for d in designs.values():
+        for lk in samples(d, 2, seed=2):
+            for kit in (True, False):
+                m = JointModel.following(lk, HW, kit=kit)
+                z = m.layer_rows(lk)
+                for model in (m, dataclasses.replace(m, bar_radius=0.0),
+                              dataclasses.replace(m, stack=None)):
+                    got, want = rows(lk, model, z), rows(lk, model, z, compiled=False)
+                    assert got[7:9] == want[7:9]  # arms and particles counted alike
+                    for x, y in zip(got[:7] + got[9:10] + got[10], want[:7] + want[9:10] +
+                                    want[10]):
+                        assert x.dtype == y.dtype and np.array_equal(x, y)
+                cranked += kit and len(cranks(lk, z, HW)[0]) > 0
+    assert cranked  # crank rows were there to compare

@@ -284,7 +284,7 @@ def sizes(hardware, kit=True):
     return s["joint"], s["bar"], (max(s["below"], s["above"]), s["hub"])
 
 
-def rows(linkage, model, z=None):
+def rows(linkage, model, z=None, compiled=True):
     """Rows (joint particles, the cranks' corners, then the hardware axes' ends), their
     edge and joint ids, the segments (arms, then axes), their radii and bars, and the
     keys that name rows and boxes (particles, then segments) across layouts.
@@ -301,12 +301,57 @@ def rows(linkage, model, z=None):
     pad, ramp or body, an axis), not by its index: a sample that cranks another
     bar shifts the indices but keeps the keys of the parts it did not change
     (:meth:`linkcad.collision.joint_ccd.ContactSearch.moved`).
+
+    ``compiled``: the particles, cranks and arms by
+    :func:`linkcad.collision.rows_kernels.particle_rows` (else numpy, its twin).
     """
     z = model.layer_rows(linkage) if z is None else np.asarray(z, float)
     if z is None:
         raise ValueError("a hub cannot be stacked: check JointModel.layer_rows first")
     if z.ndim == 1:
         z = np.repeat(z[:, None], 3, axis=1)
+    if compiled:
+        O, A, B, edge, joint, seg, seg_bar, rk, bk = _compiled_rows(linkage, model, z)
+        K, nb = 3 * linkage.n_bars, linkage.n_bars
+        row_keys, box_keys = [rk], [bk]
+    else:
+        O, A, B, edge, joint, seg, seg_bar, row_keys, box_keys, K = _rows(linkage, model, z)
+        nb = linkage.n_bars
+    seg_r = np.full(len(seg), float(model.bar_radius))
+    n_arms = len(seg)
+    if model.stack is not None:
+        o2, a2, b2, row = axes(linkage, z, *model.stack)
+        S = len(row)
+        ids = len(O) + np.arange(2 * S).reshape(S, 2)
+        O, A, B = np.concatenate([O, o2]), np.concatenate([A, a2]), np.concatenate([B, b2])
+        edge = np.concatenate([edge, np.repeat(edge[row], 2)])
+        joint = np.concatenate([joint, np.repeat(joint[row], 2)])
+        seg = np.vstack([seg, ids]).astype(np.int64)
+        seg_r = np.concatenate([seg_r, np.full(S, float(model.radius))])
+        seg_bar = np.concatenate([seg_bar, row // 3])
+        row_keys.append(K + 6 * nb + np.arange(2 * S))
+        box_keys.append(K + 8 * nb + np.arange(S))
+    keys = (np.concatenate(row_keys).astype(np.int64), np.concatenate(box_keys).astype(np.int64))
+    return (O, A, B, edge, joint, np.ascontiguousarray(seg, np.int64), seg_r, n_arms, K,
+            seg_bar, keys)
+
+
+def _compiled_rows(linkage, model, z):
+    from linkcad.collision.rows_kernels import particle_rows
+    from linkcad.linkage.cranks import cranks
+
+    lk = linkage
+    arms = model.bar_radius > 0
+    cb, ck, a1, a2, arm = cranks(lk, z, model.hardware if model.kit else None) if arms else \
+        (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), np.zeros(0), np.zeros(0))
+    return particle_rows(lk.p, lk.n, lk.L, lk.v, np.asarray(lk.center, float), lk.bar_ends,
+                         lk.bar_hinge, lk.plane_normal, lk.bar_unit, np.ascontiguousarray(z),
+                         np.asarray(cb, np.int64), np.asarray(ck, np.int64), a1, a2, arm,
+                         int(lk.n_tracks), bool(arms))
+
+
+def _rows(linkage, model, z):
+    """The numpy form of :func:`_compiled_rows` (its twin)."""
     O, A, B, edge, joint = particles(linkage, z)
     K = len(edge)
     nb = linkage.n_bars
@@ -335,23 +380,7 @@ def rows(linkage, model, z=None):
             joint = np.concatenate([joint, np.column_stack([joint[3 * cb + ck], own, own]).ravel()])
     else:
         seg, seg_bar = np.zeros((0, 2), np.int64), np.zeros(0, np.int64)
-    seg_r = np.full(len(seg), float(model.bar_radius))
-    n_arms = len(seg)
-    if model.stack is not None:
-        o2, a2, b2, row = axes(linkage, z, *model.stack)
-        S = len(row)
-        ids = len(O) + np.arange(2 * S).reshape(S, 2)
-        O, A, B = np.concatenate([O, o2]), np.concatenate([A, a2]), np.concatenate([B, b2])
-        edge = np.concatenate([edge, np.repeat(edge[row], 2)])
-        joint = np.concatenate([joint, np.repeat(joint[row], 2)])
-        seg = np.vstack([seg, ids]).astype(np.int64)
-        seg_r = np.concatenate([seg_r, np.full(S, float(model.radius))])
-        seg_bar = np.concatenate([seg_bar, row // 3])
-        row_keys.append(K + 6 * nb + np.arange(2 * S))
-        box_keys.append(K + 8 * nb + np.arange(S))
-    keys = (np.concatenate(row_keys).astype(np.int64), np.concatenate(box_keys).astype(np.int64))
-    return (O, A, B, edge, joint, np.ascontiguousarray(seg, np.int64), seg_r, n_arms, K,
-            seg_bar, keys)
+    return O, A, B, edge, joint, seg, seg_bar, row_keys, box_keys, K
 
 
 def _rows3(x, y):
