@@ -144,3 +144,54 @@ def pins_along(m, normal, sg, unit, groups, cos_along):
                     out[ba] = True
                     break
     return out
+
+
+@njit(cache=True)
+def bar_layers(tau, normal, chirality, node_track, unit_offset, node_side, bar_unit, pitch):
+    """Each bar's hub and body layer, each unit's side and whether an edge's two units
+    lie on one side, as :func:`linkcad.linkage.layers.hub_layers`,
+    :func:`~linkcad.linkage.layers.body_layers`, :func:`~linkcad.linkage.layers.unit_sides`
+    and :func:`~linkcad.linkage.layers.sides_agree` give them.
+
+    Parameters
+    ----------
+    tau, normal : (U, 3) float
+        Each unit's counter-clockwise tangent round its node track and plane normal.
+    chirality : (T,) float, +-1
+    node_track : (U,) int
+    unit_offset : (U,) float, mm
+        :func:`linkcad.linkage.layers.unit_offsets`.
+    node_side : (B,) int
+        :func:`linkcad.linkage.nodes.node_sides`.
+    bar_unit : (B,) int
+
+    Returns
+    -------
+    hub, body : (B,) float, mm
+    sides : (U,) float, +-1
+    agree : (U // 2,) bool
+    """
+    U, nb = normal.shape[0], bar_unit.shape[0]
+    s, flip = np.empty(U), np.empty(U)
+    for u in range(U):
+        x = tau[u, 0] * normal[u, 0] + tau[u, 1] * normal[u, 1] + tau[u, 2] * normal[u, 2]
+        s[u] = np.sign(x) * chirality[node_track[u]]
+        e = u & ~1  # the edge's first unit
+        y = normal[u, 0] * normal[e, 0] + normal[u, 1] * normal[e, 1] \
+            + normal[u, 2] * normal[e, 2]
+        flip[u] = np.sign(y)
+    side = np.empty(U)
+    agree = np.empty(U // 2, np.bool_)
+    for u in range(U):
+        e = u & ~1
+        side[u] = s[e] * flip[e] * (1.0 if u % 2 == 0 else -1.0) * flip[u]
+    for e in range(U // 2):
+        agree[e] = s[2 * e] * flip[2 * e] == s[2 * e + 1] * flip[2 * e + 1]
+    hub, body = np.empty(nb), np.empty(nb)
+    for b in range(nb):
+        u = bar_unit[b]
+        up = node_side[b] > 0
+        hub[b] = s[u] * (unit_offset[u] + (pitch if up else 0.0))
+        outer = up == (side[u] == s[u])
+        body[b] = side[u] * (0.5 * pitch + (pitch if outer else 0.0))
+    return hub, body, s, agree

@@ -196,6 +196,25 @@ def body_layers(linkage, pitch, chirality=None):
     return side[u] * (0.5 * pitch + np.where(outer, pitch, 0.0))
 
 
+def bar_layers(linkage, D, pitch, chirality=None, stagger=None, compiled=True):
+    """Each bar's hub and body layer, (B,) float, mm, each unit's side (:func:`unit_sides`)
+    and whether each edge's units lie on one side (:func:`sides_agree`): (hub, body,
+    sides, agree). ``compiled``: by :func:`linkcad.linkage.layer_kernels.bar_layers`
+    (else numpy, :func:`hub_layers` and :func:`body_layers`, its twin)."""
+    chi = np.ones(linkage.n_tracks) if chirality is None else np.asarray(chirality, float)
+    if not compiled:
+        s = unit_sides(linkage, chi)
+        return (hub_layers(linkage, D, pitch, chi, stagger), body_layers(linkage, pitch, chi),
+                s, sides_agree(linkage, s))
+    from linkcad.linkage.layer_kernels import bar_layers as kernel
+
+    _, tau = unit_directions(linkage)
+    return kernel(tau, np.ascontiguousarray(linkage.plane_normal, float), chi,
+                  node_track_of_units(linkage), unit_offsets(linkage, D, stagger),
+                  np.ascontiguousarray(node_sides(linkage), np.int64), linkage.bar_unit,
+                  float(pitch))
+
+
 def cranks_of(linkage):
     """Whether a linkage's units may be cranked (``extra["cranks"]``, default True): design
     turns them off where straight bars fold further (:func:`linkcad.api.design_on`)."""
@@ -218,13 +237,12 @@ def layer_rows(linkage, D, pitch, chirality=None, hw=None, cranked=True, cranks=
     lies on its body layer. ``stagger``: per-unit offsets added to ``D``
     (:func:`unit_offsets`).
     """
-    body = body_layers(linkage, pitch, chirality)
     if hw is None:
-        return np.repeat(body[:, None], 3, axis=1)
+        return np.repeat(body_layers(linkage, pitch, chirality)[:, None], 3, axis=1)
     from linkcad.linkage.cranks import bent_off_plane, crank_clashes, crank_runs, pins_along
 
     chi = np.ones(linkage.n_tracks) if chirality is None else chirality
-    hub = hub_layers(linkage, D, pitch, chi, stagger)
+    hub, body, _, agree = bar_layers(linkage, D, pitch, chi, stagger)
     side, arm = node_sides(linkage), node_arms(linkage)
     a1, a2, fits = crank_runs(hub, body, side, arm, hw, pins_along(linkage, hub))
     fits &= ~bent_off_plane(linkage, hw.axial_gap / 2 + 1e-6)
@@ -234,7 +252,7 @@ def layer_rows(linkage, D, pitch, chirality=None, hw=None, cranked=True, cranks=
         straight |= crank_clashes(linkage, chi, hub, body, side, arm, straight, hw, memo,
                                   runs=(a1, a2))
     if np.any(straight):
-        both = straight[0::2] & straight[1::2] & sides_agree(linkage, unit_sides(linkage, chi))
+        both = straight[0::2] & straight[1::2] & agree
         Du = unit_offsets(linkage, D, stagger)
         a, b = Du[0::2], Du[1::2]
         bump = both & (np.abs(b - a) < 2 * pitch - 1e-9)  # the second unit: 2 pitch out
