@@ -133,3 +133,19 @@ def test_compiled_rows_equal_the_numpy_form_to_the_bit(designs):
                         assert x.dtype == y.dtype and np.array_equal(x, y)
                 cranked += kit and len(cranks(lk, z, HW)[0]) > 0
     assert cranked  # crank rows were there to compare
+
+
+def test_compiled_bar_layers_equal_the_numpy_forms_to_the_bit(designs):
+    from linkcad.linkage.layers import bar_layers
+
+    rng = np.random.default_rng(4)
+    for d in designs.values():
+        for lk in samples(d, 2, seed=3):
+            chi = rng.choice([-1.0, 1.0], lk.n_tracks)
+            D = rng.uniform(3, 20, lk.n_tracks)
+            for stagger in (None, rng.uniform(0, 4, lk.n_units)):
+                got = bar_layers(lk, D, 3.4, chi, stagger)
+                want = bar_layers(lk, D, 3.4, chi, stagger, compiled=False)
+                for x, y in zip(got, want):
+                    assert np.array_equal(x, y)
+                assert 0 < got[3].mean() < 1  # edges with their units on one side and not
