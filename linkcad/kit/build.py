@@ -78,7 +78,7 @@ def model_floor(linkage, hw=None):
 
 def best_stacking(linkage, hw, lo):
     """Try the recorded layers, uniform and max-cut node chirality; keep the one
-    whose capsules clear most.
+    whose capsules' parts fold to the smallest ratio (at their first contact).
 
     Bent bars keep the layers they were bent on (``deform.chirality``); an
     optimised linkage first tries the layers it was scored on
@@ -111,12 +111,14 @@ def best_stacking(linkage, hw, lo):
             continue
         if not linkage.polylines and len(choices) > 1:
             contact.append(_thick_contact(linkage, hw, *found[-1], lo))
-            if contact[-1] <= lo:  # clear down to lo: none after it can do better
-                break
     if not found:
         raise err
     if contact and len(found) > 1:
-        found = [found[int(np.argmin(contact))]]  # the first of equals: design's choice
+        # by the ratio the user reads, not the contact's alpha: layers that fold further
+        # may fill a larger box (the potato's max-cut 0.483 at alpha_min, its recorded
+        # layers 0.459 at 0.655); the first of equals: the design's choice
+        ratio = np.round([c[1] for c in contact], 9)
+        found = [found[int(np.argmin(ratio))]]
     best = None
     for chi, st in found:
         model = build_model(linkage, st, hw)
@@ -130,12 +132,16 @@ def best_stacking(linkage, hw, lo):
 
 
 def _thick_contact(linkage, hw, chi, st, lo):
-    """The first contact of the kit's capsules on these layers (lo when none above it)."""
+    """(alpha, ratio): the first contact of the kit's capsules on these layers (lo when
+    none above it) and their parts' ratio there
+    (:func:`linkcad.collision.thick_parts.parts_ratio`)."""
     from linkcad.collision.joint_ccd import earliest_joint_contact
-    from linkcad.collision.thick_parts import JointModel
+    from linkcad.collision.thick_parts import JointModel, parts_ratio
 
-    a = earliest_joint_contact(linkage, JointModel.on(st, chi, hw), floor=lo)[0]
-    return lo if a is None else a
+    model = JointModel.on(st, chi, hw)
+    a = earliest_joint_contact(linkage, model, floor=lo)[0]
+    a = lo if a is None else a
+    return a, parts_ratio(linkage, model, a)
 
 
 def solids_bbox_volume(model, hulls, linkage, alpha):
