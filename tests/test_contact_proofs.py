@@ -117,3 +117,30 @@ def test_rounding_is_not_a_move(sphere_chain):
     K, seg = st[8], st[5]
     touching = np.flatnonzero((seg[:, 0] == k) | (seg[:, 1] == k)) + K
     assert moved[k] and moved[touching].all() and moved.sum() == 1 + len(touching)
+
+
+def test_key_tables_find_what_the_sorted_search_finds():
+    """The compiled correspondence looks keys up in a table and inverts the box map by
+    a scatter; both equal :func:`joint_ccd._index`'s sort and search, keys gone, new
+    and shuffled; with a repeated, negative or far-out key the table steps aside."""
+    rng = np.random.default_rng(5)
+    for trial in range(40):
+        old = rng.permutation(1000)[:rng.integers(1, 400)].astype(np.int64)
+        new = old.copy()
+        k = rng.integers(0, len(new), max(1, len(new) // 5))
+        new[k] = rng.integers(0, 1500, len(k))  # some gone, some new, maybe repeated
+        new = rng.permutation(new)
+        t = jc.key_table(old)
+        assert t is not None
+        b = jc.lookup(t, new)
+        assert np.array_equal(b, jc._index(old, new))
+        now = jc.inverse(b, len(old))
+        if len(np.unique(new[b >= 0])) == np.count_nonzero(b >= 0):
+            assert np.array_equal(now, jc._index(new, old))
+        else:  # a new key twice: the scatter cannot say which is first
+            assert now is None
+    assert jc.key_table(np.array([3, 5, 3])) is None
+    assert jc.key_table(np.array([-1, 2])) is None
+    assert jc.key_table(np.array([0, 10 ** 9])) is None
+    assert np.array_equal(jc.lookup(jc.key_table(np.array([4, 1])), np.array([1, 9, -3, 4])),
+                          [1, -1, -1, 0])

@@ -146,6 +146,7 @@ class ContactSearch:
     def __init__(self, st, p0, end, hits, parent=None):
         self.rows, self.p0, self.end = st, p0, end
         self.key_order = None  # the keys' argsorts, once a sample asks (a base is asked often)
+        self.key_tables = None  # (rows, boxes): :func:`key_table` of the keys, the same
         self.hits = np.asarray(hits, float).reshape(-1, 3)
         self.above = None  # (lo, hits): every pair over [lo, p0]
         self.below = {}  # from phi: (to, hits) beyond end
@@ -223,24 +224,29 @@ class ContactSearch:
 
         Boxes correspond by their keys (:func:`linkcad.collision.thick_parts.rows`), so
         that a sample which cranks or straightens a bar end keeps what the others proved.
-        ``compiled``: compare by :func:`linkcad.collision.part_kernels.moved_boxes`
-        (else numpy, its twin).
+        ``compiled``: compare by :func:`linkcad.collision.part_kernels.moved_boxes`, the
+        keys found by :func:`key_table` lookups (else numpy and sorted keys, its twin).
         """
         old = self.rows
         if st[8] != old[8]:
             return None
         (rk, bk), (ork, obk) = st[10], old[10]
-        if self.key_order is None:
-            self.key_order = (np.argsort(ork, kind="stable"), np.argsort(obk, kind="stable"))
-        r = _index(ork, rk, self.key_order[0])
         K = st[8]
-        b = _index(obk, bk, self.key_order[1])
         tol = NOISE * float(np.abs(old[1]).max(initial=0.0))
         if compiled:
             from linkcad.collision.part_kernels import moved_boxes
 
+            if self.key_tables is None:
+                self.key_tables = (key_table(ork), key_table(obk))
+            r, b = (_index(o, k) if t is None else lookup(t, k)
+                    for t, o, k in zip(self.key_tables, (ork, obk), (rk, bk)))
             box = moved_boxes(*st[:7], *old[:5], *old[5:7], r, b, K, tol)
-            return box, _index(bk, obk)
+            now = inverse(b, len(obk))
+            return box, _index(bk, obk) if now is None else now
+        if self.key_order is None:
+            self.key_order = (np.argsort(ork, kind="stable"), np.argsort(obk, kind="stable"))
+        r = _index(ork, rk, self.key_order[0])
+        b = _index(obk, bk, self.key_order[1])
         ok = r >= 0
         rc = np.maximum(r, 0)
         row = ~ok | np.any((np.abs(st[0] - old[0][rc]) > tol) | (np.abs(st[1] - old[1][rc]) > tol)
@@ -265,6 +271,35 @@ def _index(keys, wanted, order=None):
     if not len(s):
         return np.full(len(wanted), -1, np.int64)
     return np.where(s[i] == wanted, o[i], -1)
+
+
+def key_table(keys):
+    """(k,) int: the index of each key at the key, -1 elsewhere, for :func:`lookup`; None
+    unless the keys are distinct, non-negative and under 64x their count (then
+    :func:`_index` sorts and searches)."""
+    n = len(keys)
+    if not n or keys.min() < 0 or keys.max() > 64 * n + 1024:
+        return None
+    t = np.full(int(keys.max()) + 1, -1, np.int64)
+    t[keys] = np.arange(n)
+    return t if np.array_equal(t[keys], np.arange(n)) else None
+
+
+def lookup(table, wanted):
+    """Index of each of ``wanted`` by a :func:`key_table` (-1 where absent), (n,) int:
+    :func:`_index` without its sort (a quarter of the correspondence's time)."""
+    ok = (wanted >= 0) & (wanted < len(table))
+    return np.where(ok, table[np.where(ok, wanted, 0)], -1)
+
+
+def inverse(b, m):
+    """(m,) int: for each of m old boxes the new box that ``b`` (new -> old, -1: new)
+    maps to it, -1 where none; None when two new boxes map to one old (then
+    :func:`_index` decides, the first of them)."""
+    now = np.full(m, -1, np.int64)
+    k = np.flatnonzero(b >= 0)
+    now[b[k]] = k
+    return now if np.array_equal(now[b[k]], k) else None
 
 
 def _first_of_each(hits):
