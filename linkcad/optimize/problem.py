@@ -196,8 +196,7 @@ def evaluate(problem, P, L, n, objective, base=None):
     mids = link.endpoints(a_hi)[len(P):].reshape(-1, 3)
     check = np.vstack([link.hinges(a_hi), mids])
     if base is not None and base.surface is not None and base.surface[0].shape == check.shape:
-        dist = base.surface[1].copy()
-        moved = np.flatnonzero(np.any(check != base.surface[0], axis=1))
+        dist, moved = carried_distances(problem, check, *base.surface)
         if len(moved):
             dist[moved] = problem.surface_distance(check[moved])
     else:
@@ -236,6 +235,27 @@ def evaluate(problem, P, L, n, objective, base=None):
     energy *= 1.0 + stuck  # so that the chain can work its way out
     return Sample(P, L, n, energy, alpha, ratio, link, det, (lo_t, hi_t), frames,
                   (check, dist), contact), None
+
+
+def carried_distances(problem, points, old_points, old_bounds):
+    """Surface-distance bounds of ``points`` carried from a base's, and the points to ask.
+
+    The distance to a surface moves no faster than the point: a moved point's bound is
+    its base's plus its step, mm, and only a point whose carried bound exceeds the limit
+    is asked again (:meth:`Problem.surface_distance`: exact above the limit), so the
+    bounds keep its contract and ``max > limit`` decides as the query would. On the
+    sphere's samples the alpha_max hinges all move when the limiting unit does.
+
+    Returns
+    -------
+    bounds : (n,) float, mm
+    ask : (m,) int
+        The points whose bound must be queried.
+    """
+    step = np.sqrt(((points - old_points) ** 2).sum(axis=1))
+    # (a hair over the step, so that the sum's rounding cannot bring it under the distance)
+    bounds = old_bounds + np.where(step > 0, step * (1 + 1e-12) + 1e-12 * problem.surface_limit, 0.0)
+    return bounds, np.flatnonzero(bounds > problem.surface_limit)
 
 
 def sampled_alpha_range(frames, hardware, base=None):
