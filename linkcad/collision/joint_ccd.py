@@ -146,7 +146,7 @@ class ContactSearch:
     def __init__(self, st, p0, end, hits, parent=None):
         self.rows, self.p0, self.end = st, p0, end
         self.key_order = None  # the keys' argsorts, once a sample asks (a base is asked often)
-        self.key_tables = None  # (rows, boxes): :func:`key_table` of the keys, the same
+        self.key_tables = None  # (rows, boxes): the keys' lookup tables, once a sample asks
         self.hits = np.asarray(hits, float).reshape(-1, 3)
         self.above = None  # (lo, hits): every pair over [lo, p0]
         self.below = {}  # from phi: (to, hits) beyond end
@@ -236,10 +236,7 @@ class ContactSearch:
         if compiled:
             from linkcad.collision.part_kernels import moved_boxes
 
-            if self.key_tables is None:
-                self.key_tables = (key_table(ork), key_table(obk))
-            r, b = (_index(o, k) if t is None else lookup(t, k)
-                    for t, o, k in zip(self.key_tables, (ork, obk), (rk, bk)))
+            r, b = self._find(0, rk), self._find(1, bk)
             box = moved_boxes(*st[:7], *old[:5], *old[5:7], r, b, K, tol)
             now = inverse(b, len(obk))
             return box, _index(bk, obk) if now is None else now
@@ -260,6 +257,19 @@ class ContactSearch:
             (r[seg[:, 1]] == oseg[bs, 1])
         box[K:] = ~same | row[seg[:, 0]] | row[seg[:, 1]]
         return box, _index(bk, obk)
+
+    def _find(self, which, wanted):
+        """Index in this search's rows (``which`` 0) or boxes (1) of each key of
+        ``wanted``, -1 where absent: by :func:`key_table` lookup, else sorted
+        (:func:`_index`)."""
+        keys = self.rows[10][which]
+        if self.key_tables is None:
+            self.key_tables = tuple(key_table(k) for k in self.rows[10])
+        if self.key_tables[which] is not None:
+            return lookup(self.key_tables[which], wanted)
+        if self.key_order is None:
+            self.key_order = tuple(np.argsort(k, kind="stable") for k in self.rows[10])
+        return _index(keys, wanted, self.key_order[which])
 
 
 def _index(keys, wanted, order=None):
@@ -287,7 +297,7 @@ def key_table(keys):
 
 def lookup(table, wanted):
     """Index of each of ``wanted`` by a :func:`key_table` (-1 where absent), (n,) int:
-    :func:`_index` without its sort (a quarter of the correspondence's time)."""
+    :func:`_index`'s answer without its sort and search."""
     ok = (wanted >= 0) & (wanted < len(table))
     return np.where(ok, table[np.where(ok, wanted, 0)], -1)
 

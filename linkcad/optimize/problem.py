@@ -254,7 +254,8 @@ def carried_distances(problem, points, old_points, old_bounds):
     """
     step = np.sqrt(((points - old_points) ** 2).sum(axis=1))
     # (a hair over the step, so that the sum's rounding cannot bring it under the distance)
-    bounds = old_bounds + np.where(step > 0, step * (1 + 1e-12) + 1e-12 * problem.surface_limit, 0.0)
+    hair = step * (1 + 1e-12) + 1e-12 * problem.surface_limit
+    bounds = old_bounds + np.where(step > 0, hair, 0.0)
     return bounds, np.flatnonzero(bounds > problem.surface_limit)
 
 
