@@ -196,9 +196,9 @@ def evaluate(problem, P, L, n, objective, base=None):
     mids = link.endpoints(a_hi)[len(P):].reshape(-1, 3)
     check = np.vstack([link.hinges(a_hi), mids])
     if base is not None and base.surface is not None and base.surface[0].shape == check.shape:
-        dist, moved = carried_distances(problem, check, *base.surface)
-        if len(moved):
-            dist[moved] = problem.surface_distance(check[moved])
+        dist, ask = carried_distances(problem, check, *base.surface)
+        if len(ask):
+            dist[ask] = problem.surface_distance(check[ask])
     else:
         dist = problem.surface_distance(check)
     if dist.max() > problem.surface_limit:
