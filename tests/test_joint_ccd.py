@@ -361,6 +361,48 @@ def test_stuck_start_is_scored_by_its_overlap():
     assert s.energy == pytest.approx(1.0 + depth / (2 * p.joints.radius), rel=1e-12)
 
 
+def test_overlap_at_start_is_a_lower_bound_that_decides_as_the_whole_sum():
+    """A stuck sample is rejected on the overlap of the pairs its search found at
+    alpha_max when that alone passes the limit: a lower bound of the whole sum (the
+    sum over every pair of boxes equals the sweep's), so every decision is the same."""
+    from linkcad.graph.shapes import builtin_shape
+    from linkcad.linkage.design import design_linkage
+    from linkcad.optimize import anneal
+
+    mesh, graph = builtin_shape("sphere")
+    lk, graph = design_linkage(mesh, graph, HW)
+    p = samples.Problem(mesh, graph, lk, HW, samples.Limits(surface_distance=1.0))
+    s = anneal.initial_sample(p, "ratio")
+    a_hi, d = s.linkage.alpha_range[1], 2 * p.joints.radius
+    st = s.contact.rows
+    whole = jc.overlap_depth(s.linkage, p.joints, a_hi, st=st)
+    low = samples.overlap_at_start(p, s.contact)
+    assert 0 < low * d <= whole * (1 + 1e-12)
+    i, j = np.triu_indices(st[8] + len(st[5]), 1)
+    every = jk.pairs_depth(*st[:9], p.joints.radius, p.joints.bar_pairs, True,
+                           np.stack([i, j], axis=1), s.contact.p0)
+    assert every == pytest.approx(whole, rel=1e-12)
+
+    def chain(bound):
+        sch = anneal.Schedule(samples=400, objective="ratio")
+        calls = []
+
+        def counted(problem, contact):
+            calls.append(bound(problem, contact))
+            return calls[-1]
+        samples.overlap_at_start, keep = counted, samples.overlap_at_start
+        try:
+            out = anneal.run_chain(p, anneal.new_chain(p, sch, 3), sch, sch.samples)
+        finally:
+            samples.overlap_at_start = keep
+        return out, sum(c > p.stuck_limit for c in calls)
+
+    got, cut = chain(samples.overlap_at_start)
+    want, none = chain(lambda problem, contact: 0.0)  # always the whole sum
+    assert cut > 10 and none == 0 and got["stats"]["joints"] == want["stats"]["joints"]
+    assert got["best"] == want["best"] and got["current"] == want["current"]
+
+
 def test_design_with_hardware_reports_thick_contacts(tmp_path, capsys):
     """``linkcad design sphere`` (M3): its layered mid-track stacks meet expanded,
     and the summary says so, with what to do."""

@@ -431,6 +431,22 @@ def sweep(O, A, B, lo, hi, edge, joint, seg, seg_r, n_arms, r, bar_pairs, p0, p1
 
 
 @njit(cache=True)
+def pairs_depth(O, A, B, edge, joint, seg, seg_r, n_arms, K, r, bar_pairs, kit, pairs, phi):
+    """Summed overlap at phi of the box pairs ``pairs`` (m, 2) int (boxes as
+    :func:`sweep`'s, K particles first), each once, mm: the terms these pairs add to
+    :func:`sweep`'s ``depth`` sum, so a lower bound of it."""
+    N = K + seg.shape[0]
+    c0, s0 = np.cos(phi), np.sin(phi)
+    coef, work = np.empty(5), np.empty((0, 0))
+    total = 0.0
+    for k in range(pairs.shape[0]):
+        i, j = min(pairs[k, 0], pairs[k, 1]), max(pairs[k, 0], pairs[k, 1])
+        total += pair_contact(O, A, B, edge, joint, seg, seg_r, n_arms, K, N, r, bar_pairs,
+                              i, j, phi, phi, 0.0, True, kit, c0, s0, coef, work)
+    return total
+
+
+@njit(cache=True)
 def joint_boxes(O, A, B, K, seg, seg_r, p0, p1, r_joint):
     """AABBs of the K joint particles (inflated by ``r_joint``), then of the segments
     (by their radii), over phi in [p0, p1]: (N, 3) lo and hi, mm, relative to the centre.

@@ -222,6 +222,8 @@ def evaluate(problem, P, L, n, objective, base=None):
         if a_j is not None and (alpha is None or a_j > alpha):
             alpha = a_j
             if a_j >= a_hi:
+                if overlap_at_start(problem, contact) > problem.stuck_limit:
+                    return None, "joints"  # (a lower bound of stuck: no need of the whole sum)
                 stuck = overlap_depth(link, problem.joints, a_hi, st=contact.rows) / (
                     2 * problem.joints.radius)
                 if stuck > problem.stuck_limit:
@@ -235,6 +237,28 @@ def evaluate(problem, P, L, n, objective, base=None):
     energy *= 1.0 + stuck  # so that the chain can work its way out
     return Sample(P, L, n, energy, alpha, ratio, link, det, (lo_t, hi_t), frames,
                   (check, dist), contact), None
+
+
+def overlap_at_start(problem, contact):
+    """The overlap at alpha_max of the pairs a thick-part search found in contact there,
+    over the joint diameter: a lower bound of the ``stuck`` measure (:func:`overlap_depth`
+    sums every pair), which rejects most stuck samples without that sum's full sweep.
+
+    Parameters
+    ----------
+    contact : linkcad.collision.joint_ccd.ContactSearch
+        The sample's search; its hits at its ``p0`` (alpha_max) are the pairs.
+    """
+    from linkcad.collision.joint_kernels import pairs_depth
+
+    h = contact.hits
+    at = h[h[:, 0] <= contact.p0]
+    if not len(at):
+        return 0.0
+    st, j = contact.rows, problem.joints
+    pairs = np.unique(at[:, 1:].astype(np.int64), axis=0)
+    d = pairs_depth(*st[:9], j.radius, j.bar_pairs, j.stack is not None, pairs, contact.p0)
+    return d / (2 * j.radius)
 
 
 def carried_distances(problem, points, old_points, old_bounds):
