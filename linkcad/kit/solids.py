@@ -10,7 +10,9 @@ solid the clearance check meshes (:mod:`linkcad.kit.meshes`).
 build123d is imported lazily: ``import linkcad`` stays light.
 """
 
+import itertools
 import os
+import re
 
 import numpy as np
 
@@ -41,7 +43,42 @@ def font_path():
     path = os.path.join(matplotlib.get_data_path(), "fonts", "ttf", "DejaVuSans-Bold.ttf")
     if not os.path.isfile(path):  # pragma: no cover
         raise LinkcadError("no label font", source=path, fix="reinstall matplotlib")
+    if not _FONTS_READY:
+        init_fonts()
     return path
+
+
+_FONTS_READY = []  # (this process's font manager made: once)
+
+#: What :func:`init_fonts` keeps off the terminal: OCP's bundled fontconfig (2.12) reading a
+#: newer system's configuration (Debian 12's ``reset-dirs``, read though the labels' font is
+#: a file path), once per process, a line the user can do nothing about.
+FONTCONFIG_NOISE = re.compile(r'^Fontconfig warning: ".*", line \d+: unknown element ".*"$')
+
+
+def init_fonts():
+    """Make OpenCascade's font manager (its fontconfig scan of the system's fonts) with
+    file descriptor 2 caught, passing on all it wrote but :data:`FONTCONFIG_NOISE`."""
+    import sys
+    import tempfile
+
+    from OCP.Font import Font_FontMgr
+
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile() as caught:
+        os.dup2(caught.fileno(), 2)
+        try:
+            Font_FontMgr.GetInstance_s()
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        caught.seek(0)
+        lines = caught.read().decode("utf-8", "replace").splitlines()
+    _FONTS_READY.append(True)
+    kept = [line for line in lines if not FONTCONFIG_NOISE.match(line)]
+    if kept:
+        sys.stderr.write("\n".join(kept) + "\n")
 
 
 def _engrave(bd, solid, label, size, depth, location, above=0.01):
@@ -57,7 +94,7 @@ def _engrave(bd, solid, label, size, depth, location, above=0.01):
 def _flat_outline(bd, pts, w):
     """The 2D offset of a polyline (k, 2) by w/2 with round ends and joins."""
     sk = bd.Pos(*pts[0]) * bd.Circle(w / 2)
-    for (x0, y0), (x1, y1) in zip(pts[:-1], pts[1:]):
+    for (x0, y0), (x1, y1) in itertools.pairwise(pts):
         length = float(np.hypot(x1 - x0, y1 - y0))
         if length < 1e-9:
             continue
