@@ -382,8 +382,9 @@ def sweep(O, A, B, lo, hi, edge, joint, seg, seg_r, n_arms, r, bar_pairs, p0, p1
                     continue
                 i0, j0 = order[a], order[b]
                 i, j = min(i0, j0), max(i0, j0)
-                if not (changed[i] or changed[j]):
-                    continue
+                if not (changed[i] or changed[j]) or _exempt(edge, joint, seg, n_arms, K, i, j,
+                                                             kit):
+                    continue  # (tested here: a call with all pair_contact's arrays costs 4x)
                 phi = pair_contact(O, A, B, edge, joint, seg, seg_r, n_arms, K, N, r,
                                    bar_pairs, i, j, p0, p1 if collect else min(p1, best), tol,
                                    depth, kit, c0, s0, coef, work)
@@ -412,6 +413,8 @@ def sweep(O, A, B, lo, hi, edge, joint, seg, seg_r, n_arms, r, bar_pairs, p0, p1
                 continue
             j0 = order[b]
             i, j = min(i0, j0), max(i0, j0)
+            if _exempt(edge, joint, seg, n_arms, K, i, j, kit):
+                continue
             phi = pair_contact(O, A, B, edge, joint, seg, seg_r, n_arms, K, N, r, bar_pairs,
                                i, j, p0, p1 if collect else min(p1, best), tol, False, kit,
                                c0, s0, coef, work)
@@ -423,6 +426,8 @@ def sweep(O, A, B, lo, hi, edge, joint, seg, seg_r, n_arms, r, bar_pairs, p0, p1
             if changed[j0] or sb[b, 1] < sb[a, 0] or _apart(sb, b, y0, y1, z0, z1):
                 continue
             i, j = min(i0, j0), max(i0, j0)
+            if _exempt(edge, joint, seg, n_arms, K, i, j, kit):
+                continue
             phi = pair_contact(O, A, B, edge, joint, seg, seg_r, n_arms, K, N, r, bar_pairs,
                                i, j, p0, p1 if collect else min(p1, best), tol, False, kit,
                                c0, s0, coef, work)
