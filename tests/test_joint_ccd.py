@@ -809,3 +809,38 @@ def test_a_pair_at_its_reach_all_along_is_bounded_and_counts_as_contact():
     assert jk.first_touch(O, A, B, 0, 1, 2, reach, 0.1, 1.5, 1e-11) == np.inf
     O[0, 1] = reach - 0.1
     assert jk.first_touch(O, A, B, 0, 1, 2, reach, 0.1, 1.5, 1e-11) == 0.1
+
+
+@pytest.mark.parametrize("case", ["spread", "flat", "one", "points"])
+def test_slabs_report_every_meeting_pair_once(case):
+    """The full sweep's slabs (:func:`linkcad.collision.sweep_kernels.slabs`): each pair of
+    boxes that meet is in one slab at the higher of their lower ends, as brute force says."""
+    from linkcad.collision.sweep_kernels import slabs
+
+    rng = np.random.default_rng(len(case))
+    n = {"one": 1}.get(case, 300)
+    lo = rng.uniform(0, 100, (n, 3))
+    size = rng.uniform(0, 12, (n, 3)) * (case != "points")
+    if case == "points":
+        lo = np.round(lo / 25)  # zero-size boxes, many at one place
+    if case == "flat":
+        lo[:, 1] = 5.0  # one y for all (one slab)
+        size[:, 1] = 0.0
+    hi = lo + size
+    order, sb = jk._sorted_boxes(lo, hi, np.arange(n))
+    start, entries, first = slabs(sb)
+    assert start[0] == 0 and start[-1] == len(entries) and np.all(np.diff(start) >= 0)
+    found = []
+    for s in range(len(start) - 1):
+        ent = entries[start[s]:start[s + 1]]
+        assert np.all(np.diff(sb[ent, 0]) >= 0)  # in sweep order
+        for x, a in enumerate(ent):
+            for b in ent[x + 1:]:
+                meet = sb[b, 0] <= sb[a, 1] and sb[b, 2] <= sb[a, 3] and sb[a, 2] <= sb[b, 3] \
+                    and sb[b, 4] <= sb[a, 5] and sb[a, 4] <= sb[b, 5]
+                if meet and (first[a] if sb[a, 2] >= sb[b, 2] else first[b]) == s:
+                    found.append(tuple(sorted((order[a], order[b]))))
+    meets = np.all((lo[:, None] <= hi[None]) & (hi[:, None] >= lo[None]), axis=2)
+    want = {(int(i), int(j)) for i, j in zip(*np.nonzero(np.triu(meets, 1)))}
+    assert len(found) == len(set(found)) and set(found) == want
+    assert case == "one" or len(want) > 0

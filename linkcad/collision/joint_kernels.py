@@ -11,7 +11,7 @@ it) that solves each candidate pair as it finds it.
 import numpy as np
 from numba import njit
 
-from linkcad.collision.sweep_kernels import sweep_order
+from linkcad.collision.sweep_kernels import slabs, sweep_order
 
 #: bisections a pair may take before its first unproven phi counts as its contact (early,
 #: so a claim can only shrink): a pair whose h stays within rounding of 0 over a long range
@@ -371,27 +371,32 @@ def sweep(O, A, B, lo, hi, edge, joint, seg, seg_r, n_arms, r, bar_pairs, p0, p1
     n_changed = 0
     for k in range(N):
         n_changed += changed[k]
-    if depth or 4 * n_changed >= N:
-        order, sb = _sorted_boxes(lo, hi, np.arange(N))
-        for a in range(N):
-            top, y0, y1, z0, z1 = sb[a, 1], sb[a, 2], sb[a, 3], sb[a, 4], sb[a, 5]
-            for b in range(a + 1, N):
-                if sb[b, 0] > top:
-                    break
-                if _apart(sb, b, y0, y1, z0, z1):
-                    continue
-                i0, j0 = order[a], order[b]
-                i, j = min(i0, j0), max(i0, j0)
-                if not (changed[i] or changed[j]) or _exempt(edge, joint, seg, n_arms, K, i, j,
-                                                             kit):
-                    continue  # (tested here: a call with all pair_contact's arrays costs 4x)
-                phi = pair_contact(O, A, B, edge, joint, seg, seg_r, n_arms, K, N, r,
-                                   bar_pairs, i, j, p0, p1 if collect else min(p1, best), tol,
-                                   depth, kit, c0, s0, coef, work)
-                if depth:
-                    total += phi
-                else:
-                    best, bi, bj, nh = _keep(phi, i, j, N, best, bi, bj, hits, nh)
+    if depth or 4 * n_changed >= N:  # every pair, slab by slab (:func:`slabs`: a shell's
+        order, sb = _sorted_boxes(lo, hi, np.arange(N))  # boxes overlap on any one axis)
+        start, entries, first = slabs(sb)
+        for s in range(start.shape[0] - 1):
+            for x in range(start[s], start[s + 1]):
+                a = entries[x]
+                top, y0, y1, z0, z1 = sb[a, 1], sb[a, 2], sb[a, 3], sb[a, 4], sb[a, 5]
+                for q in range(x + 1, start[s + 1]):
+                    b = entries[q]
+                    if sb[b, 0] > top:
+                        break
+                    if _apart(sb, b, y0, y1, z0, z1) or (first[a] if y0 >= sb[b, 2] else
+                                                         first[b]) != s:
+                        continue
+                    i0, j0 = order[a], order[b]
+                    i, j = min(i0, j0), max(i0, j0)
+                    if not (changed[i] or changed[j]) or _exempt(edge, joint, seg, n_arms, K,
+                                                                 i, j, kit):
+                        continue  # (tested here: a call with all pair_contact's arrays costs 4x)
+                    phi = pair_contact(O, A, B, edge, joint, seg, seg_r, n_arms, K, N, r,
+                                       bar_pairs, i, j, p0, p1 if collect else min(p1, best),
+                                       tol, depth, kit, c0, s0, coef, work)
+                    if depth:
+                        total += phi
+                    else:
+                        best, bi, bj, nh = _keep(phi, i, j, N, best, bi, bj, hits, nh)
         return (total, -1, -1, 0) if depth else (best, bi, bj, nh)
     if n_changed == 0:
         return best, bi, bj, nh

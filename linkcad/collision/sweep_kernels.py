@@ -183,6 +183,42 @@ def sweep_order(lo, hi):
 
 
 @njit(cache=True)
+def slabs(sb):
+    """Boxes in sweep order (sb (n, 6): the sweep axis's lo, hi, then the other two's) cut
+    into slabs across the second axis, about a mean box wide (at most 64): (start (s + 1,),
+    entries (m,) int, first (n,) int): slab k holds the positions
+    ``entries[start[k]:start[k + 1]]``, in sweep order, of the boxes it meets, and
+    ``first`` is each box's lowest slab. Two boxes that meet share the slab of the higher
+    of their lower ends (the ``first`` of that box): a sweep that reports a pair only
+    there reports it once."""
+    n = sb.shape[0]
+    if n == 0:
+        return np.zeros(2, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64)
+    y0, y1, w = sb[0, 2], sb[0, 3], 0.0
+    for a in range(n):
+        y0, y1, w = min(y0, sb[a, 2]), max(y1, sb[a, 3]), w + sb[a, 3] - sb[a, 2]
+    w /= n
+    k = max(1, min(64, int((y1 - y0) / w))) if w > 0 and y1 > y0 else 1
+    size = (y1 - y0) / k if y1 > y0 else 1.0
+    first, last = np.empty(n, np.int64), np.empty(n, np.int64)
+    start = np.zeros(k + 1, np.int64)
+    for a in range(n):
+        first[a] = min(k - 1, max(0, int((sb[a, 2] - y0) / size)))
+        last[a] = min(k - 1, max(first[a], int((sb[a, 3] - y0) / size)))
+        for s in range(first[a], last[a] + 1):
+            start[s + 1] += 1
+    for s in range(k):
+        start[s + 1] += start[s]
+    fill = start[:-1].copy()
+    entries = np.empty(start[k], np.int64)
+    for a in range(n):
+        for s in range(first[a], last[a] + 1):
+            entries[fill[s]] = a
+            fill[s] += 1
+    return start, entries, first
+
+
+@njit(cache=True)
 def sweep_solve(hx, ex, ey, lo, hi, edge, joint, done, size, tols, hc, ha, pc):
     """Sort and sweep over boxes (lo, hi: (A, 3), already inflated); solve each new pair.
 
