@@ -349,12 +349,14 @@ def sweep(O, A, B, lo, hi, edge, joint, seg, seg_r, n_arms, r, bar_pairs, p0, p1
 
     Pairs that never count (:func:`_exempt`): with ``kit`` those the kit's
     envelope leaves to its exact check, else the rods' (any two parts of one
-    graph edge, or of one joint). Only pairs with a box marked ``changed`` (N,) are
-    solved (all ones: every pair). When few are, only their pairs are enumerated,
-    among the boxes that meet the changed ones' union box (:func:`near_changed`; a
-    moved sphere sample's 92 changed boxes of 2,128 meet 152): from each changed box
-    along the sorted axis, forward to its upper end and back as far as the longest of
-    those boxes reaches (a pair of two changed boxes once, from the one sorted first).
+    graph edge, or of one joint), tested before the pair's solver is called. Only pairs
+    with a box marked ``changed`` (N,) are solved (all ones: every pair, swept slab by
+    slab across the second axis, :func:`linkcad.collision.sweep_kernels.slabs`). When
+    few are, only their pairs are enumerated, among the boxes that meet the changed
+    ones' union box (:func:`near_changed`; a moved sphere sample's 92 changed boxes of
+    2,128 meet 152): from each changed box along the sorted axis, forward to its upper
+    end and back as far as the longest of those boxes reaches (a pair of two changed
+    boxes once, from the one sorted first).
 
     ``hits`` (H, 3) float: with H > 0 every pair is solved over all of [p0, p1] and
     each contact is recorded (phi, i, j); the fourth item returned is their count,

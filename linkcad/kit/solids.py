@@ -10,6 +10,7 @@ solid the clearance check meshes (:mod:`linkcad.kit.meshes`).
 build123d is imported lazily: ``import linkcad`` stays light.
 """
 
+import functools
 import itertools
 import os
 import re
@@ -43,12 +44,9 @@ def font_path():
     path = os.path.join(matplotlib.get_data_path(), "fonts", "ttf", "DejaVuSans-Bold.ttf")
     if not os.path.isfile(path):  # pragma: no cover
         raise LinkcadError("no label font", source=path, fix="reinstall matplotlib")
-    if not _FONTS_READY:
-        init_fonts()
+    init_fonts()
     return path
 
-
-_FONTS_READY = []  # (this process's font manager made: once)
 
 #: What :func:`init_fonts` keeps off the terminal: OCP's bundled fontconfig (2.12) reading a
 #: newer system's configuration (Debian 12's ``reset-dirs``, read though the labels' font is
@@ -56,9 +54,11 @@ _FONTS_READY = []  # (this process's font manager made: once)
 FONTCONFIG_NOISE = re.compile(r'^Fontconfig warning: ".*", line \d+: unknown element ".*"$')
 
 
+@functools.cache
 def init_fonts():
-    """Make OpenCascade's font manager (its fontconfig scan of the system's fonts) with
-    file descriptor 2 caught, passing on all it wrote but :data:`FONTCONFIG_NOISE`."""
+    """Make OpenCascade's font manager (its fontconfig scan of the system's fonts), once
+    per process, with file descriptor 2 caught, passing on all it wrote but
+    :data:`FONTCONFIG_NOISE`."""
     import sys
     import tempfile
 
@@ -75,7 +75,6 @@ def init_fonts():
             os.close(saved)
         caught.seek(0)
         lines = caught.read().decode("utf-8", "replace").splitlines()
-    _FONTS_READY.append(True)
     kept = [line for line in lines if not FONTCONFIG_NOISE.match(line)]
     if kept:
         sys.stderr.write("\n".join(kept) + "\n")
