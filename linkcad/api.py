@@ -353,13 +353,14 @@ def reposition(d, samples=None, time_budget=None, seed=0, chains=None, objective
     from linkcad.optimize.result import repositioned
 
     if samples is not None and (int(samples) != samples or samples < 1):
-        raise LinkcadError("must be a whole number >= 1", item="samples")
+        raise LinkcadError("must be a whole number >= 1", item="samples",
+                           fix="give a sample count such as 20000, or None for a time budget")
     problem = Problem(d.mesh, d.graph, d.linkage, d.hardware,
                       Limits(min_dihedral_deg=min_dihedral, joint_contacts=joint_contacts))
     schedule = Schedule(objective=objective)
     budget = None if samples else float(time_budget or 60.0)
     if int(workers) != workers or workers < 1:
-        raise LinkcadError("must be a whole number >= 1", item="workers")
+        raise LinkcadError("must be a whole number >= 1", item="workers", fix="give 1 or more")
     chains, schedule.samples, workers = runner.plan(problem, schedule, samples, budget, chains,
                                                     int(workers))
     state = runner.new_run(problem, schedule, seed, chains, calibrated=not samples)
@@ -441,7 +442,7 @@ def bend(d, steps=90, time_budget=None, progress=None):
         raise LinkcadError("bending needs the bars' section and joints", item="hardware",
                            fix="design with a hardware preset, e.g. hardware='m3'")
     if int(steps) != steps or steps < 2:
-        raise LinkcadError("must be a whole number >= 2", item="steps")
+        raise LinkcadError("must be a whole number >= 2", item="steps", fix="give 90, say")
     linkage = replace(d.linkage, polylines={}, extra=dict(d.linkage.extra))
     offset, chirality, why = layers_or_planes(linkage, d.hardware)
     if why:
@@ -474,7 +475,7 @@ def build_kit(d, samples=32, workers=None, progress=None):
         raise LinkcadError("a kit needs real hardware", item="hardware",
                            fix="design with a hardware preset, e.g. hardware='m3'")
     if int(samples) != samples or samples < 2:
-        raise LinkcadError("need at least 2 alphas", item="samples")
+        raise LinkcadError("need at least 2 alphas", item="samples", fix="give 32, say")
     if workers is None:
         from linkcad.machine import cores
 

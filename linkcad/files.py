@@ -22,14 +22,18 @@ def read_json(path):
     """Parse a JSON file; a missing file or bad JSON names the file and line."""
     path = Path(path)
     if not path.is_file():
-        raise LinkcadError("file not found", source=str(path))
+        raise LinkcadError("file not found", source=str(path),
+                           fix="check the path (a run folder holds graph.json and "
+                               "linkage.json once 'linkcad design' has written them)")
     try:
         return json.loads(path.read_text())
     except json.JSONDecodeError as exc:
         raise LinkcadError(f"not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})",
-                           source=str(path)) from None
+                           source=str(path), fix="correct the JSON there, or rewrite the file with "
+                                                 "the linkcad stage that made it") from None
     except UnicodeDecodeError:
-        raise LinkcadError("not a UTF-8 text file", source=str(path)) from None
+        raise LinkcadError("not a UTF-8 text file", source=str(path),
+                           fix="save it as UTF-8 JSON") from None
 
 
 def json_text(data):

@@ -128,7 +128,9 @@ def load_hardware(name_or_path="m3"):
         raise LinkcadError("not a UTF-8 text file", source=src,
                            fix="save the preset as UTF-8 TOML") from None
     except tomllib.TOMLDecodeError as exc:
-        raise LinkcadError(f"not valid TOML ({exc})", source=src) from None
+        raise LinkcadError(f"not valid TOML ({exc})", source=src,
+                           fix="correct that line, or start again from "
+                               "templates/hardware/m3.toml") from None
     return from_data(data, src, path.stem)
 
 
@@ -146,7 +148,9 @@ def from_data(data, src, default_name):
                                fix="copy templates/hardware/m3.toml and edit it") from None
         if not math.isfinite(value) or value < 0 or (section != "gaps" and value == 0):
             raise LinkcadError(f"must be a finite number {'>= 0' if section == 'gaps' else '> 0'}"
-                               f", got {value}", source=src, item=f"[{section}] {field}")
+                               f", got {value}", source=src, item=f"[{section}] {field}",
+                               fix="set it to the part's size in mm, as in "
+                                   "templates/hardware/m3.toml")
         values[key] = value
     try:
         lengths = tuple(sorted(float(x) for x in data["bolt"]["lengths"]))

@@ -354,3 +354,30 @@ def test_a_mesh_with_nan_vertices_gets_one_line_with_a_fix(tmp_path, capsys):
     assert len(err) == 1 and err[0].startswith(f"linkcad: error: {mesh}: 1 of ")
     assert "NaN or infinite" in err[0] and "(fix: repair or re-export the mesh)" in err[0]
     assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize("text", ["v 1 2\nf 1 2 3 4 5\nxyz\n", "v 0 0 0\nf 1 2 3\n"])
+def test_a_corrupt_mesh_file_gets_one_line_with_a_fix(tmp_path, capsys, text):
+    """A truncated OBJ (trimesh's own error, whatever its type) is one line with the
+    file, the problem and the fix; nothing is written."""
+    from linkcad.cli.main import main
+
+    mesh = tmp_path / "bad.obj"
+    mesh.write_text(text)
+    assert main(["design", str(mesh), "-o", str(tmp_path / "run")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"linkcad: error: {mesh}: "), err
+    assert "(fix: " in err[0] and err[0].endswith(")")
+    assert not (tmp_path / "run").exists()
+
+
+def test_a_malformed_graph_file_says_how_to_mend_it(tmp_path, capsys):
+    from linkcad.cli.main import main
+
+    g = tmp_path / "graph.json"
+    g.write_text(json.dumps({"format": "linkcad.graph/1", "nodes": [[0, 0, 0], ["x", 1, 2]],
+                             "edges": [[0, 1]]}))
+    assert main(["design", "sphere", "--graph", str(g), "-o", str(tmp_path / "run")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"{g}: nodes: must be a list of [x, y, z] triples" in err[0], err
+    assert "(fix: correct it to the linkcad.graph/1 format" in err[0]

@@ -107,3 +107,16 @@ def test_no_asserts_in_the_package():
     found = [(m, n.lineno) for m, f in modules().items()
              for n in ast.walk(ast.parse(f.read_text())) if isinstance(n, ast.Assert)]
     assert not found
+
+
+def test_every_user_error_says_what_to_do():
+    """The brief's one line is ``linkcad: error: ITEM: problem (fix: ...)``: every
+    :class:`linkcad.errors.LinkcadError` the package raises is given its fix."""
+    missing = []
+    for m, f in modules().items():
+        for n in ast.walk(ast.parse(f.read_text())):
+            if isinstance(n, ast.Call) and getattr(n.func, "id", None) == "LinkcadError":
+                keys = {k.arg for k in n.keywords}
+                if "fix" not in keys and None not in keys:  # (None: a **kwargs pass-on)
+                    missing.append(f"{m}:{n.lineno}")
+    assert not missing, f"LinkcadError without fix= at {missing}"

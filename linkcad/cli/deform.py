@@ -50,7 +50,8 @@ def cmd_deform(args):
     raw = read_json(base)
     hw = run_hardware(run, args.hardware)
     if args.steps < 2:
-        raise LinkcadError("need at least 2 steps", item="--steps")
+        raise LinkcadError("need at least 2 steps", item="--steps",
+                           fix="give --steps 2 or more (the default is 90)")
     start = None
     ck = run / CHECKPOINT
     if args.resume:

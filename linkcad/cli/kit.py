@@ -76,7 +76,9 @@ def write_kit(run, linkage, hw, args):
     from linkcad.kit.build import build_kit
 
     if args.samples < 2:
-        raise LinkcadError("need at least 2 alphas", item="--samples")
+        raise LinkcadError("need at least 2 alphas", item="--samples",
+                           fix="give --samples 2 or more (the default, 32, samples the "
+                               "range finely)")
     t0 = time.perf_counter()
     out = replaceable(Path(args.kit_dir) if args.kit_dir else run / "kit", "parts.json",
                       item="--kit-dir")

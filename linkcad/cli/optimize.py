@@ -132,7 +132,8 @@ def cmd_optimize(args):
         problem = Problem(mesh, graph, linkage, hw, limits)
     else:
         if not 0 <= args.min_dihedral < 90:
-            raise LinkcadError("must be in [0, 90) degrees", item="--min-dihedral")
+            raise LinkcadError("must be in [0, 90) degrees", item="--min-dihedral",
+                               fix="give an angle such as 15 (the default)")
         problem = Problem(mesh, graph, linkage, hw, Limits(min_dihedral_deg=args.min_dihedral,
                                                           joint_contacts=not args.ignore_joints))
         schedule = Schedule(objective=args.objective)

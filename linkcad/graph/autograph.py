@@ -155,7 +155,9 @@ def graph_with_nodes(mesh, nodes, max_valence=4, max_edge_ratio=1.8, max_gap=0.2
 
     k = int(nodes)
     if k < 3:
-        raise LinkcadError(f"need at least 3 nodes, got {k}", item="--nodes")
+        raise LinkcadError(f"need at least 3 nodes, got {k}", item="--nodes",
+                           fix="give --nodes 3 or more, or leave it out to let the "
+                               "hardware choose")
     shape = mesh  # projections and normals on the surface as given
     verts = mesh.vertices
     if start is None:  # (the input's own vertex, kept at its index by the refinement)

@@ -28,6 +28,10 @@ from linkcad.files import read_json
 GRAPH_FORMAT = "linkcad.graph/1"
 ON_SURFACE = 1e-3  # x model size: closer nodes count as on the surface
 
+#: what a malformed file's every error says to do
+GRAPH_FIX = ("correct it to the linkcad.graph/1 format (the README's Files section), or let "
+             "'linkcad design MESH' write one")
+
 
 @dataclass
 class LinkageGraph:
@@ -92,21 +96,22 @@ class LinkageGraph:
     def from_dict(cls, data, source="graph.json"):
         """Parse a ``linkcad.graph/1`` dict; structural errors name the key."""
         if not isinstance(data, dict):
-            raise LinkcadError("top level must be a JSON object", source=source)
+            raise LinkcadError("top level must be a JSON object", source=source, fix=GRAPH_FIX)
         if data.get("format") != GRAPH_FORMAT:
             raise LinkcadError(f"'format' must be {GRAPH_FORMAT!r}, got {data.get('format')!r}",
-                               source=source, item="format")
+                               source=source, item="format", fix=GRAPH_FIX)
         if data.get("units", "mm") != "mm":
             raise LinkcadError(f"'units' must be 'mm', got {data.get('units')!r}",
                                source=source, item="units",
                                fix="convert coordinates to mm")
         for key in ("nodes", "edges"):
             if key not in data:
-                raise LinkcadError(f"missing key {key!r}", source=source, item=key)
+                raise LinkcadError(f"missing key {key!r}", source=source, item=key, fix=GRAPH_FIX)
         nodes = _array(data["nodes"], float, (-1, 3), source, "nodes", "[x, y, z] triples")
         edges = _array(data["edges"], None, (-1, 2), source, "edges", "[i, j] index pairs")
         if not np.all(np.mod(edges, 1) == 0):
-            raise LinkcadError("edge indices must be integers", source=source, item="edges")
+            raise LinkcadError("edge indices must be integers", source=source, item="edges",
+                               fix=GRAPH_FIX)
         L = None
         if data.get("L") is not None:
             L = _array(data["L"], float, (-1,), source, "L", "one number per node")
@@ -119,7 +124,7 @@ class LinkageGraph:
                     raise ValueError("not 3-vectors")
             except (KeyError, TypeError, ValueError):
                 raise LinkcadError("must be {'point': [x, y, z], 'normal': [x, y, z]}",
-                                   source=source, item="symmetry") from None
+                                   source=source, item="symmetry", fix=GRAPH_FIX) from None
         meta = {k: v for k, v in data.items()
                 if k not in ("format", "units", "nodes", "edges", "L", "symmetry")}
         return cls(nodes, edges.astype(np.int64), L, sym, meta)
@@ -133,10 +138,11 @@ def _array(value, dtype, shape, source, key, what):
         if arr.ndim != len(shape) or any(s != -1 and s != a for s, a in zip(shape, arr.shape)):
             raise ValueError
     except (TypeError, ValueError, OverflowError):
-        raise LinkcadError(f"must be a list of {what}", source=source, item=key) from None
+        raise LinkcadError(f"must be a list of {what}", source=source, item=key,
+                           fix=GRAPH_FIX) from None
     if not np.isfinite(arr).all():
         bad = int(np.argwhere(~np.isfinite(arr))[0][0])
-        raise LinkcadError("non-finite value", source=source, item=f"{key}[{bad}]")
+        raise LinkcadError("non-finite value", source=source, item=f"{key}[{bad}]", fix=GRAPH_FIX)
     return arr
 
 
@@ -173,12 +179,12 @@ def validate_graph(graph, mesh=None, max_valence=4, surface_tol=None,
     n = len(nodes)
     if n < 2 or len(edges) == 0:
         raise LinkcadError(f"graph needs at least 2 nodes and 1 edge (has {n} nodes, "
-                           f"{len(edges)} edges)", source=source, item="edges")
+                           f"{len(edges)} edges)", source=source, item="edges", fix=GRAPH_FIX)
     for k, (i, j) in enumerate(edges):
         for v in (i, j):
             if not 0 <= v < n:
                 raise LinkcadError(f"node {v} does not exist (graph has {n} nodes, 0..{n - 1})",
-                                   source=source, item=f"edges[{k}]")
+                                   source=source, item=f"edges[{k}]", fix=GRAPH_FIX)
         if i == j:
             raise LinkcadError(f"[{i}, {j}] joins node {i} to itself", source=source,
                                item=f"edges[{k}]", fix="remove the self edge")
@@ -213,11 +219,13 @@ def validate_graph(graph, mesh=None, max_valence=4, surface_tol=None,
                            fix="remove edges at this node or raise --max-valence")
     if graph.L is not None:
         if len(graph.L) != n:
-            raise LinkcadError(f"has {len(graph.L)} values for {n} nodes", source=source, item="L")
+            raise LinkcadError(f"has {len(graph.L)} values for {n} nodes", source=source, item="L",
+                               fix=GRAPH_FIX)
         bad = np.flatnonzero(~((graph.L > 0) & np.isfinite(graph.L)))
         if len(bad):
             raise LinkcadError(f"track length must be a finite number > 0 mm, got "
-                               f"{graph.L[bad[0]]}", source=source, item=f"L[{bad[0]}]")
+                               f"{graph.L[bad[0]]}", source=source, item=f"L[{bad[0]}]",
+                               fix=GRAPH_FIX)
         if mesh is not None:
             size = float(mesh.extents.max())
             long = np.flatnonzero(graph.L > size)
@@ -240,7 +248,8 @@ def validate_graph(graph, mesh=None, max_valence=4, surface_tol=None,
                                    "components) or pass --allow-components")
         warn(msg, source)
     if graph.symmetry is not None and not np.linalg.norm(graph.symmetry["normal"]) > 0:
-        raise LinkcadError("normal must be non-zero", source=source, item="symmetry")
+        raise LinkcadError("normal must be non-zero", source=source, item="symmetry",
+                           fix=GRAPH_FIX)
     out = replace(graph, nodes=nodes.copy())
     if mesh is not None:
         from linkcad.surface.mesh import project

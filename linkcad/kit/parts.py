@@ -127,7 +127,9 @@ def _bar_part(pts, holes, w, t, polyline=None, crank=None):
     z = np.cross(x, other)
     if np.linalg.norm(z) < 1e-9 * la[0] * la[1]:
         raise LinkcadError("a bar's two arms are collinear; its unit plane is undefined",
-                           source="linkage.json")
+                           source="linkage.json",
+                           fix="move the bar's hinge off the line of its ends (linkcad "
+                               "edit), or redesign with 'linkcad design'")
     frame = _frame(h, x, z)
     R = frame[:3, :3]
     o = R.T @ other
@@ -162,7 +164,9 @@ def pin_screw(hw):
     L = choose_length(above + hw.pin_engagement - 1.5, hw)
     if L is None:
         raise LinkcadError("no stock screw is long enough for a hub pin",
-                           source=f"hardware preset {hw.name}", item="[bolt] lengths")
+                           source=f"hardware preset {hw.name}", item="[bolt] lengths",
+                           fix=f"add a screw of {above + hw.pin_engagement:.0f} mm or more "
+                               "to [bolt] lengths")
     return L, L - above
 
 
@@ -322,7 +326,9 @@ def _stack(cat, insts, j, ji, c, hw, moves, ref=None):
     z = np.sort(np.asarray(j.z, float))
     if np.any(np.diff(z) < t + g - 1e-6):
         raise LinkcadError("two bars share a layer at a stack joint", source="linkage.json",
-                           item=f"joint {j.at}")
+                           item=f"joint {j.at}",
+                           fix="rerun 'linkcad design' or 'linkcad optimize' on it, which "
+                               "restack the layers")
     for z0, z1 in zip(z[:-1], z[1:]):
         length = (z1 - z0) - t - 2 * g
         if length > 1e-6:

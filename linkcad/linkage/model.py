@@ -22,6 +22,10 @@ from linkcad.files import read_json
 
 LINKAGE_FORMAT = "linkcad.linkage/1"
 
+#: what a malformed file's every error says to do
+LINKAGE_FIX = ("rewrite it with 'linkcad design' (or correct it: the README's Files section "
+               "gives the linkcad.linkage/1 format)")
+
 
 @dataclass
 class Linkage:
@@ -181,17 +185,19 @@ class Linkage:
     def from_dict(cls, data, source="linkage.json"):
         """Parse a ``linkcad.linkage/1`` dict; a wrong format or missing key is named."""
         if not isinstance(data, dict):
-            raise LinkcadError("top level must be a JSON object", source=source)
+            raise LinkcadError("top level must be a JSON object", source=source, fix=LINKAGE_FIX)
         if data.get("format") != LINKAGE_FORMAT:
             raise LinkcadError(f"'format' must be {LINKAGE_FORMAT!r}, got "
-                               f"{data.get('format')!r}", source=source, item="format")
+                               f"{data.get('format')!r}", source=source, item="format",
+                               fix=LINKAGE_FIX)
         for key in ("units", "center", "alpha_range", "tracks", "hinges", "bars",
                     "scissor_units", "collision", "contraction_ratio"):
             if key not in data:
-                raise LinkcadError(f"missing key {key!r}", source=source, item=key)
+                raise LinkcadError(f"missing key {key!r}", source=source, item=key,
+                                   fix=LINKAGE_FIX)
         if data["units"] != "mm":
             raise LinkcadError(f"'units' must be 'mm', got {data['units']!r}",
-                               source=source, item="units")
+                               source=source, item="units", fix=LINKAGE_FIX)
 
         def col(items, name, key, dtype=float):
             try:
@@ -200,7 +206,8 @@ class Linkage:
                 bad = next((k for k, it in enumerate(items)
                             if not isinstance(it, dict) or key not in it), None)
                 raise LinkcadError(f"missing or malformed key {key!r}", source=source,
-                                   item=f"{name}[{bad}]" if bad is not None else name) from None
+                                   item=f"{name}[{bad}]" if bad is not None else name,
+                                   fix=LINKAGE_FIX) from None
 
         tr, hg, bs, us = data["tracks"], data["hinges"], data["bars"], data["scissor_units"]
         for name, items in (("tracks", tr), ("hinges", hg), ("bars", bs),
@@ -208,7 +215,7 @@ class Linkage:
             if not isinstance(items, list) or not items or \
                     not all(isinstance(it, dict) for it in items):
                 raise LinkcadError("must be a non-empty list of objects", source=source,
-                                   item=name)
+                                   item=name, fix=LINKAGE_FIX)
         try:
             link = cls._from_lists(data, tr, hg, bs, us, col)
         except (TypeError, ValueError, OverflowError) as exc:
@@ -249,15 +256,16 @@ class Linkage:
                           ("hinges[].v", self.v), ("scissor_units[].plane_normal",
                                                    self.plane_normal)):
             if not np.isfinite(arr).all():
-                raise LinkcadError("holds a non-finite number", source=source, item=name)
+                raise LinkcadError("holds a non-finite number", source=source, item=name,
+                                   fix=LINKAGE_FIX)
         if self.center.shape != (3,) or len(self.n) != T or len(self.L) != T or \
                 len(self.track_node) != T or len(self.plane_normal) != U:
             raise LinkcadError("tracks or scissor units have inconsistent entries",
-                               source=source, item="tracks")
+                               source=source, item="tracks", fix=LINKAGE_FIX)
         bad = np.flatnonzero(~(self.L > 0))
         if len(bad):
             raise LinkcadError(f"track length must be > 0 mm, got {self.L[bad[0]]}",
-                               source=source, item=f"tracks[{bad[0]}].L")
+                               source=source, item=f"tracks[{bad[0]}].L", fix=LINKAGE_FIX)
         checks = [("bars", "ends", self.bar_ends[:, :, 0], T),
                   ("bars", "hinge", self.bar_hinge, H), ("bars", "unit", self.bar_unit, U),
                   ("scissor_units", "tracks", self.unit_tracks, T),
@@ -267,14 +275,15 @@ class Linkage:
             bad = np.flatnonzero(((arr < 0) | (arr >= limit)).reshape(len(arr), -1).any(axis=1))
             if len(bad):
                 raise LinkcadError(f"{key} refers to a missing item (only {limit})",
-                                   source=source, item=f"{name}[{bad[0]}]")
+                                   source=source, item=f"{name}[{bad[0]}]", fix=LINKAGE_FIX)
         bad = np.flatnonzero(~np.isin(self.bar_ends[:, :, 1], (-1, 1)).all(axis=1))
         if len(bad):
-            raise LinkcadError("side must be -1 or +1", source=source, item=f"bars[{bad[0]}].ends")
+            raise LinkcadError("side must be -1 or +1", source=source, item=f"bars[{bad[0]}].ends",
+                               fix=LINKAGE_FIX)
         if len(self.alpha_range) != 2 or not 0 <= self.alpha_range[0] < self.alpha_range[1] <= 1:
             raise LinkcadError(f"must be [alpha_min, alpha_max] with 0 <= alpha_min < alpha_max"
                                f" <= 1, got {self.alpha_range.tolist()}", source=source,
-                               item="alpha_range")
+                               item="alpha_range", fix=LINKAGE_FIX)
 
 
 def _polylines(link, bars, source):
@@ -293,7 +302,7 @@ def _polylines(link, bars, source):
                 raise ValueError("non-finite")
         except (TypeError, ValueError):
             raise LinkcadError("polyline must be a list of [x, y, z] points", source=source,
-                               item=f"bars[{b}].polyline") from None
+                               item=f"bars[{b}].polyline", fix=LINKAGE_FIX) from None
         hinge = np.min(np.linalg.norm(poly - pts[b, 1], axis=1)) if len(poly) else np.inf
         if len(poly) < 3 or np.linalg.norm(poly[0] - pts[b, 0]) > tol or \
                 np.linalg.norm(poly[-1] - pts[b, 2]) > tol or hinge > tol:

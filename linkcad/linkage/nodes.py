@@ -28,7 +28,9 @@ def _node_track_of_units(linkage):
     if not np.all(is_node.sum(axis=1) == 1):
         bad = int(np.flatnonzero(is_node.sum(axis=1) != 1)[0])
         raise LinkcadError("a scissor unit must join one node track and one mid track",
-                           source="linkage.json", item=f"scissor_units[{bad}]")
+                           source="linkage.json", item=f"scissor_units[{bad}]",
+                           fix="rewrite linkage.json with 'linkcad design' (each unit "
+                               "spans one node's track and one edge's mid track)")
     return np.where(is_node[:, 0], tr[:, 0], tr[:, 1])
 
 

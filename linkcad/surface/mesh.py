@@ -36,7 +36,9 @@ def load_mesh(path):
         loaded = trimesh.load(str(path), force="mesh", process=False)
     except Exception as exc:  # trimesh raises many types for corrupt files
         raise LinkcadError(f"cannot read mesh ({type(exc).__name__}: {exc})",
-                           source=str(path)) from None
+                           source=str(path),
+                           fix="re-export it from the modelling program; the file is "
+                               "incomplete or not the format its name says") from None
     if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
         raise LinkcadError("mesh has no triangles", source=str(path),
                            fix="export the surface as triangles")
@@ -99,7 +101,9 @@ def prepare_mesh(mesh, size=200.0, source="mesh", max_faces=None):
         mesh.update_faces(uniq)
     mesh.remove_unreferenced_vertices()
     if len(mesh.faces) == 0:
-        raise LinkcadError(f"all {n0} faces are degenerate", source=source)
+        raise LinkcadError(f"all {n0} faces are degenerate", source=source,
+                           fix="re-export the surface with its real coordinates (every "
+                               "triangle has zero area)")
     parts = mesh.split(only_watertight=False)
     if len(parts) > 1 and all(p.is_watertight for p in parts):
         mesh, parts = _joined(mesh, parts, source)
@@ -122,7 +126,9 @@ def prepare_mesh(mesh, size=200.0, source="mesh", max_faces=None):
     lo, hi = mesh.bounds
     extent = float((hi - lo).max())
     if not extent > 0:
-        raise LinkcadError("mesh has zero extent", source=source)
+        raise LinkcadError("mesh has zero extent", source=source,
+                           fix="re-export the surface with its real coordinates (all its "
+                               "vertices are one point)")
     if float((hi - lo).min()) < FLAT * extent:
         dims = " x ".join(f"{x * size / extent:.3g}" for x in hi - lo)
         raise LinkcadError(f"mesh is flat ({dims} mm at --size {size:g}): a deployable linkage "

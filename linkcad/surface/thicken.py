@@ -64,7 +64,8 @@ def offset_surface(mesh, radius, max_faces=MAX_FACES, segments=SEGMENTS, source=
     from linkcad.surface.mesh import manifold_of
 
     if not radius > 0:
-        raise LinkcadError(f"the offset must be positive, got {radius}", item="--thicken")
+        raise LinkcadError(f"the offset must be positive, got {radius}", item="--thicken",
+                           fix="give an offset in mm such as 10, or --thicken 0 for none")
     m = mesh
     if len(m.faces) > max_faces:
         m = m.simplify_quadric_decimation(face_count=max_faces)
@@ -109,7 +110,8 @@ def thickened(mesh, radius, source="mesh"):
     size = float(np.ptp(mesh.vertices, axis=0).max())
     if not 0 < radius < size / 4:
         raise LinkcadError(f"the offset must be positive and under a quarter of the size "
-                           f"({size / 4:.0f} mm), got {radius}", item="--thicken")
+                           f"({size / 4:.0f} mm), got {radius}", item="--thicken",
+                           fix="give a smaller offset, or a larger --size")
     key = _key(mesh, radius)
     if key in _OFFSETS:
         return _OFFSETS[key].copy()
