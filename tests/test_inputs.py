@@ -126,6 +126,8 @@ def test_a_run_keeps_the_hardware_file_it_was_designed_with(tmp_path):
 def test_mesh_errors(tmp_path, capsys):
     assert main(["design", str(tmp_path / "missing.obj")]) == 2
     assert "file not found" in capsys.readouterr().err
+    assert main(["design", str(tmp_path)]) == 2
+    assert f"{tmp_path}: is a folder, not a mesh file (fix: " in capsys.readouterr().err
     bad = tmp_path / "two.obj"
     import trimesh
 

@@ -26,6 +26,9 @@ def load_mesh(path):
     import trimesh
 
     path = Path(path)
+    if path.is_dir():
+        raise LinkcadError("is a folder, not a mesh file", source=str(path),
+                           fix=f"give one of the mesh files in it ({', '.join(MESH_SUFFIXES)})")
     if not path.is_file():
         raise LinkcadError("file not found", source=str(path),
                            fix="give a mesh file path or a built-in shape (linkcad shapes)")
