@@ -55,9 +55,9 @@ def test_compiled_theta_ranges_equal_the_numpy_form_to_the_bit():
     units and on random arms: open, blocked at both ends, and blocked at every angle."""
     rng = np.random.default_rng(8)
     frames = np.concatenate([unit_frames(builtin_linkage("sphere")),
-                             rng.uniform(-40, 40, (400, 2, 2))])
-    frames[-400:, 0, 1] = 0.0  # arm 0 along e1, as unit_frames gives it
-    frames[-400:, 0, 0] = np.abs(frames[-400:, 0, 0])
+                             rng.uniform(-40, 40, (4000, 2, 2))])
+    frames[-4000:, 0, 1] = 0.0  # arm 0 along e1, as unit_frames gives it
+    frames[-4000:, 0, 0] = np.abs(frames[-4000:, 0, 0])
     for samples, refine in ((180, 40), (720, 50)):
         got = unit_theta_ranges(frames, HW, samples, refine)
         want = unit_theta_ranges(frames, HW, samples, refine, compiled=False)
@@ -66,3 +66,21 @@ def test_compiled_theta_ranges_equal_the_numpy_form_to_the_bit():
     lo, hi = got
     assert np.isnan(lo).sum() > 5 and (lo > 0).sum() > 50 and (hi < np.pi).sum() > 50
     assert (hi == np.pi).sum() > 5  # open to the end of the grid
+
+
+def test_the_margins_slope_bound_holds_between_dense_samples():
+    """The kernel leaves unasked the samples its slope bound proves on one side
+    (:func:`linkcad.linkage.mechanics_kernels.lipschitz`): the bound, against the margin's
+    own differences at 20,000 angles, on units whose arms are 1-60 mm."""
+    from linkcad.linkage.mechanics_kernels import lipschitz
+
+    rng = np.random.default_rng(5)
+    frames = rng.uniform(-60, 60, (300, 2, 2))
+    frames[:, 0, 1] = 0.0
+    frames[:, 0, 0] = np.abs(frames[:, 0, 0]) + 1.0
+    theta = np.linspace(0.0, np.pi, 20001)
+    m = clearance_margin(frames, theta, HW)
+    lip = np.array([lipschitz(f, 0.0, 0.0)[0] for f in frames])
+    slope = np.abs(np.diff(m, axis=1)).max(axis=1) / (theta[1] - theta[0])
+    assert (slope <= lip).all()
+    assert (slope > 0.5 * lip).any()  # not loose by orders: it leaves samples unasked

@@ -20,6 +20,8 @@ bar swing onto the arms of the other (alpha_min > 0). The linkage's range is the
 intersection of its units' first feasible theta intervals.
 """
 
+import functools
+
 import numpy as np
 
 from linkcad.errors import LinkcadError
@@ -79,6 +81,7 @@ def clearance_margin(frames, theta, hardware):
     return margin(frames, theta, *_sizes(hardware))
 
 
+@functools.cache
 def _sizes(hardware):
     """(joint radius, bar width, clearance), mm: the sizes the rule uses.
 
@@ -115,6 +118,14 @@ def clearance_margin_reference(frames, theta, hardware):
     return m
 
 
+@functools.cache
+def _grid(samples):
+    """The angles of a range search, (samples + 1,) rad over [0, pi] (read-only: shared)."""
+    g = np.linspace(0.0, np.pi, samples + 1)
+    g.flags.writeable = False
+    return g
+
+
 def unit_theta_ranges(frames, hardware, samples=720, refine=50, extremes_only=False,
                       compiled=True):
     """Per unit, the first feasible run of theta, refined by bisection.
@@ -139,7 +150,7 @@ def unit_theta_ranges(frames, hardware, samples=720, refine=50, extremes_only=Fa
         NaN where the joints block the unit at every angle.
     """
     U = len(frames)
-    grid = np.linspace(0.0, np.pi, samples + 1)
+    grid = _grid(samples)
     if compiled and not extremes_only:
         from linkcad.linkage.mechanics_kernels import theta_ranges
 

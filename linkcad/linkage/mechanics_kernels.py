@@ -76,15 +76,38 @@ def bisect(frames, lo, hi, want_ok_at_hi, steps, r, w, c):
 
 
 @njit(cache=True)
-def _refine(f, a, b, want_ok_at_hi, steps, need_jb, need_jj):
+def _refine(f, a, b, want_ok_at_hi, steps, need_jb, need_jj, lip, slack):
+    """:func:`bisect` of one unit; a midpoint within an end's proven reach (its margin over
+    ``lip``, as :func:`lipschitz` bounds it) takes that end's side unasked, so the steps
+    land where asking every midpoint lands."""
+    ra = rb = 0.0  # how far past a (towards b) and before b each end's side is proven
     for _ in range(steps):
         mid = 0.5 * (a + b)
-        good = _margin_one(f[0, 0], f[0, 1], f[1, 0], f[1, 1], mid, need_jb, need_jj) >= 0
-        if good == want_ok_at_hi:
-            b = mid
-        else:
+        if mid - a < ra:
+            good, ra = not want_ok_at_hi, ra - (mid - a)
             a = mid
+            continue
+        if b - mid < rb:
+            good, rb = want_ok_at_hi, rb - (b - mid)
+            b = mid
+            continue
+        m = _margin_one(f[0, 0], f[0, 1], f[1, 0], f[1, 1], mid, need_jb, need_jj)
+        reach = (abs(m) - slack) / lip
+        if (m >= 0) == want_ok_at_hi:
+            b, rb = mid, reach
+        else:
+            a, ra = mid, reach
     return b if want_ok_at_hi else a
+
+
+@njit(cache=True)
+def lipschitz(f, need_jb, need_jj):
+    """(bound on |d margin / d theta|, mm/rad; the margin's rounding, mm) of one unit's
+    frame f (2, 2): each bar turns by theta/2, so two points of different bars, or a
+    point and the other bar's arm, part at most (|p| + |q|) / 2 per radian; the largest
+    arm bounds it."""
+    ell = max(math.hypot(f[0, 0], f[0, 1]), math.hypot(f[1, 0], f[1, 1]))
+    return max(ell, 1e-300), 1e-9 * (ell + need_jb + need_jj)
 
 
 @njit(cache=True)
@@ -98,22 +121,32 @@ def theta_ranges(frames, grid, steps, r, w, c):
     lo_t, hi_t = np.empty(U), np.empty(U)
     for u in range(U):
         f = frames[u]
+        lip, slack = lipschitz(f, need_jb, need_jj)
         lo = -1
         hi = K
-        for k in range(K):
-            good = _margin_one(f[0, 0], f[0, 1], f[1, 0], f[1, 1], grid[k], need_jb,
-                               need_jj) >= 0
+        k = 0
+        while k < K:
+            m = _margin_one(f[0, 0], f[0, 1], f[1, 0], f[1, 1], grid[k], need_jb, need_jj)
+            good = m >= 0
             if lo < 0:
                 if good:
                     lo = k
             elif not good:
                 hi = k
                 break
+            # the samples after k that keep k's side for certain (|m'| <= lip) are not
+            # asked: the run's ends are the same samples as asking every one
+            reach = (abs(m) - slack) / lip
+            k += 1
+            if good == (lo >= 0):
+                while k < K and grid[k] - grid[k - 1] < reach:
+                    reach -= grid[k] - grid[k - 1]
+                    k += 1
         if lo < 0:
             lo_t[u], hi_t[u] = np.nan, np.nan
             continue
         lo_t[u] = grid[lo] if lo == 0 else _refine(f, grid[lo - 1], grid[lo], True, steps,
-                                                   need_jb, need_jj)
+                                                   need_jb, need_jj, lip, slack)
         hi_t[u] = np.pi if hi == K else _refine(f, grid[hi - 1], grid[hi], False, steps,
-                                                need_jb, need_jj)
+                                                need_jb, need_jj, lip, slack)
     return lo_t, hi_t
