@@ -354,9 +354,10 @@ def sweep(O, A, B, lo, hi, edge, joint, seg, seg_r, n_arms, r, bar_pairs, p0, p1
     slab across the second axis, :func:`linkcad.collision.sweep_kernels.slabs`). When
     few are, only their pairs are enumerated, among the boxes that meet the changed
     ones' union box (:func:`near_changed`; a moved sphere sample's 92 changed boxes of
-    2,128 meet 152): from each changed box along the sorted axis, forward to its upper
-    end and back as far as the longest of those boxes reaches (a pair of two changed
-    boxes once, from the one sorted first).
+    2,128 meet 152): forward along the sorted axis to each box's upper end, from a
+    changed box to every box and from the others to the changed ones only (each pair
+    once, from the box sorted first; a scan back from each changed box as far as the
+    longest box reaches tested 2.5x the boxes).
 
     ``hits`` (H, 3) float: with H > 0 every pair is solved over all of [p0, p1] and
     each contact is recorded (phi, i, j); the fourth item returned is their count,
@@ -404,41 +405,23 @@ def sweep(O, A, B, lo, hi, edge, joint, seg, seg_r, n_arms, r, bar_pairs, p0, p1
         return best, bi, bj, nh
     order, sb = _sorted_boxes(lo, hi, near_changed(lo, hi, changed))
     M = order.shape[0]
-    width = 0.0
-    for a in range(M):
-        width = max(width, sb[a, 1] - sb[a, 0])
-    for a in range(M):
-        i0 = order[a]
-        if not changed[i0]:
-            continue
-        top, bottom, y0, y1, z0, z1 = sb[a, 1], sb[a, 0] - width, sb[a, 2], sb[a, 3], \
-            sb[a, 4], sb[a, 5]
-        for b in range(a + 1, M):  # forward: every box, changed or not
-            if sb[b, 0] > top:
-                break
-            if _apart(sb, b, y0, y1, z0, z1):
-                continue
-            j0 = order[b]
-            i, j = min(i0, j0), max(i0, j0)
-            if _exempt(edge, joint, seg, n_arms, K, i, j, kit):
-                continue
-            phi = pair_contact(O, A, B, edge, joint, seg, seg_r, n_arms, K, N, r, bar_pairs,
-                               i, j, p0, p1 if collect else min(p1, best), tol, False, kit,
-                               c0, s0, coef, work)
-            best, bi, bj, nh = _keep(phi, i, j, N, best, bi, bj, hits, nh)
-        for b in range(a - 1, -1, -1):  # back: the unchanged ones reaching this box
-            if sb[b, 0] < bottom:
-                break
-            j0 = order[b]
-            if changed[j0] or sb[b, 1] < sb[a, 0] or _apart(sb, b, y0, y1, z0, z1):
-                continue
-            i, j = min(i0, j0), max(i0, j0)
-            if _exempt(edge, joint, seg, n_arms, K, i, j, kit):
-                continue
-            phi = pair_contact(O, A, B, edge, joint, seg, seg_r, n_arms, K, N, r, bar_pairs,
-                               i, j, p0, p1 if collect else min(p1, best), tol, False, kit,
-                               c0, s0, coef, work)
-            best, bi, bj, nh = _keep(phi, i, j, N, best, bi, bj, hits, nh)
+    nxt = np.empty(M + 1, np.int64)  # the first changed box at or after each place
+    nxt[M] = M
+    for a in range(M - 1, -1, -1):
+        nxt[a] = a if changed[order[a]] else nxt[a + 1]
+    for a in range(M):  # forward from each box: a changed one to every box, else to the
+        i0, own = order[a], changed[order[a]]  # changed ones (each pair once)
+        top, y0, y1, z0, z1 = sb[a, 1], sb[a, 2], sb[a, 3], sb[a, 4], sb[a, 5]
+        b = a + 1 if own else nxt[a + 1]
+        while b < M and sb[b, 0] <= top:
+            if not _apart(sb, b, y0, y1, z0, z1):
+                i, j = min(i0, order[b]), max(i0, order[b])
+                if not _exempt(edge, joint, seg, n_arms, K, i, j, kit):
+                    phi = pair_contact(O, A, B, edge, joint, seg, seg_r, n_arms, K, N, r,
+                                       bar_pairs, i, j, p0, p1 if collect else min(p1, best),
+                                       tol, False, kit, c0, s0, coef, work)
+                    best, bi, bj, nh = _keep(phi, i, j, N, best, bi, bj, hits, nh)
+            b = b + 1 if own else nxt[b + 1]
     return best, bi, bj, nh
 
 
