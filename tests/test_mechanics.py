@@ -1,5 +1,7 @@
 """The mechanical range of motion: compiled margin vs numpy, range vs brute force."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from conftest import BUILTINS, builtin_linkage
@@ -58,11 +60,13 @@ def test_compiled_theta_ranges_equal_the_numpy_form_to_the_bit():
                              rng.uniform(-40, 40, (4000, 2, 2))])
     frames[-4000:, 0, 1] = 0.0  # arm 0 along e1, as unit_frames gives it
     frames[-4000:, 0, 0] = np.abs(frames[-4000:, 0, 0])
-    for samples, refine in ((180, 40), (720, 50)):
-        got = unit_theta_ranges(frames, HW, samples, refine)
-        want = unit_theta_ranges(frames, HW, samples, refine, compiled=False)
-        for g, w in zip(got, want):
-            assert np.array_equal(g, w, equal_nan=True)
+    joints_only = replace(HW, bar_width=-np.inf)  # (linkcad.linkage.mechanics.joint_limit)
+    for hw in (joints_only, HW):
+        for samples, refine in ((180, 40), (720, 50)):
+            got = unit_theta_ranges(frames, hw, samples, refine)
+            want = unit_theta_ranges(frames, hw, samples, refine, compiled=False)
+            for g, w in zip(got, want):
+                assert np.array_equal(g, w, equal_nan=True)
     lo, hi = got
     assert np.isnan(lo).sum() > 5 and (lo > 0).sum() > 50 and (hi < np.pi).sum() > 50
     assert (hi == np.pi).sum() > 5  # open to the end of the grid

@@ -105,9 +105,9 @@ def lipschitz(f, need_jb, need_jj):
     """(bound on |d margin / d theta|, mm/rad; the margin's rounding, mm) of one unit's
     frame f (2, 2): each bar turns by theta/2, so two points of different bars, or a
     point and the other bar's arm, part at most (|p| + |q|) / 2 per radian; the largest
-    arm bounds it."""
+    arm bounds it. (need_jb is -inf where the joint-to-bar reach never binds.)"""
     ell = max(math.hypot(f[0, 0], f[0, 1]), math.hypot(f[1, 0], f[1, 1]))
-    return max(ell, 1e-300), 1e-9 * (ell + need_jb + need_jj)
+    return max(ell, 1e-300), 1e-9 * (ell + max(need_jb, 0.0) + max(need_jj, 0.0))
 
 
 @njit(cache=True)
