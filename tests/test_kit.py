@@ -1000,3 +1000,25 @@ def test_bent_bars_may_be_claimed_below_the_straight_range():
     _bent(cube, [0], 1.0, False)
     assert model_floor(cube) == float(cube.alpha_range[0])
     assert model_floor(cube, HW) < model_floor(cube) - 0.01
+
+
+def test_a_mesh_fitted_far_past_the_base_size_hears_of_thickening(monkeypatch, capsys):
+    """``build MESH`` with no size fits the surface as it is (a dog on thin legs: 991 mm),
+    and says that a smaller --size designs on a thickened surface (at 400 mm the same dog
+    builds thickened 7 mm, 0.565 by the solids); a built-in shape, a size near the base,
+    --thicken 0 or a given graph do not hear it."""
+    from linkcad.cli import common, kit
+    from linkcad.cli.main import main
+
+    def stop(args):  # (the design is not what this asks about)
+        raise LinkcadError("stopped after sizing", item="test", fix="none needed")
+
+    monkeypatch.setattr(common, "run_design", stop)
+    for spec, fitted, extra, said in (("dog.obj", 991.0, [], True), ("dog.obj", 300.0, [], False),
+                                      ("dog.obj", 991.0, ["--thicken", "0"], False),
+                                      ("sphere", 991.0, [], False)):
+        monkeypatch.setattr(kit, "fitted_size", lambda args, hw, base, f=fitted: (f, f))
+        assert main(["build", spec, *extra]) == 2
+        err = capsys.readouterr().err
+        assert f"size: {fitted:.0f} mm, the smallest from 200 mm" in err
+        assert ("designs on the surface offset outwards" in err) == said, (spec, fitted, extra)

@@ -146,6 +146,23 @@ def cmd_kit(args):
     return 3 if kit.flagged else 0
 
 
+#: a mesh's fitted size at or past this many times the base: its limbs are likely too thin
+#: for the joints there, and a smaller size would thicken them (said, not done)
+THICKEN_HINT = 2.0
+
+
+def thickens_smaller(args, base):
+    """Whether ``build`` says that a smaller ``--size`` would design on a thickened
+    surface: a mesh (not a built-in, no graph or node count given, --thicken auto) whose
+    fitted ``args.size`` is :data:`THICKEN_HINT` x ``base`` or more (a dog on thin legs at
+    no size: 991 mm as it is, 0.565 by the solids at 400 mm thickened 7 mm)."""
+    from linkcad.graph.shapes import SHAPES
+
+    return str(args.shape_or_mesh) not in SHAPES and args.graph is None and \
+        getattr(args, "nodes", None) is None and getattr(args, "thicken", "auto") == "auto" \
+        and args.size >= THICKEN_HINT * base
+
+
 def fitted_size(args, hw, base):
     """``(size, folding)``, mm: the smallest --size (from ``base``) at which the kit's parts
     fold below 0.9 of their volume, or a little larger the smallest at which they fold well
@@ -207,6 +224,11 @@ def cmd_build(args):
             print(f"size: {args.size:.0f} mm, the smallest from {base:.0f} mm at which the "
                   "kit's parts fold below 0.9 of their volume (--size chooses one)",
                   file=sys.stderr)
+        if thickens_smaller(args, base):
+            print(f"size: a smaller --size ({THICKEN_HINT * base:.0f}, say) designs on the "
+                  "surface offset outwards where its limbs are too thin for the joints, when "
+                  "an offset lets them fold there (--thicken); this size keeps the surface "
+                  "as it is", file=sys.stderr)
     if isinstance(args.optimize, float) and args.optimize >= SCREEN_MIN_BUDGET \
             and args.graph is None and args.nodes is None:
         args.screen_budget = args.optimize  # a coarser graph may anneal further: screened
