@@ -1022,3 +1022,27 @@ def test_a_mesh_fitted_far_past_the_base_size_hears_of_thickening(monkeypatch, c
         err = capsys.readouterr().err
         assert f"size: {fitted:.0f} mm, the smallest from 200 mm" in err
         assert ("designs on the surface offset outwards" in err) == said, (spec, fitted, extra)
+
+
+def test_a_finely_bent_cranked_bar_is_one_watertight_solid():
+    """A cranked bar bent in its plane as `linkcad deform` writes it (a point a particle,
+    77 here): its outline is made from the points it bends at, not a slot per particle,
+    whose union OCC meshed into no closed solid (a mug's kit at 400 mm, "NotManifold")."""
+    from copy import deepcopy
+
+    from linkcad.kit.meshes import to_trimesh
+    from linkcad.kit.solids import part_solid
+
+    lk = deepcopy(builtin_linkage("cube"))
+    lk.polylines = {}
+    model = build_model(lk, stacking(lk, HW), HW)
+    cranked = [i.moves_with["bar"] for i in model.instances
+               if "bar" in i.moves_with and model.parts[i.label].params.get("crank")]
+    assert cranked
+    b = cranked[0]
+    _bent(lk, [b], 0.8, False, points=39)
+    model = build_model(lk, stacking(lk, HW), HW)
+    part = next(model.parts[i.label] for i in model.instances if i.moves_with.get("bar") == b)
+    assert part.params.get("crank") and len(part.params["polyline"]) == 77
+    mesh = to_trimesh(part_solid(part, HW, engraved=True))
+    assert mesh.is_watertight and len(mesh.split(only_watertight=False)) == 1

@@ -36,6 +36,18 @@ def test_straight_chains_have_zero_elastic_energy(small):
     assert np.abs(r).max() < 1e-12
 
 
+def test_cranked_chains_at_rest_have_zero_elastic_energy():
+    """A cranked arm's rest shape (pad, ramp, body) is its rest: bending counts from its
+    own curvature, or the first solve flattens the ramp (a mug's kit at 400 mm stopped
+    at its first step with a 0.24 mm kink there, 'curvature 1.6897 /mm')."""
+    lk = builtin_linkage("cube")
+    off, _ = rods.layer_offsets(lk, HW)
+    ch = rods.make_chains(lk, HW, segments=12, bar_offset=off)
+    assert off.cranks  # (else no test)
+    r, _ = energies.elastic(ch, ch.X0)
+    assert np.abs(r).max() < 1e-12
+
+
 def test_elastic_jacobian_matches_finite_differences(small):
     lk, ch = small
     rng = np.random.default_rng(0)

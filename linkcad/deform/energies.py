@@ -3,8 +3,9 @@
 Residuals (all squared in the objective):
 
 - stretching, per segment: ``sqrt(l0) (|e| / l0 - 1)``;
-- bending, per inner particle: ``sqrt(alpha_b / (l0_prev + l0_next)) kb`` with
-  the discrete curvature binormal ``kb = 2 e0 x e1 / (l0_prev l0_next + e0 . e1)``;
+- bending, per inner particle: ``sqrt(alpha_b / (l0_prev + l0_next)) (kb - kb0)`` with
+  the discrete curvature binormal ``kb = 2 e0 x e1 / (l0_prev l0_next + e0 . e1)`` and
+  ``kb0`` the rest chain's (zero on a straight arm; a cranked arm's ramp is its rest shape);
 - collision, per particle pair and step: ``sqrt(beta) (1 - d) / sqrt(d)`` for
   ``d < 1`` (that is ``beta f(d)`` with ``f = 1/d + d - 2``), ``d`` the distance
   over 1.1 times the sum of the radii;
@@ -64,7 +65,9 @@ def elastic(ch, X, active=None):
     N = np.cross(a, b)
     w = np.sqrt(ALPHA_B / (la0 + lb0))
     kb = 2 * N / D[..., None]
-    rb = (w[..., None] * kb).reshape(C, P - 2, 3)
+    # from the rest shape's own curvature: a cranked arm's ramp is bent at rest, and
+    # counted from straight the solve would flatten it at the first step
+    rb = (w[..., None] * (kb - _bend_vectors(X0, l0))).reshape(C, P - 2, 3)
     base = nrs + 3 * np.arange(C * (P - 2)).reshape(C, P - 2)
 
     def skew(v):

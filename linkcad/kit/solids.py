@@ -106,6 +106,17 @@ def _flat_outline(bd, pts, w):
 BEND_SECTIONS_TOL = 0.01  # mm: sections kept where the centreline bends more than this
 
 
+def _simplified(poly, hinge):
+    """A bent bar's centreline (k, 3) with only the points it bends at by more than
+    :data:`BEND_SECTIONS_TOL` (per arm; the ends and the hinge kept)."""
+    from linkcad.kit.envelope import simplify_polyline
+
+    poly = np.asarray(poly, float)
+    a, b = poly[:hinge + 1], poly[hinge:]
+    return np.vstack([a[simplify_polyline(a, BEND_SECTIONS_TOL)],
+                      b[simplify_polyline(b, BEND_SECTIONS_TOL)][1:]])
+
+
 def _lofted(bd, poly, w, t, hinge):
     """A bar bent out of its plane: per arm (the hinge is a corner), rectangles w x t
     normal to the path with the thickness kept along the joint axis (z), ruled from
@@ -204,8 +215,9 @@ def bar_solid(params, label=None, hw=None):
         solid = bd.extrude(_flat_outline(bd, [pts[0], pts[1], pts[2]], w), amount=deep,
                            both=True)
     elif crank is not None or np.max(np.abs(np.asarray(poly)[:, 2])) < 1e-6:
-        solid = bd.extrude(_flat_outline(bd, [tuple(q[:2]) for q in poly], w), amount=deep,
-                           both=True)
+        flat = _simplified(poly, params["hinge_index"])  # (a slot per particle: OCC's mesh
+        solid = bd.extrude(_flat_outline(bd, [tuple(q[:2]) for q in flat], w),  # of their
+                           amount=deep, both=True)  # union was not one closed solid)
     else:
         solid = _lofted(bd, poly, w, t, params["hinge_index"])
         for x, y in pts:
