@@ -23,6 +23,7 @@ import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
 from linkcad.deform.model import (
+    bend_vectors,
     free_index,
     n_vars,
     never_count,
@@ -38,12 +39,10 @@ def elastic(ch, X, active=None):
     """Stretching and bending residuals of the ``active`` chains (default all) and
     their sparse Jacobian w.r.t. those chains' free particles."""
     idx = free_index(ch, active)
+    l0, kb0 = ch.rest_length, ch.rest_bend  # (C, P-1), (C, P-2, 3)
     if active is not None:
-        X0, X, idx = ch.X0[active], X[active], idx[active]
-    else:
-        X0 = ch.X0
+        X, idx, l0, kb0 = X[active], idx[active], l0[active], kb0[active]
     C, P = X.shape[:2]
-    l0 = np.linalg.norm(np.diff(X0, axis=1), axis=2)  # (C, P-1)
     e = np.diff(X, axis=1)
     le = np.linalg.norm(e, axis=2)
     rs = np.sqrt(l0) * (le / l0 - 1.0)  # (C, P-1)
@@ -67,7 +66,7 @@ def elastic(ch, X, active=None):
     kb = 2 * N / D[..., None]
     # from the rest shape's own curvature: a cranked arm's ramp is bent at rest, and
     # counted from straight the solve would flatten it at the first step
-    rb = (w[..., None] * (kb - _bend_vectors(X0, l0))).reshape(C, P - 2, 3)
+    rb = (w[..., None] * (kb - kb0)).reshape(C, P - 2, 3)
     base = nrs + 3 * np.arange(C * (P - 2)).reshape(C, P - 2)
 
     def skew(v):
@@ -211,17 +210,11 @@ def deviation(ch, X):
     return d.min(axis=2).max(axis=1)
 
 
-def _bend_vectors(X, l0):
-    e = np.diff(X, axis=1)
-    a, b = e[:, :-1], e[:, 1:]
-    return 2 * np.cross(a, b) / (l0[:, :-1] * l0[:, 1:] + np.sum(a * b, axis=2))[..., None]
-
-
 def curvature(ch, X):
     """Per chain: largest discrete curvature the bend adds to the rest arm,
     |kb - kb0| / (mean rest segment), 1/mm (a cranked arm's ramp is its rest shape)."""
-    l0 = np.linalg.norm(np.diff(ch.X0, axis=1), axis=2)
-    kb = np.linalg.norm(_bend_vectors(X, l0) - _bend_vectors(ch.X0, l0), axis=2)
+    l0 = ch.rest_length
+    kb = np.linalg.norm(bend_vectors(X, l0) - ch.rest_bend, axis=2)
     return (kb / (0.5 * (l0[:, :-1] + l0[:, 1:]))).max(axis=1)
 
 

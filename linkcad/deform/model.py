@@ -28,6 +28,7 @@ ends, and a bent bar can pass around the joint, down to where the unit's
 two endpoint joints meet (:func:`linkcad.linkage.mechanics.joint_limit`).
 """
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -76,6 +77,25 @@ class Chains:
     @property
     def n_free(self):
         return self.X0.shape[0] * (self.X0.shape[1] - 2)
+
+    @functools.cached_property
+    def rest_length(self):
+        """(C, m) float, mm: the rest segments' lengths."""
+        return np.linalg.norm(np.diff(self.X0, axis=1), axis=2)
+
+    @functools.cached_property
+    def rest_bend(self):
+        """(C, m - 1, 3) float, 1/mm: the rest chains' curvature binormals
+        (:func:`bend_vectors`; zero on a straight arm, a cranked arm's ramp is bent)."""
+        return bend_vectors(self.X0, self.rest_length)
+
+
+def bend_vectors(X, l0):
+    """Discrete curvature binormals ``2 e0 x e1 / (l0_prev l0_next + e0 . e1)`` at the inner
+    particles of chains X (C, P, 3) with rest segment lengths l0 (C, P - 1), (C, P - 2, 3)."""
+    e = np.diff(X, axis=1)
+    a, b = e[:, :-1], e[:, 1:]
+    return 2 * np.cross(a, b) / (l0[:, :-1] * l0[:, 1:] + np.sum(a * b, axis=2))[..., None]
 
 
 @dataclass
