@@ -106,15 +106,16 @@ def _flat_outline(bd, pts, w):
 BEND_SECTIONS_TOL = 0.01  # mm: sections kept where the centreline bends more than this
 
 
-def _simplified(poly, hinge):
-    """A bent bar's centreline (k, 3) with only the points it bends at by more than
-    :data:`BEND_SECTIONS_TOL` (per arm; the ends and the hinge kept)."""
+def _simplified_arms(poly, hinge):
+    """A bent bar's two arms (end to hinge, hinge to end) as (k, 3) centrelines with only
+    the points they bend at by more than :data:`BEND_SECTIONS_TOL` (ends and hinge kept):
+    a slot or a section per particle makes unions and lofts OCC meshes into no closed
+    solid."""
     from linkcad.kit.envelope import simplify_polyline
 
     poly = np.asarray(poly, float)
-    a, b = poly[:hinge + 1], poly[hinge:]
-    return np.vstack([a[simplify_polyline(a, BEND_SECTIONS_TOL)],
-                      b[simplify_polyline(b, BEND_SECTIONS_TOL)][1:]])
+    return [arm[simplify_polyline(arm, BEND_SECTIONS_TOL)]
+            for arm in (poly[:hinge + 1], poly[hinge:])]
 
 
 def _lofted(bd, poly, w, t, hinge):
@@ -122,12 +123,8 @@ def _lofted(bd, poly, w, t, hinge):
     normal to the path with the thickness kept along the joint axis (z), ruled from
     section to section. A smooth loft through the hinge's corner, or through a
     hundred sections, makes shells OCC cannot close."""
-    from linkcad.kit.envelope import simplify_polyline
-
-    poly = np.asarray(poly, float)
     solid = None
-    for arm in (poly[:hinge + 1], poly[hinge:]):
-        q = arm[simplify_polyline(arm, BEND_SECTIONS_TOL)]
+    for q in _simplified_arms(poly, hinge):
         tang = np.gradient(q, axis=0) if len(q) > 2 else np.repeat(q[1:] - q[:1], len(q), 0)
         tang /= np.linalg.norm(tang, axis=1, keepdims=True)
         sections = []
@@ -215,9 +212,9 @@ def bar_solid(params, label=None, hw=None):
         solid = bd.extrude(_flat_outline(bd, [pts[0], pts[1], pts[2]], w), amount=deep,
                            both=True)
     elif crank is not None or np.max(np.abs(np.asarray(poly)[:, 2])) < 1e-6:
-        flat = _simplified(poly, params["hinge_index"])  # (a slot per particle: OCC's mesh
-        solid = bd.extrude(_flat_outline(bd, [tuple(q[:2]) for q in flat], w),  # of their
-                           amount=deep, both=True)  # union was not one closed solid)
+        arm0, arm1 = _simplified_arms(poly, params["hinge_index"])
+        flat = [tuple(q[:2]) for q in np.vstack([arm0, arm1[1:]])]
+        solid = bd.extrude(_flat_outline(bd, flat, w), amount=deep, both=True)
     else:
         solid = _lofted(bd, poly, w, t, params["hinge_index"])
         for x, y in pts:
