@@ -83,13 +83,11 @@ def _refine(f, a, b, want_ok_at_hi, steps, need_jb, need_jj, lip, slack):
     ra = rb = 0.0  # how far past a (towards b) and before b each end's side is proven
     for _ in range(steps):
         mid = 0.5 * (a + b)
-        if mid - a < ra:
-            good, ra = not want_ok_at_hi, ra - (mid - a)
-            a = mid
+        if mid - a < ra:  # a's side
+            a, ra = mid, ra - (mid - a)
             continue
-        if b - mid < rb:
-            good, rb = want_ok_at_hi, rb - (b - mid)
-            b = mid
+        if b - mid < rb:  # b's side
+            b, rb = mid, rb - (b - mid)
             continue
         m = _margin_one(f[0, 0], f[0, 1], f[1, 0], f[1, 1], mid, need_jb, need_jj)
         reach = (abs(m) - slack) / lip
